@@ -1,0 +1,1 @@
+"""tog_policy: see the package README section in the repository README."""

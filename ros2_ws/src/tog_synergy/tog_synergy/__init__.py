@@ -1,0 +1,1 @@
+"""tog_synergy: see the package README section in the repository README."""
