@@ -1,0 +1,60 @@
+# tog: task-oriented grasping. `make demo` and `make test` set everything up first.
+# Every target is idempotent; a no-op `make setup` only checks stamps.
+SHELL := /bin/bash
+.SHELLFLAGS := -eu -o pipefail -c
+.DEFAULT_GOAL := help
+
+PYTHON ?= python3.11
+VENV := $(CURDIR)/.venv
+PY := $(VENV)/bin/python
+WS := $(CURDIR)/ros2_ws
+ENV := source $(CURDIR)/scripts/env.sh
+# Files whose change needs a colcon rebuild (Python sources are symlink-installed).
+WS_INPUTS := $(shell find $(WS)/src -name package.xml -o -name setup.py -o -name setup.cfg \
+	-o -name CMakeLists.txt -o -name '*.msg' -o -name '*.srv' -o -name '*.action' | sort)
+
+.PHONY: help setup venv build test lint demo clean
+
+help:
+	@echo "make setup   venv (pinned requirements.txt), wheel CMake fix, ros2 shim, colcon build"
+	@echo "make test    setup, then the whole test suite (pytest; exit code = result)"
+	@echo "make demo    setup, then the main job (prints what ran)"
+	@echo "make lint    ruff over our Python"
+	@echo "make clean   remove the venv and the workspace build"
+
+setup: $(VENV)/.tog-installed $(VENV)/.tog-cmake-fixed $(VENV)/bin/ros2 $(WS)/install/.tog-built
+
+$(VENV)/.tog-installed: requirements.txt
+	@command -v $(PYTHON) >/dev/null || { echo "tog needs $(PYTHON) (the ROS 2 Jazzy wheels are built for CPython 3.11)"; exit 1; }
+	@[ -x $(PY) ] || $(PYTHON) -m venv $(VENV)
+	$(PY) -m pip install --quiet --disable-pip-version-check -r requirements.txt
+	@rm -f $(VENV)/.tog-cmake-fixed
+	@touch $@
+
+$(VENV)/.tog-cmake-fixed: $(VENV)/.tog-installed scripts/fix_wheel_cmake.py
+	$(PY) scripts/fix_wheel_cmake.py
+	@touch $@
+
+$(VENV)/bin/ros2: $(VENV)/.tog-installed scripts/ros2_run.py scripts/install_ros2_shim.sh
+	bash scripts/install_ros2_shim.sh $(VENV)
+	@touch -c $@
+
+$(WS)/install/.tog-built: $(VENV)/.tog-cmake-fixed $(WS_INPUTS)
+	cd $(WS) && source $(VENV)/bin/activate && AMENT_PREFIX_PATH=$(VENV) \
+		colcon build --symlink-install --event-handlers console_cohesion- console_direct- \
+		--cmake-args -DBUILD_TESTING=OFF
+	@touch $@
+
+build: setup
+
+test: setup
+	$(ENV) && python -m pytest tests -q
+
+lint: setup
+	$(VENV)/bin/ruff check .
+
+demo: setup
+	$(ENV) && bash scripts/demo.sh
+
+clean:
+	rm -rf $(VENV) $(WS)/build $(WS)/install $(WS)/log

@@ -1,0 +1,20 @@
+cmake_minimum_required(VERSION 3.8)
+project(tog_msgs)
+
+find_package(ament_cmake REQUIRED)
+find_package(rosidl_default_generators REQUIRED)
+find_package(std_msgs REQUIRED)
+find_package(geometry_msgs REQUIRED)
+
+rosidl_generate_interfaces(${PROJECT_NAME}
+  "msg/GraspIntention.msg"
+  "msg/SynergyCommand.msg"
+  "msg/ObjectStates.msg"
+  "msg/EpisodeStatus.msg"
+  "srv/ResetEpisode.srv"
+  "action/Grasp.action"
+  DEPENDENCIES std_msgs geometry_msgs
+)
+
+ament_export_dependencies(rosidl_default_runtime)
+ament_package()

@@ -1,0 +1,116 @@
+"""Helpers for tests that run real ROS 2 processes over Fast DDS on localhost.
+
+One deadline helper (``wait_until``) instead of copied wait loops, a fresh ``ROS_DOMAIN_ID``
+per use so concurrent test runs cannot hear each other, and ``Process``: a child process
+started with the test's ROS environment that is always stopped (SIGINT, then SIGKILL).
+"""
+
+from __future__ import annotations
+
+import os
+import random
+import signal
+import subprocess
+import sys
+import threading
+import time
+from collections.abc import Callable
+from pathlib import Path
+
+REPO = Path(__file__).resolve().parents[1]
+
+
+def ros_available() -> bool:
+    """True when the sourced workspace provides rclpy and tog_msgs (``make test`` does this)."""
+    try:
+        import rclpy  # noqa: F401
+        import tog_msgs.msg  # noqa: F401
+    except ImportError:
+        return False
+    return True
+
+
+def fresh_domain_id() -> int:
+    """A ROS_DOMAIN_ID in 1..100 unlikely to collide with another concurrent test run."""
+    return random.SystemRandom().randint(1, 100)
+
+
+def ros_env(domain_id: int, **extra: str) -> dict[str, str]:
+    """The current environment with DDS kept on localhost and the given domain."""
+    env = dict(os.environ)
+    env["ROS_DOMAIN_ID"] = str(domain_id)
+    env["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
+    env["PYTHONUNBUFFERED"] = "1"
+    env.update(extra)
+    return env
+
+
+def wait_until(predicate: Callable[[], bool], timeout_s: float, step: Callable[[], None] | None = None,
+               what: str = "condition") -> None:
+    """Call ``step`` (e.g. spin_once) until ``predicate()`` holds; AssertionError after the deadline."""
+    deadline = time.monotonic() + timeout_s
+    while not predicate():
+        if time.monotonic() > deadline:
+            raise AssertionError(f"timed out after {timeout_s} s waiting for {what}")
+        if step is not None:
+            step()
+        else:
+            time.sleep(0.01)
+
+
+class Process:
+    """A child process whose output lines are collected; use as a context manager."""
+
+    def __init__(self, argv: list[str], env: dict[str, str], cwd: Path = REPO):
+        self.argv = argv
+        self.proc = subprocess.Popen(argv, env=env, cwd=cwd, stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
+                                     stdin=subprocess.DEVNULL, text=True, start_new_session=True)
+        self.lines: list[str] = []
+        self._reader = threading.Thread(target=self._read, daemon=True)
+        self._reader.start()
+
+    def _read(self) -> None:
+        assert self.proc.stdout is not None
+        for line in self.proc.stdout:
+            self.lines.append(line.rstrip("\n"))
+
+    @property
+    def output(self) -> str:
+        return "\n".join(self.lines)
+
+    def wait_for_line(self, text: str, timeout_s: float = 20.0) -> str:
+        """Wait until a line containing ``text`` is printed; fail with the output so far."""
+        def found() -> bool:
+            if self.proc.poll() is not None and not any(text in ln for ln in self.lines):
+                self._reader.join(1.0)
+                raise AssertionError(f"{self.argv[0]} exited ({self.proc.returncode}) before printing "
+                                     f"{text!r}:\n{self.output}")
+            return any(text in ln for ln in self.lines)
+        try:
+            wait_until(found, timeout_s, what=f"{text!r} from {' '.join(self.argv)}")
+        except AssertionError as exc:
+            raise AssertionError(f"{exc}\noutput so far:\n{self.output}") from None
+        return next(ln for ln in self.lines if text in ln)
+
+    def stop(self, sig: int = signal.SIGINT, timeout_s: float = 10.0) -> int:
+        """Send ``sig``; SIGKILL the process group after ``timeout_s``. Returns the exit code."""
+        if self.proc.poll() is None:
+            self.proc.send_signal(sig)
+            try:
+                self.proc.wait(timeout_s)
+            except subprocess.TimeoutExpired:
+                os.killpg(self.proc.pid, signal.SIGKILL)
+                self.proc.wait()
+        self._reader.join(2.0)
+        return self.proc.returncode
+
+    def __enter__(self) -> Process:
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.stop()
+
+
+def python_process(script: Path, *args: str, env: dict[str, str]) -> Process:
+    """Run a Python script of the test suite with this interpreter."""
+    return Process([sys.executable, str(script), *args], env=env)
