@@ -10,7 +10,7 @@ PY := $(VENV)/bin/python
 WS := $(CURDIR)/ros2_ws
 ENV := source $(CURDIR)/scripts/env.sh
 # Files whose change needs a colcon rebuild (Python sources are symlink-installed).
-WS_INPUTS := $(shell find $(WS)/src -name package.xml -o -name setup.py -o -name setup.cfg \
+WS_INPUTS := $(shell find $(WS)/src $(CURDIR)/compat -name package.xml -o -name setup.py -o -name setup.cfg \
 	-o -name CMakeLists.txt -o -name '*.msg' -o -name '*.srv' -o -name '*.action' | sort)
 
 .PHONY: help setup venv build test lint demo clean
@@ -39,10 +39,13 @@ $(VENV)/bin/ros2: $(VENV)/.tog-installed scripts/ros2_run.py scripts/install_ros
 	bash scripts/install_ros2_shim.sh $(VENV)
 	@touch -c $@
 
+# compat/ holds stand-ins for interface packages the wheels lack (tf2_msgs): built only where
+# the venv has no such package, so a real one always wins.
 $(WS)/install/.tog-built: $(VENV)/.tog-cmake-fixed $(WS_INPUTS)
-	cd $(WS) && source $(VENV)/bin/activate && AMENT_PREFIX_PATH=$(VENV) \
-		colcon build --symlink-install --event-handlers console_cohesion- console_direct- \
-		--cmake-args -DBUILD_TESTING=OFF
+	cd $(WS) && source $(VENV)/bin/activate && export AMENT_PREFIX_PATH=$(VENV) && \
+		compat=$$($(PY) -c 'import tf2_msgs' 2>/dev/null || echo ../compat/tf2_msgs) && \
+		colcon build --symlink-install --base-paths src $$compat \
+		--event-handlers console_cohesion- console_direct- --cmake-args -DBUILD_TESTING=OFF
 	@touch $@
 
 build: setup

@@ -1,0 +1,239 @@
+"""Episode bags: rosbag2 bags in MCAP storage, written with rosbags, read with rosbags or mcap.
+
+ROS-free: the recorder node hands this module the raw CDR bytes it received from raw
+subscriptions (``rclpy.serialize_message`` output carries trailing bytes that rosbags
+rejects), and the replay and summary tools read bags back without ROS.
+
+One bag per episode, closed at the episode's end. rosbags keeps messages in an in-memory
+chunk flushed every 1 MiB and writes the summary, ``metadata.yaml`` and the MCAP
+``rosbag2`` metadata record (custom data included) only at ``close()``; a bag whose writer
+died before closing has no ``metadata.yaml`` and is read here as *incomplete*, with whatever
+chunks reached the disk.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import shutil
+import struct
+from dataclasses import dataclass, field
+from pathlib import Path
+
+from rosbags.interfaces import Qos, QosDurability, QosHistory, QosLiveliness, QosReliability, QosTime
+from rosbags.rosbag2 import StoragePlugin, Writer
+from rosbags.typesys import Stores, get_types_from_msg, get_typestore
+
+from tog_sim.topics import TOPIC_TYPES
+
+MIN_FREE_BYTES = 64 * 1024 * 1024
+"""A record directory with less free space than this is refused before the episode starts."""
+
+_INTERFACE_DIRS = ("msg",)
+
+
+class BagError(RuntimeError):
+    """A bag cannot be written or read; the message says which path and what to do."""
+
+
+def _interface_roots() -> list[Path]:
+    """Where the .msg files of our workspace packages live: installed share dirs, then sources."""
+    roots: list[Path] = []
+    try:
+        from ament_index_python.packages import PackageNotFoundError, get_package_share_directory
+    except ImportError:  # ROS-free use: read the source tree
+        get_package_share_directory = None
+    for package in ("tog_msgs", "tf2_msgs"):
+        if get_package_share_directory is not None:
+            try:
+                roots.append(Path(get_package_share_directory(package)))
+                continue
+            except (PackageNotFoundError, ValueError, OSError):  # not installed, or no AMENT_PREFIX_PATH
+                pass
+        for candidate in (Path(__file__).resolve().parents[2] / package,
+                          Path(__file__).resolve().parents[4] / "compat" / package):
+            if candidate.is_dir():
+                roots.append(candidate)
+    return roots
+
+
+def tog_typestore():
+    """rosbags typestore for ROS 2 Jazzy plus the tog_msgs message types (from their .msg files)."""
+    store = get_typestore(Stores.ROS2_JAZZY)
+    types: dict = {}
+    for root in _interface_roots():
+        package = root.name
+        for sub in _INTERFACE_DIRS:
+            for path in sorted((root / sub).glob("*.msg")):
+                name = f"{package}/{sub}/{path.stem}"
+                if name not in store.types:
+                    types.update(get_types_from_msg(path.read_text(), name))
+    store.register(types)
+    missing = sorted(t for t in TOPIC_TYPES.values() if t not in store.types)
+    if missing:
+        raise BagError(f"no message definition for {', '.join(missing)}: build the workspace (make setup)")
+    return store
+
+
+def reliable_qos(depth: int, transient_local: bool = False) -> Qos:
+    """The QoS profile stored as a connection's offered profile."""
+    return Qos(QosHistory.KEEP_LAST, depth, QosReliability.RELIABLE,
+               QosDurability.TRANSIENT_LOCAL if transient_local else QosDurability.VOLATILE,
+               QosTime(0, 0), QosTime(0, 0), QosLiveliness.AUTOMATIC, QosTime(0, 0), False)
+
+
+def check_writable(directory: Path, min_free_bytes: int = MIN_FREE_BYTES) -> None:
+    """Raise BagError unless ``directory`` can be created/written and has room for a bag."""
+    directory = Path(directory)
+    try:
+        directory.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise BagError(f"record directory {directory} cannot be created: {exc.strerror}; "
+                       "choose a writable directory with --record DIR") from None
+    if not os.access(directory, os.W_OK | os.X_OK):
+        raise BagError(f"record directory {directory} is not writable; choose another with --record DIR")
+    free = shutil.disk_usage(directory).free
+    if free < min_free_bytes:
+        raise BagError(f"record directory {directory} has {free / 2**20:.0f} MiB free, "
+                       f"less than the {min_free_bytes / 2**20:.0f} MiB an episode bag may need")
+
+
+class EpisodeBagWriter:
+    """One episode's bag: add topics, write raw CDR messages stamped in sim time, close once.
+
+    ``custom`` metadata (strings) lands in metadata.yaml and in the MCAP file's ``rosbag2``
+    metadata record at close, so a reader given only the .mcap sees it too.
+    """
+
+    def __init__(self, path: Path, topics: dict[str, str], typestore, qos_depth: int = 1000,
+                 transient_local: tuple[str, ...] = ()):
+        self.path = Path(path)
+        self._typestore = typestore
+        self._writer = Writer(self.path, version=9, storage_plugin=StoragePlugin.MCAP)
+        self._writer.open()
+        self._connections = {}
+        for topic, msgtype in topics.items():
+            qos = reliable_qos(qos_depth, transient_local=topic in transient_local)
+            self._connections[topic] = self._writer.add_connection(
+                topic, msgtype, typestore=typestore, serialization_format="cdr", offered_qos_profiles=[qos])
+        self.counts: dict[str, int] = dict.fromkeys(topics, 0)
+        self.closed = False
+
+    def write(self, topic: str, stamp_ns: int, data: bytes) -> None:
+        """Append one raw CDR message on ``topic`` at sim time ``stamp_ns``."""
+        if self.closed:
+            raise BagError(f"bag {self.path} is closed")
+        self._writer.write(self._connections[topic], int(stamp_ns), bytes(data))
+        self.counts[topic] += 1
+
+    def close(self, custom: dict[str, str]) -> Path:
+        """Write custom metadata, the summary and metadata.yaml; return the .mcap path."""
+        if not self.closed:
+            for key, value in custom.items():
+                self._writer.set_custom_data(str(key), str(value))
+            self._writer.close()
+            self.closed = True
+        return mcap_file(self.path)
+
+    def abort(self) -> None:
+        """Drop the bag without finishing it (the summary tool lists it as incomplete)."""
+        if not self.closed:
+            self._writer.abort()
+            self.closed = True
+
+
+def mcap_file(bag: Path) -> Path:
+    """The .mcap file of a bag directory (or the file itself)."""
+    bag = Path(bag)
+    if bag.is_file():
+        return bag
+    files = sorted(bag.glob("*.mcap"))
+    if not files:
+        raise BagError(f"{bag} holds no .mcap file: not an MCAP rosbag2 bag")
+    return files[0]
+
+
+@dataclass
+class BagContents:
+    """What a reader got out of a bag."""
+
+    counts: dict[str, int]
+    custom: dict[str, str]
+    messages: dict[str, list] = field(default_factory=dict)  # topic -> [(stamp_ns, decoded message)]
+    complete: bool = True
+    error: str = ""
+
+
+def read_rosbags(bag: Path, topics: tuple[str, ...] | None = None, decode: bool = True,
+                 any_reader: bool = False) -> BagContents:
+    """Read a closed bag with rosbags' Reader (our typestore) or AnyReader (the bag's own definitions)."""
+    from rosbags.highlevel import AnyReader
+    from rosbags.rosbag2 import Reader
+
+    bag = Path(bag)
+    if any_reader:
+        reader_cm = AnyReader([bag], default_typestore=get_typestore(Stores.ROS2_JAZZY))
+    else:
+        reader_cm = Reader(bag)
+    store = None if any_reader else tog_typestore()
+    with reader_cm as reader:
+        counts: dict[str, int] = {}
+        messages: dict[str, list] = {}
+        conns = [c for c in reader.connections if topics is None or c.topic in topics]
+        for conn, stamp, raw in reader.messages(connections=conns):
+            counts[conn.topic] = counts.get(conn.topic, 0) + 1
+            if decode:
+                msg = reader.deserialize(raw, conn.msgtype) if any_reader else store.deserialize_cdr(raw, conn.msgtype)
+                messages.setdefault(conn.topic, []).append((stamp, msg))
+        meta = (reader.readers[0] if any_reader else reader).storage.metadata  # no public accessor in 0.11
+        custom = dict(meta.custom or {})
+    return BagContents(counts=counts, custom=custom, messages=messages)
+
+
+def read_mcap(bag: Path, topics: tuple[str, ...] | None = None, decode: bool = True) -> BagContents:
+    """Read with the mcap library and mcap_ros2's decoder; custom data from the rosbag2 record.
+
+    Works on an unclosed bag too (streamed, no summary needed): it then returns what the
+    flushed chunks hold, with ``complete=False`` and the reason in ``error``.
+    """
+    import yaml
+    from mcap.exceptions import McapError
+    from mcap.reader import make_reader
+    from mcap_ros2.decoder import DecoderFactory
+
+    path = mcap_file(bag)
+    counts: dict[str, int] = {}
+    messages: dict[str, list] = {}
+    custom: dict[str, str] = {}
+    complete, error = True, ""
+    with open(path, "rb") as f:
+        reader = make_reader(f, decoder_factories=[DecoderFactory()])
+        try:
+            for _schema, channel, message, decoded in _iter(reader, topics, decode):
+                counts[channel.topic] = counts.get(channel.topic, 0) + 1
+                if decode:
+                    messages.setdefault(channel.topic, []).append((message.log_time, decoded))
+            for record in reader.iter_metadata():
+                if record.name == "rosbag2":
+                    info = yaml.safe_load(record.metadata.get("serialized_metadata", "")) or {}
+                    custom = dict(info.get("custom_data") or {})
+        except (McapError, struct.error, EOFError, ValueError) as exc:  # a truncated or unclosed file
+            complete, error = False, f"{type(exc).__name__}: {exc}"
+    if complete and not (Path(bag).is_dir() and (Path(bag) / "metadata.yaml").is_file()):
+        complete, error = False, "no metadata.yaml: the bag was never closed"
+    return BagContents(counts=counts, custom=custom, messages=messages, complete=complete, error=error)
+
+
+def _iter(reader, topics, decode):
+    """Messages in log-time order; an unindexed (unclosed) file is streamed."""
+    if decode:
+        for schema, channel, message, decoded in reader.iter_decoded_messages(topics=topics):
+            yield schema, channel, message, decoded
+    else:
+        for schema, channel, message in reader.iter_messages(topics=topics):
+            yield schema, channel, message, None
+
+
+def episode_metadata(**fields) -> dict[str, str]:
+    """Custom-data strings for an episode bag (non-strings JSON-encoded)."""
+    return {k: v if isinstance(v, str) else json.dumps(v) for k, v in fields.items()}

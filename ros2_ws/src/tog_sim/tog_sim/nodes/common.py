@@ -1,0 +1,166 @@
+"""What every tog node shares: config-backed parameters, QoS, stamps, counts, clean shutdown.
+
+Parameters are generated from a component's config dataclass (one parameter per field,
+nested configs as ``a.b``, the field docstring as description) and validated in an on-set
+callback by the same loader that reads YAML, so a bad value is refused with its reason.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import sys
+import typing
+from collections import Counter
+from collections.abc import Callable
+
+import rclpy
+from rcl_interfaces.msg import ParameterDescriptor, SetParametersResult
+from rclpy.executors import ExternalShutdownException, MultiThreadedExecutor
+from rclpy.node import Node
+from rclpy.qos import QoSDurabilityPolicy, QoSHistoryPolicy, QoSProfile, QoSReliabilityPolicy
+from std_srvs.srv import Trigger
+
+from tog_sim.config import ConfigError, field_docs, from_dict, to_dict
+
+RELIABLE = QoSProfile(history=QoSHistoryPolicy.KEEP_LAST, depth=1000, reliability=QoSReliabilityPolicy.RELIABLE)
+"""Graph topics: reliable, deep enough that nothing overflows at the graph's rates."""
+LATCHED = QoSProfile(history=QoSHistoryPolicy.KEEP_LAST, depth=10, reliability=QoSReliabilityPolicy.RELIABLE,
+                     durability=QoSDurabilityPolicy.TRANSIENT_LOCAL)
+"""Intent in force, graph configuration, static frames: late joiners get the last values."""
+
+
+def stamp_to_ns(stamp) -> int:
+    """builtin_interfaces/Time -> integer nanoseconds."""
+    return int(stamp.sec) * 1_000_000_000 + int(stamp.nanosec)
+
+
+def ns_to_stamp(ns: int, stamp) -> None:
+    """Write integer nanoseconds into a builtin_interfaces/Time in place."""
+    stamp.sec, stamp.nanosec = divmod(int(ns), 1_000_000_000)
+
+
+def quat_wxyz_to_xyzw(q) -> tuple[float, float, float, float]:
+    """MuJoCo (w, x, y, z) -> ROS (x, y, z, w)."""
+    return float(q[1]), float(q[2]), float(q[3]), float(q[0])
+
+
+def quat_xyzw_to_wxyz(q) -> tuple[float, float, float, float]:
+    """ROS (x, y, z, w) -> MuJoCo (w, x, y, z)."""
+    return float(q[3]), float(q[0]), float(q[1]), float(q[2])
+
+
+def _flat_fields(cls: type, prefix: str = "") -> list[tuple[str, typing.Any, str]]:
+    """(dotted name, annotated type, docstring) for every leaf field of a config dataclass."""
+    hints = typing.get_type_hints(cls)
+    docs = field_docs(cls)
+    out = []
+    for f in dataclasses.fields(cls):
+        tp = hints[f.name]
+        if dataclasses.is_dataclass(tp):
+            out += _flat_fields(tp, f"{prefix}{f.name}.")
+        else:
+            out.append((f"{prefix}{f.name}", tp, docs.get(f.name, "")))
+    return out
+
+
+def _nest(flat: dict[str, typing.Any]) -> dict:
+    nested: dict = {}
+    for key, value in flat.items():
+        parts = key.split(".")
+        d = nested
+        for p in parts[:-1]:
+            d = d.setdefault(p, {})
+        d[parts[-1]] = list(value) if isinstance(value, tuple) else value
+    return nested
+
+
+class ConfigParameters:
+    """Declare one ROS parameter per config field; keep ``self.config`` valid and current.
+
+    ``on_change(config)`` is called after an accepted change. A change that the config's own
+    validation refuses is rejected with the ConfigError's message as the reason.
+    """
+
+    def __init__(self, node: Node, cls: type, prefix: str = "", initial=None,
+                 on_change: Callable[[typing.Any], None] | None = None):
+        self._node, self._cls, self._prefix, self._on_change = node, cls, prefix, on_change
+        self.config = initial if initial is not None else cls()
+        flat_defaults = self._flatten(to_dict(self.config))
+        self._names = []
+        for name, _tp, doc in _flat_fields(cls):
+            value = flat_defaults[name]
+            if value is None:
+                value = ""  # ROS parameters have no None: empty string stands for "unset"
+            node.declare_parameter(prefix + name, value, ParameterDescriptor(description=doc))
+            self._names.append(name)
+        self.config = self._build({n: node.get_parameter(prefix + n).value for n in self._names})
+        node.add_on_set_parameters_callback(self._on_set)
+
+    @staticmethod
+    def _flatten(d: dict, prefix: str = "") -> dict:
+        out = {}
+        for k, v in d.items():
+            if isinstance(v, dict):
+                out.update(ConfigParameters._flatten(v, f"{prefix}{k}."))
+            else:
+                out[f"{prefix}{k}"] = v
+        return out
+
+    def _build(self, flat: dict):
+        hints = {n: tp for n, tp, _ in _flat_fields(self._cls)}
+        cleaned = {}
+        for name, value in flat.items():
+            if value == "" and type(None) in typing.get_args(hints[name]):
+                value = None
+            cleaned[name] = value
+        return from_dict(self._cls, _nest(cleaned))
+
+    def _on_set(self, params) -> SetParametersResult:
+        flat = {n: self._node.get_parameter(self._prefix + n).value for n in self._names}
+        for p in params:
+            if p.name.startswith(self._prefix) and p.name[len(self._prefix):] in flat:
+                flat[p.name[len(self._prefix):]] = p.value
+        try:
+            candidate = self._build(flat)
+        except ConfigError as exc:
+            return SetParametersResult(successful=False, reason=str(exc))
+        self.config = candidate
+        if self._on_change is not None:
+            self._on_change(candidate)
+        return SetParametersResult(successful=True)
+
+
+class PublishCounts:
+    """Counts what a node publishes per topic, served as JSON by ``~/publish_counts`` (Trigger)."""
+
+    def __init__(self, node: Node):
+        self.counts: Counter[str] = Counter()
+        node.create_service(Trigger, "~/publish_counts", self._serve)
+
+    def publish(self, publisher, msg) -> None:
+        publisher.publish(msg)
+        self.counts[publisher.topic_name] += 1
+
+    def _serve(self, _request, response):
+        response.success = True
+        response.message = json.dumps(dict(self.counts))
+        return response
+
+
+def run_node(make_node: Callable[[], Node], threads: int = 1) -> int:
+    """rclpy.init, build the node, spin until Ctrl-C / SIGTERM / shutdown; exit without a traceback."""
+    rclpy.init(args=sys.argv)
+    node = None
+    try:
+        node = make_node()
+        executor = MultiThreadedExecutor(num_threads=threads) if threads > 1 else rclpy.executors.SingleThreadedExecutor()
+        executor.add_node(node)
+        executor.spin()
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    finally:
+        if node is not None:
+            node.destroy_node()
+        rclpy.try_shutdown()
+    return 0
