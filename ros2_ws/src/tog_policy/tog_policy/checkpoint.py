@@ -1,0 +1,201 @@
+"""A policy checkpoint is a directory; loading it never executes pickled code.
+
+Layout (``FORMAT_VERSION`` 1)::
+
+    <dir>/
+      meta.json               format version, obs/action dims, observation and action layout
+                              ([name, start, stop] per entry), action squash, network config,
+                              fingerprint dict, training figures (iteration, env steps, wall time)
+      model.safetensors       network weights (RecurrentActorCritic state dict)
+      normalizer.safetensors  observation normalizer statistics: mean, var, count (float64)
+      configs/*.yaml          the resolved configs it was trained with (train, env, network, ppo)
+      evaluation.json         written by training.evaluate (optional)
+      training_state/         only in training checkpoints: optimizer, RNG, env and rollout state
+
+The fingerprint is a flat dict of everything the policy's behaviour depends on outside its
+weights (synergy artifact sha256, MJCF sha256, physics dt, substeps, control rate, episode
+length, OSC gains, action scales, layouts). :func:`check_fingerprint` refuses a mismatch and
+names every differing field.
+"""
+
+from __future__ import annotations
+
+import json
+from dataclasses import asdict, dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import torch
+import yaml
+from safetensors.numpy import load_file as load_numpy
+from safetensors.numpy import save_file as save_numpy
+from safetensors.torch import load_file as load_torch
+from safetensors.torch import save_file as save_torch
+
+from tog_policy.network import NetworkConfig, RecurrentActorCritic
+from tog_policy.normalization import ObservationNormalizer
+
+FORMAT_VERSION = 1
+META_FILE = "meta.json"
+MODEL_FILE = "model.safetensors"
+NORMALIZER_FILE = "normalizer.safetensors"
+
+Layout = list[tuple[str, slice]]
+
+
+class CheckpointError(ValueError):
+    """The checkpoint directory is missing, incomplete or of another format."""
+
+
+class FingerprintMismatch(CheckpointError):
+    """The checkpoint was trained against a different env / synergy / controller; ``fields`` names them."""
+
+    def __init__(self, fields: dict[str, tuple[Any, Any]]):
+        self.fields = fields
+        lines = [f"  {name}: checkpoint has {saved!r}, running setup has {current!r}"
+                 for name, (saved, current) in fields.items()]
+        super().__init__(
+            "checkpoint does not match the running setup in field(s) "
+            f"{', '.join(fields)}:\n" + "\n".join(lines)
+            + "\nRetrain for this setup or run the setup the checkpoint was trained for."
+        )
+
+
+def layout_to_json(layout: Layout) -> list[list]:
+    """[(name, slice)] -> [[name, start, stop]] (JSON-friendly)."""
+    return [[name, int(s.start), int(s.stop)] for name, s in layout]
+
+
+def layout_from_json(data: list[list]) -> Layout:
+    """Inverse of :func:`layout_to_json`."""
+    return [(str(name), slice(int(start), int(stop))) for name, start, stop in data]
+
+
+def _plain(value: Any) -> Any:
+    """JSON-comparable form (tuples -> lists, numpy scalars -> Python)."""
+    return json.loads(json.dumps(value, default=lambda v: v.tolist() if hasattr(v, "tolist") else str(v)))
+
+
+def check_fingerprint(saved: dict[str, Any], current: dict[str, Any]) -> None:
+    """Raise :class:`FingerprintMismatch` naming every field whose value differs or is missing on one side."""
+    saved, current = _plain(saved), _plain(current)
+    diff: dict[str, tuple[Any, Any]] = {}
+    for key in sorted(set(saved) | set(current)):
+        a, b = saved.get(key, "<missing>"), current.get(key, "<missing>")
+        if isinstance(a, float) and isinstance(b, float):
+            if abs(a - b) <= 1e-12 * max(1.0, abs(a), abs(b)):
+                continue
+        if a != b:
+            diff[key] = (a, b)
+    if diff:
+        raise FingerprintMismatch(diff)
+
+
+@dataclass
+class Checkpoint:
+    """A loaded checkpoint: the model (eval mode), the frozen normalizer and the metadata."""
+
+    model: RecurrentActorCritic
+    normalizer: ObservationNormalizer
+    meta: dict[str, Any]
+    path: Path
+
+    @property
+    def observation_layout(self) -> Layout:
+        return layout_from_json(self.meta["observation_layout"])
+
+    @property
+    def action_layout(self) -> Layout:
+        return layout_from_json(self.meta["action_layout"])
+
+    @property
+    def fingerprint(self) -> dict[str, Any]:
+        return self.meta["fingerprint"]
+
+    @property
+    def action_squash(self) -> str:
+        return self.meta["action_squash"]
+
+
+def save_checkpoint(
+    path: str | Path,
+    model: RecurrentActorCritic,
+    normalizer: ObservationNormalizer,
+    *,
+    observation_layout: Layout,
+    action_layout: Layout,
+    action_squash: str,
+    fingerprint: dict[str, Any],
+    configs: dict[str, dict] | None = None,
+    extra_meta: dict[str, Any] | None = None,
+) -> Path:
+    """Write the policy part of a checkpoint into directory ``path`` (created); returns it."""
+    path = Path(path)
+    path.mkdir(parents=True, exist_ok=True)
+    state = {k: v.detach().cpu().contiguous() for k, v in model.state_dict().items()}
+    save_torch(state, str(path / MODEL_FILE))
+    save_numpy({k: np.ascontiguousarray(v) for k, v in normalizer.state_dict().items()},
+               str(path / NORMALIZER_FILE))
+    meta = {
+        "format_version": FORMAT_VERSION,
+        "obs_dim": model.obs_dim,
+        "action_dim": model.action_dim,
+        "observation_layout": layout_to_json(observation_layout),
+        "action_layout": layout_to_json(action_layout),
+        "action_squash": action_squash,
+        "network": _plain(asdict(model.config)),
+        "normalizer": {"clip": normalizer.clip, "epsilon": normalizer.epsilon},
+        "fingerprint": _plain(fingerprint),
+        **_plain(extra_meta or {}),
+    }
+    (path / META_FILE).write_text(json.dumps(meta, indent=2))
+    if configs:
+        (path / "configs").mkdir(exist_ok=True)
+        for name, cfg in configs.items():
+            (path / "configs" / f"{name}.yaml").write_text(yaml.safe_dump(_plain(cfg), sort_keys=False))
+    return path
+
+
+def read_meta(path: str | Path) -> dict[str, Any]:
+    """meta.json of a checkpoint directory, with a message that says what is wrong if it is not one."""
+    path = Path(path)
+    if not (path / META_FILE).is_file():
+        raise CheckpointError(f"{path} is not a checkpoint directory (no {META_FILE}); "
+                              "pass a directory written by training.train")
+    meta = json.loads((path / META_FILE).read_text())
+    if meta.get("format_version") != FORMAT_VERSION:
+        raise CheckpointError(f"{path}: format_version {meta.get('format_version')!r}, "
+                              f"this code reads {FORMAT_VERSION}")
+    return meta
+
+
+def load_checkpoint(path: str | Path, expected_fingerprint: dict[str, Any] | None = None) -> Checkpoint:
+    """Load a checkpoint directory (weights via safetensors: no pickle).
+
+    With ``expected_fingerprint`` the saved fingerprint must match it field by field, else
+    :class:`FingerprintMismatch` names the fields. The normalizer comes back frozen.
+    """
+    path = Path(path)
+    meta = read_meta(path)
+    if expected_fingerprint is not None:
+        check_fingerprint(meta["fingerprint"], expected_fingerprint)
+    network_cfg = meta["network"]
+    network_cfg = NetworkConfig(**{k: tuple(v) if isinstance(v, list) else v for k, v in network_cfg.items()})
+    model = RecurrentActorCritic(meta["obs_dim"], meta["action_dim"], network_cfg)
+    model.load_state_dict(load_torch(str(path / MODEL_FILE)))
+    model.eval()
+    normalizer = ObservationNormalizer(meta["obs_dim"], **meta["normalizer"])
+    normalizer.load_state_dict(load_numpy(str(path / NORMALIZER_FILE)))
+    normalizer.training = False
+    return Checkpoint(model=model, normalizer=normalizer, meta=meta, path=path)
+
+
+def save_tensors(path: str | Path, tensors: dict[str, torch.Tensor]) -> None:
+    """Save a flat dict of tensors with safetensors (helper for training state)."""
+    save_torch({k: v.detach().cpu().contiguous() for k, v in tensors.items()}, str(path))
+
+
+def load_tensors(path: str | Path) -> dict[str, torch.Tensor]:
+    """Load a flat dict of tensors saved by :func:`save_tensors`."""
+    return load_torch(str(path))

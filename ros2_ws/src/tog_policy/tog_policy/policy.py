@@ -1,0 +1,89 @@
+"""Runtime policy: a loaded checkpoint with its frozen normalizer and the recurrent state.
+
+The policy node and the evaluation harness use the same class, so the graph sees the policy
+exactly as the evaluation measured it::
+
+    policy = Policy.load("policies/default", expected_fingerprint=env_fingerprint)
+    policy.reset()                          # new episode (all envs)
+    action = policy.act(obs)                # obs (obs_dim,) or (B, obs_dim) -> action in [-1, 1]
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import torch
+
+from tog_policy.checkpoint import Checkpoint, Layout, load_checkpoint
+from tog_policy.network import squash_action
+
+
+class Policy:
+    """Deterministic-by-default recurrent policy over a batch of envs (batch 1 for the ROS node)."""
+
+    def __init__(self, checkpoint: Checkpoint, batch_size: int = 1, seed: int = 0):
+        self.checkpoint = checkpoint
+        self.model = checkpoint.model.eval()
+        self.normalizer = checkpoint.normalizer
+        self.normalizer.training = False
+        self.batch_size = int(batch_size)
+        self._generator = torch.Generator().manual_seed(int(seed))
+        self._state = self.model.initial_state(self.batch_size)
+        self._starts = torch.ones(self.batch_size, dtype=torch.bool)
+
+    @classmethod
+    def load(cls, path: str | Path, batch_size: int = 1, expected_fingerprint: dict[str, Any] | None = None,
+             seed: int = 0) -> Policy:
+        """Load a checkpoint directory; refuses a fingerprint mismatch (naming the field) when one is given."""
+        return cls(load_checkpoint(path, expected_fingerprint), batch_size=batch_size, seed=seed)
+
+    @property
+    def obs_dim(self) -> int:
+        return self.model.obs_dim
+
+    @property
+    def action_dim(self) -> int:
+        return self.model.action_dim
+
+    @property
+    def observation_layout(self) -> Layout:
+        return self.checkpoint.observation_layout
+
+    @property
+    def action_layout(self) -> Layout:
+        return self.checkpoint.action_layout
+
+    @property
+    def fingerprint(self) -> dict[str, Any]:
+        return self.checkpoint.fingerprint
+
+    def reset(self, mask: np.ndarray | None = None) -> None:
+        """Start a new episode for the envs in ``mask`` (bool (B,)); all envs when None."""
+        if mask is None:
+            self._starts[:] = True
+        else:
+            mask = np.asarray(mask, dtype=bool).reshape(self.batch_size)
+            self._starts |= torch.from_numpy(mask)
+
+    @torch.no_grad()
+    def act(self, obs: np.ndarray, deterministic: bool = True) -> np.ndarray:
+        """Action in [-1, 1] for raw observations (obs_dim,) or (B, obs_dim); advances the recurrent state."""
+        obs = np.asarray(obs, dtype=np.float32)
+        single = obs.ndim == 1
+        batch = obs[None] if single else obs
+        if batch.shape != (self.batch_size, self.obs_dim):
+            raise ValueError(f"expected observations of shape ({self.batch_size}, {self.obs_dim}) "
+                             f"(batch_size, obs_dim), got {obs.shape}")
+        if not np.all(np.isfinite(batch)):
+            raise ValueError("observation contains NaN or inf; refusing to act on it")
+        x = torch.from_numpy(self.normalizer(batch))
+        mean, _, self._state = self.model(x, self._starts, self._state)
+        self._starts[:] = False
+        if deterministic:
+            raw = mean
+        else:
+            raw = mean + self.model.action_std() * torch.randn(mean.shape, generator=self._generator)
+        action = squash_action(raw, self.checkpoint.action_squash).numpy()
+        return action[0] if single else action

@@ -1,0 +1,94 @@
+"""Checkpoint directory: round trip gives identical actions, no pickle, fingerprint refusal names the field."""
+
+import json
+
+import numpy as np
+import pytest
+import torch
+from tog_policy.checkpoint import FingerprintMismatch, check_fingerprint, load_checkpoint, read_meta
+from tog_policy.network import NetworkConfig
+from tog_policy.policy import Policy
+
+from training.ppo import PPOConfig, TrainConfig, Trainer
+
+torch.set_num_threads(1)
+
+
+@pytest.fixture(scope="module")
+def trained(tmp_path_factory):
+    cfg = TrainConfig(env_kind="toy", num_envs=8, total_env_steps=10_000,
+                      ppo=PPOConfig(horizon=8, num_minibatches=2),
+                      network=NetworkConfig(rnn_hidden=16, input_mlp=(16,), mlp=(16,)))
+    trainer = Trainer(cfg)
+    for _ in range(2):
+        trainer.iterate()
+    path = trainer.save(tmp_path_factory.mktemp("ckpt") / "policy")
+    return trainer, path
+
+
+def _rollout(policy_like, obs_seq, starts):
+    out = []
+    for obs, start in zip(obs_seq, starts):
+        policy_like.reset(start)
+        out.append(policy_like.act(obs))
+    return np.stack(out)
+
+
+def test_directory_layout_has_no_pickle(trained):
+    _, path = trained
+    names = {p.name for p in path.iterdir()}
+    assert {"meta.json", "model.safetensors", "normalizer.safetensors", "configs", "training_state"} <= names
+    meta = read_meta(path)
+    assert meta["observation_layout"][0] == ["hand_pos", 0, 3]
+    assert meta["fingerprint"]["env_kind"] == "toy"
+    assert {p.name for p in (path / "configs").iterdir()} == {"train.yaml", "env.yaml", "network.yaml", "ppo.yaml"}
+
+
+def test_round_trip_gives_identical_actions(trained):
+    trainer, path = trained
+    rng = np.random.default_rng(0)
+    obs_seq = rng.normal(size=(6, 8, trainer.env.obs_dim)).astype(np.float32)
+    starts = np.zeros((6, 8), bool)
+    starts[0] = True
+    starts[3, 2] = True
+    in_memory = Policy(trainer.policy_checkpoint(), batch_size=8)
+    loaded = Policy.load(path, batch_size=8, expected_fingerprint=trainer.fingerprint)
+    a, b = _rollout(in_memory, obs_seq, starts), _rollout(loaded, obs_seq, starts)
+    np.testing.assert_array_equal(a, b)
+    assert np.all(np.abs(a) <= 1.0)
+    # The normalizer is frozen: acting did not change its statistics.
+    np.testing.assert_array_equal(loaded.normalizer.stats.mean, trainer.obs_normalizer.stats.mean)
+    # Batch size 1 (the ROS node) gives the same actions as row 2 of the batch.
+    single = Policy.load(path, batch_size=1)
+    c = _rollout(single, obs_seq[:, 2], starts[:, 2:3])
+    np.testing.assert_allclose(c, a[:, 2], atol=1e-6)
+
+
+def test_fingerprint_mismatch_names_the_field(trained):
+    trainer, path = trained
+    wrong = dict(trainer.fingerprint, action_scale_m=0.5)
+    with pytest.raises(FingerprintMismatch, match="action_scale_m") as err:
+        load_checkpoint(path, expected_fingerprint=wrong)
+    assert list(err.value.fields) == ["action_scale_m"]
+    with pytest.raises(FingerprintMismatch, match="synergy_sha256"):
+        check_fingerprint({"synergy_sha256": "ab"}, {"synergy_sha256": "cd"})
+    check_fingerprint({"dt": 0.004, "layout": [["a", 0, 3]]}, {"dt": 0.004, "layout": (("a", 0, 3),)})
+
+
+def test_policy_rejects_bad_observations(trained):
+    _, path = trained
+    policy = Policy.load(path, batch_size=1)
+    with pytest.raises(ValueError, match="shape"):
+        policy.act(np.zeros(3, np.float32))
+    with pytest.raises(ValueError, match="NaN"):
+        policy.act(np.full(policy.obs_dim, np.nan, np.float32))
+
+
+def test_not_a_checkpoint(tmp_path):
+    from tog_policy.checkpoint import CheckpointError
+
+    with pytest.raises(CheckpointError, match="not a checkpoint directory"):
+        load_checkpoint(tmp_path)
+    (tmp_path / "meta.json").write_text(json.dumps({"format_version": 99}))
+    with pytest.raises(CheckpointError, match="format_version"):
+        load_checkpoint(tmp_path)

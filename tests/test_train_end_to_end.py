@@ -1,0 +1,46 @@
+"""A tiny training run through the CLI improves its reward (TEST ENV); evaluate prints JSON last."""
+
+import csv
+import json
+
+import numpy as np
+import torch
+import yaml
+
+from training import evaluate, train
+
+torch.set_num_threads(1)
+
+CONFIG = {
+    "env_kind": "toy",
+    "env": {"episode_steps": 20, "position_noise_m": 0.0, "yaw_noise_rad": 0.0},
+    "num_envs": 32,
+    "total_env_steps": 32 * 16 * 40,
+    "checkpoint_every": 20,
+    "log_every": 10,
+    "ppo": {"horizon": 16, "num_minibatches": 2, "learning_rate": 0.001, "lr_schedule": "constant"},
+    "network": {"rnn_hidden": 32, "input_mlp": [32], "mlp": [32]},
+}
+
+
+def test_tiny_training_improves_and_evaluates(tmp_path, capsys):
+    config = tmp_path / "toy.yaml"
+    config.write_text(yaml.safe_dump(CONFIG))
+    run = tmp_path / "run"
+    train.main(["--config", str(config), "--run-dir", str(run)])
+    summary = json.loads(capsys.readouterr().out.strip().splitlines()[-1])
+    assert summary["iteration"] == 40 and summary["env_steps"] == 32 * 16 * 40
+    with (run / "metrics.csv").open() as f:
+        reward = np.array([float(r["step_reward"]) for r in csv.DictReader(f)])
+    first, last = reward[:3].mean(), reward[-5:].mean()
+    assert last > 3 * first and last > 0.15, (first, last)
+
+    checkpoint = run / "checkpoints" / "iter_000040"
+    evaluate.main(["--checkpoint", str(checkpoint), "--trials", "12", "--num-envs", "6"])
+    report = json.loads(capsys.readouterr().out.strip().splitlines()[-1])
+    for key in ("trials", "success_rate", "intent_accuracy", "task_success_rate", "posture_distance_to_human",
+                "cells", "mean_final_distance_m", "success_rate_ci95"):
+        assert key in report
+    assert report["trials"] == 12 and len(report["cells"]) == 6
+    assert (checkpoint / "evaluation" / "distance_to_targets.png").stat().st_size > 0
+    assert (checkpoint / "evaluation" / "training_curves.png").stat().st_size > 0

@@ -1,0 +1,63 @@
+"""Recurrent state: zeroed at episode boundaries in the rollout and in the BPTT replay."""
+
+import numpy as np
+import pytest
+import torch
+from tog_policy.network import NetworkConfig, RecurrentActorCritic
+
+from training.ppo import PPOConfig, TrainConfig, Trainer
+
+torch.set_num_threads(1)
+
+
+@pytest.mark.parametrize("rnn_type", ["gru", "lstm"])
+def test_episode_start_zeroes_state(rnn_type):
+    torch.manual_seed(0)
+    net = RecurrentActorCritic(6, 2, NetworkConfig(rnn_type=rnn_type, rnn_hidden=8, input_mlp=(16,), mlp=(8,)))
+    obs = torch.randn(5, 3, 6)
+    starts = torch.zeros(5, 3, dtype=torch.bool)
+    starts[2, 1] = True  # env 1 starts a new episode at step 2
+    state = torch.randn(1, 3, net.state_size)
+    mean, value, _ = net.forward_sequence(obs, starts, state)
+    # Env 1 from step 2 on equals a fresh run from a zero state.
+    fresh_mean, fresh_value, _ = net.forward_sequence(obs[2:, 1:2], torch.zeros(3, 1, dtype=torch.bool),
+                                                      net.initial_state(1))
+    torch.testing.assert_close(mean[2:, 1:2], fresh_mean)
+    torch.testing.assert_close(value[2:, 1:2], fresh_value)
+    # Step by step (as in the rollout) equals the sequence call (as in the replay).
+    s = state
+    for t in range(5):
+        m, v, s = net(obs[t], starts[t], s)
+        torch.testing.assert_close(m, mean[t])
+        torch.testing.assert_close(v, value[t])
+    # Before the reset env 1 depends on the initial state; env 0 never resets.
+    other = net.forward_sequence(obs, starts, torch.zeros_like(state))[0]
+    assert not torch.allclose(other[:2, 1], mean[:2, 1])
+    torch.testing.assert_close(other[2:, 1], mean[2:, 1])
+
+
+def _trainer(bptt_length: int, rnn_type: str = "gru") -> Trainer:
+    cfg = TrainConfig(env_kind="toy", env={"episode_steps": 5}, num_envs=8, total_env_steps=10_000,
+                      ppo=PPOConfig(horizon=12, bptt_length=bptt_length, num_minibatches=2),
+                      network=NetworkConfig(rnn_type=rnn_type, rnn_hidden=16, input_mlp=(16,), mlp=(16,)))
+    return Trainer(cfg)
+
+
+@pytest.mark.parametrize("bptt_length,rnn_type", [(0, "gru"), (4, "gru"), (6, "lstm")])
+def test_bptt_replay_matches_rollout(bptt_length, rnn_type):
+    trainer = _trainer(bptt_length, rnn_type)
+    trainer.iterate()  # so the next rollout starts from a non-zero carried state
+    trainer.collect()
+    assert trainer.storage.episode_starts[1:].any(), "the rollout must cross episode boundaries"
+    assert trainer.storage.states[0].abs().sum() > 0
+    mb = trainer.minibatch(np.arange(8))
+    with torch.no_grad():
+        mean, value, _ = trainer.model.forward_sequence(mb["obs"], mb["episode_starts"], mb["initial_state"])
+        log_prob = torch.distributions.Normal(mean, trainer.model.action_std()).log_prob(mb["raw_actions"]).sum(-1)
+    torch.testing.assert_close(log_prob, mb["log_probs"], atol=1e-5, rtol=1e-5)
+    torch.testing.assert_close(value, mb["values"], atol=1e-5, rtol=1e-5)
+    # Ignoring the episode starts in the replay breaks the match: the masks matter.
+    with torch.no_grad():
+        wrong, _, _ = trainer.model.forward_sequence(mb["obs"], torch.zeros_like(mb["episode_starts"]),
+                                                     mb["initial_state"])
+    assert not torch.allclose(wrong, mean, atol=1e-4)

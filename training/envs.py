@@ -1,0 +1,114 @@
+"""Building the env a training config names, and what a checkpoint must remember about it.
+
+Two env kinds share one interface (``BatchedGraspEnv``'s): ``grasp``, the MuJoCo simulation
+(``tog_sim.env``), and ``toy``, the point-mass TEST ENV in ``training.toy_env``.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+from tog_sim.config import config_hash, load_config, to_dict
+from tog_sim.constants import INTENTS
+
+
+def make_env(env_kind: str, env_overrides: dict, num_envs: int, num_threads: int = 2,
+             synergy_path: str | None = None):
+    """(env, env_config, decoder) for ``env_kind`` with the YAML ``env`` section applied."""
+    if env_kind == "toy":
+        from training.toy_env import ToyEnvConfig, ToyGraspEnv
+
+        env_cfg = load_config(ToyEnvConfig, dict(env_overrides))
+        return ToyGraspEnv(env_cfg, num_envs), env_cfg, None
+    if env_kind == "grasp":
+        try:
+            from tog_sim.env import BatchedGraspEnv, EnvConfig
+        except ImportError as exc:
+            raise RuntimeError("env_kind 'grasp' needs tog_sim.env (issue 3), which is not importable: "
+                               f"{exc}. Use env_kind: toy for the test env.") from exc
+        env_cfg = load_config(EnvConfig, dict(env_overrides))
+        decoder = load_decoder(env_cfg, synergy_path)
+        return BatchedGraspEnv(env_cfg, num_envs, decoder=decoder, num_threads=num_threads), env_cfg, decoder
+    raise ValueError(f"unknown env_kind {env_kind!r}; valid: 'grasp', 'toy'")
+
+
+def load_decoder(env_cfg: Any, synergy_path: str | None):
+    """The synergy decoder for a latent hand action space, or None for joint actions."""
+    mode = getattr(env_cfg, "hand_action", getattr(env_cfg, "action_mode", "joint"))
+    if mode == "joint":
+        return None
+    from tog_synergy.models import load_synergy
+
+    if synergy_path is None:
+        from tog_synergy import artifacts
+
+        synergy_path = artifacts.default_synergy_path(mode, getattr(env_cfg, "latent_dim", 2))
+    return load_synergy(synergy_path)
+
+
+def env_fingerprint(env, env_cfg: Any, decoder=None) -> dict[str, Any]:
+    """Flat dict of what a trained policy depends on outside its weights.
+
+    Uses ``env.fingerprint()`` where the env provides it (the fields the env owner names:
+    MJCF sha256, dt, substeps, control rate, episode length, OSC gains, action scales), else
+    every env config field flattened; always adds the layouts and the synergy's sha256.
+    """
+    if hasattr(env, "fingerprint"):
+        fp = dict(env.fingerprint())
+    else:
+        fp = _flatten(to_dict(env_cfg), "env")
+        fp["env_config_sha256"] = config_hash(env_cfg)
+    fp["obs_dim"] = int(env.obs_dim)
+    fp["action_dim"] = int(env.action_dim)
+    fp["observation_layout"] = [[n, s.start, s.stop] for n, s in env.observation_layout]
+    fp["action_layout"] = [[n, s.start, s.stop] for n, s in env.action_layout]
+    fp["synergy_sha256"] = getattr(decoder, "sha256", None) if decoder is not None else None
+    return fp
+
+
+def _flatten(d: dict, prefix: str) -> dict[str, Any]:
+    out: dict[str, Any] = {}
+    for k, v in d.items():
+        key = f"{prefix}.{k}"
+        if isinstance(v, dict):
+            out.update(_flatten(v, key))
+        else:
+            out[key] = v
+    return out
+
+
+def object_names(env) -> tuple[str, ...]:
+    """Object names in the order of ``info['object_index']``."""
+    if hasattr(env, "object_names"):
+        return tuple(env.object_names)
+    from tog_sim.objects import OBJECT_NAMES
+
+    return tuple(OBJECT_NAMES)
+
+
+def intent_names(env) -> tuple[str, ...]:
+    """Intent names in the order of ``info['intent_index']``."""
+    return tuple(getattr(env, "intent_names", INTENTS))
+
+
+def human_postures(env_kind: str, objects: tuple[str, ...], intents: tuple[str, ...]) -> dict | None:
+    """{(object_index, intent_index): (K, 16) retargeted human finger postures (rad)}, or None if absent."""
+    if env_kind == "toy":
+        from training.toy_env import toy_human_postures
+
+        return {(o, i): toy_human_postures(o, i) for o in range(len(objects)) for i in range(len(intents))}
+    try:
+        from tog_synergy import artifacts
+    except ImportError:
+        return None
+    loader = getattr(artifacts, "load_human_postures", None)
+    if loader is None:
+        return None
+    out = {}
+    for o, obj in enumerate(objects):
+        for i, intent in enumerate(intents):
+            postures = np.asarray(loader(obj, intent), dtype=np.float64)
+            if postures.size:
+                out[(o, i)] = postures
+    return out

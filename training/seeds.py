@@ -1,0 +1,52 @@
+"""Disjoint seed ranges: training, validation (checkpoint selection) and evaluation never share a seed.
+
+A seed is what ``env.reset(seeds)`` gets for one env; the env draws later episodes of that
+env from the stream the seed starts. The ranges are far apart so no run can reach the next:
+
+- training    [0, 2**30):         run seed s, env i -> s * 100_000 + i
+- validation  [2**30, 2**31):     seed s, trial i   -> 2**30 + s * 1_000_000 + i
+- evaluation  [2**31, 2**32):     seed s, trial i   -> 2**31 + s * 1_000_000 + i
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+VALIDATION_BASE = 2**30
+EVALUATION_BASE = 2**31
+_MAX_TRIALS = 1_000_000
+_MAX_ENVS = 100_000
+
+
+def _check(seed: int, count: int, limit: int, what: str) -> None:
+    if seed < 0:
+        raise ValueError(f"{what} seed must be non-negative, got {seed}")
+    if count > limit:
+        raise ValueError(f"at most {limit} {what} seeds per run seed, asked for {count}")
+
+
+def training_seeds(seed: int, num_envs: int) -> np.ndarray:
+    """Reset seeds of the training envs for run seed ``seed``."""
+    _check(seed, num_envs, _MAX_ENVS, "training")
+    out = seed * _MAX_ENVS + np.arange(num_envs, dtype=np.int64)
+    if out[-1] >= VALIDATION_BASE:
+        raise ValueError(f"training seed {seed} too large (range must stay below {VALIDATION_BASE})")
+    return out
+
+
+def validation_seeds(seed: int, num_trials: int) -> np.ndarray:
+    """Seeds of validation trials (checkpoint selection)."""
+    _check(seed, num_trials, _MAX_TRIALS, "validation")
+    out = VALIDATION_BASE + seed * _MAX_TRIALS + np.arange(num_trials, dtype=np.int64)
+    if out[-1] >= EVALUATION_BASE:
+        raise ValueError(f"validation seed {seed} too large")
+    return out
+
+
+def evaluation_seeds(seed: int, num_trials: int) -> np.ndarray:
+    """Seeds of evaluation trials (``training.evaluate``)."""
+    _check(seed, num_trials, _MAX_TRIALS, "evaluation")
+    out = EVALUATION_BASE + seed * _MAX_TRIALS + np.arange(num_trials, dtype=np.int64)
+    if out[-1] >= 2**32:
+        raise ValueError(f"evaluation seed {seed} too large")
+    return out
