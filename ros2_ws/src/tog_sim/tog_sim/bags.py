@@ -20,6 +20,7 @@ import struct
 from dataclasses import dataclass, field
 from pathlib import Path
 
+from mcap.exceptions import McapError
 from rosbags.interfaces import Qos, QosDurability, QosHistory, QosLiveliness, QosReliability, QosTime
 from rosbags.rosbag2 import StoragePlugin, Writer
 from rosbags.typesys import Stores, get_types_from_msg, get_typestore
@@ -193,45 +194,85 @@ def read_rosbags(bag: Path, topics: tuple[str, ...] | None = None, decode: bool 
 def read_mcap(bag: Path, topics: tuple[str, ...] | None = None, decode: bool = True) -> BagContents:
     """Read with the mcap library and mcap_ros2's decoder; custom data from the rosbag2 record.
 
-    Works on an unclosed bag too (streamed, no summary needed): it then returns what the
-    flushed chunks hold, with ``complete=False`` and the reason in ``error``.
+    A closed bag is read through its index. A bag that was never closed (no metadata.yaml,
+    no summary) is streamed record by record up to the first damaged one: the result holds
+    the chunks that reached the disk, with ``complete=False`` and the reason in ``error``.
     """
+    path = mcap_file(bag)
+    closed = Path(bag).is_file() or (Path(bag) / "metadata.yaml").is_file()
+    if closed:
+        try:
+            return _read_indexed(path, topics, decode)
+        except (McapError, struct.error, EOFError, ValueError):
+            pass  # damaged after closing: fall back to streaming what is there
+    contents = _read_streamed(path, topics, decode)
+    if not closed and contents.complete:
+        contents.complete, contents.error = False, "no metadata.yaml: the bag was never closed"
+    return contents
+
+
+def _rosbag2_custom(metadata: dict) -> dict[str, str]:
     import yaml
-    from mcap.exceptions import McapError
+
+    info = yaml.safe_load(metadata.get("serialized_metadata", "")) or {}
+    return dict(info.get("custom_data") or {})
+
+
+def _read_indexed(path: Path, topics, decode) -> BagContents:
     from mcap.reader import make_reader
     from mcap_ros2.decoder import DecoderFactory
 
-    path = mcap_file(bag)
     counts: dict[str, int] = {}
     messages: dict[str, list] = {}
     custom: dict[str, str] = {}
-    complete, error = True, ""
     with open(path, "rb") as f:
         reader = make_reader(f, decoder_factories=[DecoderFactory()])
-        try:
-            for _schema, channel, message, decoded in _iter(reader, topics, decode):
+        if decode:
+            for _schema, channel, message, decoded in reader.iter_decoded_messages(topics=topics):
                 counts[channel.topic] = counts.get(channel.topic, 0) + 1
-                if decode:
-                    messages.setdefault(channel.topic, []).append((message.log_time, decoded))
-            for record in reader.iter_metadata():
-                if record.name == "rosbag2":
-                    info = yaml.safe_load(record.metadata.get("serialized_metadata", "")) or {}
-                    custom = dict(info.get("custom_data") or {})
-        except (McapError, struct.error, EOFError, ValueError) as exc:  # a truncated or unclosed file
-            complete, error = False, f"{type(exc).__name__}: {exc}"
-    if complete and not (Path(bag).is_dir() and (Path(bag) / "metadata.yaml").is_file()):
-        complete, error = False, "no metadata.yaml: the bag was never closed"
-    return BagContents(counts=counts, custom=custom, messages=messages, complete=complete, error=error)
+                messages.setdefault(channel.topic, []).append((message.log_time, decoded))
+        else:
+            for _schema, channel, _message in reader.iter_messages(topics=topics):
+                counts[channel.topic] = counts.get(channel.topic, 0) + 1
+        for record in reader.iter_metadata():
+            if record.name == "rosbag2":
+                custom = _rosbag2_custom(record.metadata)
+    return BagContents(counts=counts, custom=custom, messages=messages)
 
 
-def _iter(reader, topics, decode):
-    """Messages in log-time order; an unindexed (unclosed) file is streamed."""
-    if decode:
-        for schema, channel, message, decoded in reader.iter_decoded_messages(topics=topics):
-            yield schema, channel, message, decoded
-    else:
-        for schema, channel, message in reader.iter_messages(topics=topics):
-            yield schema, channel, message, None
+def _read_streamed(path: Path, topics, decode) -> BagContents:
+    from mcap.records import Channel, Message, Metadata, Schema
+    from mcap.stream_reader import StreamReader
+    from mcap_ros2.decoder import DecoderFactory
+
+    factory = DecoderFactory()
+    schemas: dict[int, Schema] = {}
+    channels: dict[int, Channel] = {}
+    decoders: dict[int, object] = {}
+    contents = BagContents(counts={}, custom={})
+    with open(path, "rb") as f:
+        try:
+            for record in StreamReader(f).records:
+                if isinstance(record, Schema):
+                    schemas[record.id] = record
+                elif isinstance(record, Channel):
+                    channels[record.id] = record
+                elif isinstance(record, Metadata) and record.name == "rosbag2":
+                    contents.custom = _rosbag2_custom(record.metadata)
+                elif isinstance(record, Message):
+                    channel = channels[record.channel_id]
+                    if topics is not None and channel.topic not in topics:
+                        continue
+                    contents.counts[channel.topic] = contents.counts.get(channel.topic, 0) + 1
+                    if decode:
+                        if record.channel_id not in decoders:
+                            decoders[record.channel_id] = factory.decoder_for(
+                                channel.message_encoding, schemas.get(channel.schema_id))
+                        contents.messages.setdefault(channel.topic, []).append(
+                            (record.log_time, decoders[record.channel_id](record.data)))
+        except (McapError, struct.error, EOFError, ValueError, KeyError) as exc:
+            contents.complete, contents.error = False, f"{type(exc).__name__}: {exc}"
+    return contents
 
 
 def episode_metadata(**fields) -> dict[str, str]:

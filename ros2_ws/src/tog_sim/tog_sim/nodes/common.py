@@ -149,11 +149,19 @@ class PublishCounts:
 
 
 def run_node(make_node: Callable[[], Node], threads: int = 1) -> int:
-    """rclpy.init, build the node, spin until Ctrl-C / SIGTERM / shutdown; exit without a traceback."""
+    """rclpy.init, build the node, spin until Ctrl-C / SIGTERM / shutdown; exit without a traceback.
+
+    A node whose construction fails on bad configuration (ValueError, ConfigError, a missing
+    file) prints the reason and exits 1.
+    """
     rclpy.init(args=sys.argv)
     node = None
     try:
-        node = make_node()
+        try:
+            node = make_node()
+        except (ValueError, OSError) as exc:
+            print(f"{sys.argv[0].rsplit('/', 1)[-1]}: error: {exc}", file=sys.stderr)
+            return 1
         executor = MultiThreadedExecutor(num_threads=threads) if threads > 1 else rclpy.executors.SingleThreadedExecutor()
         executor.add_node(node)
         executor.spin()
@@ -164,3 +172,20 @@ def run_node(make_node: Callable[[], Node], threads: int = 1) -> int:
             node.destroy_node()
         rclpy.try_shutdown()
     return 0
+
+
+def publish_graph_config(node: Node, fields: dict) -> None:
+    """Publish what this node runs with (hashes, rates, gains) on the latched /tog/graph_config.
+
+    The message is std_msgs/String holding JSON ``{"node": name, "fields": {...}}``; the policy
+    node compares these fields with its checkpoint's fingerprint and refuses a mismatch.
+    """
+    from std_msgs.msg import String
+
+    from tog_sim.topics import GRAPH_CONFIG
+
+    publisher = getattr(node, "_tog_graph_config_pub", None)
+    if publisher is None:
+        publisher = node.create_publisher(String, GRAPH_CONFIG, LATCHED)
+        node._tog_graph_config_pub = publisher
+    publisher.publish(String(data=json.dumps({"node": node.get_name(), "fields": fields}, sort_keys=True)))
