@@ -122,15 +122,14 @@ class RecurrentActorCritic(nn.Module):
         """
         x = self.input_mlp(obs)
         keep = (~episode_starts).to(x.dtype)
-        if not bool(episode_starts[1:].any()):
-            # No episode boundary after the first step: one fused RNN call over the sequence.
-            out, state = self._rnn_step(x, state * keep[0].view(1, -1, 1))
-        else:
-            outs = []
-            for t in range(x.shape[0]):
-                o, state = self._rnn_step(x[t : t + 1], state * keep[t].view(1, -1, 1))
-                outs.append(o)
-            out = torch.cat(outs, dim=0)
+        # Cut the sequence only at steps where some env starts an episode; between cuts one
+        # fused RNN call (envs stepped in lockstep start together, so there are few cuts).
+        cuts = [0] + [int(t) for t in torch.nonzero(episode_starts[1:].any(dim=1)).flatten() + 1]
+        outs = []
+        for start, stop in zip(cuts, cuts[1:] + [x.shape[0]]):
+            o, state = self._rnn_step(x[start:stop], state * keep[start].view(1, -1, 1))
+            outs.append(o)
+        out = outs[0] if len(outs) == 1 else torch.cat(outs, dim=0)
         features = self.mlp(out)
         return self.action_mean(features), self.value(features).squeeze(-1), state
 
