@@ -5,10 +5,10 @@ import json
 import numpy as np
 import pytest
 import torch
+
 from tog_policy.checkpoint import FingerprintMismatch, check_fingerprint, load_checkpoint, read_meta
 from tog_policy.network import NetworkConfig
 from tog_policy.policy import Policy
-
 from training.ppo import PPOConfig, TrainConfig, Trainer
 
 torch.set_num_threads(1)

@@ -3,8 +3,8 @@
 import numpy as np
 import pytest
 import torch
-from tog_policy.network import NetworkConfig, RecurrentActorCritic
 
+from tog_policy.network import NetworkConfig, RecurrentActorCritic
 from training.ppo import PPOConfig, TrainConfig, Trainer
 
 torch.set_num_threads(1)

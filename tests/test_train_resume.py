@@ -3,9 +3,9 @@
 import numpy as np
 import pytest
 import torch
+
 from tog_policy.network import NetworkConfig
 from tog_sim.config import ConfigError
-
 from training.ppo import PPOConfig, TrainConfig, Trainer, override_config
 
 torch.set_num_threads(1)

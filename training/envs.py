@@ -9,6 +9,7 @@ from __future__ import annotations
 from typing import Any
 
 import numpy as np
+
 from tog_sim.config import config_hash, load_config, to_dict
 from tog_sim.constants import INTENTS
 

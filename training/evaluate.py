@@ -234,9 +234,9 @@ def evaluate_checkpoint(checkpoint: str | Path, trials: int, seed: int, num_envs
                         out_dir: str | Path | None = None) -> dict[str, Any]:
     """Build the env the checkpoint was trained for, run the trials, write plots + evaluation.json; the report."""
     import torch
+
     from tog_policy.policy import Policy
     from tog_sim.config import load_config
-
     from training.envs import env_fingerprint, human_postures, intent_names, make_env, object_names
     from training.ppo import TrainConfig
     from training.seeds import evaluation_seeds

@@ -40,6 +40,7 @@ import torch
 import yaml
 from safetensors.numpy import load_file as load_numpy
 from safetensors.numpy import save_file as save_numpy
+
 from tog_policy.checkpoint import (
     Checkpoint,
     CheckpointError,
@@ -51,7 +52,6 @@ from tog_policy.checkpoint import (
 from tog_policy.network import NetworkConfig, RecurrentActorCritic, squash_action
 from tog_policy.normalization import ObservationNormalizer, ReturnScaler
 from tog_sim.config import ConfigError, load_config, to_dict
-
 from training.envs import env_fingerprint, intent_names, make_env, object_names
 from training.seeds import training_seeds
 
@@ -536,7 +536,6 @@ class Trainer:
     def validate(self) -> dict[str, float]:
         """Deterministic policy on validation seeds (never the evaluation seeds); success and task success."""
         from tog_policy.policy import Policy
-
         from training.evaluate import run_trials, summarize
         from training.seeds import validation_seeds
 
@@ -575,6 +574,7 @@ class Trainer:
             print(f"--resume: no checkpoint in {self.run_dir / 'checkpoints'}; starting fresh", flush=True)
         (self.run_dir / "train.yaml").write_text(yaml.safe_dump(to_dict(cfg), sort_keys=False))
         log = MetricsLog(self.run_dir / "metrics.csv", keep_until=self.iteration)
+        board = tensorboard_writer(self.run_dir / "tensorboard")
         rows = []
         done_iterations = 0
         while self.env_steps < cfg.total_env_steps:
@@ -591,6 +591,9 @@ class Trainer:
                     self.best_validation = score
                     self.save(self.run_dir / "best")
             log.write(row)
+            if board is not None:
+                for key, value in row.items():
+                    board.add_scalar(key, value, self.env_steps)
             rows.append(row)
             if self.iteration % cfg.log_every == 0:
                 print(progress_line(row, cfg.total_env_steps), flush=True)
@@ -604,6 +607,15 @@ class Trainer:
         self.save(self.run_dir / "checkpoints" / f"iter_{self.iteration:06d}")
         for old in self.checkpoint_dirs()[:-self.config.keep_checkpoints]:
             shutil.rmtree(old)
+
+
+def tensorboard_writer(path: Path):
+    """A TensorBoard SummaryWriter when ``tensorboard`` is installed, else None (the CSV is always written)."""
+    try:
+        from torch.utils.tensorboard import SummaryWriter
+    except ImportError:
+        return None
+    return SummaryWriter(str(path))
 
 
 class MetricsLog:

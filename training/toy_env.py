@@ -25,6 +25,7 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 
 import numpy as np
+
 from tog_sim.constants import FINGER_JOINTS, INTENTS
 
 TOY_OBJECT_NAMES: tuple[str, ...] = ("hammer", "flashlight", "light_bulb")
