@@ -92,3 +92,12 @@ def test_not_a_checkpoint(tmp_path):
     (tmp_path / "meta.json").write_text(json.dumps({"format_version": 99}))
     with pytest.raises(CheckpointError, match="format_version"):
         load_checkpoint(tmp_path)
+
+
+def test_layout_check_names_the_layout(trained):
+    trainer, path = trained
+    policy = Policy.load(path)
+    policy.check_layout(trainer.env.observation_layout, trainer.env.action_layout)
+    swapped = [("hand_pos", slice(0, 3)), ("object_pos", slice(3, 6))]
+    with pytest.raises(FingerprintMismatch, match="observation_layout"):
+        policy.check_layout(swapped, trainer.env.action_layout)

@@ -16,7 +16,7 @@ from typing import Any
 import numpy as np
 import torch
 
-from tog_policy.checkpoint import Checkpoint, Layout, load_checkpoint
+from tog_policy.checkpoint import Checkpoint, Layout, check_fingerprint, layout_to_json, load_checkpoint
 from tog_policy.network import squash_action
 
 
@@ -58,6 +58,14 @@ class Policy:
     @property
     def fingerprint(self) -> dict[str, Any]:
         return self.checkpoint.fingerprint
+
+    def check_layout(self, observation_layout: Layout, action_layout: Layout) -> None:
+        """Refuse (FingerprintMismatch naming the layout) a running graph whose layouts differ from the checkpoint's."""
+        check_fingerprint(
+            {"observation_layout": layout_to_json(self.observation_layout),
+             "action_layout": layout_to_json(self.action_layout)},
+            {"observation_layout": layout_to_json(observation_layout), "action_layout": layout_to_json(action_layout)},
+        )
 
     def reset(self, mask: np.ndarray | None = None) -> None:
         """Start a new episode for the envs in ``mask`` (bool (B,)); all envs when None."""
