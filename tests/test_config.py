@@ -6,6 +6,7 @@ from dataclasses import dataclass, field
 from typing import Literal
 
 import pytest
+
 from tog_sim.config import (
     ConfigError,
     config_hash,

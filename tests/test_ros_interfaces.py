@@ -56,6 +56,7 @@ def sample_messages():
 
 def test_constants_match_intent_order():
     from tog_msgs.msg import GraspIntention
+
     from tog_sim.constants import INTENTS
 
     assert (GraspIntention.USE, GraspIntention.HANDOFF) == (INTENTS.index("use"), INTENTS.index("handoff"))
