@@ -85,3 +85,75 @@ def intent_index(intent: str) -> int:
     if intent not in INTENTS:
         raise ValueError(f"unknown intent {intent!r}; valid intents: {', '.join(INTENTS)}")
     return INTENTS.index(intent)
+
+
+# --------------------------------------------------------------------------------------------
+# Model element names (MJCF). Code looks every index up by these names (mujoco.mj_name2id).
+# --------------------------------------------------------------------------------------------
+
+ARM_BODY_NAMES: tuple[str, ...] = (
+    "gen3_base",
+    "gen3_shoulder",
+    "gen3_half_arm_1",
+    "gen3_half_arm_2",
+    "gen3_forearm",
+    "gen3_spherical_wrist_1",
+    "gen3_spherical_wrist_2",
+    "gen3_bracelet",
+)
+"""Kinova Gen3 links, base first; joint k moves body k (1-based)."""
+
+ARM_LINK_MASSES_KG: dict[str, float] = {
+    "gen3_base": 1.697,
+    "gen3_shoulder": 1.3773,
+    "gen3_half_arm_1": 1.1636,
+    "gen3_half_arm_2": 1.1636,
+    "gen3_forearm": 0.9302,
+    "gen3_spherical_wrist_1": 0.6781,
+    "gen3_spherical_wrist_2": 0.6781,
+    "gen3_bracelet": 0.364,
+}
+"""Published link masses (kg), ``shared/specs/robot_model.md`` (bracelet without vision module)."""
+
+FLANGE_BODY = "gen3_end_effector"
+"""The tool flange frame (fixed to the bracelet); the RH8D forearm is mounted here."""
+
+HAND_FOREARM_BODY = "rh8d_forearm"
+PALM_BODY = "rh8d_palm"
+FINGER_PHALANGES: tuple[str, ...] = ("proximal", "medial", "distal")
+
+PALM_SITE = "rh8d_palm_site"
+"""The controlled frame of the OSC (see ``tog_sim.scene`` for its exact placement):
+origin at the grasp centre, 35 mm in front of the palm face between thumb base and finger
+roots; +z is the palm normal (out of the palm face), +x points along the fingers, +y = z x x
+points from the little finger to the index. "Palm down" means +z along world -z."""
+
+FINGERTIP_SITES: tuple[str, ...] = tuple(f"rh8d_{f}_tip_site" for f in FINGERS)
+"""Fingertip pad sites, in FINGERS order (thumb, index, middle, ring, little)."""
+
+GRASP_POINT_FINGERS: tuple[str, ...] = ("thumb", "index", "middle")
+"""The grasp point is the mean of these fingertips (the paper's grasp target definition)."""
+
+ARM_ACTUATOR_NAMES: tuple[str, ...] = tuple(f"{n}_torque" for n in ARM_JOINT_NAMES)
+"""Torque motors on the arm joints (ctrl in N m, limited to the published effort limits)."""
+
+WRIST_ACTUATOR_NAMES: tuple[str, ...] = tuple(f"{n}_position" for n in WRIST_JOINT_NAMES)
+FINGER_ACTUATOR_NAMES: tuple[str, ...] = tuple(f"{n}_position" for n in FINGER_JOINT_NAMES)
+"""Position servos on the hand joints (ctrl = joint target in rad)."""
+
+ALL_ACTUATOR_NAMES: tuple[str, ...] = ARM_ACTUATOR_NAMES + WRIST_ACTUATOR_NAMES + FINGER_ACTUATOR_NAMES
+
+TABLE_BODY = "table"
+TABLE_GEOM = "table_top"
+FLOOR_GEOM = "floor"
+WORKSPACE_CAMERA = "workspace_cam"
+"""Fixed camera looking at the robot, the table and the objects (used by the render script)."""
+
+PALM_POS_SENSOR = "palm_pos"
+PALM_QUAT_SENSOR = "palm_quat"
+FINGERTIP_POS_SENSORS: tuple[str, ...] = tuple(f"{f}_tip_pos" for f in FINGERS)
+
+ARM_HOME_QPOS_RAD: tuple[float, ...] = (0.0, 0.1887, 0.0, 2.0762, 0.0, -0.6941, -math.pi)
+"""Arm start configuration (rad): palm site at (0.72, 0, 0.45) m, above the centre object slot, palm
+down, fingers pointing away from the robot (+x). Found by damped least-squares IK on this
+model (``tests/test_sim_model.py`` checks the resulting palm pose)."""
