@@ -1,0 +1,104 @@
+"""The operational space controller tracks commanded palm displacements in free space."""
+
+import mujoco
+import numpy as np
+import pytest
+
+from tog_sim import constants as C
+from tog_sim import osc, scene
+
+CONTROL_DT_S = 0.04
+POSITION_TOLERANCE_M = 0.005
+ROTATION_TOLERANCE_RAD = 0.02
+
+
+@pytest.fixture(scope="module")
+def model():
+    return scene.build_model()
+
+
+def _home_data(model):
+    data = mujoco.MjData(model)
+    data.qpos[[model.joint(n).qposadr[0] for n in C.ARM_JOINT_NAMES]] = C.ARM_HOME_QPOS_RAD
+    mujoco.mj_forward(model, data)
+    return data
+
+
+def _track(model, data, controller, goal_pos, goal_rot, seconds):
+    substeps = int(round(CONTROL_DT_S / model.opt.timestep))
+    buffers = osc.OSCBuffers(1)
+    site = controller.site_id
+    for _ in range(int(round(seconds / CONTROL_DT_S))):
+        controller.gather(data, 0, buffers)
+        pos = data.site_xpos[site]
+        rot = data.site_xmat[site].reshape(1, 3, 3)
+        displacement = np.concatenate(
+            [np.clip(goal_pos - pos, -0.05, 0.05), np.clip(osc.rotation_error_axis_angle(goal_rot[None], rot)[0], -0.25, 0.25)]
+        )
+        data.ctrl[controller.actuator_index] = controller.torques(buffers, displacement[None])[0]
+        mujoco.mj_step(model, data, nstep=substeps)
+    pos_err = np.linalg.norm(goal_pos - data.site_xpos[site])
+    rot_err = np.linalg.norm(osc.rotation_error_axis_angle(goal_rot[None], data.site_xmat[site].reshape(1, 3, 3)))
+    return pos_err, rot_err
+
+
+@pytest.mark.parametrize(
+    "offset_m, yaw_rad",
+    [((0.10, 0.0, 0.0), 0.0), ((0.0, 0.12, -0.10), 0.0), ((-0.05, -0.08, 0.05), 0.4)],
+)
+def test_commanded_displacement_is_tracked_within_5mm_and_0p02rad_in_2s(model, offset_m, yaw_rad):
+    data = _home_data(model)
+    controller = osc.OperationalSpaceController(model)
+    site = controller.site_id
+    start_rot = data.site_xmat[site].reshape(3, 3).copy()
+    yaw = osc.axis_angle_to_matrix(np.array([[0.0, 0.0, yaw_rad]]))[0]
+    goal_pos = data.site_xpos[site] + np.asarray(offset_m)
+    pos_err, rot_err = _track(model, data, controller, goal_pos, yaw @ start_rot, seconds=2.0)
+    assert pos_err < POSITION_TOLERANCE_M
+    assert rot_err < ROTATION_TOLERANCE_RAD
+
+
+def test_zero_displacement_holds_the_pose_against_gravity(model):
+    data = _home_data(model)
+    controller = osc.OperationalSpaceController(model)
+    site = controller.site_id
+    start = data.site_xpos[site].copy()
+    buffers = osc.OSCBuffers(1)
+    for _ in range(50):
+        controller.gather(data, 0, buffers)
+        data.ctrl[controller.actuator_index] = controller.torques(buffers, np.zeros((1, 6)))[0]
+        mujoco.mj_step(model, data, nstep=10)
+    assert np.linalg.norm(data.site_xpos[site] - start) < 0.01
+
+
+def test_batched_torques_equal_single_env_torques(model):
+    controller = osc.OperationalSpaceController(model)
+    rng = np.random.default_rng(0)
+    datas = []
+    for _ in range(3):
+        data = _home_data(model)
+        data.qpos[controller.qpos_index] += rng.normal(0, 0.1, 7)
+        data.qvel[controller.dof_index] = rng.normal(0, 0.2, 7)
+        mujoco.mj_forward(model, data)
+        datas.append(data)
+    displacement = rng.uniform(-0.05, 0.05, (3, 6))
+    buffers = osc.OSCBuffers(3)
+    for k, data in enumerate(datas):
+        controller.gather(data, k, buffers)
+    batched = controller.torques(buffers, displacement)
+    for k, data in enumerate(datas):
+        np.testing.assert_allclose(batched[k], controller.torques_for_data(data, displacement[k]), atol=1e-10)
+
+
+def test_torques_respect_the_effort_limits(model):
+    controller = osc.OperationalSpaceController(model)
+    data = _home_data(model)
+    torques = controller.torques_for_data(data, np.array([5.0, -5.0, 5.0, 3.0, -3.0, 3.0]))
+    assert np.all(np.abs(torques) <= controller.torque_limit + 1e-12)
+
+
+def test_axis_angle_round_trip():
+    rng = np.random.default_rng(1)
+    vec = rng.normal(size=(20, 3))
+    vec *= (rng.uniform(0.0, 3.0, 20) / np.linalg.norm(vec, axis=1))[:, None]
+    np.testing.assert_allclose(osc.matrix_to_axis_angle(osc.axis_angle_to_matrix(vec)), vec, atol=1e-9)
