@@ -76,12 +76,20 @@ class PhysicsConfig:
     """Finger servo torque limit (N m)."""
     wrist_kp_nm_per_rad: float = 30.0
     """Wrist position servo stiffness (N m / rad), holding the wrist at neutral."""
+    contact_timeconst_s: float = 0.01
+    """Contact softness: solref time constant (s, >= 2 timesteps); smaller = stiffer, less penetration."""
+    contact_impedance: tuple[float, float, float] = (0.95, 0.99, 0.001)
+    """Contact solimp (dmin, dmax, width m): how much of the constraint force builds up with depth."""
 
     def __post_init__(self) -> None:
         if not 0.0005 <= self.timestep_s <= 0.02:
             raise ValueError(f"timestep_s must be in [0.0005, 0.02] s, got {self.timestep_s}")
         if self.iterations < 1 or self.ls_iterations < 1:
             raise ValueError("iterations and ls_iterations must be >= 1")
+        if self.contact_timeconst_s < 2 * self.timestep_s:
+            raise ValueError(
+                f"contact_timeconst_s {self.contact_timeconst_s} must be >= 2 * timestep_s ({2 * self.timestep_s})"
+            )
 
 
 def _f(values) -> str:
@@ -376,6 +384,9 @@ def scene_xml(physics: PhysicsConfig | None = None) -> str:
   <option timestep="{p.timestep_s:g}" integrator="{p.integrator}" cone="{p.cone}" solver="{p.solver}"
           iterations="{p.iterations}" ls_iterations="{p.ls_iterations}"/>
   <size memory="4M"/>
+  <default>
+    <geom solref="{p.contact_timeconst_s:g} 1" solimp="{_f(p.contact_impedance)}"/>
+  </default>
   <visual>
     <global offwidth="1280" offheight="960"/>
     <quality shadowsize="2048"/>

@@ -4,6 +4,9 @@
   <option timestep="0.004" integrator="implicitfast" cone="pyramidal" solver="Newton"
           iterations="20" ls_iterations="8"/>
   <size memory="4M"/>
+  <default>
+    <geom solref="0.01 1" solimp="0.95 0.99 0.001"/>
+  </default>
   <visual>
     <global offwidth="1280" offheight="960"/>
     <quality shadowsize="2048"/>

@@ -1,0 +1,133 @@
+"""The policy observation, built from raw state: one function for the trainer and the ROS graph.
+
+``build_observation`` takes arrays that a ROS node can decode from messages (joint states,
+the palm pose from forward kinematics, the object pose, the intent target) and returns the
+same vector the trainer's env returns, by construction: the env calls exactly this function.
+
+All positions in the robot base frame (= MuJoCo world frame, origin at the Gen3 base, +z up),
+metres; quaternions (w, x, y, z) with w >= 0; angles in rad, velocities in rad/s.
+
+Layout (``observation_layout``), in order:
+
+| name | size | content |
+|---|---|---|
+| arm_qpos | 7 | Gen3 joint positions (rad), ARM_JOINT_NAMES order |
+| arm_qvel | 7 | Gen3 joint velocities (rad/s) |
+| finger_qpos | 16 | RH8D finger joint positions (rad), FINGER_JOINT_NAMES order |
+| palm_pos | 3 | PALM_SITE position (m) |
+| palm_quat | 4 | PALM_SITE orientation |
+| object_pos | 3 | target object frame origin (m) |
+| object_quat | 4 | target object orientation |
+| object_pos_in_palm | 3 | object origin expressed in the palm frame (m) |
+| target_pos | 3 | the intent's grasp target point (m), moves with the object |
+| target_rel_palm | 3 | target_pos - palm_pos (m), base frame |
+| object_onehot | 3 | object category, OBJECT_NAMES order (absent if not observed) |
+| intent_onehot | 2 | intent, INTENTS order |
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from .constants import ARM_JOINT_NAMES, FINGER_JOINT_NAMES, INTENTS
+from .objects import OBJECT_NAMES
+
+
+def observation_layout(observe_object_category: bool = True) -> list[tuple[str, slice]]:
+    """(name, slice) of every observation field, in order (the checkpoint carries this)."""
+    sizes = [
+        ("arm_qpos", len(ARM_JOINT_NAMES)),
+        ("arm_qvel", len(ARM_JOINT_NAMES)),
+        ("finger_qpos", len(FINGER_JOINT_NAMES)),
+        ("palm_pos", 3),
+        ("palm_quat", 4),
+        ("object_pos", 3),
+        ("object_quat", 4),
+        ("object_pos_in_palm", 3),
+        ("target_pos", 3),
+        ("target_rel_palm", 3),
+    ]
+    if observe_object_category:
+        sizes.append(("object_onehot", len(OBJECT_NAMES)))
+    sizes.append(("intent_onehot", len(INTENTS)))
+    layout, start = [], 0
+    for name, size in sizes:
+        layout.append((name, slice(start, start + size)))
+        start += size
+    return layout
+
+
+def quat_to_matrix_batch(quat: np.ndarray) -> np.ndarray:
+    """Rotation matrices (N,3,3) of unit quaternions (N,4) in (w, x, y, z) order."""
+    q = np.asarray(quat, dtype=float)
+    q = q / np.linalg.norm(q, axis=-1, keepdims=True)
+    w, x, y, z = q[:, 0], q[:, 1], q[:, 2], q[:, 3]
+    rot = np.empty((q.shape[0], 3, 3))
+    rot[:, 0, 0] = 1 - 2 * (y * y + z * z)
+    rot[:, 0, 1] = 2 * (x * y - w * z)
+    rot[:, 0, 2] = 2 * (x * z + w * y)
+    rot[:, 1, 0] = 2 * (x * y + w * z)
+    rot[:, 1, 1] = 1 - 2 * (x * x + z * z)
+    rot[:, 1, 2] = 2 * (y * z - w * x)
+    rot[:, 2, 0] = 2 * (x * z - w * y)
+    rot[:, 2, 1] = 2 * (y * z + w * x)
+    rot[:, 2, 2] = 1 - 2 * (x * x + y * y)
+    return rot
+
+
+def canonical_quat(quat: np.ndarray) -> np.ndarray:
+    """Unit quaternions (N,4) with w >= 0 (q and -q are the same rotation)."""
+    q = np.asarray(quat, dtype=float)
+    q = q / np.linalg.norm(q, axis=-1, keepdims=True)
+    return np.where(q[:, :1] < 0, -q, q)
+
+
+def target_world(object_pos: np.ndarray, object_quat: np.ndarray, target_in_object: np.ndarray) -> np.ndarray:
+    """Grasp target points (N,3) in the base frame from object poses and object-frame targets."""
+    rot = quat_to_matrix_batch(object_quat)
+    return object_pos + np.einsum("nij,nj->ni", rot, target_in_object)
+
+
+def build_observation(
+    arm_qpos: np.ndarray,
+    arm_qvel: np.ndarray,
+    finger_qpos: np.ndarray,
+    palm_pos: np.ndarray,
+    palm_quat: np.ndarray,
+    object_pos: np.ndarray,
+    object_quat: np.ndarray,
+    target_in_object: np.ndarray,
+    object_index: np.ndarray,
+    intent_index: np.ndarray,
+    observe_object_category: bool = True,
+) -> np.ndarray:
+    """Observations (N, obs_dim) float32 from raw state; layout in ``observation_layout``.
+
+    Shapes: arm_qpos, arm_qvel (N,7); finger_qpos (N,16); palm_pos, object_pos (N,3);
+    palm_quat, object_quat (N,4) w-first; target_in_object (N,3) the intent's grasp target
+    in the object frame (m); object_index, intent_index (N,) ints into OBJECT_NAMES, INTENTS.
+    A single env passes N = 1.
+    """
+    n = np.asarray(arm_qpos).shape[0]
+    palm_rot = quat_to_matrix_batch(palm_quat)
+    object_pos = np.asarray(object_pos, dtype=float)
+    palm_pos = np.asarray(palm_pos, dtype=float)
+    target = target_world(object_pos, object_quat, np.asarray(target_in_object, dtype=float))
+    object_in_palm = np.einsum("nji,nj->ni", palm_rot, object_pos - palm_pos)
+    parts = [
+        np.asarray(arm_qpos, dtype=float),
+        np.asarray(arm_qvel, dtype=float),
+        np.asarray(finger_qpos, dtype=float),
+        palm_pos,
+        canonical_quat(palm_quat),
+        object_pos,
+        canonical_quat(object_quat),
+        object_in_palm,
+        target,
+        target - palm_pos,
+    ]
+    if observe_object_category:
+        parts.append(np.eye(len(OBJECT_NAMES))[np.asarray(object_index, dtype=int)])
+    parts.append(np.eye(len(INTENTS))[np.asarray(intent_index, dtype=int)])
+    obs = np.concatenate([p.reshape(n, -1) for p in parts], axis=1)
+    return obs.astype(np.float32)

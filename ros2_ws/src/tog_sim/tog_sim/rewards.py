@@ -1,0 +1,106 @@
+"""The paper's reward, one small function per term, weighted from ``RewardScales``.
+
+    r = w1 (fingertips_to_target + palm_to_target) + w2 (object_height + lifted) + w3 palm_down
+
+(paper, "Reward function"); each term has its own weight here, defaults from the paper
+authors' public code (``shared/specs/reference_setup.md``). Every term is a pure function of
+the current state (no memory), returns an (N,) array, and has the documented range:
+
+| term | formula | range (unweighted) |
+|---|---|---|
+| fingertips_to_target | 1 - tanh(10 * mean distance of thumb, index, middle tips to the target) | [0, 1] |
+| palm_to_target | 1 - tanh(3 * distance of PALM_SITE to the target) | [0, 1] |
+| object_height | clip(lift height above rest, 0, height_cap_m) in metres | [0, height_cap_m] |
+| lifted | 1 if lifted by lift_threshold_m while touching the hand, else 0 | {0, 1} |
+| palm_down | cos(angle between the palm normal and world -z) | [-1, 1] |
+
+The target point is the intent's grasp target on the object, moving with the object.
+``reward_terms`` in the env's step are the weighted terms; their sum is the reward.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+
+@dataclass(frozen=True)
+class RewardScales:
+    """Weights of the reward terms (the paper authors' values as defaults)."""
+
+    fingertips_to_target: float = 15.0
+    """Weight of 1 - tanh(10 d_fingertips) (authors: 15)."""
+    palm_to_target: float = 25.0
+    """Weight of 1 - tanh(3 d_palm) (authors: 25)."""
+    object_height: float = 15.0
+    """Weight per metre of lift height, clipped at height_cap_m (authors: 15 (z - 0.15))."""
+    lifted: float = 25.0
+    """Bonus while the object is lifted by lift_threshold_m and touches the hand (authors: 25)."""
+    palm_down: float = 0.2
+    """Weight of the palm-facing-down cosine (authors: 0.2)."""
+    height_cap_m: float = 0.30
+    """Lift height above which object_height stops growing (m)."""
+
+
+TERM_NAMES: tuple[str, ...] = ("fingertips_to_target", "palm_to_target", "object_height", "lifted", "palm_down")
+TERM_RANGES: dict[str, tuple[float, float]] = {
+    "fingertips_to_target": (0.0, 1.0),
+    "palm_to_target": (0.0, 1.0),
+    "object_height": (0.0, RewardScales.height_cap_m),
+    "lifted": (0.0, 1.0),
+    "palm_down": (-1.0, 1.0),
+}
+"""Unweighted range of every term (object_height's upper end is the configured height_cap_m)."""
+
+
+def fingertips_to_target(fingertip_pos: np.ndarray, target_pos: np.ndarray) -> np.ndarray:
+    """1 - tanh(10 * mean fingertip distance (m)); fingertip_pos (N,K,3), target_pos (N,3)."""
+    dist = np.linalg.norm(fingertip_pos - target_pos[:, None, :], axis=-1).mean(axis=1)
+    return 1.0 - np.tanh(10.0 * dist)
+
+
+def palm_to_target(palm_pos: np.ndarray, target_pos: np.ndarray) -> np.ndarray:
+    """1 - tanh(3 * palm-to-target distance (m))."""
+    return 1.0 - np.tanh(3.0 * np.linalg.norm(palm_pos - target_pos, axis=-1))
+
+
+def object_height(lift_height_m: np.ndarray, height_cap_m: float) -> np.ndarray:
+    """Lift height above the resting height (m), clipped to [0, height_cap_m]."""
+    return np.clip(lift_height_m, 0.0, height_cap_m)
+
+
+def lifted(is_lifted: np.ndarray) -> np.ndarray:
+    """1.0 where the object counts as lifted (see ``is_lifted``), else 0.0."""
+    return np.asarray(is_lifted, dtype=float)
+
+
+def palm_down(palm_normal_world: np.ndarray) -> np.ndarray:
+    """Cosine between the palm normal (N,3, unit) and world -z."""
+    return -palm_normal_world[:, 2]
+
+
+def is_lifted(lift_height_m: np.ndarray, touching_hand: np.ndarray, lift_threshold_m: float) -> np.ndarray:
+    """The lift (and success) criterion: raised by lift_threshold_m and touching the hand."""
+    return (lift_height_m >= lift_threshold_m) & touching_hand
+
+
+def compute_reward(
+    scales: RewardScales,
+    fingertip_pos: np.ndarray,
+    palm_pos: np.ndarray,
+    palm_normal_world: np.ndarray,
+    target_pos: np.ndarray,
+    lift_height_m: np.ndarray,
+    lifted_now: np.ndarray,
+) -> tuple[np.ndarray, dict[str, np.ndarray]]:
+    """Total reward (N,) and the weighted terms (name -> (N,)) whose sum it is."""
+    terms = {
+        "fingertips_to_target": scales.fingertips_to_target * fingertips_to_target(fingertip_pos, target_pos),
+        "palm_to_target": scales.palm_to_target * palm_to_target(palm_pos, target_pos),
+        "object_height": scales.object_height * object_height(lift_height_m, scales.height_cap_m),
+        "lifted": scales.lifted * lifted(lifted_now),
+        "palm_down": scales.palm_down * palm_down(palm_normal_world),
+    }
+    total = np.sum(np.stack(list(terms.values())), axis=0)
+    return total, terms
