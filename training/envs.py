@@ -6,6 +6,8 @@ Two env kinds share one interface (``BatchedGraspEnv``'s): ``grasp``, the MuJoCo
 
 from __future__ import annotations
 
+import warnings
+from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -35,26 +37,47 @@ def make_env(env_kind: str, env_overrides: dict, num_envs: int, num_threads: int
 
 
 def load_decoder(env_cfg: Any, synergy_path: str | None):
-    """The synergy decoder for a latent hand action space, or None for joint actions."""
-    mode = getattr(env_cfg, "hand_action", getattr(env_cfg, "action_mode", "joint"))
+    """The synergy decoder for a latent hand action space (pca / vae), or None.
+
+    None for ``joint`` actions, and for pca / vae when no artifact exists yet: the env then
+    uses its named stand-in (``tog_sim.decoders.LinearStandInDecoder``) and says so here.
+    """
+    mode = getattr(env_cfg, "hand_action_mode", "joint")
     if mode == "joint":
         return None
+    latent_dim = int(getattr(env_cfg, "stand_in_latent_dim", 2))
+    if synergy_path is None:
+        try:
+            from tog_synergy.artifacts import default_path
+        except ImportError:
+            default_path = None
+        path = default_path(mode, latent_dim) if default_path is not None else None
+        if path is None or not Path(path).is_file():
+            warnings.warn(f"no {mode} synergy artifact ({path}); the env uses its LinearStandInDecoder "
+                          f"(not a learned synergy) with latent dim {latent_dim}", stacklevel=2)
+            return None
+        synergy_path = str(path)
     from tog_synergy.models import load_synergy
 
-    if synergy_path is None:
-        from tog_synergy import artifacts
-
-        synergy_path = artifacts.default_synergy_path(mode, getattr(env_cfg, "latent_dim", 2))
-    return load_synergy(synergy_path)
+    decoder = load_synergy(synergy_path)
+    if int(decoder.latent_dim) != latent_dim:
+        raise ValueError(f"synergy {synergy_path} has latent dim {decoder.latent_dim}, but the env config says "
+                         f"stand_in_latent_dim {latent_dim}; set env.stand_in_latent_dim to match")
+    return decoder
 
 
 def env_fingerprint(env, env_cfg: Any, decoder=None) -> dict[str, Any]:
     """Flat dict of what a trained policy depends on outside its weights.
 
-    Uses ``env.fingerprint()`` where the env provides it (the fields the env owner names:
-    MJCF sha256, dt, substeps, control rate, episode length, OSC gains, action scales), else
-    every env config field flattened; always adds the layouts and the synergy's sha256.
+    The grasp env: ``tog_policy.fingerprint.grasp_fingerprint`` (MJCF sha256, dt, substeps,
+    control rate, episode length, OSC gains, action scales, targets, synergy sha256, layouts).
+    Other envs: ``env.fingerprint()`` if provided, else every env config field flattened.
     """
+    if type(env).__name__ == "BatchedGraspEnv":
+        from tog_policy.fingerprint import grasp_fingerprint
+
+        return grasp_fingerprint(env_cfg, getattr(env, "decoder", decoder), env.observation_layout,
+                                 env.action_layout)
     if hasattr(env, "fingerprint"):
         fp = dict(env.fingerprint())
     else:
@@ -100,16 +123,18 @@ def human_postures(env_kind: str, objects: tuple[str, ...], intents: tuple[str, 
 
         return {(o, i): toy_human_postures(o, i) for o in range(len(objects)) for i in range(len(intents))}
     try:
-        from tog_synergy import artifacts
+        from tog_synergy.artifacts import default_postures_path
+        from tog_synergy.postures import load_retargeted_postures
     except ImportError:
         return None
-    loader = getattr(artifacts, "load_human_postures", None)
-    if loader is None:
+    path = default_postures_path()
+    if not Path(path).is_file():
         return None
+    table = load_retargeted_postures(path)
     out = {}
     for o, obj in enumerate(objects):
         for i, intent in enumerate(intents):
-            postures = np.asarray(loader(obj, intent), dtype=np.float64)
+            postures = np.asarray(table.get((obj, intent), np.zeros((0, 16))), dtype=np.float64)
             if postures.size:
                 out[(o, i)] = postures
     return out
