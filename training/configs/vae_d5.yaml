@@ -1,0 +1,46 @@
+# VAE synergy latent-dim sweep: dim 5.
+# python -m training.train --config training/configs/vae_d5.yaml --run-dir runs/vae_d5
+env_kind: grasp
+env:
+  hand_action_mode: vae
+  stand_in_latent_dim: 5
+  observe_object_category: true
+seed: 0
+num_envs: 256
+physics_threads: 2
+torch_threads: 1
+total_env_steps: 30000000         # the issue's budget: 30 M env steps ...
+max_wall_time_s: 10800            # ... and 3 h of training wall time
+checkpoint_every: 25
+keep_checkpoints: 3
+validation_every: 25
+validation_trials: 60             # 10 per object x intent cell, validation seeds (never evaluation seeds)
+validation_envs: 60
+log_every: 1
+ppo:
+  horizon: 32
+  bptt_length: 0                  # BPTT over the whole 32-step rollout sequence
+  update_epochs: 4
+  num_minibatches: 4              # split by env: 64 envs x 32 steps per minibatch
+  gamma: 0.99
+  gae_lambda: 0.95
+  clip_coef: 0.2
+  clip_value_loss: false          # measured on the toy env: value clipping slowed or broke learning
+  value_coef: 0.5
+  entropy_coef: 0.001
+  max_grad_norm: 1.0
+  learning_rate: 0.0003
+  lr_schedule: adaptive
+  desired_kl: 0.01
+  normalize_observations: true
+  scale_returns: true
+  bootstrap_time_limits: true
+  action_squash: clip
+network:
+  rnn_type: gru
+  rnn_hidden: 128
+  rnn_layers: 1
+  input_mlp: [256]
+  mlp: [128]
+  activation: elu
+  init_log_std: -0.5
