@@ -112,7 +112,7 @@ class VAEConfig:
     """Encoder MLP hidden widths (the reference code: 128, 128)."""
     decoder_hidden: tuple[int, ...] = (64, 64)
     """Decoder MLP hidden widths; narrower than the encoder so 4096 decodes stay under 1 ms."""
-    epochs: int = 600
+    epochs: int = 300
     """Passes over the training postures."""
     batch_size: int = 128
     """Minibatch size."""

@@ -86,15 +86,19 @@ def recording_dir(root: str | Path, participant: int, intent: str, object_name: 
     return Path(root) / DATA_DIR / f"full{participant}_{intent}" / object_name
 
 
-def pose_to_matrix(pose: dict, where: str) -> np.ndarray:
-    """4x4 matrix of a ContactPose pose ``{translation: [3], rotation: [w, x, y, z]}``."""
+def pose_to_matrix(pose: dict, where: str, field: str = "pose") -> np.ndarray:
+    """4x4 matrix of a ContactPose pose ``{translation: [3], rotation: [w, x, y, z]}``.
+
+    ``where`` (the file) and ``field`` name the pose in error messages.
+    """
     if not isinstance(pose, dict):
-        raise AnnotationError(f"{where}: expected a pose object with translation and rotation, got {pose!r:.60}")
-    t = _numbers(pose.get("translation"), (3,), f"{where}.translation")
-    q = _numbers(pose.get("rotation"), (4,), f"{where}.rotation")
+        raise AnnotationError(f"{where}: field '{field}': expected a pose with translation and rotation, "
+                              f"got {str(pose)[:60]}")
+    t = _numbers(pose.get("translation"), (3,), f"{where}: field '{field}.translation'")
+    q = _numbers(pose.get("rotation"), (4,), f"{where}: field '{field}.rotation'")
     norm = float(np.linalg.norm(q))
     if not np.isfinite(norm) or norm < 1e-9:
-        raise AnnotationError(f"{where}.rotation: not a unit quaternion (w, x, y, z): {q.tolist()}")
+        raise AnnotationError(f"{where}: field '{field}.rotation': not a quaternion (w, x, y, z): {q.tolist()}")
     m = np.eye(4)
     m[:3, :3] = quat_to_matrix(q / norm)
     m[:3, 3] = t
@@ -169,16 +173,17 @@ def read_annotations(path: Path, participant: int, intent: str, object_name: str
     parsed = []
     invalid = 0
     for index, hand in enumerate(hands):
-        where = f"{path}: field 'hands[{index}]'"
         if not isinstance(hand, dict):
-            raise AnnotationError(f"{where}: expected an object with valid, moving, joints")
+            raise AnnotationError(f"{path}: field 'hands[{index}]': expected an object with valid, moving, joints")
         for key in ("valid", "moving"):
             if key not in hand or not isinstance(hand[key], bool):
-                raise AnnotationError(f"{where}.{key}: expected true or false, got {hand.get(key)!r}")
+                raise AnnotationError(f"{path}: field 'hands[{index}].{key}': expected true or false, "
+                                      f"got {hand.get(key)!r}")
         if not hand["valid"]:
             invalid += 1
             continue
-        joints = _numbers(hand.get("joints"), (NUM_KEYPOINTS, 3), f"{where}.joints", allow_null=True)
+        joints = _numbers(hand.get("joints"), (NUM_KEYPOINTS, 3), f"{path}: field 'hands[{index}].joints'",
+                          allow_null=True)
         parsed.append((index, hand["moving"], joints))
     records, nan_skipped = [], 0
     two_handed = len(parsed) == 2
@@ -192,7 +197,7 @@ def read_annotations(path: Path, participant: int, intent: str, object_name: str
             hto = frames[frame_index].get("hTo") if isinstance(frames[frame_index], dict) else None
             if not isinstance(hto, list) or len(hto) != 2:
                 raise AnnotationError(f"{path}: field 'frames[{frame_index}].hTo' must list a pose per hand")
-            oth = np.linalg.inv(pose_to_matrix(hto[index], f"{path}: field 'frames[{frame_index}].hTo[{index}]'"))
+            oth = np.linalg.inv(pose_to_matrix(hto[index], str(path), f"frames[{frame_index}].hTo[{index}]"))
             joints = joints @ oth[:3, :3].T + oth[:3, 3]
         if not np.isfinite(joints).all():
             nan_skipped += 1

@@ -15,8 +15,9 @@ remapped linearly from a human range [human_low, human_high] onto the joint's li
 | {finger}_distal | DIP flexion between PIP->DIP and DIP->tip | 6, 7, 8 | 0 .. 1.40 (80 deg) |
 
 (middle 9-12, ring 13-16, little 17-20 as index.) Finger angles are signed flexion: the
-rotation from one segment to the next about the palm's lateral axis (index MCP minus little
-MCP), positive toward the palm, so a straight finger gives 0 -> the lower limit and a
+angle from one segment to the next in the finger's flexion plane, whose normal is the palm's
+lateral axis (index MCP minus little MCP, made orthogonal to wrist -> middle MCP), positive
+toward the palm, so a straight finger gives 0 -> the lower limit and a
 hyperextended one clips to it; the finger's abduction (not actuated on the RH8D) is dropped.
 A right-angle bend gives: MCP -> 1.57 (the upper limit), PIP -> 1.57 * 90/110 = 1.2845,
 DIP -> 1.0 (clipped at the upper limit). Thumb angles are unsigned (the thumb flexes in its
@@ -62,8 +63,10 @@ def _unsigned_angle(a: np.ndarray, b: np.ndarray) -> np.ndarray:
 
 
 def _signed_flexion(a: np.ndarray, b: np.ndarray, lateral: np.ndarray) -> np.ndarray:
-    """Rotation (rad) from segment a to b about the lateral axis; + = toward the palm."""
-    return np.arctan2(np.sum(np.cross(a, b) * lateral, axis=-1), np.sum(a * b, axis=-1))
+    """Angle (rad) from segment a to b in the flexion plane (normal: the lateral axis); + = toward the palm."""
+    a_p = a - np.sum(a * lateral, axis=-1, keepdims=True) * lateral
+    b_p = b - np.sum(b * lateral, axis=-1, keepdims=True) * lateral
+    return np.arctan2(np.sum(np.cross(a, b) * lateral, axis=-1), np.sum(a_p * b_p, axis=-1))
 
 
 def human_joint_angles(keypoints: np.ndarray, hand: str | np.ndarray = "right") -> np.ndarray:
@@ -75,7 +78,10 @@ def human_joint_angles(keypoints: np.ndarray, hand: str | np.ndarray = "right") 
     sign = np.where(np.asarray(hand) == "left", -1.0, 1.0)
     wrist = kp[..., WRIST, :]
     index_mcp, little_mcp = kp[..., 5, :], kp[..., 17, :]
-    lateral = _unit(index_mcp - little_mcp) * np.asarray(sign)[..., None]  # mirrored for a left hand
+    distal = _unit(kp[..., 9, :] - wrist)
+    across = index_mcp - little_mcp
+    across = across - np.sum(across * distal, axis=-1, keepdims=True) * distal
+    lateral = _unit(across) * np.asarray(sign)[..., None]  # mirrored for a left hand
     palm_normal = _unit(np.cross(index_mcp - wrist, little_mcp - wrist)) * np.asarray(sign)[..., None]
     t1, t2, t3, t4 = (kp[..., i, :] for i in FINGER_KEYPOINTS["thumb"])
     metacarpal = _unit(t2 - t1)

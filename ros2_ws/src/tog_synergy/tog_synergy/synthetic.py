@@ -479,3 +479,37 @@ def _write_recording(root: Path, entry: dict, hands: list[tuple[str, SyntheticGr
     (directory / SIDECAR).write_text(json.dumps({"synthetic": True, "participant": entry["participant"],
                                                   "object": entry["object"], "intent": entry["intent"],
                                                   "hands": labels}, sort_keys=True))
+
+
+def dataset_statistics(root: str | Path) -> dict:
+    """Grasp-type mix, placement mix and fingertip contact distances, from the sidecars under ``root``."""
+    from .contactpose import find_data_dir
+
+    data_dir = find_data_dir(root)
+    types: dict[str, int] = {}
+    part_types: dict[str, dict[str, int]] = {}
+    placement: dict[str, dict[str, dict[str, int]]] = {}
+    distances: list[float] = []
+    grasps = 0
+    for sidecar in sorted(data_dir.glob(f"full*_*/*/{SIDECAR}")):
+        entry = json.loads(sidecar.read_text())
+        for hand in entry["hands"]:
+            grasps += 1
+            types[hand["grasp_type"]] = types.get(hand["grasp_type"], 0) + 1
+            key = f"{entry['object']}/{hand['part']}"
+            cell = part_types.setdefault(key, {})
+            cell[hand["grasp_type"]] = cell.get(hand["grasp_type"], 0) + 1
+            if entry["object"] in OBJECTS and hand is entry["hands"][0]:
+                per_intent = placement.setdefault(entry["object"], {}).setdefault(entry["intent"], {})
+                per_intent[hand["part"]] = per_intent.get(hand["part"], 0) + 1
+            distances += list(hand["fingertip_distances_m"].values())
+    d = np.asarray(distances)
+    return {
+        "grasps": grasps,
+        "grasp_types": dict(sorted(types.items())),
+        "grasp_types_per_part": {k: dict(sorted(v.items())) for k, v in sorted(part_types.items())},
+        "placement": placement,
+        "fingertip_contacts": int(d.size),
+        "fingertip_distance_m": {"min": round(float(d.min()), 6), "mean": round(float(d.mean()), 6),
+                                 "max": round(float(d.max()), 6)} if d.size else {},
+    }
