@@ -52,3 +52,20 @@ def test_resume_flag_picks_latest_and_refuses_changed_ppo(tmp_path):
     changed = override_config(CFG, ppo=PPOConfig(horizon=8, num_minibatches=2, bptt_length=4, clip_coef=0.1))
     with pytest.raises(ConfigError, match="ppo"):
         Trainer(changed, tmp_path / "run").train(resume=True)
+
+
+def test_resume_without_env_state_starts_fresh_episodes(tmp_path, capsys):
+    import json
+
+    trainer = Trainer(CFG, tmp_path / "c")
+    trainer.train(max_iterations=2)
+    ckpt = tmp_path / "c" / "checkpoints" / "iter_000002"
+    info = json.loads((ckpt / "training_state" / "trainer.json").read_text())
+    info["env_state_saved"] = False  # as for an env without state_dict()
+    (ckpt / "training_state" / "trainer.json").write_text(json.dumps(info))
+    resumed = Trainer(CFG, tmp_path / "c")
+    resumed.load(ckpt)
+    assert "fresh episodes" in capsys.readouterr().out
+    assert resumed.iteration == 2 and bool(resumed.episode_starts.all())
+    resumed.iterate()
+    assert resumed.iteration == 3

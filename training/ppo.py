@@ -90,10 +90,14 @@ class PPOConfig:
     learning_rate: float = 3e-4
     """Adam learning rate (the start value for the linear and adaptive schedules)."""
     lr_schedule: Literal["constant", "linear", "adaptive"] = "adaptive"
-    """constant; linear decay to 0 over total_env_steps; adaptive: x1/1.5 when KL > 2 desired_kl, x1.5 below half."""
+    """constant; linear decay to 0 over total_env_steps; adaptive (rsl_rl's rule, per minibatch):
+    x1/1.5 when KL > 2 desired_kl, x1.5 below half. Measured on the toy env: adaptive reached
+    0.96 / 0.76 success in 200k steps (2 seeds), constant and linear 3e-4 and a once-per-iteration
+    adaptive rule 0.00; on the grasp env it drove the rate to 1e-5 within 5 iterations, hence the
+    min_learning_rate floor of 1e-4."""
     desired_kl: float = 0.01
     """Target KL(old || new) per minibatch for the adaptive schedule."""
-    min_learning_rate: float = 1e-5
+    min_learning_rate: float = 1e-4
     """Lower bound of the adaptive learning rate."""
     max_learning_rate: float = 3e-3
     """Upper bound of the adaptive learning rate."""
