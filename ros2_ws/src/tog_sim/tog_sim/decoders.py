@@ -77,3 +77,16 @@ def check_decoder(decoder: object) -> None:
     out = np.asarray(decoder.decode_numpy(np.tile((low + high) / 2, (2, 1))))
     if out.shape != (2, len(FINGER_JOINT_NAMES)):
         raise ValueError(f"decode_numpy must return (N, {len(FINGER_JOINT_NAMES)}), got {out.shape}")
+
+
+def finger_targets_from_latent(decoder: SynergyDecoder, latent: np.ndarray) -> np.ndarray:
+    """Finger joint targets (N, 16) rad for latents (N, latent_dim): decode, non-finite
+    outputs replaced by the open hand, clipped to the joint limits.
+
+    The env (trainer) and the ROS decoder node both call this, on the float32 latent the graph
+    carries, so they command bit-identical targets.
+    """
+    z = np.asarray(latent, dtype=float)
+    targets = np.asarray(decoder.decode_numpy(z), dtype=float)
+    targets = np.where(np.isfinite(targets), targets, OPEN_HAND_RAD)
+    return np.clip(targets, FINGER_LOWER_RAD, FINGER_UPPER_RAD)

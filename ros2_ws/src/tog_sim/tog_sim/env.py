@@ -43,8 +43,16 @@ import mujoco
 import numpy as np
 import yaml
 
+from . import commands
 from . import constants as C
-from .decoders import FINGER_LOWER_RAD, FINGER_UPPER_RAD, OPEN_HAND_RAD, LinearStandInDecoder, check_decoder
+from .decoders import (
+    FINGER_LOWER_RAD,
+    FINGER_UPPER_RAD,
+    OPEN_HAND_RAD,
+    LinearStandInDecoder,
+    check_decoder,
+    finger_targets_from_latent,
+)
 from .objects import OBJECT_NAMES, OBJECTS, get_object
 from .observation import build_observation, observation_layout, quat_to_matrix_batch, target_world
 from .osc import OperationalSpaceController, OSCBuffers, OSCConfig
@@ -151,13 +159,16 @@ def load_targets(path: str) -> np.ndarray:
 class BatchedGraspEnv:
     """N grasp envs on ``num_threads`` worker threads (see the module docstring)."""
 
-    def __init__(self, config: EnvConfig, num_envs: int, decoder=None, num_threads: int = 2):
+    def __init__(self, config: EnvConfig, num_envs: int, decoder=None, num_threads: int = 2,
+                 auto_reset: bool = True):
         if num_envs < 1:
             raise ValueError(f"num_envs must be >= 1, got {num_envs}")
         if num_threads < 1:
             raise ValueError(f"num_threads must be >= 1, got {num_threads}")
         self.config = config
         self.num_envs = num_envs
+        self.auto_reset = auto_reset
+        """Reset done envs inside step (training); False leaves them at their final state (the graph)."""
         self.model = build_model(config.physics)
         m = self.model
         self.datas = [mujoco.MjData(m) for _ in range(num_envs)]
@@ -272,13 +283,57 @@ class BatchedGraspEnv:
         if not self._has_reset:
             raise RuntimeError("call reset(seeds) before step()")
         actions, invalid, clipped = self._sanitize(actions)
+        displacement, hand = self.action_commands(actions)
+        # The displacement and latent go through the graph's wire format (twist, float32), so the
+        # ROS graph, which carries them as messages, applies bit-identical commands.
+        wire = commands.wire_displacement(displacement, 1.0 / self.config.control_hz)
+        torques = self._osc.torques(self._osc_buf, wire)
+        return self.step_commands(torques, self.finger_targets_from_hand(hand), invalid, clipped)
+
+    def action_commands(self, actions: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Split clipped actions (N, action_dim) into the commands the graph carries.
+
+        Returns the palm displacement (N, 6) [m, axis-angle rad] and the hand command: the
+        synergy latent (N, latent_dim) in pca/vae mode, finger joint targets (N, 16) in joint mode.
+        """
         cfg = self.config
+        a = np.clip(np.asarray(actions, dtype=float), -1.0, 1.0)
         displacement = np.concatenate(
-            [actions[:, 0:3] * cfg.action_position_scale_m, actions[:, 3:6] * cfg.action_rotation_scale_rad], axis=1
+            [a[:, 0:3] * cfg.action_position_scale_m, a[:, 3:6] * cfg.action_rotation_scale_rad], axis=1
         )
-        self._ctrl[:, self._arm_act] = self._osc.torques(self._osc_buf, displacement)
+        unit = (a[:, 6:] + 1.0) / 2.0
+        if self.decoder is None:
+            return displacement, FINGER_LOWER_RAD + unit * (FINGER_UPPER_RAD - FINGER_LOWER_RAD)
+        low, high = np.asarray(self.decoder.latent_low), np.asarray(self.decoder.latent_high)
+        return displacement, low + unit * (high - low)
+
+    def finger_targets_from_hand(self, hand: np.ndarray) -> np.ndarray:
+        """Finger joint targets (N, 16) rad from ``action_commands``' hand command.
+
+        Synergy modes round the latent to float32 (the SynergyCommand wire type) and decode with
+        ``decoders.finger_targets_from_latent``, the function the decoder node uses.
+        """
+        if self.decoder is None:
+            return np.clip(np.asarray(hand, dtype=float), FINGER_LOWER_RAD, FINGER_UPPER_RAD)
+        return finger_targets_from_latent(self.decoder, np.asarray(hand).astype(np.float32))
+
+    def step_commands(self, arm_torques: np.ndarray, finger_targets: np.ndarray,
+                      invalid: np.ndarray | None = None, clipped: np.ndarray | None = None):
+        """Advance every env by one control step under explicit commands: arm torques (N, 7) N m
+        (held over the substeps) and finger joint targets (N, 16) rad. Returns as ``step``.
+
+        This is the whole of ``step`` after the action mapping; the ROS sim node calls it with
+        the commands it received.
+        """
+        if not self._has_reset:
+            raise RuntimeError("call reset(seeds) before step_commands()")
+        cfg = self.config
+        zeros = np.zeros(self.num_envs, dtype=int)
+        invalid = zeros if invalid is None else invalid
+        clipped = zeros if clipped is None else clipped
+        self._ctrl[:, self._arm_act] = arm_torques
         self._ctrl[:, self._wrist_act] = 0.0
-        self._ctrl[:, self._finger_act] = self.hand_targets(actions[:, 6:])
+        self._ctrl[:, self._finger_act] = finger_targets
         self._parallel(self._advance_chunk)
         self.episode_step += 1
 
@@ -324,20 +379,57 @@ class BatchedGraspEnv:
             "invalid_actions": invalid,
             "clipped_actions": clipped,
         }
-        for i in np.flatnonzero(done):
-            self._reset_env(int(i))
+        if self.auto_reset:
+            for i in np.flatnonzero(done):
+                self._reset_env(int(i))
         return self._observe(), reward, terms, done, info
 
     def hand_targets(self, hand_actions: np.ndarray) -> np.ndarray:
         """Finger joint targets (N, 16) in rad for hand actions in [-1, 1] (per the hand mode)."""
-        unit = (np.clip(hand_actions, -1.0, 1.0) + 1.0) / 2.0
-        if self.decoder is None:
-            targets = FINGER_LOWER_RAD + unit * (FINGER_UPPER_RAD - FINGER_LOWER_RAD)
-        else:
-            low, high = np.asarray(self.decoder.latent_low), np.asarray(self.decoder.latent_high)
-            targets = np.asarray(self.decoder.decode_numpy(low + unit * (high - low)), dtype=float)
-            targets = np.where(np.isfinite(targets), targets, OPEN_HAND_RAD)
-        return np.clip(targets, FINGER_LOWER_RAD, FINGER_UPPER_RAD)
+        n = np.asarray(hand_actions).shape[0]
+        actions = np.concatenate([np.zeros((n, 6)), np.asarray(hand_actions, dtype=float)], axis=1)
+        return self.finger_targets_from_hand(self.action_commands(actions)[1])
+
+    def current_finger_targets(self, i: int) -> np.ndarray:
+        """The finger joint targets (16,) rad env i's servos hold now."""
+        return self._ctrl[i, self._finger_act].copy()
+
+    def measure(self) -> dict[str, np.ndarray]:
+        """Lift height (N,) m and grasp-point distances to the (use, handoff) targets (N, 2) m, now."""
+        s = self._derive()
+        rot = quat_to_matrix_batch(np.nan_to_num(s["object_quat"], nan=1.0))
+        grasp_obj = np.einsum("nji,nj->ni", rot, s["tips"].mean(axis=1) - s["object_pos"])
+        dist = np.linalg.norm(grasp_obj[:, None, :] - self._targets[self.object_index], axis=-1)
+        return {"lift_height_m": s["lift_height_m"], "dist_to_targets": dist, "grasp_point_obj": grasp_obj}
+
+    def load_state(self, i: int, joint_positions: dict, joint_velocities: dict, object_poses,
+                   object_index: int, intent_index: int) -> np.ndarray:
+        """Put env i into a state decoded from messages and return its observation (obs_dim,).
+
+        ``joint_positions`` / ``joint_velocities``: joint name -> value (rad, rad/s) for the robot's
+        joints; ``object_poses``: per object in OBJECT_NAMES order, (position (3,) m, quaternion
+        w-x-y-z). The observation then comes out of the env's own code path (forward kinematics,
+        sensors, ``build_observation``), so a ROS node sees exactly what the trainer sees.
+        Missing joints raise KeyError naming them.
+        """
+        m, d = self.model, self.datas[i]
+        missing = [n for n in C.ALL_JOINT_NAMES if n not in joint_positions or n not in joint_velocities]
+        if missing:
+            raise KeyError(f"joint state lacks {', '.join(missing[:4])}{'...' if len(missing) > 4 else ''}")
+        for name in C.ALL_JOINT_NAMES:
+            j = m.joint(name).id
+            d.qpos[m.jnt_qposadr[j]] = joint_positions[name]
+            d.qvel[m.jnt_dofadr[j]] = joint_velocities[name]
+        for k, (pos, quat) in enumerate(object_poses):
+            a = self._obj_q[k]
+            d.qpos[a:a + 3] = pos
+            d.qpos[a + 3:a + 7] = quat
+            d.qvel[self._obj_v[k]:self._obj_v[k] + 6] = 0.0
+        mujoco.mj_forward(m, d)
+        self.object_index[i] = object_index
+        self.intent_index[i] = intent_index
+        self._read_state(i, d, self._osc)
+        return self._observe()[i]
 
     def close(self) -> None:
         """Stop the worker threads."""
