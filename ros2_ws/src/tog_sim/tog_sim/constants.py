@@ -157,3 +157,8 @@ ARM_HOME_QPOS_RAD: tuple[float, ...] = (0.0, 0.1887, 0.0, 2.0762, 0.0, -0.6941, 
 """Arm start configuration (rad): palm site at (0.72, 0, 0.45) m, above the centre object slot, palm
 down, fingers pointing away from the robot (+x). Found by damped least-squares IK on this
 model (``tests/test_sim_model.py`` checks the resulting palm pose)."""
+
+OBJECT_TOUCH_SENSOR_SUFFIX = "_hand_contact"
+"""Contact sensor ``<object><suffix>``: number of contacts between the hand (palm subtree) and the object."""
+DEEPEST_CONTACT_SENSOR = "deepest_contact"
+"""Contact sensor: signed distance (m, < 0 = penetration) of the deepest contact in the scene."""

@@ -59,10 +59,8 @@ from .osc import OperationalSpaceController, OSCBuffers, OSCConfig
 from .rewards import RewardScales, compute_reward, is_lifted
 from .scene import OBJECT_SLOTS_XY_M, PhysicsConfig, build_model, object_spawn_height_m
 
-_INSTABILITY_WARNINGS = (
-    mujoco.mjtWarning.mjWARN_BADQPOS,
-    mujoco.mjtWarning.mjWARN_BADQVEL,
-    mujoco.mjtWarning.mjWARN_BADQACC,
+_INSTABILITY_WARNINGS = np.array(
+    [int(mujoco.mjtWarning.mjWARN_BADQPOS), int(mujoco.mjtWarning.mjWARN_BADQVEL), int(mujoco.mjtWarning.mjWARN_BADQACC)]
 )
 
 OBJECT_NOMINAL_YAW_RAD: dict[str, float] = {"hammer": -math.pi / 4, "flashlight": 0.0, "light_bulb": 0.0}
@@ -207,14 +205,10 @@ class BatchedGraspEnv:
         self._tip_adr = np.array(
             [m.sensor(C.FINGERTIP_POS_SENSORS[k]).adr[0] + np.arange(3) for k in grasp_tips]
         )  # (3 fingertips, 3)
-        hand_bodies = {m.body(C.PALM_BODY).id}
-        for b in range(m.nbody):
-            if m.body_parentid[b] in hand_bodies:
-                hand_bodies.add(b)
-        self._geom_is_hand = np.isin(m.geom_bodyid, list(hand_bodies))
-        self._geom_object = np.full(m.ngeom, -1)
-        for k, o in enumerate(OBJECT_NAMES):
-            self._geom_object[m.geom_bodyid == m.body(o).id] = k
+        self._touch_adr = np.array(
+            [m.sensor(f"{o}{C.OBJECT_TOUCH_SENSOR_SUFFIX}").adr[0] for o in OBJECT_NAMES]
+        )
+        self._deepest_adr = int(m.sensor(C.DEEPEST_CONTACT_SENSOR).adr[0])
         self._rest_z = np.array([object_spawn_height_m(OBJECTS[o]) for o in OBJECT_NAMES])
 
         self._osc = OperationalSpaceController(m, config.osc)
@@ -226,8 +220,6 @@ class BatchedGraspEnv:
         self._qpos = np.zeros((n, m.nq))
         self._qvel = np.zeros((n, m.nv))
         self._sens = np.zeros((n, m.nsensordata))
-        self._touching = np.zeros(n, dtype=bool)
-        self._penetration = np.zeros(n)
         self._physics_warning = np.zeros(n, dtype=bool)
         self._ctrl = np.zeros((n, m.nu))
         self.object_index = np.zeros(n, dtype=int)
@@ -338,6 +330,8 @@ class BatchedGraspEnv:
         self.episode_step += 1
 
         s = self._derive()
+        self._touching = self._sens[np.arange(self.num_envs), self._touch_adr[self.object_index]] > 0
+        self._penetration = np.maximum(0.0, -self._sens[:, self._deepest_adr])
         diverged = (
             self._physics_warning
             | ~np.isfinite(self._qpos).all(axis=1)
@@ -484,22 +478,8 @@ class BatchedGraspEnv:
         self._qvel[i] = d.qvel
         self._sens[i] = d.sensordata
         # MuJoCo resets a data whose state blew up and counts a warning (zeroed by mj_resetData).
-        self._physics_warning[i] = any(d.warning[w].number > 0 for w in _INSTABILITY_WARNINGS)
+        self._physics_warning[i] = d.warning.number[_INSTABILITY_WARNINGS].any()
         ctl.gather(d, i, self._osc_buf)
-        ncon = d.ncon
-        if ncon:
-            contact = d.contact
-            geom = contact.geom
-            target = self.object_index[i]
-            g0, g1 = geom[:, 0], geom[:, 1]
-            hand_obj = (self._geom_is_hand[g0] & (self._geom_object[g1] == target)) | (
-                self._geom_is_hand[g1] & (self._geom_object[g0] == target)
-            )
-            self._touching[i] = bool(hand_obj.any())
-            self._penetration[i] = max(0.0, -float(contact.dist.min()))
-        else:
-            self._touching[i] = False
-            self._penetration[i] = 0.0
 
     def _reset_env(self, i: int) -> None:
         """Start a new episode in env i with a seed drawn from its own stream."""

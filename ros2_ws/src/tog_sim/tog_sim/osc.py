@@ -97,6 +97,10 @@ class OperationalSpaceController:
         self._jacr = np.zeros((3, model.nv))
         self._full_mass = np.zeros((model.nv, model.nv))
         self._ix = np.ix_(self.dof_index, self.dof_index)
+        # Contiguous dofs (the usual case): slices instead of fancy indexing, cheaper per env.
+        contiguous = np.array_equal(self.dof_index, np.arange(self.dof_index[0], self.dof_index[0] + len(self.dof_index)))
+        self._dofs = slice(int(self.dof_index[0]), int(self.dof_index[-1]) + 1) if contiguous else self.dof_index
+        self._block = (self._dofs, self._dofs) if contiguous else self._ix
 
     def gather(self, data: mujoco.MjData, k: int, buffers: OSCBuffers) -> None:
         """Copy env k's arm Jacobian, mass matrix, bias and state into ``buffers`` row k.
@@ -105,13 +109,13 @@ class OperationalSpaceController:
         per controller: use one controller per worker thread (``copy_for_thread``).
         """
         mujoco.mj_jacSite(self.model, data, self._jacp, self._jacr, self.site_id)
-        buffers.jacobian[k, :3] = self._jacp[:, self.dof_index]
-        buffers.jacobian[k, 3:] = self._jacr[:, self.dof_index]
+        buffers.jacobian[k, :3] = self._jacp[:, self._dofs]
+        buffers.jacobian[k, 3:] = self._jacr[:, self._dofs]
         mujoco.mj_fullM(self.model, data, self._full_mass)
-        buffers.mass[k] = self._full_mass[self._ix]
-        buffers.bias[k] = data.qfrc_bias[self.dof_index]
+        buffers.mass[k] = self._full_mass[self._block]
+        buffers.bias[k] = data.qfrc_bias[self._dofs]
         buffers.arm_qpos[k] = data.qpos[self.qpos_index]
-        buffers.arm_qvel[k] = data.qvel[self.dof_index]
+        buffers.arm_qvel[k] = data.qvel[self._dofs]
 
     def copy_for_thread(self) -> OperationalSpaceController:
         """A controller with its own scratch arrays (for gathering in another thread)."""

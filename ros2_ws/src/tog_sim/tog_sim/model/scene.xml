@@ -69,7 +69,7 @@
                             <joint name="rh8d_wrist_adduction" axis="1 0 0" range="-0.7853981634 0.7853981634" damping="0.1" armature="0.01"/>
                             <geom name="rh8d_palm_geom" type="box" size="0.012 0.0425 0.048" pos="0 0.0425 0" contype="1" conaffinity="6" condim="3" friction="1 0.005 0.0001" rgba="0.2 0.2 0.22 1"/>
                             <site name="rh8d_palm_site" pos="-0.047 0.048 0.025" quat="0.5 -0.5 -0.5 0.5" size="0.006" rgba="0.2 0.9 0.2 0.6"/>
-                            <body name="rh8d_thumb_proximal" pos="-0.0083 0.0158 0.038" quat="-0.382683 0 0.92388 0">
+                            <body name="rh8d_thumb_proximal" pos="-0.0083 0.0158 0.038" quat="-0.258819 0 0.965926 0">
                               <joint name="rh8d_thumb_abduction" axis="0 -1 0" range="-0.6 0.7853981634" damping="0.02" armature="0.001"/>
                               <inertial pos="0.010795 0 0" mass="0.0377" diaginertia="1.52685e-06 2.22784e-06 2.22784e-06"/>
                               <joint name="rh8d_thumb_proximal" axis="0 0 1" range="0 0.8" damping="0.02" armature="0.001"/>
@@ -213,5 +213,9 @@
     <framepos name="middle_tip_pos" objtype="site" objname="rh8d_middle_tip_site"/>
     <framepos name="ring_tip_pos" objtype="site" objname="rh8d_ring_tip_site"/>
     <framepos name="little_tip_pos" objtype="site" objname="rh8d_little_tip_site"/>
+    <contact name="hammer_hand_contact" subtree1="rh8d_palm" body2="hammer" data="found" num="1"/>
+    <contact name="flashlight_hand_contact" subtree1="rh8d_palm" body2="flashlight" data="found" num="1"/>
+    <contact name="light_bulb_hand_contact" subtree1="rh8d_palm" body2="light_bulb" data="found" num="1"/>
+    <contact name="deepest_contact" data="dist" num="1" reduce="mindist"/>
   </sensor>
 </mujoco>
