@@ -22,6 +22,7 @@ setup(
     entry_points={
         "console_scripts": [
             "doctor = tog_policy.doctor:main",
+            "grasp = tog_policy.nodes.grasp:main",
         ],
     },
 )

@@ -22,6 +22,9 @@ setup(
     entry_points={
         "console_scripts": [
             "describe = tog_sim.describe:main",
+            "sim = tog_sim.nodes.sim:main",
+            "osc = tog_sim.nodes.osc:main",
+            "bringup = tog_sim.nodes.bringup:main",
         ],
     },
 )

@@ -1,0 +1,107 @@
+"""``ros2 run tog_policy grasp --intention {use,handoff}``: run the grasp policy on the graph.
+
+Loads the checkpoint (``--checkpoint DIR``, default the shipped policy; ``--scripted`` runs the
+scripted grasp instead), checks it against the running graph (observation/action layout, and
+the configuration fingerprint every node publishes on ``/tog/graph_config``), then for each
+episode resets the sim (``/sim/reset``), answers every ``/joint_states`` + ``/objects`` pair of
+the episode with ``/arm/twist_cmd`` and ``/hand/synergy_cmd`` (or ``/hand/joint_targets`` in
+joint mode) stamped with the state's stamp, and prints one line per episode. The last line is
+a JSON summary. Exit code: 0 if every episode succeeded, 1 otherwise, 2 on bad arguments.
+
+Intent precedence: a Grasp action goal's intent, then the latest ``/intention``, then
+``--intention``. An intent that arrives mid-episode applies from the next episode, unless
+``--allow-intent-switch`` (the policy was not trained on intent switches mid-episode). The
+intent in force is published on ``/intention`` (transient local).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import threading
+import time
+
+import numpy as np
+
+from tog_sim.constants import INTENTS
+from tog_sim.objects import OBJECT_NAMES
+
+
+def parse_args(argv: list[str] | None):
+    """The CLI; bad values exit 2 with the valid ones listed (argparse's own convention)."""
+    parser = argparse.ArgumentParser(prog="ros2 run tog_policy grasp", description=__doc__.splitlines()[0])
+    parser.add_argument("--intention", required=True, choices=INTENTS, help="post-grasp intent")
+    parser.add_argument("--object", default="hammer", choices=OBJECT_NAMES, help="object to grasp")
+    parser.add_argument("--episodes", type=int, default=1, help="number of episodes (>= 1)")
+    parser.add_argument("--seed", type=int, default=0, help="seed of the first episode (then +1 each)")
+    parser.add_argument("--checkpoint", default=None, help="policy checkpoint directory (default: shipped policy)")
+    parser.add_argument("--scripted", action="store_true", help="run the scripted grasp, not a learned policy")
+    parser.add_argument("--env-config", default="", help="EnvConfig YAML of the running sim (default: defaults)")
+    parser.add_argument("--timeout", type=float, default=60.0, help="wall-clock limit per episode (s)")
+    parser.add_argument("--allow-intent-switch", action="store_true",
+                        help="apply a new /intention mid-episode (untrained behaviour)")
+    parser.add_argument("--record", default=None, metavar="DIR", help="record each episode as an MCAP bag in DIR")
+    args, ros_args = parser.parse_known_args(argv)
+    if args.episodes < 1:
+        parser.error("--episodes must be >= 1")
+    if args.seed < 0 or args.seed >= 2**32:
+        parser.error("--seed must be in [0, 2**32)")
+    if args.scripted and args.checkpoint:
+        parser.error("--scripted and --checkpoint exclude each other")
+    unknown = [a for a in ros_args if not a.startswith("--ros-args")] if "--ros-args" not in ros_args else []
+    if unknown:
+        parser.error(f"unrecognized arguments: {' '.join(unknown)}")
+    return args, ros_args
+
+
+def main(argv: list[str] | None = None) -> int:
+    args, ros_args = parse_args(sys.argv[1:] if argv is None else argv)
+    import rclpy
+    from rclpy.executors import ExternalShutdownException, MultiThreadedExecutor
+
+    from tog_policy.nodes.grasp_node import GraspNode, SetupError
+
+    rclpy.init(args=[sys.argv[0], *ros_args])
+    node = None
+    code = 1
+    try:
+        try:
+            node = GraspNode(args)
+        except SetupError as exc:
+            print(f"grasp: error: {exc}", file=sys.stderr)
+            return 1
+        executor = MultiThreadedExecutor(num_threads=2)
+        executor.add_node(node)
+        spinner = threading.Thread(target=executor.spin, daemon=True)
+        spinner.start()
+        try:
+            results = node.run_episodes()
+        except SetupError as exc:
+            print(f"grasp: error: {exc}", file=sys.stderr)
+            return 1
+        for r in results:
+            print(r.line(), flush=True)
+        summary = {
+            "episodes": len(results),
+            "successes": sum(r.success for r in results),
+            "success_rate": float(np.mean([r.success for r in results])) if results else 0.0,
+            "intent_correct": sum(r.intent_correct for r in results if r.success),
+            "policy": node.runner.kind,
+            "results": [r.as_dict() for r in results],
+        }
+        print(json.dumps(summary), flush=True)
+        code = 0 if results and all(r.success for r in results) else 1
+    except (KeyboardInterrupt, ExternalShutdownException):
+        code = 130
+    finally:
+        if node is not None:
+            node.shutdown_recording()
+            node.destroy_node()
+        rclpy.try_shutdown()
+        time.sleep(0.05)
+    return code
+
+
+if __name__ == "__main__":
+    sys.exit(main())

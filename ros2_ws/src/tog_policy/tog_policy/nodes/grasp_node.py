@@ -1,0 +1,360 @@
+"""The grasp policy node: state in, commands out, one episode after another (see grasp.py)."""
+
+from __future__ import annotations
+
+import json
+import threading
+import time
+from dataclasses import asdict, dataclass
+
+import numpy as np
+from geometry_msgs.msg import TwistStamped
+from rclpy.callback_groups import MutuallyExclusiveCallbackGroup, ReentrantCallbackGroup
+from rclpy.node import Node
+from sensor_msgs.msg import JointState
+from std_msgs.msg import String
+from tog_msgs.msg import EpisodeStatus, GraspIntention, ObjectStates, SynergyCommand
+from tog_msgs.srv import ResetEpisode
+
+from tog_policy.runner import PolicyRunner
+from tog_sim.config import ConfigError, load_config
+from tog_sim.constants import FINGER_JOINT_NAMES, INTENTS
+from tog_sim.env import EnvConfig
+from tog_sim.nodes.common import LATCHED, RELIABLE, PublishCounts, quat_xyzw_to_wxyz, stamp_to_ns
+from tog_sim.objects import OBJECT_NAMES
+from tog_sim.topics import (
+    ARM_TWIST_CMD,
+    EPISODE_STATUS,
+    GRAPH_CONFIG,
+    HAND_JOINT_TARGETS,
+    HAND_SYNERGY_CMD,
+    INTENTION,
+    JOINT_STATES,
+    OBJECTS,
+)
+
+WATCHDOG_PERIODS = 5
+"""Stop commanding after this many control periods without /joint_states."""
+
+
+class SetupError(RuntimeError):
+    """The graph or the checkpoint cannot be used; the message says why and what to do."""
+
+
+@dataclass
+class EpisodeResult:
+    """One episode's outcome, as printed."""
+
+    episode_id: int
+    object: str
+    intent: str
+    seed: int
+    success: bool
+    lifted: bool
+    lift_height_m: float
+    distance_to_intent_target_m: float
+    distance_to_other_target_m: float
+    steps: int
+    message: str = ""
+
+    @property
+    def intent_correct(self) -> bool:
+        return self.distance_to_intent_target_m < self.distance_to_other_target_m
+
+    def line(self) -> str:
+        return (f"episode {self.episode_id}: {self.object} {self.intent} seed {self.seed}: "
+                f"{'SUCCESS' if self.success else 'FAILED'} lifted={self.lifted} lift={self.lift_height_m:.3f} m "
+                f"d_intent={self.distance_to_intent_target_m:.3f} m d_other={self.distance_to_other_target_m:.3f} m"
+                + (f" ({self.message})" if self.message else ""))
+
+    def as_dict(self) -> dict:
+        return asdict(self)
+
+
+class GraspNode(Node):
+    """Answers the sim's states with policy commands; runs episodes on request."""
+
+    def __init__(self, args):
+        super().__init__("grasp_policy")
+        self.args = args
+        try:
+            self.env_config = load_config(EnvConfig, args.env_config or None)
+        except ConfigError as exc:
+            raise SetupError(str(exc)) from exc
+        decoder = None
+        if self.env_config.hand_action_mode != "joint":
+            decoder = _load_decoder(self.env_config)
+        checkpoint = None if args.scripted else (args.checkpoint or _default_checkpoint())
+        try:
+            self.runner = PolicyRunner(self.env_config, checkpoint, decoder)
+        except (OSError, ValueError) as exc:
+            raise SetupError(f"cannot load the policy: {exc}") from exc
+        self.decoder = decoder
+        self.period_s = 1.0 / self.env_config.control_hz
+        self.counts = PublishCounts(self)
+        self.lock = threading.Lock()
+        fast = MutuallyExclusiveCallbackGroup()
+        self.pub_twist = self.create_publisher(TwistStamped, ARM_TWIST_CMD, RELIABLE)
+        self.pub_synergy = self.create_publisher(SynergyCommand, HAND_SYNERGY_CMD, RELIABLE)
+        self.pub_fingers = self.create_publisher(JointState, HAND_JOINT_TARGETS, RELIABLE)
+        self.pub_intention = self.create_publisher(GraspIntention, INTENTION, LATCHED)
+        self.create_subscription(JointState, JOINT_STATES, self.on_joint_state, RELIABLE, callback_group=fast)
+        self.create_subscription(ObjectStates, OBJECTS, self.on_objects, RELIABLE, callback_group=fast)
+        self.create_subscription(EpisodeStatus, EPISODE_STATUS, self.on_status, RELIABLE, callback_group=fast)
+        self.create_subscription(GraspIntention, INTENTION, self.on_intention, LATCHED)
+        self.create_subscription(String, GRAPH_CONFIG, self.on_graph_config, LATCHED)
+        self.reset_client = self.create_client(ResetEpisode, "/sim/reset", callback_group=ReentrantCallbackGroup())
+        self.graph_config: dict[str, dict] = {}
+        self.topic_intent: str | None = None
+        self.goal_intent: str | None = None
+        self.intent = args.intention
+        self._states: dict[int, JointState] = {}
+        self._objects: dict[int, ObjectStates] = {}
+        self._status: dict[int, EpisodeStatus] = {}
+        self._episode: int | None = None  # sim episode id we command
+        self._answered: tuple[int, tuple] | None = None  # (stamp, published messages) for republishing
+        self._final: EpisodeStatus | None = None
+        self._done = threading.Event()
+        self.last_state_time = time.monotonic()
+        self.watchdog_tripped = ""
+        self.recorder = None
+        self.create_timer(self.period_s, self.on_watchdog)
+
+    # ---------------------------------------------------------------- intent
+
+    def on_intention(self, msg: GraspIntention) -> None:
+        if msg.intention >= len(INTENTS):
+            self.get_logger().warning(f"ignored /intention with out-of-range value {msg.intention} "
+                                      f"(valid: 0 use, 1 handoff)")
+            return
+        if msg.header.frame_id == "tog_policy_in_force":
+            return  # our own republication of the intent in force
+        self.topic_intent = INTENTS[msg.intention]
+        if self._episode is not None and not self.args.allow_intent_switch:
+            self.get_logger().info(f"intent {self.topic_intent} applies from the next episode")
+        elif self._episode is not None:
+            self._apply_intent_now()
+
+    def _apply_intent_now(self) -> None:
+        self.intent = self.goal_intent or self.topic_intent or self.args.intention
+        self.runner.new_episode(self._episode or 0, self._object, self.intent)
+        self.publish_intent()
+
+    def intent_in_force(self) -> str:
+        """Goal intent > latest /intention > --intention."""
+        return self.goal_intent or self.topic_intent or self.args.intention
+
+    def publish_intent(self) -> None:
+        msg = GraspIntention(intention=INTENTS.index(self.intent), object_name=self._object)
+        msg.header.frame_id = "tog_policy_in_force"
+        msg.header.stamp = self.get_clock().now().to_msg()
+        self.counts.publish(self.pub_intention, msg)
+
+    # ---------------------------------------------------------------- graph config
+
+    def on_graph_config(self, msg: String) -> None:
+        try:
+            data = json.loads(msg.data)
+            self.graph_config[str(data["node"])] = dict(data["fields"])
+        except (ValueError, KeyError, TypeError):
+            self.get_logger().warning("ignored a malformed /tog/graph_config message", throttle_duration_sec=5.0)
+
+    def check_graph(self, timeout_s: float = 10.0) -> None:
+        """Refuse a graph whose configuration differs from the checkpoint's fingerprint."""
+        deadline = time.monotonic() + timeout_s
+        need = {"sim"} | ({"synergy_decoder"} if self.decoder is not None else set())
+        while not need <= set(self.graph_config) and time.monotonic() < deadline:
+            time.sleep(0.05)
+        missing = need - set(self.graph_config)
+        if missing:
+            raise SetupError(f"no /tog/graph_config from {', '.join(sorted(missing))} within {timeout_s} s: "
+                             "is the graph up? (ros2 run tog_sim bringup)")
+        expected = self.expected_fingerprint()
+        for node, fields in sorted(self.graph_config.items()):
+            for key, value in fields.items():
+                if key in expected and _differs(expected[key], value):
+                    raise SetupError(f"graph field {key!r} from node {node!r} is {value!r}, the policy was built "
+                                     f"for {expected[key]!r}: start the graph with the checkpoint's configuration")
+
+    def expected_fingerprint(self) -> dict:
+        from tog_sim.graph import graph_fingerprint
+
+        fp = dict(graph_fingerprint(self.env_config))
+        if self.decoder is not None:
+            fp["synergy_sha256"] = self.decoder.sha256
+        if self.runner.policy is not None:
+            fp.update({k: v for k, v in self.runner.policy.fingerprint.items() if k in fp})
+        return fp
+
+    # ---------------------------------------------------------------- state -> commands
+
+    def on_joint_state(self, msg: JointState) -> None:
+        self.last_state_time = time.monotonic()
+        self._remember(self._states, msg)
+
+    def on_objects(self, msg: ObjectStates) -> None:
+        self._remember(self._objects, msg)
+
+    def on_status(self, msg: EpisodeStatus) -> None:
+        with self.lock:
+            if msg.done:
+                if self._episode is not None and msg.episode_id == self._episode:
+                    self._final = msg
+                    self._done.set()
+                return
+        self._remember(self._status, msg)
+
+    def _remember(self, store: dict, msg) -> None:
+        stamp = stamp_to_ns(msg.header.stamp)
+        with self.lock:
+            store[stamp] = msg
+            while len(store) > 16:
+                del store[min(store)]
+        self._try_answer(stamp)
+
+    def _try_answer(self, stamp: int) -> None:
+        with self.lock:
+            if self._episode is None or self.watchdog_tripped:
+                return
+            if self._answered is not None and self._answered[0] == stamp:
+                for pub, msg in self._answered[1]:  # a republished state: same answer again
+                    self.counts.publish(pub, msg)
+                return
+            if self._answered is not None and stamp < self._answered[0]:
+                return  # older than what we answered (stamped before the reset or reordered)
+            state, objects, status = self._states.get(stamp), self._objects.get(stamp), self._status.get(stamp)
+            if state is None or objects is None or status is None or status.episode_id != self._episode:
+                return
+            try:
+                out = self._compute(state, objects, status)
+            except (ValueError, IndexError, KeyError) as exc:
+                self.get_logger().error(f"cannot build the observation from the messages: {exc}",
+                                        throttle_duration_sec=1.0)
+                return
+            self._answered = (stamp, out)
+            for pub, msg in out:
+                self.counts.publish(pub, msg)
+
+    def _compute(self, state: JointState, objects: ObjectStates, status: EpisodeStatus):
+        poses = {n: p for n, p in zip(objects.names, objects.poses)}
+        object_poses = [
+            (np.array([poses[o].position.x, poses[o].position.y, poses[o].position.z]),
+             np.array(quat_xyzw_to_wxyz((poses[o].orientation.x, poses[o].orientation.y,
+                                         poses[o].orientation.z, poses[o].orientation.w))))
+            for o in OBJECT_NAMES
+        ]
+        obs = self.runner.observe(state.name, state.position, state.velocity, object_poses, status.step)
+        cmd = self.runner.commands(self.runner.act(obs))
+        twist = TwistStamped()
+        twist.header = state.header
+        (twist.twist.linear.x, twist.twist.linear.y, twist.twist.linear.z,
+         twist.twist.angular.x, twist.twist.angular.y, twist.twist.angular.z) = (float(x) for x in cmd.twist)
+        if cmd.latent is not None:
+            hand = SynergyCommand(latent=[float(x) for x in cmd.latent], step=int(status.step))
+            hand.header = state.header
+            return ((self.pub_twist, twist), (self.pub_synergy, hand))
+        hand = JointState(name=list(FINGER_JOINT_NAMES), position=[float(x) for x in cmd.finger_targets])
+        hand.header = state.header
+        return ((self.pub_twist, twist), (self.pub_fingers, hand))
+
+    def on_watchdog(self) -> None:
+        if self._episode is None:
+            return
+        silent = time.monotonic() - self.last_state_time
+        if silent > WATCHDOG_PERIODS * self.period_s and not self.watchdog_tripped:
+            self.watchdog_tripped = f"no /joint_states for {silent:.2f} s: stopped commanding"
+            self.get_logger().error(f"{self.watchdog_tripped} (is the sim running?)")
+        elif silent <= WATCHDOG_PERIODS * self.period_s and self.watchdog_tripped:
+            self.get_logger().info("joint states are back: commanding again")
+            self.watchdog_tripped = ""
+
+    # ---------------------------------------------------------------- episodes
+
+    @property
+    def _object(self) -> str:
+        return getattr(self, "_current_object", self.args.object)
+
+    def reset_sim(self, object_name: str, intent: str, seed: int, timeout_s: float = 10.0):
+        if not self.reset_client.wait_for_service(timeout_sec=timeout_s):
+            raise SetupError("no /sim/reset service: start the graph first (ros2 run tog_sim bringup)")
+        future = self.reset_client.call_async(ResetEpisode.Request(
+            object_name=object_name, intention=INTENTS.index(intent), seed=seed))
+        deadline = time.monotonic() + timeout_s
+        while not future.done():
+            if time.monotonic() > deadline:
+                raise SetupError("/sim/reset did not answer in time")
+            time.sleep(0.005)
+        response = future.result()
+        if not response.success:
+            raise SetupError(f"/sim/reset refused: {response.message}")
+        return response
+
+    def run_episode(self, object_name: str, seed: int, timeout_s: float) -> EpisodeResult:
+        """Reset, command until the sim reports done (or the timeout), return the outcome."""
+        self.intent = self.intent_in_force()
+        self._current_object = object_name
+        with self.lock:
+            self._episode = None
+            self._answered = None
+            self._final = None
+            self._done.clear()
+            self._states.clear()
+            self._objects.clear()
+            self._status.clear()
+        response = self.reset_sim(object_name, self.intent, seed)
+        episode_id = int(response.message.split(":")[0].split()[-1])
+        self.runner.new_episode(episode_id, object_name, self.intent)
+        self.publish_intent()
+        with self.lock:
+            self._episode = episode_id
+        self.last_state_time = time.monotonic()
+        # the state of the reset may have arrived before we knew the episode id
+        for stamp in sorted(self._status):
+            self._try_answer(stamp)
+        finished = self._done.wait(timeout_s)
+        with self.lock:
+            final, self._episode = self._final, None
+        if not finished or final is None:
+            why = self.watchdog_tripped or f"no end of episode within {timeout_s} s"
+            return EpisodeResult(episode_id, object_name, self.intent, seed, False, False, float("nan"),
+                                 float("nan"), float("nan"), 0, why)
+        return EpisodeResult(episode_id, object_name, self.intent, seed, bool(final.success), bool(final.lifted),
+                             final.lift_height_m, final.distance_to_target_m,
+                             final.distance_to_other_target_m, int(final.step))
+
+    def run_episodes(self) -> list[EpisodeResult]:
+        self.check_graph()
+        return [self.run_episode(self.args.object, self.args.seed + k, self.args.timeout)
+                for k in range(self.args.episodes)]
+
+    def shutdown_recording(self) -> None:
+        if self.recorder is not None:
+            self.recorder.close_current("shutdown")
+
+
+def _differs(a, b) -> bool:
+    if isinstance(a, float) or isinstance(b, float):
+        try:
+            return abs(float(a) - float(b)) > 1e-12
+        except (TypeError, ValueError):
+            return True
+    return a != b
+
+
+def _load_decoder(config: EnvConfig):
+    from tog_synergy.artifacts import default_path
+    from tog_synergy.models import load_synergy
+
+    try:
+        return load_synergy(default_path(config.hand_action_mode, config.stand_in_latent_dim))
+    except (OSError, ValueError) as exc:
+        raise SetupError(f"cannot load the synergy artifact: {exc} (make synergy)") from exc
+
+
+def _default_checkpoint() -> str:
+    from tog_policy.checkpoint import default_checkpoint_dir
+
+    path = default_checkpoint_dir()
+    if not path.is_dir():
+        raise SetupError(f"no shipped policy at {path}; pass --checkpoint DIR or --scripted")
+    return str(path)

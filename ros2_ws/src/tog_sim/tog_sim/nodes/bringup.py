@@ -1,0 +1,123 @@
+"""``ros2 run tog_sim bringup``: start the graph's sim, osc and decoder nodes.
+
+Each node runs as its own process (default; a crash or kill of one leaves the others
+running, and bringup restarts it after ``--respawn-delay`` seconds), or all three composed in
+one process on a multi-threaded executor (``--composed``). Every node gets the parameters
+YAML (``--params-file``, default the package's ``config/graph.yaml``) and ``use_sim_time``.
+Ctrl-C or SIGTERM stops every node and exits 0 (no traceback).
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+NODES = (("tog_sim", "sim"), ("tog_sim", "osc"), ("tog_synergy", "decoder"))
+DEFAULT_PARAMS = Path(__file__).resolve().parents[1] / "config" / "graph.yaml"
+
+
+def executable(package: str, name: str) -> str:
+    """The installed executable, found as ``ros2 run`` finds it (ament index, lib/<pkg>/<exe>)."""
+    from ament_index_python.packages import get_package_prefix
+
+    path = os.path.join(get_package_prefix(package), "lib", package, name)
+    if not os.access(path, os.X_OK):
+        raise FileNotFoundError(f"{path} not found: build the workspace (make setup)")
+    return path
+
+
+def ros_args(params_file: Path, extra: list[str]) -> list[str]:
+    return ["--ros-args", "--params-file", str(params_file), "-p", "use_sim_time:=true", *extra]
+
+
+def run_processes(params_file: Path, respawn_delay_s: float, extra: list[str]) -> int:
+    """Start each node as a child process; restart any that dies until we are told to stop."""
+    stopping = False
+
+    def stop(_signum, _frame):
+        nonlocal stopping
+        stopping = True
+
+    signal.signal(signal.SIGINT, stop)
+    signal.signal(signal.SIGTERM, stop)
+    argv = {name: [executable(pkg, name), *ros_args(params_file, extra)] for pkg, name in NODES}
+    children = {name: subprocess.Popen(cmd) for name, cmd in argv.items()}
+    died_at: dict[str, float] = {}
+    print(f"bringup: started {', '.join(f'{n} (pid {p.pid})' for n, p in children.items())}", flush=True)
+    while not stopping:
+        time.sleep(0.1)
+        for name, proc in children.items():
+            if proc.poll() is None:
+                continue
+            if name not in died_at:
+                died_at[name] = time.monotonic()
+                print(f"bringup: {name} exited with {proc.returncode}; restarting in {respawn_delay_s} s", flush=True)
+            elif respawn_delay_s >= 0 and time.monotonic() - died_at[name] >= respawn_delay_s and not stopping:
+                children[name] = subprocess.Popen(argv[name])
+                del died_at[name]
+                print(f"bringup: restarted {name} (pid {children[name].pid})", flush=True)
+    for proc in children.values():
+        if proc.poll() is None:
+            proc.send_signal(signal.SIGINT)
+    deadline = time.monotonic() + 10.0
+    for proc in children.values():
+        try:
+            proc.wait(max(0.1, deadline - time.monotonic()))
+        except subprocess.TimeoutExpired:
+            proc.kill()
+            proc.wait()
+    print("bringup: all nodes stopped", flush=True)
+    return 0
+
+
+def run_composed(params_file: Path, extra: list[str]) -> int:
+    """All nodes in this process on one multi-threaded executor."""
+    import rclpy
+    from rclpy.executors import ExternalShutdownException, MultiThreadedExecutor
+
+    from tog_sim.nodes.osc import OSCNode
+    from tog_sim.nodes.sim import SimNode
+    from tog_synergy.nodes.decoder import SynergyDecoderNode
+
+    rclpy.init(args=[sys.argv[0], *ros_args(params_file, extra)])
+    nodes = []
+    try:
+        nodes = [SimNode(), OSCNode(), SynergyDecoderNode()]
+        executor = MultiThreadedExecutor(num_threads=4)
+        for node in nodes:
+            executor.add_node(node)
+        print("bringup: composed sim, osc, decoder in one process", flush=True)
+        executor.spin()
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    finally:
+        for node in nodes:
+            node.destroy_node()
+        rclpy.try_shutdown()
+    return 0
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(prog="ros2 run tog_sim bringup", description=__doc__.splitlines()[0])
+    parser.add_argument("--params-file", type=Path, default=DEFAULT_PARAMS, help="ROS parameters YAML")
+    parser.add_argument("--composed", action="store_true", help="one process, multi-threaded executor")
+    parser.add_argument("--respawn-delay", type=float, default=1.0,
+                        help="seconds before a dead node is restarted (negative: never)")
+    parser.add_argument("-p", "--param", action="append", default=[], metavar="NAME:=VALUE",
+                        help="extra parameter for every node")
+    args = parser.parse_args(argv)
+    if not args.params_file.is_file():
+        parser.error(f"parameters file {args.params_file} does not exist")
+    extra = [x for p in args.param for x in ("-p", p)]
+    if args.composed:
+        return run_composed(args.params_file, extra)
+    return run_processes(args.params_file, args.respawn_delay, extra)
+
+
+if __name__ == "__main__":
+    sys.exit(main())

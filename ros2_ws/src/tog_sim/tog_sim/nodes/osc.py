@@ -1,0 +1,146 @@
+"""``ros2 run tog_sim osc``: end-effector twists in, arm joint torques out.
+
+Subscribes ``/arm/twist_cmd`` (geometry_msgs/TwistStamped: the palm frame's velocity in m/s
+and rad/s in the robot base frame, i.e. the policy's displacement for one control period
+divided by that period) and ``/joint_states``; publishes ``/arm/effort_cmd``
+(sensor_msgs/JointState, the 7 arm joints by name, efforts in N m) stamped with the stamp
+of the joint state it answers. The torques come from ``tog_sim.osc``, the same controller
+the trainer's env runs, on this node's own copy of the model set to the received joint state.
+
+A NaN, inf or over-limit twist is rejected (throttled error) and the arm holds its pose: the
+OSC runs with a zero displacement. Gains are ROS parameters generated from ``OSCConfig`` and
+validated by it on every change.
+"""
+
+from __future__ import annotations
+
+import sys
+from collections import OrderedDict
+from dataclasses import asdict
+
+import mujoco
+import numpy as np
+from geometry_msgs.msg import TwistStamped
+from rcl_interfaces.msg import ParameterDescriptor
+from rclpy.node import Node
+from sensor_msgs.msg import JointState
+
+from tog_sim import commands
+from tog_sim.config import ConfigError, load_config
+from tog_sim.constants import ARM_JOINT_NAMES
+from tog_sim.env import EnvConfig
+from tog_sim.nodes.common import (
+    RELIABLE,
+    ConfigParameters,
+    PublishCounts,
+    publish_graph_config,
+    run_node,
+    stamp_to_ns,
+)
+from tog_sim.osc import OperationalSpaceController, OSCConfig
+from tog_sim.scene import build_model
+from tog_sim.topics import ARM_EFFORT_CMD, ARM_TWIST_CMD, JOINT_STATES
+
+_PENDING = 8  # joint states / twists kept while waiting for their partner
+
+
+class OSCNode(Node):
+    """Turns arm twists into joint torques (see the module docstring)."""
+
+    def __init__(self) -> None:
+        super().__init__("osc")
+        config_path = self.declare_parameter(
+            "env_config", "", ParameterDescriptor(description="EnvConfig YAML of the graph; empty = defaults")).value
+        try:
+            env = load_config(EnvConfig, config_path or None)
+        except ConfigError as exc:
+            raise ValueError(str(exc)) from exc
+        self.control_hz = env.control_hz
+        self.control_period_s = 1.0 / env.control_hz
+        self.max_linear = self.declare_parameter(
+            "max_linear_m_s", 2.0, ParameterDescriptor(description="twists faster than this are rejected")).value
+        self.max_angular = self.declare_parameter(
+            "max_angular_rad_s", 20.0, ParameterDescriptor(description="twists faster than this are rejected")).value
+        self.model = build_model(env.physics)
+        self.data = mujoco.MjData(self.model)
+        self.gains = ConfigParameters(self, OSCConfig, "gains.", initial=env.osc, on_change=self._set_gains)
+        self.controller = OperationalSpaceController(self.model, self.gains.config)
+        self.joint_qpos = {n: self.model.jnt_qposadr[self.model.joint(n).id] for n in _robot_joints(self.model)}
+        self.joint_dof = {n: self.model.jnt_dofadr[self.model.joint(n).id] for n in _robot_joints(self.model)}
+        self.states: OrderedDict[int, JointState] = OrderedDict()
+        self.twists: OrderedDict[int, TwistStamped] = OrderedDict()
+        self.counts = PublishCounts(self)
+        self.rejected = 0
+        self.publisher = self.create_publisher(JointState, ARM_EFFORT_CMD, RELIABLE)
+        self.create_subscription(JointState, JOINT_STATES, self.on_joint_state, RELIABLE)
+        self.create_subscription(TwistStamped, ARM_TWIST_CMD, self.on_twist, RELIABLE)
+        self._publish_config()
+
+    def _set_gains(self, config: OSCConfig) -> None:
+        self.controller = OperationalSpaceController(self.model, config)
+        self._publish_config()
+
+    def _publish_config(self) -> None:
+        fields = {f"osc.{k}": v for k, v in asdict(self.gains.config).items()}
+        fields["control_hz"] = self.control_hz
+        publish_graph_config(self, fields)
+
+    def on_joint_state(self, msg: JointState) -> None:
+        stamp = stamp_to_ns(msg.header.stamp)
+        _remember(self.states, stamp, msg)
+        if stamp in self.twists:
+            self.answer(msg, self.twists.pop(stamp))
+
+    def on_twist(self, msg: TwistStamped) -> None:
+        stamp = stamp_to_ns(msg.header.stamp)
+        if stamp in self.states:
+            self.answer(self.states.pop(stamp), msg)
+        else:
+            _remember(self.twists, stamp, msg)
+
+    def displacement(self, msg: TwistStamped) -> np.ndarray:
+        """The commanded displacement for one control period, or zeros (hold) for a bad twist."""
+        twist = commands.twist_array(msg.twist)
+        reason = commands.twist_rejection(twist, self.max_linear, self.max_angular)
+        if reason:
+            self.rejected += 1
+            self.get_logger().error(f"rejected twist: {reason}; holding the arm ({self.rejected} rejected so far)",
+                                    throttle_duration_sec=1.0)
+            return np.zeros(6)
+        return commands.twist_to_displacement(twist, self.control_period_s)
+
+    def answer(self, state: JointState, twist: TwistStamped) -> None:
+        try:
+            for name, q, v in zip(state.name, state.position, state.velocity):
+                if name in self.joint_qpos:
+                    self.data.qpos[self.joint_qpos[name]] = q
+                    self.data.qvel[self.joint_dof[name]] = v
+        except (IndexError, TypeError):
+            self.get_logger().error("malformed /joint_states (names, positions, velocities differ in length)",
+                                    throttle_duration_sec=1.0)
+            return
+        mujoco.mj_forward(self.model, self.data)
+        torques = self.controller.torques_for_data(self.data, self.displacement(twist))
+        out = JointState(name=list(ARM_JOINT_NAMES), effort=[float(t) for t in torques])
+        out.header.stamp = state.header.stamp
+        out.header.frame_id = state.header.frame_id
+        self.counts.publish(self.publisher, out)
+
+
+def _robot_joints(model: mujoco.MjModel) -> list[str]:
+    """Hinge joints of the robot (everything but the objects' free joints)."""
+    return [model.joint(j).name for j in range(model.njnt) if model.jnt_type[j] == mujoco.mjtJoint.mjJNT_HINGE]
+
+
+def _remember(store: OrderedDict, key: int, value) -> None:
+    store[key] = value
+    while len(store) > _PENDING:
+        store.popitem(last=False)
+
+
+def main() -> int:
+    return run_node(OSCNode)
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,311 @@
+"""``ros2 run tog_sim sim``: the MuJoCo grasp scene as a ROS 2 node.
+
+Publishes ``/clock``, ``/joint_states`` (all 26 joints by model name: positions, velocities,
+actuator efforts), ``/objects`` (the three object frames in the robot base frame),
+``/episode_status``, ``/tf`` and the latched ``/tog/graph_config``. Subscribes
+``/arm/effort_cmd`` (efforts of the 7 arm joints, by name) and ``/hand/joint_targets``
+(positions of the 16 finger joints, by name). Services: ``/sim/reset``
+(tog_msgs/ResetEpisode), ``/sim/pause`` (std_srvs/SetBool), ``/sim/step`` (std_srvs/Trigger,
+one control period while paused), ``/sim/stats`` (std_srvs/Trigger, JSON counters).
+
+The physics is ``tog_sim.env.BatchedGraspEnv`` at batch size 1: the trainer's env itself,
+driven by commands instead of policy actions.
+
+Modes (parameter ``mode``):
+- ``lockstep``: every command copies the stamp of the ``/joint_states`` it answers; the sim
+  advances one control period only when it holds both commands for the current stamp, and
+  republishes the current state every ``republish_period_s`` while it waits.
+- ``realtime``: steps against the wall clock (times ``real_time_factor``) with the latest
+  commands. A missing or stale arm command falls back to a gravity-compensated hold of the
+  arm's configuration (never the last torque); missing finger targets keep the last ones.
+  Both are counted in ``/sim/stats``.
+An invalid command (missing joint names, NaN) is refused with a throttled error and treated
+like a missing one. The node never dies on bad input.
+"""
+
+from __future__ import annotations
+
+import json
+import sys
+import time
+
+import numpy as np
+from geometry_msgs.msg import Pose, TransformStamped, Twist
+from rcl_interfaces.msg import ParameterDescriptor
+from rclpy.node import Node
+from rosgraph_msgs.msg import Clock
+from sensor_msgs.msg import JointState
+from std_srvs.srv import SetBool, Trigger
+from tog_msgs.msg import EpisodeStatus, ObjectStates
+from tog_msgs.srv import ResetEpisode
+
+from tog_sim import constants as C
+from tog_sim.config import ConfigError, load_config
+from tog_sim.env import EnvConfig
+from tog_sim.graph import GraphSimulation, graph_fingerprint
+from tog_sim.nodes.common import (
+    RELIABLE,
+    PublishCounts,
+    ns_to_stamp,
+    publish_graph_config,
+    quat_wxyz_to_xyzw,
+    run_node,
+    stamp_to_ns,
+)
+from tog_sim.objects import OBJECT_NAMES
+from tog_sim.topics import (
+    ARM_EFFORT_CMD,
+    CLOCK,
+    EPISODE_STATUS,
+    HAND_JOINT_TARGETS,
+    JOINT_STATES,
+    OBJECTS,
+    TF,
+)
+
+BASE_FRAME = "base_link"
+
+
+class SimNode(Node):
+    """Steps the scene and speaks the graph's topics (see the module docstring)."""
+
+    def __init__(self) -> None:
+        super().__init__("sim")
+        p = self.declare_parameter
+        self.mode = p("mode", "lockstep", ParameterDescriptor(description="lockstep or realtime")).value
+        if self.mode not in ("lockstep", "realtime"):
+            raise ValueError(f"mode must be lockstep or realtime, got {self.mode!r}")
+        self.rtf = float(p("real_time_factor", 1.0, ParameterDescriptor(description="realtime mode speed")).value)
+        self.republish_s = float(p("republish_period_s", 0.1, ParameterDescriptor(
+            description="lockstep: republish the state this often while waiting for commands (s)")).value)
+        config_path = p("env_config", "", ParameterDescriptor(description="EnvConfig YAML; empty = defaults")).value
+        try:
+            config = load_config(EnvConfig, config_path or None)
+        except ConfigError as exc:
+            raise ValueError(str(exc)) from exc
+        self.sim = GraphSimulation(config)
+        self.period_ns = self.sim.control_period_ns
+        self.counts = PublishCounts(self)
+        self.pub_clock = self.create_publisher(Clock, CLOCK, RELIABLE)
+        self.pub_joints = self.create_publisher(JointState, JOINT_STATES, RELIABLE)
+        self.pub_objects = self.create_publisher(ObjectStates, OBJECTS, RELIABLE)
+        self.pub_status = self.create_publisher(EpisodeStatus, EPISODE_STATUS, RELIABLE)
+        self.create_subscription(JointState, ARM_EFFORT_CMD, self.on_effort, RELIABLE)
+        self.create_subscription(JointState, HAND_JOINT_TARGETS, self.on_targets, RELIABLE)
+        self.create_service(ResetEpisode, "/sim/reset", self.on_reset)
+        self.create_service(SetBool, "/sim/pause", self.on_pause)
+        self.create_service(Trigger, "/sim/step", self.on_single_step)
+        self.create_service(Trigger, "/sim/stats", self.on_stats)
+        self.tf = None
+        try:  # /tf needs tf2_msgs (the real package, or the workspace's stand-in)
+            from tf2_msgs.msg import TFMessage
+
+            self.tf = (TFMessage, self.create_publisher(TFMessage, TF, RELIABLE))
+        except ImportError:
+            self.get_logger().warning("tf2_msgs not found: /tf is not published")
+        self.paused = False
+        self.arm_cmd: tuple[int, np.ndarray] | None = None  # (stamp ns, efforts)
+        self.finger_cmd: tuple[int, np.ndarray] | None = None
+        self.published_at = time.monotonic()
+        self.stats = {"steps": 0, "held_arm": 0, "held_fingers": 0, "rejected_commands": 0, "republished": 0,
+                      "command_latency_ms": [], "missed_periods": 0}
+        publish_graph_config(self, graph_fingerprint(config))
+        self.sim.reset("hammer", "use", 0)
+        self.publish_state()
+        if self.mode == "lockstep":
+            self.create_timer(self.republish_s, self.on_republish_timer)
+        else:
+            self.create_timer(self.period_ns * 1e-9 / self.rtf, self.on_realtime_tick)
+        self.get_logger().info(f"{self.mode} at {1e9 / self.period_ns:g} Hz control, physics dt "
+                               f"{config.physics.timestep_s} s x {config.substeps} substeps")
+
+    # ---------------------------------------------------------------- publishing
+
+    def publish_state(self) -> None:
+        """Publish clock, joint states, objects, status and frames of the current step."""
+        s = self.sim
+        stamp_ns = s.time_ns
+        clock = Clock()
+        ns_to_stamp(stamp_ns, clock.clock)
+        self.counts.publish(self.pub_clock, clock)
+        joints = JointState(name=list(C.ALL_JOINT_NAMES))
+        ns_to_stamp(stamp_ns, joints.header.stamp)
+        joints.header.frame_id = BASE_FRAME
+        q, v, e = s.joint_state()
+        joints.position, joints.velocity, joints.effort = q.tolist(), v.tolist(), e.tolist()
+        self.counts.publish(self.pub_joints, joints)
+        objects = ObjectStates(names=list(OBJECT_NAMES))
+        objects.header = joints.header
+        for pos, quat, lin, ang in s.object_states():
+            pose, twist = Pose(), Twist()
+            pose.position.x, pose.position.y, pose.position.z = (float(x) for x in pos)
+            (pose.orientation.x, pose.orientation.y, pose.orientation.z,
+             pose.orientation.w) = quat_wxyz_to_xyzw(quat)
+            twist.linear.x, twist.linear.y, twist.linear.z = (float(x) for x in lin)
+            twist.angular.x, twist.angular.y, twist.angular.z = (float(x) for x in ang)
+            objects.poses.append(pose)
+            objects.twists.append(twist)
+        self.counts.publish(self.pub_objects, objects)
+        st = s.status()
+        status = EpisodeStatus(episode_id=st.episode_id, step=st.step, object_name=st.object_name,
+                               intention=st.intent_index, lift_height_m=st.lift_height_m,
+                               distance_to_target_m=st.distance_to_target_m,
+                               distance_to_other_target_m=st.distance_to_other_target_m, lifted=st.lifted,
+                               done=st.done, success=st.success)
+        status.header = joints.header
+        self.counts.publish(self.pub_status, status)
+        if self.tf is not None:
+            self.counts.publish(self.tf[1], self.tf_message(joints.header.stamp))
+        self.published_at = time.monotonic()
+
+    def tf_message(self, stamp):
+        """tf2_msgs/TFMessage: every body, the palm frame and the objects as children of base_link."""
+        msg = self.tf[0]()
+        for name, pos, quat in self.sim.frames():
+            t = TransformStamped()
+            t.header.stamp = stamp
+            t.header.frame_id = BASE_FRAME
+            t.child_frame_id = name
+            t.transform.translation.x, t.transform.translation.y, t.transform.translation.z = (float(x) for x in pos)
+            (t.transform.rotation.x, t.transform.rotation.y, t.transform.rotation.z,
+             t.transform.rotation.w) = quat_wxyz_to_xyzw(quat)
+            msg.transforms.append(t)
+        return msg
+
+    # ---------------------------------------------------------------- commands
+
+    def _parse(self, msg: JointState, names: tuple[str, ...], field: str) -> np.ndarray | None:
+        values = getattr(msg, field)
+        index = {n: k for k, n in enumerate(msg.name)}
+        missing = [n for n in names if n not in index]
+        reason = ""
+        if missing:
+            reason = f"missing joints {', '.join(missing[:3])}{'...' if len(missing) > 3 else ''}"
+        elif len(values) != len(msg.name):
+            reason = f"{len(msg.name)} names but {len(values)} {field} values"
+        else:
+            out = np.array([values[index[n]] for n in names], dtype=float)
+            if np.all(np.isfinite(out)):
+                return out
+            reason = f"non-finite {field}"
+        self.stats["rejected_commands"] += 1
+        self.get_logger().error(f"rejected command: {reason} (use joint names {names[0]}..)",
+                                throttle_duration_sec=1.0)
+        return None
+
+    def on_effort(self, msg: JointState) -> None:
+        efforts = self._parse(msg, C.ARM_JOINT_NAMES, "effort")
+        if efforts is not None:
+            self.arm_cmd = (stamp_to_ns(msg.header.stamp), efforts)
+            self._maybe_step()
+
+    def on_targets(self, msg: JointState) -> None:
+        targets = self._parse(msg, C.FINGER_JOINT_NAMES, "position")
+        if targets is not None:
+            self.finger_cmd = (stamp_to_ns(msg.header.stamp), targets)
+            self._maybe_step()
+
+    def _maybe_step(self) -> None:
+        """Lockstep: advance once both commands answer the current stamp."""
+        if self.mode != "lockstep" or self.paused or self.sim.done:
+            return
+        now = self.sim.time_ns
+        if self.arm_cmd and self.finger_cmd and self.arm_cmd[0] == now and self.finger_cmd[0] == now:
+            self.stats["command_latency_ms"].append((time.monotonic() - self.published_at) * 1e3)
+            self.advance(self.arm_cmd[1], self.finger_cmd[1])
+
+    def advance(self, efforts: np.ndarray | None, targets: np.ndarray | None) -> None:
+        """One control period with these commands (None: hold), then publish the new state."""
+        if efforts is None:
+            self.stats["held_arm"] += 1
+            efforts = self.sim.hold_torques()
+        if targets is None:
+            self.stats["held_fingers"] += 1
+            targets = self.sim.finger_targets
+        self.sim.step(efforts, targets)
+        self.stats["steps"] += 1
+        if self.sim.diverged:
+            self.get_logger().error("the physics diverged: episode ended and flagged (reset to continue)")
+        self.publish_state()
+
+    # ---------------------------------------------------------------- timers
+
+    def on_republish_timer(self) -> None:
+        if not self.sim.done and time.monotonic() - self.published_at >= self.republish_s:
+            self.stats["republished"] += 1
+            self.publish_state()
+
+    def on_realtime_tick(self) -> None:
+        if self.paused or self.sim.done:
+            return
+        now = self.sim.time_ns
+        fresh_arm = self.arm_cmd is not None and self.arm_cmd[0] == now
+        fresh_fingers = self.finger_cmd is not None and self.finger_cmd[0] == now
+        if not (fresh_arm and fresh_fingers):
+            self.stats["missed_periods"] += 1
+        else:
+            self.stats["command_latency_ms"].append(self._answer_latency_ms)
+        self.advance(self.arm_cmd[1] if fresh_arm else None,
+                     self.finger_cmd[1] if (self.finger_cmd is not None) else None)
+
+    @property
+    def _answer_latency_ms(self) -> float:
+        return (time.monotonic() - self.published_at) * 1e3
+
+    # ---------------------------------------------------------------- services
+
+    def on_reset(self, request, response):
+        try:
+            intent = C.INTENTS[request.intention]
+        except IndexError:
+            response.success = False
+            response.message = f"unknown intention {request.intention}; valid: 0 (use), 1 (handoff)"
+            return response
+        try:
+            pos, quat = self.sim.reset(request.object_name, intent, int(request.seed))
+        except ValueError as exc:
+            response.success, response.message = False, str(exc)
+            return response
+        self.arm_cmd = self.finger_cmd = None
+        response.success = True
+        response.message = f"episode {self.sim.episode_id}: {request.object_name}, {intent}, seed {request.seed}"
+        p = response.initial_object_pose
+        p.position.x, p.position.y, p.position.z = (float(x) for x in pos)
+        p.orientation.x, p.orientation.y, p.orientation.z, p.orientation.w = quat_wxyz_to_xyzw(quat)
+        self.publish_state()
+        return response
+
+    def on_pause(self, request, response):
+        self.paused = bool(request.data)
+        response.success, response.message = True, "paused" if self.paused else "running"
+        return response
+
+    def on_single_step(self, _request, response):
+        if not self.paused:
+            response.success, response.message = False, "single-step needs the sim paused (/sim/pause true)"
+        elif self.sim.done:
+            response.success, response.message = False, "the episode is over; reset first"
+        else:
+            now = self.sim.time_ns
+            arm = self.arm_cmd[1] if self.arm_cmd and self.arm_cmd[0] == now else None
+            fingers = self.finger_cmd[1] if self.finger_cmd else None
+            self.advance(arm, fingers)
+            response.success, response.message = True, f"stepped to t = {self.sim.time_ns * 1e-9:.3f} s"
+        return response
+
+    def on_stats(self, _request, response):
+        lat = np.array(self.stats["command_latency_ms"]) if self.stats["command_latency_ms"] else np.zeros(1)
+        out = {k: v for k, v in self.stats.items() if k != "command_latency_ms"}
+        out.update(latency_ms_median=float(np.median(lat)), latency_ms_p99=float(np.percentile(lat, 99)),
+                   latency_samples=len(self.stats["command_latency_ms"]), sim_time_s=self.sim.time_ns * 1e-9,
+                   publish_counts=dict(self.counts.counts))
+        response.success, response.message = True, json.dumps(out)
+        return response
+
+
+def main() -> int:
+    return run_node(SimNode)
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,105 @@
+"""``ros2 run tog_synergy decoder``: synergy latent commands in, 16 finger joint targets out.
+
+Subscribes ``/hand/synergy_cmd`` (tog_msgs/SynergyCommand) and publishes
+``/hand/joint_targets`` (sensor_msgs/JointState, the 16 finger joints by name, positions in
+rad, stamp copied from the command). The decoding is the synergy model's own
+``decode_numpy``, the same function the trainer's env calls. A latent of the wrong length,
+a wrong-length condition, or a non-finite value is rejected with a throttled error, and the
+last good target is published again under the new stamp (so a lockstep sim never stalls).
+
+Parameters: ``artifact`` (a path; empty = the default artifact of ``kind`` and
+``latent_dim``), ``kind`` (vae|pca), ``latent_dim``, ``expected_sha256`` (empty = no check;
+on a mismatch the node refuses to start).
+"""
+
+from __future__ import annotations
+
+import sys
+
+import numpy as np
+from rcl_interfaces.msg import ParameterDescriptor
+from rclpy.node import Node
+from sensor_msgs.msg import JointState
+from tog_msgs.msg import SynergyCommand
+
+from tog_sim.constants import FINGER_JOINT_NAMES
+from tog_sim.nodes.common import RELIABLE, PublishCounts, publish_graph_config, run_node
+from tog_sim.topics import HAND_JOINT_TARGETS, HAND_SYNERGY_CMD
+
+
+def load_decoder(artifact: str, kind: str, latent_dim: int):
+    """The synergy model the node decodes with (the trainer loads it the same way)."""
+    from tog_synergy.artifacts import default_path
+    from tog_synergy.models import load_synergy
+
+    return load_synergy(artifact or default_path(kind, latent_dim))
+
+
+class SynergyDecoderNode(Node):
+    """Decodes latent commands into finger joint targets (see the module docstring)."""
+
+    def __init__(self) -> None:
+        super().__init__("synergy_decoder")
+        declare = self.declare_parameter
+        artifact = declare("artifact", "", ParameterDescriptor(description="synergy artifact path; empty = default")).value
+        kind = declare("kind", "vae", ParameterDescriptor(description="vae or pca")).value
+        latent_dim = declare("latent_dim", 2, ParameterDescriptor(description="latent dimension (1-5)")).value
+        expected = declare("expected_sha256", "", ParameterDescriptor(description="refuse another artifact")).value
+        self.model = load_decoder(artifact, kind, latent_dim)
+        if self.model.latent_dim != latent_dim or self.model.kind != kind:
+            raise ValueError(f"artifact is {self.model.kind} with latent dim {self.model.latent_dim}, "
+                             f"parameters ask for {kind} with latent dim {latent_dim}")
+        if expected and expected != self.model.sha256:
+            raise ValueError(f"synergy artifact sha256 {self.model.sha256} differs from expected_sha256 {expected}")
+        self.condition_dim = int(getattr(self.model, "condition_dim", 0) or 0)
+        self.counts = PublishCounts(self)
+        self.rejected = 0
+        self.last_good = np.asarray(self.model.decode_numpy(np.zeros((1, latent_dim)))[0], dtype=float)
+        self.publisher = self.create_publisher(JointState, HAND_JOINT_TARGETS, RELIABLE)
+        self.create_subscription(SynergyCommand, HAND_SYNERGY_CMD, self.on_command, RELIABLE)
+        publish_graph_config(self, {"synergy_sha256": self.model.sha256, "synergy_kind": self.model.kind,
+                                    "latent_dim": self.model.latent_dim})
+        self.get_logger().info(f"decoding {self.model.kind} latent dim {latent_dim} (sha256 {self.model.sha256[:12]})")
+
+    def validate(self, msg: SynergyCommand) -> str:
+        """Why a command is rejected, or '' when it is good."""
+        latent = np.asarray(msg.latent, dtype=float)
+        if latent.shape != (self.model.latent_dim,):
+            return f"latent has {latent.size} values, the synergy model takes {self.model.latent_dim}"
+        if not np.all(np.isfinite(latent)):
+            return "latent holds NaN or inf"
+        condition = np.asarray(msg.condition, dtype=float)
+        if condition.size != self.condition_dim:
+            return f"condition has {condition.size} values, the synergy model takes {self.condition_dim}"
+        if not np.all(np.isfinite(condition)):
+            return "condition holds NaN or inf"
+        return ""
+
+    def decode(self, msg: SynergyCommand) -> np.ndarray:
+        latent = np.asarray(msg.latent, dtype=float)[None]
+        if self.condition_dim:
+            return self.model.decode_numpy(latent, np.asarray(msg.condition, dtype=float)[None])[0]
+        return self.model.decode_numpy(latent)[0]
+
+    def on_command(self, msg: SynergyCommand) -> None:
+        reason = self.validate(msg)
+        if reason:
+            self.rejected += 1
+            self.get_logger().error(f"rejected synergy command (step {msg.step}): {reason}; holding the last "
+                                    f"good target ({self.rejected} rejected so far)", throttle_duration_sec=1.0)
+            targets = self.last_good
+        else:
+            targets = self.decode(msg)
+            self.last_good = targets
+        out = JointState(name=list(FINGER_JOINT_NAMES), position=[float(x) for x in targets])
+        out.header.stamp = msg.header.stamp
+        out.header.frame_id = msg.header.frame_id
+        self.counts.publish(self.publisher, out)
+
+
+def main() -> int:
+    return run_node(SynergyDecoderNode)
+
+
+if __name__ == "__main__":
+    sys.exit(main())
