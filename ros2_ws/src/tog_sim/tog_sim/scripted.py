@@ -1,0 +1,187 @@
+"""A scripted grasp (no learning): the sim's acceptance test, usable as a policy.
+
+For each env it reads the palm pose and the intent's target point from the observation and
+the target object / intent from the env, and produces env actions:
+
+1. pre-grasp: palm down, the palm's y axis along the grasped part's long axis, fingers
+   pointing away from the robot, the grasp centre ``approach_height_m`` above the target;
+2. descend onto the target (plus a per-part offset in the palm frame);
+3. close the hand (joint mode: a per-part posture, optionally through a hook pre-shape;
+   synergy modes: the latent box corner that the stand-in decoder maps to a power grasp);
+4. lift by ``lift_m`` and hold.
+
+Phase times are in seconds of episode time (the env's ``episode_step`` / control_hz).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from .constants import INTENTS
+from .decoders import FINGER_LOWER_RAD, FINGER_UPPER_RAD, OPEN_HAND_RAD
+from .objects import OBJECT_NAMES
+from .observation import quat_to_matrix_batch
+from .osc import rotation_error_axis_angle
+
+
+@dataclass(frozen=True)
+class PartGrasp:
+    """How the script grasps one object part (offsets in the palm-site frame, metres)."""
+
+    part_axis_obj: tuple[float, float, float]
+    """Long axis of the part in the object frame; the palm's y axis is aligned with it."""
+    offset_along_fingers_m: float
+    """Where the target sits along the palm x axis (fingers) relative to the grasp centre."""
+    offset_across_m: float
+    """Where the target sits along the palm y axis relative to the grasp centre."""
+    height_offset_m: float
+    """Grasp centre height above the target while closing (m; negative = lower)."""
+    hook_posture_rad: tuple[float, ...]
+    """Finger joint targets of the first half of the closing phase (16, rad)."""
+    final_posture_rad: tuple[float, ...]
+    """Finger joint targets of the second half of the closing phase and the lift (16, rad)."""
+
+
+def _posture(thumb: tuple[float, float, float, float], finger: tuple[float, float, float]) -> tuple[float, ...]:
+    return tuple(thumb) + tuple(finger) * 4
+
+
+_POWER = _posture((0.785, 0.8, 1.2, 0.4), (1.3, 1.3, 0.9))
+_POWER_SOFT = _posture((0.785, 0.55, 0.9, 0.3), (1.0, 1.1, 0.7))
+_HOOK = _posture((0.785, 0.0, 0.5, 0.2), (0.0, 1.57, 0.5))
+_HOOKED = _posture((0.785, 0.2, 1.2, 0.4), (1.0, 1.57, 0.8))
+_HOOK_FLAT = _posture((0.785, 0.0, 0.0, 0.0), (0.0, 1.57, 0.3))
+_HOOKED_FLAT = _posture((0.785, 0.0, 1.0, 0.4), (1.2, 1.57, 0.6))
+
+PART_GRASPS: dict[tuple[str, str], PartGrasp] = {
+    ("hammer", "use"): PartGrasp((0.0, 1.0, 0.0), 0.0, 0.0, -0.008, _HOOK, _HOOKED),
+    ("hammer", "handoff"): PartGrasp((1.0, 0.0, 0.0), 0.0, -0.02, -0.008, _POWER_SOFT, _POWER_SOFT),
+    ("flashlight", "use"): PartGrasp((0.0, 1.0, 0.0), 0.0, -0.01, -0.008, _POWER, _POWER),
+    ("flashlight", "handoff"): PartGrasp((0.0, 1.0, 0.0), 0.0, -0.01, -0.008, _POWER, _POWER),
+    ("light_bulb", "use"): PartGrasp((0.0, 1.0, 0.0), 0.0, -0.02, -0.008, _POWER_SOFT, _POWER_SOFT),
+    ("light_bulb", "handoff"): PartGrasp((0.0, 1.0, 0.0), 0.0, 0.0, -0.012, _POWER, _POWER),
+}
+"""Per (object, intent) grasp parameters, chosen by a sweep in this env (offsets along the
+fingers -0.01..0.01 m, across -0.02..0.02 m, height -0.012..-0.004 m, four postures): each
+entry succeeds and so do most of its grid neighbours, so it is not a lucky point."""
+
+
+@dataclass(frozen=True)
+class ScriptTiming:
+    """Phase boundaries of the scripted grasp (s of episode time) and its motion sizes."""
+
+    pregrasp_until_s: float = 1.5
+    descend_until_s: float = 2.3
+    close_until_s: float = 3.1
+    approach_height_m: float = 0.08
+    lift_m: float = 0.32
+
+
+class ScriptedGrasp:
+    """Scripted grasp policy for a BatchedGraspEnv: ``actions = policy.act(obs)`` each step."""
+
+    def __init__(self, env, timing: ScriptTiming | None = None, grasps: list[PartGrasp] | None = None):
+        """``grasps`` (one per env) overrides the PART_GRASPS lookup, e.g. to sweep parameters."""
+        if grasps is not None and len(grasps) != env.num_envs:
+            raise ValueError(f"grasps must have one entry per env ({env.num_envs}), got {len(grasps)}")
+        self.grasps = grasps
+        self.env = env
+        self.timing = timing or ScriptTiming()
+        self.layout = dict(env.observation_layout)
+        self.hand_mode = env.config.hand_action_mode
+        self._start_target = np.zeros((env.num_envs, 3))
+        self._last_episode = np.full(env.num_envs, -1)
+
+    def act(self, obs: np.ndarray) -> np.ndarray:
+        """Env actions (N, action_dim) in [-1, 1] for observations (N, obs_dim)."""
+        env, cfg, tm = self.env, self.env.config, self.timing
+        n = obs.shape[0]
+        t = env.episode_step / cfg.control_hz
+        palm_pos = obs[:, self.layout["palm_pos"]].astype(float)
+        palm_rot = quat_to_matrix_batch(obs[:, self.layout["palm_quat"]].astype(float))
+        obj_rot = quat_to_matrix_batch(obs[:, self.layout["object_quat"]].astype(float))
+        target = obs[:, self.layout["target_pos"]].astype(float)
+        new = env.episode_id != self._last_episode
+        self._start_target[new] = target[new]
+        self._last_episode = env.episode_id.copy()
+
+        grasps = self.grasps or [
+            PART_GRASPS[(OBJECT_NAMES[o], INTENTS[i])] for o, i in zip(env.object_index, env.intent_index)
+        ]
+        axis = np.einsum("nij,nj->ni", obj_rot, np.array([g.part_axis_obj for g in grasps]))
+        axis[:, 2] = 0.0
+        axis /= np.linalg.norm(axis, axis=1, keepdims=True) + 1e-12
+        axis = np.where(axis[:, 1:2] > 0, -axis, axis)  # fingers (y x z) then point away (+x)
+        down = np.tile([0.0, 0.0, -1.0], (n, 1))
+        fingers = np.cross(axis, down)
+        desired_rot = np.stack([fingers, axis, down], axis=2)
+        offset = np.array([[g.offset_along_fingers_m, g.offset_across_m] for g in grasps])
+        base = self._start_target - fingers * offset[:, :1] - axis * offset[:, 1:2]
+        height = np.array([g.height_offset_m for g in grasps])
+        goal = base.copy()
+        goal[:, 2] += np.select(
+            [t < tm.pregrasp_until_s, t < tm.close_until_s], [np.full(n, tm.approach_height_m), height], tm.lift_m
+        )
+        closure = np.clip((t - tm.descend_until_s) / (tm.close_until_s - tm.descend_until_s), 0.0, 1.0)
+
+        actions = np.zeros((n, env.action_dim))
+        actions[:, 0:3] = np.clip((goal - palm_pos) / cfg.action_position_scale_m, -1.0, 1.0)
+        rot_err = rotation_error_axis_angle(desired_rot, palm_rot)
+        actions[:, 3:6] = np.clip(rot_err / cfg.action_rotation_scale_rad, -1.0, 1.0)
+        if self.hand_mode == "joint":
+            hook = np.array([g.hook_posture_rad for g in grasps])
+            final = np.array([g.final_posture_rad for g in grasps])
+            first = np.clip(2 * closure, 0, 1)[:, None]
+            second = np.clip(2 * closure - 1, 0, 1)[:, None]
+            posture = OPEN_HAND_RAD + first * (hook - OPEN_HAND_RAD) + second * (final - hook)
+            actions[:, 6:] = 2 * (posture - FINGER_LOWER_RAD) / (FINGER_UPPER_RAD - FINGER_LOWER_RAD) - 1
+        else:
+            # Synergy latent: -1 = the low corner (open for the stand-in), +1 = the high corner.
+            actions[:, 6:] = (2 * closure - 1)[:, None]
+        return np.clip(actions, -1.0, 1.0)
+
+
+def acceptance_check(config=None, episode_s: float = 7.0, hold_s: float = 2.0, num_threads: int = 1) -> list[dict]:
+    """The sim's acceptance test: scripted grasp of every object at every intent point.
+
+    Runs one env per (object, intent) without spawn noise for ``episode_s``; an entry passes
+    when the object ends the episode lifted by the env's lift_threshold_m while touching the
+    hand for the last ``hold_s`` (the env's success flag with success_hold_s = hold_s), with no
+    divergence. Penetration is sampled at every control step. Returns one dict per pair.
+    """
+    from .config import override
+    from .env import BatchedGraspEnv, EnvConfig
+
+    base = config or EnvConfig()
+    cfg = override(
+        base,
+        {"episode_s": episode_s, "success_hold_s": hold_s, "object_position_noise_m": 0.0, "object_yaw_noise_rad": 0.0},
+    )
+    pairs = [(o, i) for o in OBJECT_NAMES for i in INTENTS]
+    env = BatchedGraspEnv(cfg, len(pairs), num_threads=num_threads)
+    obs = env.reset(np.arange(len(pairs)), objects=[p[0] for p in pairs], intents=[p[1] for p in pairs])
+    policy = ScriptedGrasp(env)
+    hold_steps = int(round(hold_s * cfg.control_hz))
+    max_penetration = np.zeros(len(pairs))
+    min_lift_hold = np.full(len(pairs), np.inf)
+    diverged = np.zeros(len(pairs), dtype=bool)
+    for step in range(cfg.episode_steps):
+        obs, _, _, done, info = env.step(policy.act(obs))
+        max_penetration = np.maximum(max_penetration, info["penetration_m"])
+        diverged |= info["diverged"]
+        if step >= cfg.episode_steps - hold_steps:
+            min_lift_hold = np.minimum(min_lift_hold, info["lift_height_m"])
+    env.close()
+    return [
+        {
+            "object": o,
+            "intent": i,
+            "success": bool(info["success"][k] and not diverged[k]),
+            "min_lift_last_hold_m": round(float(min_lift_hold[k]), 4),
+            "max_penetration_mm": round(float(max_penetration[k]) * 1000, 2),
+            "diverged": bool(diverged[k]),
+        }
+        for k, (o, i) in enumerate(pairs)
+    ]

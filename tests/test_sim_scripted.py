@@ -1,0 +1,45 @@
+"""The sim's acceptance test: a scripted grasp lifts every object at both intent points."""
+
+import numpy as np
+import pytest
+
+from tog_sim.config import override
+from tog_sim.env import BatchedGraspEnv, EnvConfig
+from tog_sim.scripted import ScriptedGrasp, acceptance_check
+
+MAX_PENETRATION_MM = 5.0
+
+
+@pytest.fixture(scope="module")
+def joint_mode_results():
+    return acceptance_check(EnvConfig(), episode_s=7.0, hold_s=2.0)
+
+
+@pytest.mark.parametrize("index", range(6))
+def test_scripted_grasp_lifts_by_the_threshold_and_holds_2s(joint_mode_results, index):
+    row = joint_mode_results[index]
+    assert row["success"], row
+    assert row["min_lift_last_hold_m"] >= EnvConfig().lift_threshold_m, row
+    assert row["max_penetration_mm"] < MAX_PENETRATION_MM, row
+    assert not row["diverged"], row
+
+
+def test_every_object_and_intent_is_covered(joint_mode_results):
+    pairs = {(r["object"], r["intent"]) for r in joint_mode_results}
+    assert pairs == {(o, i) for o in ("hammer", "flashlight", "light_bulb") for i in ("use", "handoff")}
+
+
+def test_scripted_grasp_also_lifts_through_the_stand_in_synergy_decoder():
+    results = acceptance_check(override(EnvConfig(), {"hand_action_mode": "pca"}), episode_s=7.0, hold_s=2.0)
+    assert sum(r["success"] for r in results) >= 4, results
+
+
+def test_scripted_actions_are_valid_env_actions():
+    env = BatchedGraspEnv(EnvConfig(), 4, num_threads=1)
+    policy = ScriptedGrasp(env)
+    obs = env.reset(np.arange(4))
+    for _ in range(5):
+        actions = policy.act(obs)
+        assert actions.shape == (4, env.action_dim)
+        assert np.all(np.abs(actions) <= 1.0)
+        obs, *_ = env.step(actions)
