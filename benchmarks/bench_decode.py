@@ -3,17 +3,23 @@
     .venv/bin/python benchmarks/bench_decode.py [--batch 4096] [--repeats 200] [--threads 1]
 
 Prints the median time per batched decode (ms) for each model and the ratio torch / numpy.
-A benchmark, not a test: it never fails on timing.
+A benchmark, not a test: it never fails on timing. OpenBLAS runs single-threaded here unless
+OPENBLAS_NUM_THREADS is set: on the shared 2-core machine two BLAS threads next to a busy
+core make the median jump from about 0.6 ms to 7-12 ms (measured), so the trainer's hot path
+should run with OPENBLAS_NUM_THREADS=1 as well.
 """
 
 from __future__ import annotations
 
 import argparse
+import os
 import sys
 import time
 from pathlib import Path
 
-import numpy as np
+os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")  # before numpy is imported
+
+import numpy as np  # noqa: E402
 
 REPO = Path(__file__).resolve().parents[1]
 for pkg in ("tog_sim", "tog_synergy"):
@@ -45,7 +51,8 @@ def main() -> None:
 
     torch.set_num_threads(args.threads)
     rng = np.random.default_rng(0)
-    print(f"batched decode of {args.batch} latents, median of {args.repeats} repeats, torch threads {args.threads}")
+    print(f"batched decode of {args.batch} latents, median of {args.repeats} repeats, torch threads {args.threads}, "
+          f"OPENBLAS_NUM_THREADS={os.environ['OPENBLAS_NUM_THREADS']}")
     for kind, dim, cond in (("vae", 2, False), ("vae", 5, False), ("pca", 2, False), ("vae", 2, True)):
         model = load_synergy(default_path(kind, dim, conditional=cond))
         z = (model.latent_low + rng.uniform(size=(args.batch, dim)) * (model.latent_high - model.latent_low))

@@ -110,8 +110,10 @@ class VAEConfig:
 
     encoder_hidden: tuple[int, ...] = (128, 128)
     """Encoder MLP hidden widths (the reference code: 128, 128)."""
-    decoder_hidden: tuple[int, ...] = (64, 64)
-    """Decoder MLP hidden widths; narrower than the encoder so 4096 decodes stay under 1 ms."""
+    decoder_hidden: tuple[int, ...] = (96,)
+    """Decoder MLP hidden widths. One layer of 96, not the reference's mirrored 128-128, so a batch
+    of 4096 decodes stays under 1 ms on 2 CPU cores (measured at d=2: (64, 64) held-out RMSE 0.0646
+    rad / 1.1 ms under load; (96,) 0.0678 rad / 0.55 ms; PCA 0.1095 rad)."""
     epochs: int = 300
     """Passes over the training postures."""
     batch_size: int = 128

@@ -201,27 +201,43 @@ class VAESynergy(SynergyModel):
         self._dec = [(np.ascontiguousarray(w.T), b.copy()) for w, b in self.decoder]
         w_last, b_last = self._dec[-1]
         self._dec[-1] = (np.ascontiguousarray(w_last * self.norm_std), b_last * self.norm_std + self.norm_mean)
+        if len(self._dec) < 2:
+            raise ValueError("the VAE decoder needs at least one hidden layer")
+        self._dec_latent = np.ascontiguousarray(self._dec[0][0][: self.latent_dim])
+        self._dec_cond = np.ascontiguousarray(self._dec[0][0][self.latent_dim:])
         self._buffers: dict[int, list[np.ndarray]] = {}
+        self._bias_cache: dict = {}
         self._torch_cache: dict = {}
 
-    def _decoder_input(self, z, condition) -> np.ndarray:
-        z = self._latent(z)
-        c = self._condition(condition, z.shape[0])
-        return z if c is None else np.concatenate([z, c], axis=1)
+    def _first_bias(self, condition, n: int) -> np.ndarray:
+        """First decoder layer bias with the condition folded in: (out,) or (n, out)."""
+        w_cond, b0 = self._dec_cond, self._dec[0][1]
+        if self.condition_dim == 0:
+            self._condition(condition, n)
+            return b0
+        if isinstance(condition, (str, int, np.integer)):
+            key = condition if isinstance(condition, str) else int(condition)
+            if key not in self._bias_cache:
+                onehot = condition_vectors(condition, 1, self.condition_names)[0]
+                self._bias_cache[key] = (b0 + onehot @ w_cond).astype(np.float32)
+            return self._bias_cache[key]
+        c = self._condition(condition, n)
+        return (c @ w_cond + b0).astype(np.float32)
 
     def decode_numpy(self, z, condition=None) -> np.ndarray:
-        x = self._decoder_input(z, condition)
-        n = x.shape[0]
+        z = self._latent(z)
+        n = z.shape[0]
+        bias0 = self._first_bias(condition, n)
         buffers = self._buffers.get(n)
         if buffers is None:
             buffers = [np.empty((n, w.shape[1]), np.float32) for w, _ in self._dec[:-1]]
             if len(self._buffers) > 8:
                 self._buffers.clear()
             self._buffers[n] = buffers
-        h = x
-        for (w, b), out in zip(self._dec[:-1], buffers):
-            np.dot(h, w, out=out)
-            out += b
+        h = z
+        for i, ((w, b), out) in enumerate(zip(self._dec[:-1], buffers)):
+            np.dot(h, self._dec_latent if i == 0 else w, out=out)
+            out += bias0 if i == 0 else b
             np.maximum(out, 0.0, out=out)
             h = out
         w, b = self._dec[-1]
@@ -236,6 +252,7 @@ class VAESynergy(SynergyModel):
         if key not in self._torch_cache:
             self._torch_cache[key] = (
                 [(torch.as_tensor(w, device=device), torch.as_tensor(b, device=device)) for w, b in self._dec],
+                torch.as_tensor(self._dec_latent, device=device), torch.as_tensor(self._dec_cond, device=device),
                 torch.as_tensor(self._q_low, device=device), torch.as_tensor(self._q_high, device=device),
             )
         return self._torch_cache[key]
@@ -243,15 +260,18 @@ class VAESynergy(SynergyModel):
     def decode_torch(self, z, condition=None):
         import torch
 
-        layers, low, high = self._torch_layers(z.device)
+        layers, w_latent, w_cond, low, high = self._torch_layers(z.device)
         h = z.to(torch.float32)
+        if h.ndim != 2 or h.shape[1] != self.latent_dim:
+            raise ValueError(f"latent must have shape (N, {self.latent_dim}), got {tuple(h.shape)}")
+        bias0 = layers[0][1]
         if self.condition_dim:
             c = torch.as_tensor(self._condition(condition, h.shape[0]), device=z.device)
-            h = torch.cat([h, c], dim=1)
-        elif condition is not None:
+            bias0 = bias0 + c @ w_cond
+        else:
             self._condition(condition, 0)
-        for w, b in layers[:-1]:
-            h = torch.relu(h @ w + b)
+        for i, (w, b) in enumerate(layers[:-1]):
+            h = torch.relu(h @ w_latent + bias0) if i == 0 else torch.relu(h @ w + b)
         w, b = layers[-1]
         return torch.clamp(h @ w + b, low, high)
 

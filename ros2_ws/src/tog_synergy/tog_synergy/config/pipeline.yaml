@@ -99,8 +99,7 @@ vae:
   - 128
   - 128
   decoder_hidden:
-  - 64
-  - 64
+  - 96
   epochs: 300
   batch_size: 128
   learning_rate: 0.002
