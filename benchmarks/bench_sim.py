@@ -29,6 +29,7 @@ import numpy as np
 REPO = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(REPO / "ros2_ws" / "src" / "tog_sim"))
 
+from tog_sim.config import override  # noqa: E402
 from tog_sim.env import BatchedGraspEnv, EnvConfig  # noqa: E402
 from tog_sim.objects import OBJECT_NAMES  # noqa: E402
 from tog_sim.scripted import ScriptedGrasp, acceptance_check  # noqa: E402
@@ -60,48 +61,31 @@ def measure_bound(model: mujoco.MjModel, datas: list, substeps: int, steps: int,
     return time.perf_counter() - start
 
 
-def main(argv: list[str] | None = None) -> dict:
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--num-envs", type=int, default=256)
-    parser.add_argument("--threads", type=int, default=2)
-    parser.add_argument("--steps", type=int, default=40, help="control steps per timed repeat")
-    parser.add_argument("--repeats", type=int, default=3)
-    parser.add_argument("--warmup-steps", type=int, default=50, help="steps before timing (reach the grasp)")
-    args = parser.parse_args(argv)
-
-    cfg = EnvConfig()
-    env = BatchedGraspEnv(cfg, args.num_envs, num_threads=args.threads)
+def measure(cfg: EnvConfig, num_envs: int, threads: int, steps: int, repeats: int, warmup: int) -> dict:
+    """Env and bound rates (median sim-s per wall-s over repeats) and the stability check for ``cfg``."""
+    env = BatchedGraspEnv(cfg, num_envs, num_threads=threads)
     policy = ScriptedGrasp(env)
-    obs = env.reset(np.arange(args.num_envs))
-    _, obs = measure_env(env, policy, obs, args.warmup_steps)
-
+    obs = env.reset(np.arange(num_envs))
+    _, obs = measure_env(env, policy, obs, warmup)
     control_dt = 1.0 / cfg.control_hz
     env_rates, bound_rates = [], []
-    for _ in range(args.repeats):
-        env_s, obs = measure_env(env, policy, obs, args.steps)
-        env_rates.append(args.num_envs * args.steps * control_dt / env_s)
+    for _ in range(repeats):
+        env_s, obs = measure_env(env, policy, obs, steps)
+        env_rates.append(num_envs * steps * control_dt / env_s)
         copies = []
         for d in env.datas:
             c = mujoco.MjData(env.model)
             mujoco.mj_copyData(c, env.model, d)
             copies.append(c)
-        bound_s = measure_bound(env.model, copies, cfg.substeps, args.steps, args.threads)
-        bound_rates.append(args.num_envs * args.steps * control_dt / bound_s)
-        print(f"repeat: env {env_rates[-1]:.0f} sim-s/s, bound {bound_rates[-1]:.0f} sim-s/s", flush=True)
+        bound_s = measure_bound(env.model, copies, cfg.substeps, steps, threads)
+        bound_rates.append(num_envs * steps * control_dt / bound_s)
     env.close()
-
-    sim_rate = statistics.median(env_rates)
-    bound_rate = statistics.median(bound_rates)
+    sim_rate, bound_rate = statistics.median(env_rates), statistics.median(bound_rates)
     stability = acceptance_check(cfg)
-    for row in stability:
-        print(
-            f"scripted grasp {row['object']:>10s} {row['intent']:>7s}: success={row['success']} "
-            f"min lift over hold {row['min_lift_last_hold_m']:.3f} m, max penetration {row['max_penetration_mm']:.2f} mm"
-        )
     p = cfg.physics
-    result = {
-        "num_envs": args.num_envs,
-        "threads": args.threads,
+    return {
+        "num_envs": num_envs,
+        "threads": threads,
         "control_hz": cfg.control_hz,
         "physics_dt": p.timestep_s,
         "substeps": cfg.substeps,
@@ -110,15 +94,61 @@ def main(argv: list[str] | None = None) -> dict:
         "integrator": p.integrator,
         "iterations": p.iterations,
         "ls_iterations": p.ls_iterations,
+        "sleep": p.sleep,
         "objects_on_table": len(OBJECT_NAMES),
         "env_steps_per_s": round(sim_rate / control_dt, 1),
         "sim_seconds_per_wall_second": round(sim_rate, 1),
         "bound_sim_seconds_per_wall_second": round(bound_rate, 1),
         "ratio_to_bound": round(sim_rate / bound_rate, 3),
+        "repeats_sim_seconds_per_wall_second": [round(r, 1) for r in env_rates],
         "scripted_grasp_all_pass": all(r["success"] for r in stability),
         "scripted_grasp_max_penetration_mm": max(r["max_penetration_mm"] for r in stability),
         "scripted_grasp": {f"{r['object']}/{r['intent']}": r["success"] for r in stability},
+        "scripted_grasp_min_lift_m": {f"{r['object']}/{r['intent']}": r["min_lift_last_hold_m"] for r in stability},
     }
+
+
+COMPARE_SETTINGS: dict[str, dict] = {
+    "dt0.002_20sub": {"physics": {"timestep_s": 0.002}},
+    "dt0.004_10sub": {},
+    "dt0.005_8sub": {"physics": {"timestep_s": 0.005}},
+    "dt0.008_5sub": {"physics": {"timestep_s": 0.008, "contact_timeconst_s": 0.016}},
+    "dt0.004_elliptic": {"physics": {"cone": "elliptic"}},
+    "dt0.004_CG": {"physics": {"solver": "CG"}},
+    "dt0.004_iter10": {"physics": {"iterations": 10, "ls_iterations": 5}},
+    "dt0.004_sleep": {"physics": {"sleep": True}},
+    "dt0.005_sleep": {"physics": {"timestep_s": 0.005, "sleep": True}},
+}
+"""Physics settings compared by ``--compare`` (all at 25 Hz control); overrides of EnvConfig()."""
+
+
+def main(argv: list[str] | None = None) -> dict:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--num-envs", type=int, default=256)
+    parser.add_argument("--threads", type=int, default=2)
+    parser.add_argument("--steps", type=int, default=40, help="control steps per timed repeat")
+    parser.add_argument("--repeats", type=int, default=3)
+    parser.add_argument("--warmup-steps", type=int, default=50, help="steps before timing (reach the grasp)")
+    parser.add_argument("--compare", action="store_true", help="first compare the physics settings in COMPARE_SETTINGS")
+    args = parser.parse_args(argv)
+
+    if args.compare:
+        for name, changes in COMPARE_SETTINGS.items():
+            cfg = override(EnvConfig(), {"control_hz": 25.0, **changes})
+            r = measure(cfg, args.num_envs, args.threads, args.steps, args.repeats, args.warmup_steps)
+            print(
+                f"compare {name:>18s}: env {r['sim_seconds_per_wall_second']:6.1f} sim-s/s, bound "
+                f"{r['bound_sim_seconds_per_wall_second']:6.1f}, ratio {r['ratio_to_bound']:.2f}, scripted grasp "
+                f"{sum(r['scripted_grasp'].values())}/6, max penetration {r['scripted_grasp_max_penetration_mm']:.2f} mm",
+                flush=True,
+            )
+    result = measure(EnvConfig(), args.num_envs, args.threads, args.steps, args.repeats, args.warmup_steps)
+    print(
+        f"env {result['sim_seconds_per_wall_second']} sim-s/s ({result['env_steps_per_s']} env-steps/s), bound "
+        f"{result['bound_sim_seconds_per_wall_second']} sim-s/s, ratio {result['ratio_to_bound']}"
+    )
+    for key, ok in result["scripted_grasp"].items():
+        print(f"scripted grasp {key}: success={ok}, min lift over the 2 s hold {result['scripted_grasp_min_lift_m'][key]} m")
     print(json.dumps(result))
     return result
 

@@ -54,8 +54,8 @@ _STATIC_BITS = (4, 3)
 class PhysicsConfig:
     """MuJoCo solver settings, chosen by measurement (see the closing note of issue 3)."""
 
-    timestep_s: float = 0.004
-    """Physics timestep (s)."""
+    timestep_s: float = 0.005
+    """Physics timestep (s); 0.005 s = 8 substeps at 25 Hz control (0.008 s failed the scripted grasp)."""
     integrator: Literal["implicitfast", "implicit", "Euler"] = "implicitfast"
     """MuJoCo integrator; implicitfast treats actuator and joint damping implicitly."""
     cone: Literal["pyramidal", "elliptic"] = "pyramidal"
@@ -66,6 +66,8 @@ class PhysicsConfig:
     """Maximum solver iterations per step."""
     ls_iterations: int = 8
     """Maximum line-search iterations per solver iteration."""
+    sleep: bool = True
+    """MuJoCo island sleeping: bodies at rest (the objects on the table) skip simulation until touched."""
     object_friction: float = 1.0
     """Sliding friction coefficient of the object geoms (the hand uses the same value)."""
     finger_kp_nm_per_rad: float = 3.0
@@ -388,7 +390,9 @@ def scene_xml(physics: PhysicsConfig | None = None) -> str:
 <mujoco model="tog_gen3_rh8d_scene">
   <compiler angle="radian" autolimits="true"/>
   <option timestep="{p.timestep_s:g}" integrator="{p.integrator}" cone="{p.cone}" solver="{p.solver}"
-          iterations="{p.iterations}" ls_iterations="{p.ls_iterations}"/>
+          iterations="{p.iterations}" ls_iterations="{p.ls_iterations}">
+    <flag sleep="{"enable" if p.sleep else "disable"}"/>
+  </option>
   <size memory="4M"/>
   <default>
     <geom solref="{p.contact_timeconst_s:g} 1" solimp="{_f(p.contact_impedance)}"/>
