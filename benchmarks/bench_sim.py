@@ -8,6 +8,8 @@ Measures, in one run and on the same model and envs:
   policy's own time is not counted;
 - bound: plain ``mj_step(nstep=substeps)`` on the same 256 MjData, split over the same number
   of threads (mj_step releases the GIL), from the same states;
+- cpu_share_*: process CPU seconds / (wall seconds x threads) during each measurement; well
+  below 1 means the cores were busy with other work and the wall-clock figures are low;
 and runs the scripted-grasp acceptance check at exactly the same physics settings, so a
 faster but unstable setting cannot pass. Prints human-readable lines, then one JSON object
 as the last line. Figures are medians over ``--repeats``.
@@ -35,15 +37,16 @@ from tog_sim.objects import OBJECT_NAMES  # noqa: E402
 from tog_sim.scripted import ScriptedGrasp, acceptance_check  # noqa: E402
 
 
-def measure_env(env: BatchedGraspEnv, policy: ScriptedGrasp, obs: np.ndarray, steps: int) -> tuple[float, np.ndarray]:
-    """Wall seconds spent in env.step over ``steps`` control steps (policy time excluded)."""
-    spent = 0.0
+def measure_env(env: BatchedGraspEnv, policy: ScriptedGrasp, obs: np.ndarray, steps: int):
+    """Wall and process-CPU seconds spent in env.step over ``steps`` control steps (policy excluded)."""
+    spent, cpu = 0.0, 0.0
     for _ in range(steps):
         actions = policy.act(obs)
-        start = time.perf_counter()
+        start, start_cpu = time.perf_counter(), time.process_time()
         obs, *_ = env.step(actions)
         spent += time.perf_counter() - start
-    return spent, obs
+        cpu += time.process_time() - start_cpu
+    return spent, cpu, obs
 
 
 def measure_bound(model: mujoco.MjModel, datas: list, substeps: int, steps: int, threads: int) -> float:
@@ -55,10 +58,10 @@ def measure_bound(model: mujoco.MjModel, datas: list, substeps: int, steps: int,
             for i in rows:
                 mujoco.mj_step(model, datas[i], nstep=substeps)
 
-    start = time.perf_counter()
+    start, start_cpu = time.perf_counter(), time.process_time()
     with ThreadPoolExecutor(threads) as pool:
         list(pool.map(run, chunks))
-    return time.perf_counter() - start
+    return time.perf_counter() - start, time.process_time() - start_cpu
 
 
 def measure(cfg: EnvConfig, num_envs: int, threads: int, steps: int, repeats: int, warmup: int) -> dict:
@@ -66,19 +69,21 @@ def measure(cfg: EnvConfig, num_envs: int, threads: int, steps: int, repeats: in
     env = BatchedGraspEnv(cfg, num_envs, num_threads=threads)
     policy = ScriptedGrasp(env)
     obs = env.reset(np.arange(num_envs))
-    _, obs = measure_env(env, policy, obs, warmup)
+    _, _, obs = measure_env(env, policy, obs, warmup)
     control_dt = 1.0 / cfg.control_hz
-    env_rates, bound_rates = [], []
+    env_rates, bound_rates, env_util, bound_util = [], [], [], []
     for _ in range(repeats):
-        env_s, obs = measure_env(env, policy, obs, steps)
+        env_s, env_cpu, obs = measure_env(env, policy, obs, steps)
         env_rates.append(num_envs * steps * control_dt / env_s)
+        env_util.append(env_cpu / (env_s * threads))
         copies = []
         for d in env.datas:
             c = mujoco.MjData(env.model)
             mujoco.mj_copyData(c, env.model, d)
             copies.append(c)
-        bound_s = measure_bound(env.model, copies, cfg.substeps, steps, threads)
+        bound_s, bound_cpu = measure_bound(env.model, copies, cfg.substeps, steps, threads)
         bound_rates.append(num_envs * steps * control_dt / bound_s)
+        bound_util.append(bound_cpu / (bound_s * threads))
     env.close()
     sim_rate, bound_rate = statistics.median(env_rates), statistics.median(bound_rates)
     stability = acceptance_check(cfg)
@@ -101,6 +106,8 @@ def measure(cfg: EnvConfig, num_envs: int, threads: int, steps: int, repeats: in
         "bound_sim_seconds_per_wall_second": round(bound_rate, 1),
         "ratio_to_bound": round(sim_rate / bound_rate, 3),
         "repeats_sim_seconds_per_wall_second": [round(r, 1) for r in env_rates],
+        "cpu_share_env": round(statistics.median(env_util), 2),
+        "cpu_share_bound": round(statistics.median(bound_util), 2),
         "scripted_grasp_all_pass": all(r["success"] for r in stability),
         "scripted_grasp_max_penetration_mm": max(r["max_penetration_mm"] for r in stability),
         "scripted_grasp": {f"{r['object']}/{r['intent']}": r["success"] for r in stability},
