@@ -90,6 +90,13 @@ def test_loader_rejects_non_artifacts(tmp_path):
         load_synergy(tmp_path / "missing.safetensors")
 
 
+def test_latent_from_action_maps_the_unit_box_onto_the_bounds(postures):
+    model = fit_pca(postures, 2)
+    np.testing.assert_allclose(model.latent_from_action([-1.0, 1.0]), [model.latent_low[0], model.latent_high[1]])
+    np.testing.assert_allclose(model.latent_from_action([0.0, 3.0]),
+                               [0.5 * (model.latent_low[0] + model.latent_high[0]), model.latent_high[1]])
+
+
 def test_wrong_latent_shape_is_rejected(postures):
     model = fit_pca(postures, 3)
     with pytest.raises(ValueError, match=r"\(N, 3\)"):

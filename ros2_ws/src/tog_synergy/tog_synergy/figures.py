@@ -117,7 +117,7 @@ def targets_figure(points: dict[str, tuple[np.ndarray, np.ndarray]], targets: di
     import matplotlib.pyplot as plt
 
     names = [n for n in OBJECTS if n in points]
-    fig, axes = plt.subplots(1, len(names), figsize=(4.2 * len(names), 4.2))
+    fig, axes = plt.subplots(1, len(names), figsize=(4.2 * len(names), 3.4))
     axes = np.atleast_1d(axes)
     colors = {"use": "tab:blue", "handoff": "tab:orange"}
     for ax, name in zip(axes, names):
@@ -128,16 +128,16 @@ def targets_figure(points: dict[str, tuple[np.ndarray, np.ndarray]], targets: di
             ax.scatter(pts[sel, 1], pts[sel, 2], s=6, alpha=0.6, color=color, label=f"{intent} grasps")
             if intent in targets["objects"].get(name, {}):
                 t = targets["objects"][name][intent]
-                purity = targets["objects"][name]["purity"][intent]
-                ax.scatter([t[1]], [t[2]], marker="*", s=260, color=color, edgecolor="k",
-                           label=f"{intent} target (purity {purity:.2f})")
-        ax.set_title(name)
+                ax.scatter([t[1]], [t[2]], marker="*", s=260, color=color, edgecolor="k", label=f"{intent} target")
+        purity = targets["objects"].get(name, {}).get("purity", {})
+        ax.set_title(f"{name}\npurity " + ", ".join(f"{k} {v:.2f}" for k, v in sorted(purity.items())), fontsize=8)
         ax.set_xlabel("y (m, object frame)")
         ax.set_ylabel("z (m)")
         ax.set_aspect("equal")
-        ax.legend(fontsize=6, loc="upper center", bbox_to_anchor=(0.5, -0.28), ncol=2)
+    handles, labels = axes[0].get_legend_handles_labels()
+    fig.legend(handles, labels, loc="lower center", ncol=4, fontsize=7)
     fig.suptitle(title, fontsize=9)
-    fig.tight_layout()
+    fig.tight_layout(rect=(0, 0.08, 1, 1))
     fig.savefig(path, dpi=80, metadata={"Software": None})
     plt.close(fig)
 
