@@ -119,7 +119,8 @@ def test_unknown_object_or_intent_raises_listing_the_valid_names():
         env.reset(np.array([0]), intents=["throw"])
 
 
-def test_a_diverged_env_is_flagged_and_reset_while_the_others_continue():
+def test_a_diverged_env_is_flagged_and_reset_while_the_others_continue(tmp_path, monkeypatch):
+    monkeypatch.chdir(tmp_path)  # MuJoCo appends its instability warning to ./MUJOCO_LOG.TXT
     env = BatchedGraspEnv(EnvConfig(), 2, num_threads=1)
     env.reset(np.array([0, 1]))
     env.datas[0].qvel[:] = np.nan  # blow up env 0
