@@ -100,7 +100,7 @@ class GraphSimulation:
         C.intent_index(intent)
         self.env.reset(np.array([seed]), [object_name], [intent])
         self.episode_id += 1
-        self.time_ns += self.control_period_ns if self._last is not None else 0
+        self.time_ns += self.control_period_ns  # every state of the graph has its own stamp
         self._last = None
         self._hold_q = None
         self.done = self.diverged = False

@@ -20,7 +20,14 @@ from tog_policy.runner import PolicyRunner
 from tog_sim.config import ConfigError, load_config
 from tog_sim.constants import FINGER_JOINT_NAMES, INTENTS
 from tog_sim.env import EnvConfig
-from tog_sim.nodes.common import LATCHED, RELIABLE, PublishCounts, quat_xyzw_to_wxyz, stamp_to_ns
+from tog_sim.nodes.common import (
+    LATCHED,
+    RELIABLE,
+    PublishCounts,
+    quat_xyzw_to_wxyz,
+    stamp_to_ns,
+    steady_timer,
+)
 from tog_sim.objects import OBJECT_NAMES
 from tog_sim.topics import (
     ARM_TWIST_CMD,
@@ -33,6 +40,9 @@ from tog_sim.topics import (
     OBJECTS,
 )
 
+IN_FORCE_FRAME = "tog_policy_in_force"
+"""frame_id of the /intention messages this node publishes (the intent in force), so it can
+tell them from the commands of others."""
 WATCHDOG_PERIODS = 5
 """Stop commanding after this many control periods without /joint_states."""
 
@@ -106,6 +116,7 @@ class GraspNode(Node):
         self.reset_client = self.create_client(ResetEpisode, "/sim/reset", callback_group=ReentrantCallbackGroup())
         self.graph_config: dict[str, dict] = {}
         self.topic_intent: str | None = None
+        self.intention_heard = False
         self.goal_intent: str | None = None
         self.intent = args.intention
         self._states: dict[int, JointState] = {}
@@ -118,17 +129,18 @@ class GraspNode(Node):
         self.last_state_time = time.monotonic()
         self.watchdog_tripped = ""
         self.recorder = None
-        self.create_timer(self.period_s, self.on_watchdog)
+        steady_timer(self, self.period_s, self.on_watchdog)
 
     # ---------------------------------------------------------------- intent
 
     def on_intention(self, msg: GraspIntention) -> None:
+        if msg.header.frame_id == IN_FORCE_FRAME:
+            return  # our own republication of the intent in force
+        self.intention_heard = True
         if msg.intention >= len(INTENTS):
             self.get_logger().warning(f"ignored /intention with out-of-range value {msg.intention} "
                                       f"(valid: 0 use, 1 handoff)")
             return
-        if msg.header.frame_id == "tog_policy_in_force":
-            return  # our own republication of the intent in force
         self.topic_intent = INTENTS[msg.intention]
         if self._episode is not None and not self.args.allow_intent_switch:
             self.get_logger().info(f"intent {self.topic_intent} applies from the next episode")
@@ -146,7 +158,7 @@ class GraspNode(Node):
 
     def publish_intent(self) -> None:
         msg = GraspIntention(intention=INTENTS.index(self.intent), object_name=self._object)
-        msg.header.frame_id = "tog_policy_in_force"
+        msg.header.frame_id = IN_FORCE_FRAME
         msg.header.stamp = self.get_clock().now().to_msg()
         self.counts.publish(self.pub_intention, msg)
 
@@ -175,6 +187,15 @@ class GraspNode(Node):
                 if key in expected and _differs(expected[key], value):
                     raise SetupError(f"graph field {key!r} from node {node!r} is {value!r}, the policy was built "
                                      f"for {expected[key]!r}: start the graph with the checkpoint's configuration")
+
+    def wait_for_latched_intention(self, timeout_s: float = 3.0) -> None:
+        """If another node publishes /intention, take its latched value before the first episode."""
+        deadline = time.monotonic() + timeout_s
+        while (self.count_publishers(INTENTION) > 1 and not self.intention_heard
+               and time.monotonic() < deadline):
+            time.sleep(0.02)
+        if self.intention_heard:
+            time.sleep(0.2)  # the rest of a latched history arrives right behind its first message
 
     def expected_fingerprint(self) -> dict:
         from tog_sim.graph import graph_fingerprint
@@ -324,6 +345,7 @@ class GraspNode(Node):
 
     def run_episodes(self) -> list[EpisodeResult]:
         self.check_graph()
+        self.wait_for_latched_intention()
         return [self.run_episode(self.args.object, self.args.seed + k, self.args.timeout)
                 for k in range(self.args.episodes)]
 

@@ -10,8 +10,7 @@ sim:
     republish_period_s: 0.1   # lockstep: republish the state while waiting for commands
 osc:
   ros__parameters:
-    max_linear_m_s: 2.0       # twists faster than this are rejected (the arm holds)
-    max_angular_rad_s: 20.0
+    twist_limit_factor: 1.5   # reject twists > 1.5 x the fastest the action scaling commands (the arm holds)
 synergy_decoder:
   ros__parameters:
     kind: vae

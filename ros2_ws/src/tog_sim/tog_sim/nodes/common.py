@@ -174,6 +174,14 @@ def run_node(make_node: Callable[[], Node], threads: int = 1) -> int:
     return 0
 
 
+def steady_timer(node: Node, period_s: float, callback):
+    """A timer on the steady clock: with use_sim_time the ROS clock stands still while the sim
+    waits, so watchdogs and republishing must not run on it."""
+    from rclpy.clock import Clock, ClockType
+
+    return node.create_timer(period_s, callback, clock=Clock(clock_type=ClockType.STEADY_TIME))
+
+
 def publish_graph_config(node: Node, fields: dict) -> None:
     """Publish what this node runs with (hashes, rates, gains) on the latched /tog/graph_config.
 

@@ -7,13 +7,15 @@ divided by that period) and ``/joint_states``; publishes ``/arm/effort_cmd``
 of the joint state it answers. The torques come from ``tog_sim.osc``, the same controller
 the trainer's env runs, on this node's own copy of the model set to the received joint state.
 
-A NaN, inf or over-limit twist is rejected (throttled error) and the arm holds its pose: the
+A NaN, inf or over-limit twist (faster than ``twist_limit_factor`` times the fastest the
+policy's action scaling can command) is rejected (throttled error) and the arm holds its pose: the
 OSC runs with a zero displacement. Gains are ROS parameters generated from ``OSCConfig`` and
 validated by it on every change.
 """
 
 from __future__ import annotations
 
+import math
 import sys
 from collections import OrderedDict
 from dataclasses import asdict
@@ -57,10 +59,11 @@ class OSCNode(Node):
             raise ValueError(str(exc)) from exc
         self.control_hz = env.control_hz
         self.control_period_s = 1.0 / env.control_hz
-        self.max_linear = self.declare_parameter(
-            "max_linear_m_s", 2.0, ParameterDescriptor(description="twists faster than this are rejected")).value
-        self.max_angular = self.declare_parameter(
-            "max_angular_rad_s", 20.0, ParameterDescriptor(description="twists faster than this are rejected")).value
+        factor = self.declare_parameter("twist_limit_factor", 1.5, ParameterDescriptor(
+            description="reject twists faster than this times the largest one the policy's action scaling "
+                        "can command (sqrt(3) * scale * control_hz)")).value
+        self.max_linear = factor * math.sqrt(3) * env.action_position_scale_m * env.control_hz
+        self.max_angular = factor * math.sqrt(3) * env.action_rotation_scale_rad * env.control_hz
         self.model = build_model(env.physics)
         self.data = mujoco.MjData(self.model)
         self.gains = ConfigParameters(self, OSCConfig, "gains.", initial=env.osc, on_change=self._set_gains)

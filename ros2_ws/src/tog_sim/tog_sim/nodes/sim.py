@@ -51,6 +51,7 @@ from tog_sim.nodes.common import (
     quat_wxyz_to_xyzw,
     run_node,
     stamp_to_ns,
+    steady_timer,
 )
 from tog_sim.objects import OBJECT_NAMES
 from tog_sim.topics import (
@@ -113,9 +114,9 @@ class SimNode(Node):
         self.sim.reset("hammer", "use", 0)
         self.publish_state()
         if self.mode == "lockstep":
-            self.create_timer(self.republish_s, self.on_republish_timer)
+            steady_timer(self, self.republish_s, self.on_republish_timer)
         else:
-            self.create_timer(self.period_ns * 1e-9 / self.rtf, self.on_realtime_tick)
+            steady_timer(self, self.period_ns * 1e-9 / self.rtf, self.on_realtime_tick)
         self.get_logger().info(f"{self.mode} at {1e9 / self.period_ns:g} Hz control, physics dt "
                                f"{config.physics.timestep_s} s x {config.substeps} substeps")
 

@@ -1,0 +1,64 @@
+"""A probe node for graph tests: collects messages per topic and calls services, spinning in a thread."""
+
+from __future__ import annotations
+
+import threading
+import time
+from collections import defaultdict
+
+import rclpy
+from rclpy.executors import MultiThreadedExecutor
+from rosutil import wait_until
+
+
+class Probe:
+    """rclpy in the test process (one per test module), on the domain set in os.environ."""
+
+    def __init__(self, name: str = "tog_test_probe"):
+        rclpy.init()
+        self.node = rclpy.create_node(name)
+        self.messages: dict[str, list] = defaultdict(list)
+        self.lock = threading.Lock()
+        self.executor = MultiThreadedExecutor(num_threads=2)
+        self.executor.add_node(self.node)
+        self.thread = threading.Thread(target=self.executor.spin, daemon=True)
+        self.thread.start()
+
+    def subscribe(self, msg_type, topic: str, qos=None):
+        from tog_sim.nodes.common import RELIABLE
+
+        def keep(msg, topic=topic):
+            with self.lock:
+                self.messages[topic].append(msg)
+
+        return self.node.create_subscription(msg_type, topic, keep, qos or RELIABLE)
+
+    def got(self, topic: str) -> list:
+        with self.lock:
+            return list(self.messages[topic])
+
+    def clear(self, topic: str | None = None) -> None:
+        with self.lock:
+            if topic is None:
+                self.messages.clear()
+            else:
+                self.messages[topic] = []
+
+    def wait_for(self, topic: str, count: int = 1, timeout_s: float = 20.0) -> list:
+        wait_until(lambda: len(self.got(topic)) >= count, timeout_s, what=f"{count} messages on {topic}")
+        return self.got(topic)
+
+    def call(self, srv_type, name: str, request, timeout_s: float = 20.0):
+        client = self.node.create_client(srv_type, name)
+        try:
+            wait_until(client.service_is_ready, timeout_s, lambda: time.sleep(0.05), f"service {name}")
+            future = client.call_async(request)
+            wait_until(future.done, timeout_s, lambda: time.sleep(0.01), f"answer of {name}")
+            return future.result()
+        finally:
+            self.node.destroy_client(client)
+
+    def close(self) -> None:
+        self.executor.shutdown()
+        self.node.destroy_node()
+        rclpy.try_shutdown()

@@ -1,0 +1,276 @@
+"""The ROS 2 node graph in real processes over Fast DDS on localhost: sim, osc, decoder, grasp.
+
+One bringup per module (lockstep mode), on a fresh ROS_DOMAIN_ID; the grasp CLI runs as its
+own process through ``ros2 run``. Until the shipped checkpoint exists the policy is the
+scripted grasp (``--scripted``), which lifts objects, so parity is checked on a policy that
+succeeds, not on one that fails everywhere.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+import signal
+import subprocess
+import time
+
+import numpy as np
+import pytest
+from rosutil import Process, fresh_domain_id, ros_available, ros_env, wait_until
+
+pytestmark = pytest.mark.skipif(not ros_available(), reason="needs the sourced workspace (make test)")
+
+EPISODE_STEPS = 125  # EnvConfig defaults: 5 s at 25 Hz
+
+
+@pytest.fixture(scope="module")
+def graph():
+    """bringup (sim, osc, decoder as processes) + a probe node in this process."""
+    from graphutil import Probe
+    from sensor_msgs.msg import JointState
+    from std_msgs.msg import String
+    from tog_msgs.msg import EpisodeStatus, ObjectStates
+
+    from tog_sim.nodes.common import LATCHED
+
+    domain = fresh_domain_id()
+    env = ros_env(domain)
+    os.environ.update(ROS_DOMAIN_ID=str(domain), ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST")
+    bringup = Process(["ros2", "run", "tog_sim", "bringup"], env=env)
+    probe = Probe()
+    probe.subscribe(JointState, "/joint_states")
+    probe.subscribe(EpisodeStatus, "/episode_status")
+    probe.subscribe(ObjectStates, "/objects")
+    probe.subscribe(String, "/tog/graph_config", LATCHED)
+    try:
+        probe.wait_for("/joint_states", timeout_s=30)
+        yield {"env": env, "probe": probe, "bringup": bringup}
+    finally:
+        probe.close()
+        code = bringup.stop(signal.SIGINT, timeout_s=15)
+        assert code == 0, bringup.output
+        assert "Traceback" not in bringup.output, bringup.output
+
+
+def grasp(graph, *args: str, timeout: float = 240.0) -> subprocess.CompletedProcess:
+    return subprocess.run(["ros2", "run", "tog_policy", "grasp", *args], capture_output=True, text=True,
+                          timeout=timeout, env=graph["env"])
+
+
+def summary(result: subprocess.CompletedProcess) -> dict:
+    assert result.stdout.strip(), result.stderr
+    return json.loads(result.stdout.strip().splitlines()[-1])
+
+
+def episode_joint_states(probe, episode_id: int) -> dict[int, np.ndarray]:
+    """step -> joint positions of one episode, joined with /episode_status by stamp."""
+    from tog_sim.nodes.common import stamp_to_ns
+
+    status = {stamp_to_ns(s.header.stamp): s for s in probe.got("/episode_status")}
+    out = {}
+    for js in probe.got("/joint_states"):
+        s = status.get(stamp_to_ns(js.header.stamp))
+        if s is not None and s.episode_id == episode_id:
+            out[s.step] = np.array(js.position)
+    return out
+
+
+def env_joint_states(object_name: str, intent: str, seed: int) -> tuple[dict[int, np.ndarray], bool]:
+    """The trainer's env at batch size 1 with the same scripted policy: step -> joint positions."""
+    from tog_sim import constants as C
+    from tog_sim.env import BatchedGraspEnv, EnvConfig
+    from tog_sim.scripted import ScriptedGrasp
+
+    env = BatchedGraspEnv(EnvConfig(), 1, num_threads=1, auto_reset=False)
+    m = env.model
+    q = np.array([m.jnt_qposadr[m.joint(n).id] for n in C.ALL_JOINT_NAMES])
+    policy = ScriptedGrasp(env)
+    obs = env.reset(np.array([seed]), [object_name], [intent])
+    states = {0: env.datas[0].qpos[q].copy()}
+    for step in range(1, EPISODE_STEPS + 1):
+        obs, _, _, done, info = env.step(policy.act(obs))
+        states[step] = env.datas[0].qpos[q].copy()
+    env.close()
+    return states, bool(info["success"][0])
+
+
+def test_topics_types_and_frames(graph):
+    from tf2_msgs.msg import TFMessage
+
+    from tog_sim.constants import ALL_JOINT_NAMES
+    from tog_sim.objects import OBJECT_NAMES
+
+    probe = graph["probe"]
+    probe.subscribe(TFMessage, "/tf")
+    js = probe.wait_for("/joint_states")[-1]
+    assert list(js.name) == list(ALL_JOINT_NAMES) and len(js.position) == len(js.velocity) == len(js.effort) == 26
+    objects = probe.wait_for("/objects")[-1]
+    assert list(objects.names) == list(OBJECT_NAMES) and objects.header.frame_id == "base_link"
+    for pose in objects.poses:  # on the table, unit quaternions (x-y-z-w)
+        assert 0.15 < pose.position.z < 0.3
+        q = pose.orientation
+        assert math.isclose(q.x**2 + q.y**2 + q.z**2 + q.w**2, 1.0, rel_tol=1e-9)
+    tf = probe.wait_for("/tf")[-1]
+    frames = {t.child_frame_id for t in tf.transforms}
+    assert {"palm", "hammer", "flashlight", "light_bulb", "gen3_bracelet"} <= frames
+    wait_until(lambda: {"sim", "osc", "synergy_decoder"} <= {json.loads(m.data)["node"]
+                                                                for m in probe.got("/tog/graph_config")},
+               10.0, what="graph config from every node")
+
+
+def test_reset_and_bad_reset_requests(graph):
+    from tog_msgs.srv import ResetEpisode
+
+    probe = graph["probe"]
+    ok = probe.call(ResetEpisode, "/sim/reset", ResetEpisode.Request(object_name="light_bulb", intention=1, seed=5))
+    assert ok.success, ok.message
+    assert 0.5 < ok.initial_object_pose.position.x < 0.9
+    bad = probe.call(ResetEpisode, "/sim/reset", ResetEpisode.Request(object_name="anvil", intention=0, seed=1))
+    assert not bad.success and "valid objects: hammer, flashlight, light_bulb" in bad.message
+    bad = probe.call(ResetEpisode, "/sim/reset", ResetEpisode.Request(object_name="hammer", intention=9, seed=1))
+    assert not bad.success and "0 (use), 1 (handoff)" in bad.message
+
+
+def test_pause_and_single_step(graph):
+    from std_srvs.srv import SetBool, Trigger
+    from tog_msgs.srv import ResetEpisode
+
+    from tog_sim.nodes.common import stamp_to_ns
+
+    probe = graph["probe"]
+    probe.call(ResetEpisode, "/sim/reset", ResetEpisode.Request(object_name="hammer", intention=0, seed=2))
+    assert probe.call(SetBool, "/sim/pause", SetBool.Request(data=True)).success
+    time.sleep(0.3)
+    probe.clear("/joint_states")
+    before = stamp_to_ns(probe.wait_for("/joint_states")[-1].header.stamp)  # republished while waiting
+    step = probe.call(Trigger, "/sim/step", Trigger.Request())
+    assert step.success, step.message
+    wait_until(lambda: stamp_to_ns(probe.got("/joint_states")[-1].header.stamp) > before, 10.0,
+               what="the single step's state")
+    assert stamp_to_ns(probe.got("/joint_states")[-1].header.stamp) - before == 40_000_000  # one 25 Hz period
+    assert probe.call(SetBool, "/sim/pause", SetBool.Request(data=False)).success
+
+
+def test_cli_bad_arguments_exit_2(graph):
+    bad_intent = grasp(graph, "--intention", "throw", timeout=60)
+    assert bad_intent.returncode == 2 and "choose from 'use', 'handoff'" in bad_intent.stderr
+    bad_object = grasp(graph, "--intention", "use", "--object", "anvil", timeout=60)
+    assert bad_object.returncode == 2 and "'hammer', 'flashlight', 'light_bulb'" in bad_object.stderr
+    missing = grasp(graph, "--intention", "use", "--checkpoint", "/nonexistent/ckpt", timeout=60)
+    assert missing.returncode == 1 and "cannot load the policy" in missing.stderr
+
+
+def test_lockstep_parity_with_the_trainer_env(graph):
+    """30 episodes (5 seeds x 3 objects x 2 intents): per-step joint states equal the env's."""
+    probe = graph["probe"]
+    worst, successes, episodes = 0.0, 0, 0
+    for object_name in ("hammer", "flashlight", "light_bulb"):
+        for intent in ("use", "handoff"):
+            probe.clear("/joint_states")
+            probe.clear("/episode_status")
+            result = grasp(graph, "--intention", intent, "--object", object_name, "--scripted",
+                           "--episodes", "5", "--seed", "100")
+            out = summary(result)
+            assert out["episodes"] == 5, result.stderr
+            time.sleep(0.2)
+            for ep in out["results"]:
+                graph_states = episode_joint_states(probe, ep["episode_id"])
+                env_states, env_success = env_joint_states(object_name, intent, ep["seed"])
+                assert sorted(graph_states) == list(range(EPISODE_STEPS + 1)), "lost or extra steps"
+                for step, q in env_states.items():
+                    worst = max(worst, float(np.max(np.abs(graph_states[step] - q))))
+                assert ep["success"] == env_success
+                successes += ep["success"]
+                episodes += 1
+    assert episodes == 30
+    assert successes / episodes >= 0.3, f"scripted policy succeeded in {successes}/30: parity needs >= 30%"
+    assert worst <= 1e-9, f"largest joint deviation graph vs env: {worst:.3e} rad"
+
+
+def test_lockstep_is_deterministic(graph):
+    probe = graph["probe"]
+    runs = []
+    for _ in range(2):
+        probe.clear("/joint_states")
+        probe.clear("/episode_status")
+        out = summary(grasp(graph, "--intention", "handoff", "--object", "flashlight", "--scripted", "--seed", "9"))
+        time.sleep(0.2)
+        runs.append(episode_joint_states(probe, out["results"][0]["episode_id"]))
+    assert sorted(runs[0]) == sorted(runs[1]) == list(range(EPISODE_STEPS + 1))
+    assert all(np.array_equal(runs[0][k], runs[1][k]) for k in runs[0])
+
+
+def test_intention_topic_precedence_and_out_of_range_values(graph):
+    from tog_msgs.msg import GraspIntention
+
+    from tog_sim.nodes.common import LATCHED
+
+    probe = graph["probe"]
+    pub = probe.node.create_publisher(GraspIntention, "/intention", LATCHED)
+    pub.publish(GraspIntention(intention=7, object_name=""))
+    ignored = grasp(graph, "--intention", "use", "--object", "light_bulb", "--scripted")
+    assert summary(ignored)["results"][0]["intent"] == "use"
+    assert "ignored /intention with out-of-range value 7" in ignored.stderr
+    pub.publish(GraspIntention(intention=GraspIntention.HANDOFF, object_name=""))
+    topic_wins = grasp(graph, "--intention", "use", "--object", "light_bulb", "--scripted")
+    assert summary(topic_wins)["results"][0]["intent"] == "handoff", topic_wins.stderr
+    probe.node.destroy_publisher(pub)
+
+
+def test_bad_commands_are_refused_and_the_graph_holds(graph):
+    """NaN twist -> OSC holds (finite torques); wrong-length latent -> decoder holds; bad effort -> sim counts."""
+    from geometry_msgs.msg import TwistStamped
+    from sensor_msgs.msg import JointState
+    from std_srvs.srv import Trigger
+    from tog_msgs.msg import SynergyCommand
+
+    from tog_sim.nodes.common import RELIABLE
+
+    probe = graph["probe"]
+    probe.subscribe(JointState, "/arm/effort_cmd")
+    probe.subscribe(JointState, "/hand/joint_targets")
+    twist_pub = probe.node.create_publisher(TwistStamped, "/arm/twist_cmd", RELIABLE)
+    latent_pub = probe.node.create_publisher(SynergyCommand, "/hand/synergy_cmd", RELIABLE)
+    effort_pub = probe.node.create_publisher(JointState, "/arm/effort_cmd", RELIABLE)
+    time.sleep(1.0)  # discovery
+    state = probe.wait_for("/joint_states")[-1]
+    bad_twist = TwistStamped()
+    bad_twist.header = state.header
+    bad_twist.twist.linear.x = float("nan")
+    twist_pub.publish(bad_twist)
+    latent = SynergyCommand(latent=[0.1, 0.2, 0.3, 0.4, 0.5])
+    latent.header = state.header
+    latent_pub.publish(latent)
+    effort_pub.publish(JointState(name=["gen3_joint_1"], effort=[float("nan")]))
+    wait_until(lambda: any(m.header.stamp == state.header.stamp for m in probe.got("/arm/effort_cmd")), 10.0,
+               what="the OSC's hold answer")
+    held = [m for m in probe.got("/arm/effort_cmd") if m.header.stamp == state.header.stamp][-1]
+    assert len(held.effort) == 7 and np.all(np.isfinite(held.effort))
+    wait_until(lambda: any(m.header.stamp == state.header.stamp for m in probe.got("/hand/joint_targets")), 10.0,
+               what="the decoder's held target")
+    targets = [m for m in probe.got("/hand/joint_targets") if m.header.stamp == state.header.stamp][-1]
+    assert len(targets.position) == 16 and np.all(np.isfinite(targets.position))
+    wait_until(lambda: json.loads(probe.call(Trigger, "/sim/stats", Trigger.Request()).message)
+               ["rejected_commands"] >= 1, 10.0, what="the sim counting the bad effort")
+    for pub in (twist_pub, latent_pub, effort_pub):
+        probe.node.destroy_publisher(pub)
+    # The graph still works after the bad input.
+    out = summary(grasp(graph, "--intention", "use", "--object", "flashlight", "--scripted", "--seed", "3"))
+    assert out["results"][0]["steps"] == EPISODE_STEPS
+
+
+def test_killed_node_is_restarted_and_the_episode_completes(graph):
+    """SIGKILL the osc mid-episode: sim and policy keep running, bringup restarts osc, lockstep resumes."""
+    bringup = graph["bringup"]
+    run = Process(["ros2", "run", "tog_policy", "grasp", "--intention", "use", "--object", "hammer", "--scripted",
+                   "--seed", "11", "--timeout", "120"], env=graph["env"])
+    with run:
+        time.sleep(1.5)
+        osc_pid = [int(ln.split("osc (pid ")[1].split(")")[0]) for ln in bringup.lines if "osc (pid " in ln][-1]
+        os.kill(osc_pid, signal.SIGKILL)
+        bringup.wait_for_line("osc exited with -9", timeout_s=10)
+        bringup.wait_for_line("restarted osc", timeout_s=20)
+        wait_until(lambda: run.proc.poll() is not None, 150.0, what="the grasp run to finish")
+        out = json.loads(run.lines[-1])
+    assert out["results"][0]["steps"] == EPISODE_STEPS, run.output
