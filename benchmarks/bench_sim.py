@@ -10,6 +10,8 @@ Measures, in one run and on the same model and envs:
   of threads (mj_step releases the GIL), from the same states;
 - cpu_share_*: process CPU seconds / (wall seconds x threads) during each measurement; well
   below 1 means the cores were busy with other work and the wall-clock figures are low;
+  *_per_cpu_second: the same rates per process CPU second (robust to other load; times the
+  number of free cores estimates the wall rate on an idle machine);
 and runs the scripted-grasp acceptance check at exactly the same physics settings, so a
 faster but unstable setting cannot pass. Prints human-readable lines, then one JSON object
 as the last line. Figures are medians over ``--repeats``.
@@ -71,11 +73,12 @@ def measure(cfg: EnvConfig, num_envs: int, threads: int, steps: int, repeats: in
     obs = env.reset(np.arange(num_envs))
     _, _, obs = measure_env(env, policy, obs, warmup)
     control_dt = 1.0 / cfg.control_hz
-    env_rates, bound_rates, env_util, bound_util = [], [], [], []
+    env_rates, bound_rates, env_util, bound_util, env_cpu_rates, bound_cpu_rates = [], [], [], [], [], []
     for _ in range(repeats):
         env_s, env_cpu, obs = measure_env(env, policy, obs, steps)
         env_rates.append(num_envs * steps * control_dt / env_s)
         env_util.append(env_cpu / (env_s * threads))
+        env_cpu_rates.append(num_envs * steps * control_dt / env_cpu)
         copies = []
         for d in env.datas:
             c = mujoco.MjData(env.model)
@@ -84,6 +87,7 @@ def measure(cfg: EnvConfig, num_envs: int, threads: int, steps: int, repeats: in
         bound_s, bound_cpu = measure_bound(env.model, copies, cfg.substeps, steps, threads)
         bound_rates.append(num_envs * steps * control_dt / bound_s)
         bound_util.append(bound_cpu / (bound_s * threads))
+        bound_cpu_rates.append(num_envs * steps * control_dt / bound_cpu)
     env.close()
     sim_rate, bound_rate = statistics.median(env_rates), statistics.median(bound_rates)
     stability = acceptance_check(cfg)
@@ -108,6 +112,8 @@ def measure(cfg: EnvConfig, num_envs: int, threads: int, steps: int, repeats: in
         "repeats_sim_seconds_per_wall_second": [round(r, 1) for r in env_rates],
         "cpu_share_env": round(statistics.median(env_util), 2),
         "cpu_share_bound": round(statistics.median(bound_util), 2),
+        "sim_seconds_per_cpu_second": round(statistics.median(env_cpu_rates), 1),
+        "bound_sim_seconds_per_cpu_second": round(statistics.median(bound_cpu_rates), 1),
         "scripted_grasp_all_pass": all(r["success"] for r in stability),
         "scripted_grasp_max_penetration_mm": max(r["max_penetration_mm"] for r in stability),
         "scripted_grasp": {f"{r['object']}/{r['intent']}": r["success"] for r in stability},
@@ -115,16 +121,22 @@ def measure(cfg: EnvConfig, num_envs: int, threads: int, steps: int, repeats: in
     }
 
 
+def _physics(timestep_s=0.004, cone="pyramidal", solver="Newton", iterations=20, sleep=False, **extra) -> dict:
+    return {"physics": {"timestep_s": timestep_s, "cone": cone, "solver": solver, "iterations": iterations,
+                        "ls_iterations": 8 if iterations >= 20 else 5, "sleep": sleep, **extra}}
+
+
 COMPARE_SETTINGS: dict[str, dict] = {
-    "dt0.002_20sub": {"physics": {"timestep_s": 0.002}},
-    "dt0.004_10sub": {},
-    "dt0.005_8sub": {"physics": {"timestep_s": 0.005}},
-    "dt0.008_5sub": {"physics": {"timestep_s": 0.008, "contact_timeconst_s": 0.016}},
-    "dt0.004_elliptic": {"physics": {"cone": "elliptic"}},
-    "dt0.004_CG": {"physics": {"solver": "CG"}},
-    "dt0.004_iter10": {"physics": {"iterations": 10, "ls_iterations": 5}},
-    "dt0.004_sleep": {"physics": {"sleep": True}},
-    "dt0.005_sleep": {"physics": {"timestep_s": 0.005, "sleep": True}},
+    "dt0.002_20sub": _physics(timestep_s=0.002),
+    "dt0.004_10sub": _physics(),
+    "dt0.005_8sub": _physics(timestep_s=0.005),
+    "dt0.008_5sub": _physics(timestep_s=0.008, contact_timeconst_s=0.016),
+    "dt0.004_elliptic": _physics(cone="elliptic"),
+    "dt0.004_CG": _physics(solver="CG"),
+    "dt0.004_iter10": _physics(iterations=10),
+    "dt0.004_sleep": _physics(sleep=True),
+    "dt0.005_sleep": _physics(timestep_s=0.005, sleep=True),
+    "dt0.005_sleep_iter10": _physics(timestep_s=0.005, sleep=True, iterations=10),
 }
 """Physics settings compared by ``--compare`` (all at 25 Hz control); overrides of EnvConfig()."""
 
@@ -145,7 +157,8 @@ def main(argv: list[str] | None = None) -> dict:
             r = measure(cfg, args.num_envs, args.threads, args.steps, args.repeats, args.warmup_steps)
             print(
                 f"compare {name:>18s}: env {r['sim_seconds_per_wall_second']:6.1f} sim-s/s, bound "
-                f"{r['bound_sim_seconds_per_wall_second']:6.1f}, ratio {r['ratio_to_bound']:.2f}, scripted grasp "
+                f"{r['bound_sim_seconds_per_wall_second']:6.1f}, ratio {r['ratio_to_bound']:.2f}; per CPU-s env "
+                f"{r['sim_seconds_per_cpu_second']:6.1f} bound {r['bound_sim_seconds_per_cpu_second']:6.1f}; scripted grasp "
                 f"{sum(r['scripted_grasp'].values())}/6, max penetration {r['scripted_grasp_max_penetration_mm']:.2f} mm",
                 flush=True,
             )
