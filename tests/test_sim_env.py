@@ -10,7 +10,7 @@ from tog_sim import constants as C
 from tog_sim.config import ConfigError, load_config, override
 from tog_sim.decoders import LinearStandInDecoder
 from tog_sim.env import BatchedGraspEnv, EnvConfig, GraspEnv
-from tog_sim.objects import OBJECT_NAMES
+from tog_sim.objects import OBJECT_NAMES, get_object
 from tog_sim.observation import build_observation
 from tog_sim.rewards import TERM_NAMES, TERM_RANGES, RewardScales
 
@@ -163,8 +163,6 @@ def test_build_observation_from_raw_state_equals_the_env_observation():
     palm_quat = np.zeros(4)
     mujoco.mju_mat2Quat(palm_quat, d.site_xmat[site])
     obj = m.joint("flashlight_free").qposadr[0]
-    from tog_sim.objects import get_object
-
     rebuilt = build_observation(
         qpos(C.ARM_JOINT_NAMES)[None],
         qvel[None],
@@ -213,6 +211,22 @@ def test_targets_file_overrides_the_placeholders(tmp_path):
 
     expected = target_world(obs[:, layout["object_pos"]], obs[:, layout["object_quat"]], np.array([[0.0, -0.08, 0.01]]))
     np.testing.assert_allclose(obs[:, layout["target_pos"]], expected, atol=1e-5)
+
+
+def test_the_synergy_pipelines_targets_artifact_loads(tmp_path):
+    from tog_sim.env import load_targets
+
+    artifact = {
+        "frame": "object frame of tog_sim.objects, metres",
+        "objects": {"flashlight": {"use": [0.0, -0.04, 0.0], "handoff": [0.0, 0.07, 0.0], "n_grasps": 100}},
+    }
+    path = tmp_path / "targets.json"
+    path.write_text(json.dumps(artifact))
+    targets = load_targets(str(path))
+    f = OBJECT_NAMES.index("flashlight")
+    np.testing.assert_allclose(targets[f], [[0.0, -0.04, 0.0], [0.0, 0.07, 0.0]])
+    h = OBJECT_NAMES.index("hammer")
+    np.testing.assert_allclose(targets[h, 0], get_object("hammer").placeholder_targets["use"])
 
 
 def test_env_config_loads_nested_yaml_values_and_rejects_bad_ones():

@@ -139,7 +139,12 @@ class EnvConfig:
 
 
 def load_targets(path: str) -> np.ndarray:
-    """Grasp targets (num_objects, num_intents, 3) in object frames; "" = placeholders."""
+    """Grasp targets (num_objects, num_intents, 3) in object frames (m); "" = placeholders.
+
+    Accepts the synergy pipeline's targets artifact (``{"objects": {object: {"use": [x, y, z],
+    "handoff": [...], ...}}, ...}``, other keys ignored) or a plain ``{object: {intent: [x, y, z]}}``,
+    as JSON or YAML. Objects or intents the file omits keep their placeholder targets.
+    """
     targets = np.array([[OBJECTS[o].placeholder_targets[i] for i in C.INTENTS] for o in OBJECT_NAMES], dtype=float)
     if not path:
         return targets
@@ -147,10 +152,14 @@ def load_targets(path: str) -> np.ndarray:
     if not file.is_file():
         raise FileNotFoundError(f"targets file {file} does not exist (targets_path='' uses the placeholders)")
     data = json.loads(file.read_text()) if file.suffix == ".json" else yaml.safe_load(file.read_text())
-    for obj, per_intent in data.items():
+    per_object = data.get("objects", data) if isinstance(data, dict) else None
+    if not isinstance(per_object, dict):
+        raise ValueError(f"{file}: expected a mapping of objects to intent targets")
+    for obj, per_intent in per_object.items():
         o = OBJECT_NAMES.index(get_object(obj).name)
-        for intent, xyz in per_intent.items():
-            targets[o, C.intent_index(intent)] = np.asarray(xyz, dtype=float).reshape(3)
+        for intent in C.INTENTS:
+            if intent in per_intent:
+                targets[o, C.intent_index(intent)] = np.asarray(per_intent[intent], dtype=float).reshape(3)
     return targets
 
 
