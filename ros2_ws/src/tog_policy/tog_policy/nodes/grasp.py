@@ -88,6 +88,7 @@ def main(argv: list[str] | None = None) -> int:
             "success_rate": float(np.mean([r.success for r in results])) if results else 0.0,
             "intent_correct": sum(r.intent_correct for r in results if r.success),
             "policy": node.runner.kind,
+            "published": dict(node.counts.counts),
             "results": [r.as_dict() for r in results],
         }
         print(json.dumps(summary), flush=True)

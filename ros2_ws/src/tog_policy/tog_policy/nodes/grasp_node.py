@@ -6,6 +6,7 @@ import json
 import threading
 import time
 from dataclasses import asdict, dataclass
+from pathlib import Path
 
 import numpy as np
 from geometry_msgs.msg import TwistStamped
@@ -66,6 +67,7 @@ class EpisodeResult:
     distance_to_other_target_m: float
     steps: int
     message: str = ""
+    bag_path: str = ""
 
     @property
     def intent_correct(self) -> bool:
@@ -75,6 +77,7 @@ class EpisodeResult:
         return (f"episode {self.episode_id}: {self.object} {self.intent} seed {self.seed}: "
                 f"{'SUCCESS' if self.success else 'FAILED'} lifted={self.lifted} lift={self.lift_height_m:.3f} m "
                 f"d_intent={self.distance_to_intent_target_m:.3f} m d_other={self.distance_to_other_target_m:.3f} m"
+                + (f" bag {self.bag_path}" if self.bag_path else "")
                 + (f" ({self.message})" if self.message else ""))
 
     def as_dict(self) -> dict:
@@ -129,6 +132,16 @@ class GraspNode(Node):
         self.last_state_time = time.monotonic()
         self.watchdog_tripped = ""
         self.recorder = None
+        self.bags: list[str] = []
+        if args.record:
+            from tog_policy.nodes.recorder import EpisodeRecorder
+            from tog_sim.bags import BagError, check_writable
+
+            try:
+                check_writable(Path(args.record))
+            except BagError as exc:
+                raise SetupError(str(exc)) from exc
+            self.recorder = EpisodeRecorder(self)
         steady_timer(self, self.period_s, self.on_watchdog)
 
     # ---------------------------------------------------------------- intent
@@ -322,6 +335,16 @@ class GraspNode(Node):
             self._states.clear()
             self._objects.clear()
             self._status.clear()
+        bag = None
+        if self.recorder is not None:
+            bag = Path(self.args.record) / f"tog_{time.strftime('%Y%m%d-%H%M%S')}_{object_name}_{self.intent}_s{seed}"
+            while bag.exists():
+                bag = bag.with_name(bag.name + "_")
+            try:
+                self.recorder.start(bag)
+            except (OSError, ValueError) as exc:
+                self.get_logger().error(f"not recording this episode: {exc}")
+                bag = None
         response = self.reset_sim(object_name, self.intent, seed)
         episode_id = int(response.message.split(":")[0].split()[-1])
         self.runner.new_episode(episode_id, object_name, self.intent)
@@ -337,11 +360,33 @@ class GraspNode(Node):
             final, self._episode = self._final, None
         if not finished or final is None:
             why = self.watchdog_tripped or f"no end of episode within {timeout_s} s"
-            return EpisodeResult(episode_id, object_name, self.intent, seed, False, False, float("nan"),
-                                 float("nan"), float("nan"), 0, why)
-        return EpisodeResult(episode_id, object_name, self.intent, seed, bool(final.success), bool(final.lifted),
-                             final.lift_height_m, final.distance_to_target_m,
-                             final.distance_to_other_target_m, int(final.step))
+            result = EpisodeResult(episode_id, object_name, self.intent, seed, False, False, float("nan"),
+                                   float("nan"), float("nan"), 0, why)
+        else:
+            result = EpisodeResult(episode_id, object_name, self.intent, seed, bool(final.success),
+                                   bool(final.lifted), final.lift_height_m, final.distance_to_target_m,
+                                   final.distance_to_other_target_m, int(final.step))
+        if bag is not None:
+            result.bag_path = self.close_bag(result)
+        return result
+
+    def close_bag(self, result: EpisodeResult) -> str:
+        """Close the episode's bag once its last messages are in; returns the bag directory."""
+        from tog_sim import __version__
+        from tog_sim.bags import episode_metadata
+
+        self.recorder.wait_quiet()
+        custom = episode_metadata(
+            object=result.object, intent=result.intent, seed=result.seed, success=result.success,
+            lift_height_m=result.lift_height_m, distance_to_intent_target_m=result.distance_to_intent_target_m,
+            distance_to_other_target_m=result.distance_to_other_target_m, episode_id=result.episode_id,
+            policy=self.runner.kind, checkpoint_fingerprint=self.expected_fingerprint(),
+            synergy_sha256=getattr(self.decoder, "sha256", "") or "", tog_version=__version__,
+            published_by_policy=dict(self.counts.counts))
+        path = self.recorder.close(custom)
+        if self.recorder.error:
+            result.message = (result.message + "; " if result.message else "") + self.recorder.error
+        return str(path.parent) if path is not None else ""
 
     def run_episodes(self) -> list[EpisodeResult]:
         self.check_graph()

@@ -44,7 +44,6 @@ class EpisodeRecorder:
         self.clock_ns = 0
         self.outside = dict.fromkeys(self.topics, 0)  # received while no bag was open
         self.error = ""
-        self._latched: dict[str, list[bytes]] = {t: [] for t in _LATCHED_TOPICS}
         self._clock_cls = message_class(TOPIC_TYPES[CLOCK])
         for topic, type_name in self.topics.items():
             qos = QoSProfile(history=QoSHistoryPolicy.KEEP_LAST, depth=1000,
@@ -58,8 +57,6 @@ class EpisodeRecorder:
         with self.lock:
             if topic == CLOCK:
                 self.clock_ns = stamp_to_ns(deserialize_message(data, self._clock_cls).clock)
-            if topic in self._latched:
-                self._latched[topic] = (self._latched[topic] + [data])[-10:]
             if self.writer is None:
                 self.outside[topic] += 1
                 return
@@ -74,9 +71,21 @@ class EpisodeRecorder:
         with self.lock:
             self.writer = bags.EpisodeBagWriter(path, self.topics, self.store, transient_local=_LATCHED_TOPICS)
             self.error = ""
-            for topic, frames in self._latched.items():  # latched state in force at the start
-                for data in frames:
-                    self.writer.write(topic, self.clock_ns, data)
+
+    def wait_quiet(self, expect_done_status: bool = True, quiet_s: float = 0.3, timeout_s: float = 5.0) -> None:
+        """Wait until nothing new arrived for ``quiet_s`` (the episode's last messages are in)."""
+        import time
+
+        deadline = time.monotonic() + timeout_s
+        last = None
+        stable_since = time.monotonic()
+        while time.monotonic() < deadline:
+            now = self.counts()
+            if now != last:
+                last, stable_since = now, time.monotonic()
+            elif time.monotonic() - stable_since >= quiet_s:
+                return
+            time.sleep(0.02)
 
     def counts(self) -> dict[str, int]:
         with self.lock:

@@ -4,7 +4,7 @@ Each node runs as its own process (default; a crash or kill of one leaves the ot
 running, and bringup restarts it after ``--respawn-delay`` seconds), or all three composed in
 one process on a multi-threaded executor (``--composed``). Every node gets the parameters
 YAML (``--params-file``, default the package's ``config/graph.yaml``) and ``use_sim_time``.
-Ctrl-C or SIGTERM stops every node and exits 0 (no traceback).
+Ctrl-C or SIGTERM stops every node (SIGTERM to each) and exits 0 (no traceback).
 """
 
 from __future__ import annotations
@@ -46,7 +46,9 @@ def run_processes(params_file: Path, respawn_delay_s: float, extra: list[str]) -
     signal.signal(signal.SIGINT, stop)
     signal.signal(signal.SIGTERM, stop)
     argv = {name: [executable(pkg, name), *ros_args(params_file, extra)] for pkg, name in NODES}
-    children = {name: subprocess.Popen(cmd) for name, cmd in argv.items()}
+    # Children get their own session: a terminal's Ctrl-C reaches only bringup, which stops them
+    # with SIGTERM (a child still importing then ends quietly instead of printing a traceback).
+    children = {name: subprocess.Popen(cmd, start_new_session=True) for name, cmd in argv.items()}
     died_at: dict[str, float] = {}
     print(f"bringup: started {', '.join(f'{n} (pid {p.pid})' for n, p in children.items())}", flush=True)
     while not stopping:
@@ -58,12 +60,12 @@ def run_processes(params_file: Path, respawn_delay_s: float, extra: list[str]) -
                 died_at[name] = time.monotonic()
                 print(f"bringup: {name} exited with {proc.returncode}; restarting in {respawn_delay_s} s", flush=True)
             elif respawn_delay_s >= 0 and time.monotonic() - died_at[name] >= respawn_delay_s and not stopping:
-                children[name] = subprocess.Popen(argv[name])
+                children[name] = subprocess.Popen(argv[name], start_new_session=True)
                 del died_at[name]
                 print(f"bringup: restarted {name} (pid {children[name].pid})", flush=True)
     for proc in children.values():
         if proc.poll() is None:
-            proc.send_signal(signal.SIGINT)
+            proc.send_signal(signal.SIGTERM)
     deadline = time.monotonic() + 10.0
     for proc in children.values():
         try:
