@@ -1,6 +1,6 @@
 """Simulation throughput of the batched grasp env against plain mj_step on the same model.
 
-    python benchmarks/bench_sim.py [--num-envs 256] [--threads 2] [--steps 40] [--repeats 3]
+    python benchmarks/bench_sim.py [--num-envs 256] [--threads 2] [--steps 25] [--repeats 5] [--compare]
 
 Measures, in one run and on the same model and envs:
 - env: BatchedGraspEnv.step (OSC, hand decoding, physics substeps, observation, reward,
@@ -145,8 +145,8 @@ def main(argv: list[str] | None = None) -> dict:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--num-envs", type=int, default=256)
     parser.add_argument("--threads", type=int, default=2)
-    parser.add_argument("--steps", type=int, default=40, help="control steps per timed repeat")
-    parser.add_argument("--repeats", type=int, default=3)
+    parser.add_argument("--steps", type=int, default=25, help="control steps per timed repeat")
+    parser.add_argument("--repeats", type=int, default=5, help="env and bound are timed alternately, medians reported")
     parser.add_argument("--warmup-steps", type=int, default=50, help="steps before timing (reach the grasp)")
     parser.add_argument("--compare", action="store_true", help="first compare the physics settings in COMPARE_SETTINGS")
     args = parser.parse_args(argv)

@@ -52,7 +52,14 @@ _STATIC_BITS = (4, 3)
 
 @dataclass(frozen=True)
 class PhysicsConfig:
-    """MuJoCo solver settings, chosen by measurement (see the closing note of issue 3)."""
+    """MuJoCo solver settings, chosen by measurement (``benchmarks/bench_sim.py --compare``).
+
+    Criterion: the scripted grasp lifts all six object/intent pairs 0.245 m and holds 2 s with
+    penetration under 5 mm, and the step is as cheap as possible. Measured at 25 Hz control:
+    dt 0.002/0.004/0.005 s pass; 0.008 s fails one pair (and penetrates ~5-6 mm); CG fails
+    three to four pairs (10-20 mm); Newton + pyramidal cones is the fastest passing solver;
+    island sleeping (objects at rest skip simulation) passes and saves ~10-25%.
+    """
 
     timestep_s: float = 0.005
     """Physics timestep (s); 0.005 s = 8 substeps at 25 Hz control (0.008 s failed the scripted grasp)."""
