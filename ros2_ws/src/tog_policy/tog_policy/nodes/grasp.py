@@ -42,6 +42,13 @@ def parse_args(argv: list[str] | None):
     parser.add_argument("--allow-intent-switch", action="store_true",
                         help="apply a new /intention mid-episode (untrained behaviour)")
     parser.add_argument("--record", default=None, metavar="DIR", help="record each episode as an MCAP bag in DIR")
+    parser.add_argument("--record-dir", default="bags", help="where Grasp goals with record=true write bags")
+    parser.add_argument("--serve", action="store_true",
+                        help="run no episodes of its own: serve the Grasp action (/grasp) until Ctrl-C")
+    parser.add_argument("--queue-goals", action="store_true", help="queue a Grasp goal that arrives mid-episode "
+                        "(default: reject it)")
+    parser.add_argument("--release-on-cancel", action="store_true",
+                        help="open the hand when a goal is canceled (default: keep the grasp)")
     args, ros_args = parser.parse_known_args(argv)
     if args.episodes < 1:
         parser.error("--episodes must be >= 1")
@@ -71,10 +78,17 @@ def main(argv: list[str] | None = None) -> int:
         except SetupError as exc:
             print(f"grasp: error: {exc}", file=sys.stderr)
             return 1
-        executor = MultiThreadedExecutor(num_threads=2)
+        executor = MultiThreadedExecutor(num_threads=4)
         executor.add_node(node)
         spinner = threading.Thread(target=executor.spin, daemon=True)
         spinner.start()
+        if args.serve:
+            try:
+                node.serve()
+            except SetupError as exc:
+                print(f"grasp: error: {exc}", file=sys.stderr)
+                return 1
+            return 0
         try:
             results = node.run_episodes()
         except SetupError as exc:

@@ -9,11 +9,14 @@ from dataclasses import asdict, dataclass
 from pathlib import Path
 
 import numpy as np
+import rclpy
 from geometry_msgs.msg import TwistStamped
+from rclpy.action import ActionServer, CancelResponse, GoalResponse
 from rclpy.callback_groups import MutuallyExclusiveCallbackGroup, ReentrantCallbackGroup
 from rclpy.node import Node
 from sensor_msgs.msg import JointState
 from std_msgs.msg import String
+from tog_msgs.action import Grasp
 from tog_msgs.msg import EpisodeStatus, GraspIntention, ObjectStates, SynergyCommand
 from tog_msgs.srv import ResetEpisode
 
@@ -44,8 +47,24 @@ from tog_sim.topics import (
 IN_FORCE_FRAME = "tog_policy_in_force"
 """frame_id of the /intention messages this node publishes (the intent in force), so it can
 tell them from the commands of others."""
+HOLD_STEPS_ON_CANCEL = 5
+"""Control steps of hold commands after a cancel, before commanding stops."""
 WATCHDOG_PERIODS = 5
 """Stop commanding after this many control periods without /joint_states."""
+
+
+def _feedback(status: EpisodeStatus) -> Grasp.Feedback:
+    """Grasp action feedback from one step's episode status."""
+    if status.lifted:
+        phase = "hold"
+    elif status.lift_height_m > 0.02:
+        phase = "lift"
+    elif status.distance_to_target_m < 0.05:
+        phase = "grasp"
+    else:
+        phase = "approach"
+    return Grasp.Feedback(step=status.step, phase=phase, lift_height_m=status.lift_height_m,
+                          distance_to_target_m=status.distance_to_target_m)
 
 
 class SetupError(RuntimeError):
@@ -68,6 +87,7 @@ class EpisodeResult:
     steps: int
     message: str = ""
     bag_path: str = ""
+    canceled: bool = False
 
     @property
     def intent_correct(self) -> bool:
@@ -132,7 +152,16 @@ class GraspNode(Node):
         self.last_state_time = time.monotonic()
         self.watchdog_tripped = ""
         self.recorder = None
-        self.bags: list[str] = []
+        self.record_dir = Path(args.record or args.record_dir)
+        self._holding = 0
+        self._feedback = None
+        self._last_status: EpisodeStatus | None = None
+        self._running = threading.Lock()
+        self._seed_counter = 0
+        self.action_server = ActionServer(self, Grasp, "/grasp", execute_callback=self.execute_goal,
+                                          goal_callback=self.on_goal,
+                                          cancel_callback=lambda _goal: CancelResponse.ACCEPT,
+                                          callback_group=ReentrantCallbackGroup())
         if args.record:
             from tog_policy.nodes.recorder import EpisodeRecorder
             from tog_sim.bags import BagError, check_writable
@@ -230,6 +259,10 @@ class GraspNode(Node):
         self._remember(self._objects, msg)
 
     def on_status(self, msg: EpisodeStatus) -> None:
+        feedback = self._feedback
+        if feedback is not None and self._episode is not None and msg.episode_id == self._episode:
+            self._last_status = msg
+            feedback(msg)
         with self.lock:
             if msg.done:
                 if self._episode is not None and msg.episode_id == self._episode:
@@ -270,6 +303,8 @@ class GraspNode(Node):
                 self.counts.publish(pub, msg)
 
     def _compute(self, state: JointState, objects: ObjectStates, status: EpisodeStatus):
+        if self._holding:
+            return self._hold_commands(state)
         poses = {n: p for n, p in zip(objects.names, objects.poses)}
         object_poses = [
             (np.array([poses[o].position.x, poses[o].position.y, poses[o].position.z]),
@@ -288,6 +323,22 @@ class GraspNode(Node):
             hand.header = state.header
             return ((self.pub_twist, twist), (self.pub_synergy, hand))
         hand = JointState(name=list(FINGER_JOINT_NAMES), position=[float(x) for x in cmd.finger_targets])
+        hand.header = state.header
+        return ((self.pub_twist, twist), (self.pub_fingers, hand))
+
+    def _hold_commands(self, state: JointState):
+        """After a cancel: zero twist (the OSC holds the pose), fingers kept or released."""
+        self._holding += 1
+        twist = TwistStamped()
+        twist.header = state.header
+        index = {n: k for k, n in enumerate(state.name)}
+        if self.args.release_on_cancel:
+            from tog_sim.decoders import OPEN_HAND_RAD
+
+            fingers = [float(x) for x in OPEN_HAND_RAD]
+        else:
+            fingers = [float(state.position[index[n]]) for n in FINGER_JOINT_NAMES]
+        hand = JointState(name=list(FINGER_JOINT_NAMES), position=fingers)
         hand.header = state.header
         return ((self.pub_twist, twist), (self.pub_fingers, hand))
 
@@ -323,8 +374,20 @@ class GraspNode(Node):
             raise SetupError(f"/sim/reset refused: {response.message}")
         return response
 
-    def run_episode(self, object_name: str, seed: int, timeout_s: float) -> EpisodeResult:
-        """Reset, command until the sim reports done (or the timeout), return the outcome."""
+    def run_episode(self, object_name: str, seed: int, timeout_s: float, record: bool | None = None,
+                    should_cancel=None, on_feedback=None) -> EpisodeResult:
+        """Reset, command until the sim reports done (or the timeout, or a cancel), return the outcome.
+
+        ``should_cancel()`` is polled; once it is true the arm holds (zero twist: the OSC holds the
+        pose) and the hand keeps or releases its grasp (``--release-on-cancel``) for a few steps,
+        then commanding stops and the bag is closed. ``on_feedback(status)`` gets every step's status.
+        """
+        record = self.recorder is not None if record is None else record
+        if record and self.recorder is None:
+            from tog_policy.nodes.recorder import EpisodeRecorder
+
+            self.recorder = EpisodeRecorder(self)
+            time.sleep(0.5)  # let the new raw subscriptions match the graph's publishers
         self.intent = self.intent_in_force()
         self._current_object = object_name
         with self.lock:
@@ -336,8 +399,10 @@ class GraspNode(Node):
             self._objects.clear()
             self._status.clear()
         bag = None
-        if self.recorder is not None:
-            bag = Path(self.args.record) / f"tog_{time.strftime('%Y%m%d-%H%M%S')}_{object_name}_{self.intent}_s{seed}"
+        self._holding = 0
+        self._feedback = on_feedback
+        if record:
+            bag = self.record_dir / f"tog_{time.strftime('%Y%m%d-%H%M%S')}_{object_name}_{self.intent}_s{seed}"
             while bag.exists():
                 bag = bag.with_name(bag.name + "_")
             try:
@@ -355,10 +420,27 @@ class GraspNode(Node):
         # the state of the reset may have arrived before we knew the episode id
         for stamp in sorted(self._status):
             self._try_answer(stamp)
-        finished = self._done.wait(timeout_s)
+        deadline = time.monotonic() + timeout_s
+        finished = cancelled = False
+        while not finished and time.monotonic() < deadline:
+            finished = self._done.wait(0.02)
+            if not cancelled and should_cancel is not None and should_cancel():
+                cancelled = True
+                self._holding = 1
+            if cancelled and self._holding > HOLD_STEPS_ON_CANCEL:
+                break
         with self.lock:
             final, self._episode = self._final, None
-        if not finished or final is None:
+            self._feedback = None
+        if cancelled:
+            status = self._last_status
+            result = EpisodeResult(episode_id, object_name, self.intent, seed, False, False,
+                                   status.lift_height_m if status else float("nan"),
+                                   status.distance_to_target_m if status else float("nan"),
+                                   status.distance_to_other_target_m if status else float("nan"),
+                                   status.step if status else 0, "canceled: the arm holds, episode stopped")
+            result.canceled = True
+        elif not finished or final is None:
             why = self.watchdog_tripped or f"no end of episode within {timeout_s} s"
             result = EpisodeResult(episode_id, object_name, self.intent, seed, False, False, float("nan"),
                                    float("nan"), float("nan"), 0, why)
@@ -369,6 +451,63 @@ class GraspNode(Node):
         if bag is not None:
             result.bag_path = self.close_bag(result)
         return result
+
+    # ---------------------------------------------------------------- Grasp action
+
+    def on_goal(self, goal_request) -> GoalResponse:
+        if self._running.locked() and not self.args.queue_goals:
+            self.get_logger().warning("rejected a Grasp goal: an episode is running (start with --queue-goals "
+                                      "to queue goals instead)")
+            return GoalResponse.REJECT
+        return GoalResponse.ACCEPT
+
+    def execute_goal(self, goal_handle):
+        goal = goal_handle.request
+        result = Grasp.Result()
+        problem = ""
+        if goal.object_name not in OBJECT_NAMES:
+            problem = f"unknown object {goal.object_name!r}; valid objects: {', '.join(OBJECT_NAMES)}"
+        elif goal.intention >= len(INTENTS):
+            problem = f"unknown intention {goal.intention}; valid: 0 (use), 1 (handoff)"
+        if problem:
+            result.message = problem
+            goal_handle.abort()
+            return result
+        with self._running:
+            self.goal_intent = INTENTS[goal.intention]
+            try:
+                episode = self.run_episode(
+                    goal.object_name, self._next_seed(), goal.timeout_s or self.args.timeout, record=goal.record,
+                    should_cancel=lambda: goal_handle.is_cancel_requested,
+                    on_feedback=lambda st: goal_handle.publish_feedback(_feedback(st)))
+            except SetupError as exc:
+                result.message = str(exc)
+                goal_handle.abort()
+                return result
+            finally:
+                self.goal_intent = None
+        result.success = episode.success
+        result.lift_height_m = episode.lift_height_m
+        result.distance_to_intent_target_m = episode.distance_to_intent_target_m
+        result.distance_to_other_target_m = episode.distance_to_other_target_m
+        result.bag_path = episode.bag_path
+        result.message = episode.message or ("lifted and held" if episode.success else "not lifted and held")
+        if episode.canceled:
+            goal_handle.canceled()
+        else:
+            goal_handle.succeed()
+        return result
+
+    def _next_seed(self) -> int:
+        self._seed_counter += 1
+        return self.args.seed + self._seed_counter - 1
+
+    def serve(self) -> None:
+        """Serve Grasp goals until shutdown (``--serve``)."""
+        self.check_graph()
+        self.get_logger().info("serving the Grasp action on /grasp")
+        while rclpy.ok():
+            time.sleep(0.1)
 
     def close_bag(self, result: EpisodeResult) -> str:
         """Close the episode's bag once its last messages are in; returns the bag directory."""
@@ -391,8 +530,11 @@ class GraspNode(Node):
     def run_episodes(self) -> list[EpisodeResult]:
         self.check_graph()
         self.wait_for_latched_intention()
-        return [self.run_episode(self.args.object, self.args.seed + k, self.args.timeout)
-                for k in range(self.args.episodes)]
+        results = []
+        for _ in range(self.args.episodes):
+            with self._running:
+                results.append(self.run_episode(self.args.object, self._next_seed(), self.args.timeout))
+        return results
 
     def shutdown_recording(self) -> None:
         if self.recorder is not None:
