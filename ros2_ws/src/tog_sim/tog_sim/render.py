@@ -1,7 +1,7 @@
 """Offscreen picture of the scene: ``python -m tog_sim.render --out scene.png``.
 
-Renders the workspace camera (robot, table, the three objects) after a scripted approach so
-the hand is shown above the target object. Needs an OpenGL backend: on these machines
+Renders the workspace camera (robot, table, the three objects) 4.5 s into the scripted grasp
+of the hammer by its handle, so the picture shows the hammer lifted in the hand. Needs an OpenGL backend: on these machines
 ``MUJOCO_GL=osmesa`` (Debian package libosmesa6) or ``MUJOCO_GL=egl`` where a GPU exists;
 this module defaults MUJOCO_GL to osmesa when it is unset.
 """
@@ -19,7 +19,7 @@ def render_scene(
     out: Path,
     width: int = 960,
     height: int = 720,
-    seconds: float = 2.2,
+    seconds: float = 4.5,
     object_name: str = "hammer",
     intent: str = "use",
 ) -> Path:
@@ -57,7 +57,7 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument("--out", type=Path, default=Path("out/scene.png"))
     parser.add_argument("--width", type=int, default=960)
     parser.add_argument("--height", type=int, default=720)
-    parser.add_argument("--seconds", type=float, default=2.2, help="sim time of scripted approach before the shot")
+    parser.add_argument("--seconds", type=float, default=4.5, help="sim time of the scripted grasp before the shot")
     parser.add_argument("--object", default="hammer")
     parser.add_argument("--intent", default="use")
     args = parser.parse_args(argv)
