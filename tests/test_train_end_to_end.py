@@ -17,6 +17,9 @@ CONFIG = {
     "num_envs": 32,
     "total_env_steps": 32 * 16 * 40,
     "checkpoint_every": 20,
+    "validation_every": 20,
+    "validation_trials": 12,
+    "validation_envs": 6,
     "log_every": 10,
     "ppo": {"horizon": 16, "num_minibatches": 2, "learning_rate": 0.001, "lr_schedule": "constant"},
     "network": {"rnn_hidden": 32, "input_mlp": [32], "mlp": [32]},
@@ -35,6 +38,10 @@ def test_tiny_training_improves_and_evaluates(tmp_path, capsys):
     first, last = reward[:3].mean(), reward[-5:].mean()
     assert last > 3 * first and last > 0.15, (first, last)
 
+    assert (run / "best" / "meta.json").is_file()  # selected on validation seeds
+    with (run / "metrics.csv").open() as f:
+        validated = [r for r in csv.DictReader(f) if r["val_success_rate"]]
+    assert [int(r["iteration"]) for r in validated] == [20, 40]
     checkpoint = run / "checkpoints" / "iter_000040"
     evaluate.main(["--checkpoint", str(checkpoint), "--trials", "12", "--num-envs", "6"])
     report = json.loads(capsys.readouterr().out.strip().splitlines()[-1])

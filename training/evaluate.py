@@ -15,7 +15,8 @@ intervals for the rates:
 - ``task_success_rate``: successful and at the right target;
 - ``posture_distance_to_human``: over successful trials, the RMSE (rad) between the final
   finger posture and the nearest retargeted human grasp of that object and intent;
-- ``mean_final_distance_m``: mean distance of the final grasp point to each target.
+- ``mean_final_distance_m``: mean distance of the final grasp point to each target;
+- ``mean_episode_return``: the env's (unscaled) reward summed over the trial.
 PNG plots: distance to each target per commanded intent per object; training reward and
 success curves from the run's metrics.csv.
 """
@@ -62,7 +63,7 @@ def run_trials(policy, env, seeds: np.ndarray, max_steps: int = 100_000) -> dict
     objects, intents = object_names(env), intent_names(env)
     n = len(seeds)
     obj_idx, intent_idx = trial_cells(n, len(objects), len(intents))
-    out: dict[str, list] = {k: [] for k in RECORD_KEYS}
+    out: dict[str, list] = {k: [] for k in RECORD_KEYS + ("episode_return",)}
     batch = env.num_envs
     for start in range(0, n, batch):
         stop = min(n, start + batch)
@@ -72,9 +73,10 @@ def run_trials(policy, env, seeds: np.ndarray, max_steps: int = 100_000) -> dict
                         intents=[intents[i] for i in intent_idx[sel]])
         policy.reset()
         recorded = np.zeros(batch, dtype=bool)
-        record: dict[str, np.ndarray] = {}
+        record: dict[str, np.ndarray] = {"episode_return": np.zeros(batch)}
         for _ in range(max_steps):
-            obs, _, _, done, info = env.step(policy.act(obs, deterministic=True))
+            obs, reward, _, done, info = env.step(policy.act(obs, deterministic=True))
+            record["episode_return"] += np.where(recorded, 0.0, np.asarray(reward, dtype=np.float64))
             new = np.asarray(done, dtype=bool) & ~recorded
             for key in RECORD_KEYS:
                 value = np.asarray(info[key])
@@ -87,7 +89,7 @@ def run_trials(policy, env, seeds: np.ndarray, max_steps: int = 100_000) -> dict
             policy.reset(np.asarray(done, dtype=bool))
         else:
             raise RuntimeError(f"episodes did not end within {max_steps} steps")
-        for key in RECORD_KEYS:
+        for key in RECORD_KEYS + ("episode_return",):
             out[key].append(record[key][: stop - start])
     records = {k: np.concatenate(v) for k, v in out.items()}
     if not (np.array_equal(records["object_index"], obj_idx) and np.array_equal(records["intent_index"], intent_idx)):
@@ -123,6 +125,7 @@ def _group(records: dict[str, np.ndarray], sel: np.ndarray, postures: dict | Non
         "intent_accuracy": acc, "intent_accuracy_ci95": acc_ci,
         "task_success_rate": task, "task_success_rate_ci95": task_ci,
         "lifted_rate": _rate(records["lifted"][sel].astype(bool))[0],
+        "mean_episode_return": _mean(records["episode_return"][sel]) if "episode_return" in records else None,
         "diverged": int(records["diverged"][sel].astype(bool).sum()),
         "mean_final_distance_m": {name: _mean(dist[:, k]) for k, name in enumerate(intents)},
         "mean_final_distance_successful_m": {name: _mean(dist[success, k]) for k, name in enumerate(intents)},

@@ -245,7 +245,7 @@ class Trainer:
         self.iteration = 0
         self.env_steps = 0
         self.wall_time_s = 0.0
-        self.best_validation: float | None = None
+        self.best_validation: list[float] | None = None
         self._validation_env = None
 
     @property
@@ -552,7 +552,7 @@ class Trainer:
         records = run_trials(policy, env, validation_seeds(self.config.seed, self.config.validation_trials))
         summary = summarize(records, None, object_names(env), intent_names(env), cells=False)
         return {"val_success_rate": summary["success_rate"], "val_task_success_rate": summary["task_success_rate"],
-                "val_intent_accuracy": summary["intent_accuracy"]}
+                "val_intent_accuracy": summary["intent_accuracy"], "val_episode_return": summary["mean_episode_return"]}
 
     # --- the loop -----------------------------------------------------------------------------
     def checkpoint_dirs(self) -> list[Path]:
@@ -590,8 +590,10 @@ class Trainer:
             done_iterations += 1
             if cfg.validation_every and self.iteration % cfg.validation_every == 0:
                 row.update(self.validate())
-                score = row["val_task_success_rate"]
-                if self.best_validation is None or score > self.best_validation:
+                # Best: task success, then success, then return (early on every rate is 0).
+                score = [row["val_task_success_rate"], row["val_success_rate"], row["val_episode_return"]]
+                best = self.best_validation if isinstance(self.best_validation, list) else None
+                if best is None or score > best:
                     self.best_validation = score
                     self.save(self.run_dir / "best")
             log.write(row)
