@@ -15,6 +15,8 @@ import numpy as np
 from tog_sim.config import config_hash, load_config, to_dict
 from tog_sim.constants import INTENTS
 
+REPO = Path(__file__).resolve().parents[1]
+
 
 def make_env(env_kind: str, env_overrides: dict, num_envs: int, num_threads: int = 2,
              synergy_path: str | None = None):
@@ -30,7 +32,11 @@ def make_env(env_kind: str, env_overrides: dict, num_envs: int, num_threads: int
         except ImportError as exc:
             raise RuntimeError("env_kind 'grasp' needs tog_sim.env (issue 3), which is not importable: "
                                f"{exc}. Use env_kind: toy for the test env.") from exc
-        env_cfg = load_config(EnvConfig, dict(env_overrides))
+        overrides = dict(env_overrides)
+        targets = overrides.get("targets_path")
+        if targets and not Path(targets).is_absolute() and not Path(targets).exists():
+            overrides["targets_path"] = str(REPO / targets)  # committed configs name it from the repo root
+        env_cfg = load_config(EnvConfig, overrides)
         decoder = load_decoder(env_cfg, synergy_path)
         return BatchedGraspEnv(env_cfg, num_envs, decoder=decoder, num_threads=num_threads), env_cfg, decoder
     raise ValueError(f"unknown env_kind {env_kind!r}; valid: 'grasp', 'toy'")

@@ -4,6 +4,7 @@ env_kind: grasp
 env:
   hand_action_mode: joint
   observe_object_category: true
+  targets_path: ros2_ws/src/tog_synergy/tog_synergy/artifacts/targets.json   # k-means grasp targets (synergy pipeline)
 seed: 0
 num_envs: 256
 physics_threads: 2

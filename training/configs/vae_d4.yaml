@@ -5,6 +5,7 @@ env:
   hand_action_mode: vae
   stand_in_latent_dim: 4
   observe_object_category: true
+  targets_path: ros2_ws/src/tog_synergy/tog_synergy/artifacts/targets.json   # k-means grasp targets (synergy pipeline)
 seed: 0
 num_envs: 256
 physics_threads: 2
