@@ -13,7 +13,8 @@ Measures, in one run and on the same model and envs:
   *_per_cpu_second: the same rates per process CPU second (robust to other load; times the
   number of free cores estimates the wall rate on an idle machine);
 and runs the scripted-grasp acceptance check at exactly the same physics settings, so a
-faster but unstable setting cannot pass. Prints human-readable lines, then one JSON object
+faster but unstable setting cannot pass. ratio_to_bound is the median of the per-repeat
+ratios (env and bound timed back to back), which is robust to load that changes between repeats. Prints human-readable lines, then one JSON object
 as the last line. Figures are medians over ``--repeats``.
 """
 
@@ -108,8 +109,9 @@ def measure(cfg: EnvConfig, num_envs: int, threads: int, steps: int, repeats: in
         "env_steps_per_s": round(sim_rate / control_dt, 1),
         "sim_seconds_per_wall_second": round(sim_rate, 1),
         "bound_sim_seconds_per_wall_second": round(bound_rate, 1),
-        "ratio_to_bound": round(sim_rate / bound_rate, 3),
+        "ratio_to_bound": round(statistics.median(e / b for e, b in zip(env_rates, bound_rates)), 3),
         "repeats_sim_seconds_per_wall_second": [round(r, 1) for r in env_rates],
+        "repeats_bound_sim_seconds_per_wall_second": [round(r, 1) for r in bound_rates],
         "cpu_share_env": round(statistics.median(env_util), 2),
         "cpu_share_bound": round(statistics.median(bound_util), 2),
         "sim_seconds_per_cpu_second": round(statistics.median(env_cpu_rates), 1),
