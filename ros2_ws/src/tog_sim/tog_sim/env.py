@@ -63,6 +63,8 @@ _INSTABILITY_WARNINGS = np.array(
     [int(mujoco.mjtWarning.mjWARN_BADQPOS), int(mujoco.mjtWarning.mjWARN_BADQVEL), int(mujoco.mjtWarning.mjWARN_BADQACC)]
 )
 
+_CHUNKS_PER_THREAD = 4
+
 OBJECT_NOMINAL_YAW_RAD: dict[str, float] = {"hammer": -math.pi / 4, "flashlight": 0.0, "light_bulb": 0.0}
 """Spawn yaw (rad, about world z) before noise. The hammer lies diagonally so that both its
 handle (long axis +y) and its head (long axis +x) can be grasped palm-down without a 90 deg
@@ -242,7 +244,10 @@ class BatchedGraspEnv:
         self._episode_seed = np.zeros(n, dtype=np.int64)
 
         self._num_threads = min(num_threads, num_envs)
-        chunks = np.array_split(np.arange(n), self._num_threads)
+        # More chunks than threads, handed out as threads free up: envs that are grasping cost
+        # more than envs in free motion, so equal static halves would leave a core idle.
+        num_chunks = 1 if self._num_threads == 1 else min(n, self._num_threads * _CHUNKS_PER_THREAD)
+        chunks = np.array_split(np.arange(n), num_chunks)
         self._chunks = [(c, self._osc.copy_for_thread()) for c in chunks if len(c)]
         self._pool = ThreadPoolExecutor(self._num_threads) if self._num_threads > 1 else None
         self._has_reset = False
