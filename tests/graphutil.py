@@ -62,3 +62,16 @@ class Probe:
         self.executor.shutdown()
         self.node.destroy_node()
         rclpy.try_shutdown()
+
+
+def start_episode(probe, object_name: str = "hammer", intention: int = 0, seed: int = 0,
+                  timeout_s: float = 40.0):
+    """Reset the sim (waiting for the graph to come up) and wait for the episode's first state."""
+    from tog_msgs.srv import ResetEpisode
+
+    probe.clear("/joint_states")
+    response = probe.call(ResetEpisode, "/sim/reset", ResetEpisode.Request(
+        object_name=object_name, intention=intention, seed=seed), timeout_s=timeout_s)
+    assert response.success, response.message
+    probe.wait_for("/joint_states", timeout_s=timeout_s)
+    return response

@@ -27,7 +27,7 @@ EPISODE_STEPS = 125  # EnvConfig defaults: 5 s at 25 Hz
 @pytest.fixture(scope="module")
 def graph():
     """bringup (sim, osc, decoder as processes) + a probe node in this process."""
-    from graphutil import Probe
+    from graphutil import Probe, start_episode
     from sensor_msgs.msg import JointState
     from std_msgs.msg import String
     from tog_msgs.msg import EpisodeStatus, ObjectStates
@@ -44,7 +44,7 @@ def graph():
     probe.subscribe(ObjectStates, "/objects")
     probe.subscribe(String, "/tog/graph_config", LATCHED)
     try:
-        probe.wait_for("/joint_states", timeout_s=30)
+        start_episode(probe)
         yield {"env": env, "probe": probe, "bringup": bringup}
     finally:
         probe.close()

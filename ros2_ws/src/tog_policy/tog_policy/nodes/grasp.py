@@ -6,7 +6,8 @@ the configuration fingerprint every node publishes on ``/tog/graph_config``), th
 episode resets the sim (``/sim/reset``), answers every ``/joint_states`` + ``/objects`` pair of
 the episode with ``/arm/twist_cmd`` and ``/hand/synergy_cmd`` (or ``/hand/joint_targets`` in
 joint mode) stamped with the state's stamp, and prints one line per episode. The last line is
-a JSON summary. Exit code: 0 if every episode succeeded, 1 otherwise, 2 on bad arguments.
+a JSON summary. Exit code: 0 if every episode succeeded, 1 otherwise, 2 on bad arguments,
+130 when interrupted (Ctrl-C) mid-run; ``--serve`` exits 0 on Ctrl-C.
 
 Intent precedence: a Grasp action goal's intent, then the latest ``/intention``, then
 ``--intention``. An intent that arrives mid-episode applies from the next episode, unless
@@ -103,12 +104,14 @@ def main(argv: list[str] | None = None) -> int:
             "intent_correct": sum(r.intent_correct for r in results if r.success),
             "policy": node.runner.kind,
             "published": dict(node.counts.counts),
+            "received_between_bags": ({t: n for t, n in node.recorder.outside.items() if n}
+                                      if node.recorder is not None else {}),
             "results": [r.as_dict() for r in results],
         }
         print(json.dumps(summary), flush=True)
         code = 0 if results and all(r.success for r in results) else 1
     except (KeyboardInterrupt, ExternalShutdownException):
-        code = 130
+        code = 0 if args.serve else 130  # serving ends on Ctrl-C; interrupted episodes report 130
     finally:
         if node is not None:
             node.shutdown_recording()

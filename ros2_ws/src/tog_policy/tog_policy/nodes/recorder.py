@@ -1,15 +1,17 @@
 """Episode recording inside a node: raw subscriptions to every graph topic -> one MCAP bag per episode.
 
-Raw subscriptions hand over the CDR bytes as received (``rclpy.serialize_message`` would add
-trailing bytes that rosbags rejects). Each message is stamped in sim time: the latest
-``/clock`` this recorder received (the sim publishes ``/clock`` before the state of each step,
-so a step's messages carry that step's time). Reliable QoS, deep queues: in lockstep mode
+A bag opened before a reset records from the reset's ``/clock`` on: anything still stamped
+with the previous episode's time (a republished state) stays out. Raw subscriptions hand over the CDR bytes as received (``rclpy.serialize_message`` would add
+trailing bytes that rosbags rejects). Each message is stamped in sim time: its own header stamp (every
+graph message copies the stamp of the state it answers), or the latest ``/clock`` for the
+few without one. Reliable QoS, deep queues: in lockstep mode
 nothing is lost, and recorded counts equal the publishers' own counts.
 """
 
 from __future__ import annotations
 
 import importlib
+import struct
 import threading
 from pathlib import Path
 
@@ -19,7 +21,7 @@ from rclpy.serialization import deserialize_message
 
 from tog_sim import bags
 from tog_sim.nodes.common import stamp_to_ns
-from tog_sim.topics import CAMERA_IMAGE, CLOCK, INTENTION, RECORDED_TOPICS, TF_STATIC, TOPIC_TYPES
+from tog_sim.topics import CAMERA_IMAGE, CLOCK, INTENTION, RECORDED_TOPICS, TF, TF_STATIC, TOPIC_TYPES
 
 _LATCHED_TOPICS = (INTENTION, TF_STATIC)
 
@@ -28,6 +30,27 @@ def message_class(type_name: str):
     """``pkg/msg/Type`` -> the Python message class (there is no rosidl_runtime_py here)."""
     package, _, name = type_name.split("/")
     return getattr(importlib.import_module(f"{package}.msg"), name)
+
+
+_UNSTAMPED = (INTENTION, TF_STATIC, CAMERA_IMAGE)
+
+
+def sim_stamp_ns(topic: str, data: bytes) -> int | None:
+    """The sim-time stamp a raw message carries, read straight from its CDR bytes.
+
+    Every graph message but /intention starts with a stamp right after the 4-byte CDR
+    encapsulation header (a std_msgs/Header, or /clock's Time); /tf starts with the transform
+    count, then the first transform's header. None where there is no sim stamp to read.
+    """
+    if topic in _UNSTAMPED or len(data) < 12 or data[1] != 1:  # 1 = little-endian CDR
+        return None
+    offset = 4
+    if topic == TF:
+        if int.from_bytes(data[4:8], "little") == 0 or len(data) < 16:
+            return None
+        offset = 8
+    sec, nanosec = struct.unpack_from("<iI", data, offset)
+    return sec * 1_000_000_000 + nanosec
 
 
 class EpisodeRecorder:
@@ -42,6 +65,7 @@ class EpisodeRecorder:
         self.lock = threading.Lock()
         self.writer: bags.EpisodeBagWriter | None = None
         self.clock_ns = 0
+        self._opened_at_clock = -1
         self.outside = dict.fromkeys(self.topics, 0)  # received while no bag was open
         self.error = ""
         self._clock_cls = message_class(TOPIC_TYPES[CLOCK])
@@ -57,11 +81,12 @@ class EpisodeRecorder:
         with self.lock:
             if topic == CLOCK:
                 self.clock_ns = stamp_to_ns(deserialize_message(data, self._clock_cls).clock)
-            if self.writer is None:
-                self.outside[topic] += 1
+            stamp = sim_stamp_ns(topic, data)
+            if self.writer is None or (stamp if stamp is not None else self.clock_ns) <= self._opened_at_clock:
+                self.outside[topic] += 1  # between episodes, or the previous episode's state
                 return
             try:
-                self.writer.write(topic, self.clock_ns, data)
+                self.writer.write(topic, stamp if stamp is not None else self.clock_ns, data)
             except OSError as exc:  # disk full mid-episode: end the bag cleanly, the grasp goes on
                 self._fail(f"recording stopped: {exc.strerror}")
 
@@ -70,6 +95,7 @@ class EpisodeRecorder:
         bags.check_writable(Path(path).parent)
         with self.lock:
             self.writer = bags.EpisodeBagWriter(path, self.topics, self.store, transient_local=_LATCHED_TOPICS)
+            self._opened_at_clock = self.clock_ns  # the reset's state comes with a later /clock
             self.error = ""
 
     def wait_quiet(self, expect_done_status: bool = True, quiet_s: float = 0.3, timeout_s: float = 5.0) -> None:

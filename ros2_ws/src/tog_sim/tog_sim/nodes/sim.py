@@ -105,6 +105,8 @@ class SimNode(Node):
         except ImportError:
             self.get_logger().warning("tf2_msgs not found: /tf is not published")
         self.paused = False
+        self.episode_counts_start: dict[str, int] = {}
+        self.episode_started = False
         self.arm_cmd: tuple[int, np.ndarray] | None = None  # (stamp ns, efforts)
         self.finger_cmd: tuple[int, np.ndarray] | None = None
         self.published_at = time.monotonic()
@@ -232,7 +234,10 @@ class SimNode(Node):
     # ---------------------------------------------------------------- timers
 
     def on_republish_timer(self) -> None:
-        if not self.sim.done and time.monotonic() - self.published_at >= self.republish_s:
+        # Only within an episode someone started: the idle state after start-up stays quiet, so
+        # a bag opened before a reset holds nothing of the previous episode.
+        if (self.episode_started and not self.sim.done
+                and time.monotonic() - self.published_at >= self.republish_s):
             self.stats["republished"] += 1
             self.publish_state()
 
@@ -268,6 +273,8 @@ class SimNode(Node):
             response.success, response.message = False, str(exc)
             return response
         self.arm_cmd = self.finger_cmd = None
+        self.episode_counts_start = dict(self.counts.counts)
+        self.episode_started = True
         response.success = True
         response.message = f"episode {self.sim.episode_id}: {request.object_name}, {intent}, seed {request.seed}"
         p = response.initial_object_pose
@@ -299,7 +306,9 @@ class SimNode(Node):
         out = {k: v for k, v in self.stats.items() if k != "command_latency_ms"}
         out.update(latency_ms_median=float(np.median(lat)), latency_ms_p99=float(np.percentile(lat, 99)),
                    latency_samples=len(self.stats["command_latency_ms"]), sim_time_s=self.sim.time_ns * 1e-9,
-                   publish_counts=dict(self.counts.counts))
+                   publish_counts=dict(self.counts.counts),
+                   episode_publish_counts={t: n - self.episode_counts_start.get(t, 0)
+                                           for t, n in self.counts.counts.items()})
         response.success, response.message = True, json.dumps(out)
         return response
 

@@ -1,0 +1,181 @@
+"""Episode bags from the real graph, read back by rosbags and mcap; replay; the Grasp action."""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+import subprocess
+import threading
+import time
+from pathlib import Path
+
+import pytest
+from rosutil import REPO, Process, fresh_domain_id, ros_available, ros_env
+
+pytestmark = pytest.mark.skipif(not ros_available(), reason="needs the sourced workspace (make test)")
+
+
+@pytest.fixture(scope="module")
+def graph():
+    from graphutil import Probe, start_episode
+    from sensor_msgs.msg import JointState
+
+    domain = fresh_domain_id()
+    env = ros_env(domain)
+    os.environ.update(ROS_DOMAIN_ID=str(domain), ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST")
+    bringup = Process(["ros2", "run", "tog_sim", "bringup"], env=env)
+    probe = Probe("tog_recording_probe")
+    probe.subscribe(JointState, "/joint_states")
+    try:
+        start_episode(probe)
+        yield {"env": env, "probe": probe, "bringup": bringup}
+    finally:
+        probe.close()
+        assert bringup.stop(signal.SIGINT, timeout_s=15) == 0, bringup.output
+
+
+def publish_counts(probe, service: str) -> dict:
+    from std_srvs.srv import Trigger
+
+    message = probe.call(Trigger, service, Trigger.Request()).message
+    data = json.loads(message)
+    return data.get("publish_counts", data)
+
+
+def graph_counts(probe) -> dict:
+    counts = dict(publish_counts(probe, "/sim/stats"))
+    for service in ("/osc/publish_counts", "/synergy_decoder/publish_counts"):
+        for topic, n in publish_counts(probe, service).items():
+            counts[topic] = counts.get(topic, 0) + n
+    return counts
+
+
+def test_recorded_bags_are_lossless_and_readable_by_both_libraries(graph, tmp_path):
+    """Every message of an episode is in its bag: bag counts equal the publishers' own counts
+    (the sim's counts since the episode's reset; the osc's, decoder's and policy's, which only
+    publish in answer to an episode's states, over the whole run)."""
+    from std_srvs.srv import Trigger
+
+    from tog_sim import bags
+    from tog_sim.nodes.common import stamp_to_ns
+
+    probe = graph["probe"]
+    for seed in (0, 1):
+        before = graph_counts(probe)
+        probe.clear("/joint_states")
+        run = subprocess.run(["ros2", "run", "tog_policy", "grasp", "--intention", "handoff", "--object",
+                              "light_bulb", "--scripted", "--seed", str(seed), "--record", str(tmp_path)],
+                             capture_output=True, text=True, timeout=180, env=graph["env"])
+        summary = json.loads(run.stdout.strip().splitlines()[-1])
+        after = graph_counts(probe)
+        sim_episode = json.loads(probe.call(Trigger, "/sim/stats", Trigger.Request()).message)["episode_publish_counts"]
+        published = {t: after.get(t, 0) - before.get(t, 0) for t in after}
+        published.update(sim_episode)
+        published.update(summary["published"])  # the policy node's own topics
+        path = Path(summary["results"][0]["bag_path"])
+        rb = bags.read_rosbags(path)
+        ar = bags.read_rosbags(path, any_reader=True)
+        mc = bags.read_mcap(path)
+        assert rb.counts == ar.counts == mc.counts and mc.complete
+        assert rb.custom == mc.custom  # the .mcap alone carries the metadata too
+        assert mc.custom["object"] == "light_bulb" and mc.custom["intent"] == "handoff"
+        assert mc.custom["seed"] == str(seed)
+        assert set(mc.custom) >= {"success", "checkpoint_fingerprint", "synergy_sha256", "tog_version"}
+        for topic in ("/joint_states", "/objects", "/arm/twist_cmd", "/arm/effort_cmd", "/hand/joint_targets",
+                      "/intention", "/episode_status", "/tf", "/clock"):
+            assert mc.counts.get(topic, 0) > 0, f"{topic} missing from {path.name}"
+            assert mc.counts[topic] == published[topic], \
+                f"{topic}: recorded {mc.counts[topic]}, published {published[topic]}"
+        stamps = {stamp_to_ns(m.header.stamp) for _, m in mc.messages["/joint_states"]}
+        assert len(stamps) == 126  # reset state + 125 steps (a stalled step may be republished)
+        # decoded values equal what the probe received, stamp by stamp
+        sent = {stamp_to_ns(m.header.stamp): list(m.position) for m in probe.got("/joint_states")}
+        for _, msg in mc.messages["/joint_states"]:
+            assert list(msg.position) == sent[stamp_to_ns(msg.header.stamp)]
+        # stamped in sim time: each /clock message's log time is its own clock value
+        assert [t for t, _ in mc.messages["/clock"]] == [stamp_to_ns(m.clock) for _, m in mc.messages["/clock"]]
+
+
+def test_replay_is_exact_and_the_summary_lists_every_bag(graph, tmp_path):
+    env = graph["env"]
+    run = subprocess.run(["ros2", "run", "tog_policy", "grasp", "--intention", "use", "--object", "flashlight",
+                          "--scripted", "--record", str(tmp_path), "--seed", "3"],
+                         capture_output=True, text=True, timeout=120, env=env)
+    bag = json.loads(run.stdout.strip().splitlines()[-1])["results"][0]["bag_path"]
+    replay = subprocess.run(["ros2", "run", "tog_sim", "replay", bag], capture_output=True, text=True, env=env)
+    assert replay.returncode == 0, replay.stderr
+    report = json.loads(replay.stdout.strip().splitlines()[-1])
+    assert report["max_joint_deviation_rad"] == 0.0 and report["states_compared"] == report["states_recorded"]
+    assert report["replayed_success"] == (report["recorded_success"] == "true")
+    # an unclosed bag next to it: listed as incomplete
+    killed = tmp_path / "killed_episode"
+    script = (f"import sys; sys.path[:0] = {[str(REPO / 'ros2_ws/src/tog_sim')]!r}\n"
+              "import os, signal\nfrom tog_sim import bags\n"
+              f"w = bags.EpisodeBagWriter({str(killed)!r}, {{'/clock': 'rosgraph_msgs/msg/Clock'}}, bags.tog_typestore())\n"
+              "w.write('/clock', 1, bytes([0, 1, 0, 0, 1, 0, 0, 0, 0, 0, 0, 0]))\nos.kill(os.getpid(), signal.SIGKILL)\n")
+    subprocess.run(["python", "-c", script], env=env)
+    plot = tmp_path / "grasps.png"
+    summary = subprocess.run(["ros2", "run", "tog_sim", "bag_summary", str(tmp_path), "--plot", str(plot), "--json"],
+                             capture_output=True, text=True, env=env)
+    assert summary.returncode == 0, summary.stderr
+    rows = json.loads(summary.stdout.strip().splitlines()[-1])
+    by_name = {r["bag"]: r for r in rows}
+    assert by_name["killed_episode"]["complete"] is False
+    assert Path(bag).name in by_name and by_name[Path(bag).name]["complete"]
+    assert "INCOMPLETE" in summary.stdout and plot.stat().st_size > 10_000
+
+
+def test_unwritable_record_directory_is_refused_before_the_episode(graph, tmp_path):
+    blocker = tmp_path / "file"
+    blocker.write_text("not a directory")
+    run = subprocess.run(["ros2", "run", "tog_policy", "grasp", "--intention", "use", "--scripted",
+                          "--record", str(blocker / "bags")], capture_output=True, text=True, timeout=60,
+                         env=graph["env"])
+    assert run.returncode == 1 and "cannot be created" in run.stderr
+
+
+@pytest.fixture(scope="module")
+def server(graph):
+    proc = Process(["ros2", "run", "tog_policy", "grasp", "--serve", "--intention", "use", "--scripted",
+                    "--record-dir", "/tmp/tog_test_action_bags"], env=graph["env"])
+    proc.wait_for_line("serving the Grasp action", timeout_s=40)
+    yield proc
+    assert proc.stop(signal.SIGINT, timeout_s=15) == 0, proc.output
+
+
+def test_action_success_reject_cancel_and_bad_goal(graph, server):
+    from tog_msgs.action import Grasp
+
+    from tog_policy.client import GraspClient, GraspRejected
+
+    probe = graph["probe"]
+    client = GraspClient(node=probe.node)
+    feedback = []
+    result = client.grasp("light_bulb", "handoff", record=True, feedback=feedback.append)
+    assert result.success, result.message
+    assert result.distance_to_intent_target_m < result.distance_to_other_target_m
+    assert Path(result.bag_path).is_dir()
+    assert len(feedback) >= 100 and feedback[-1].phase == "hold"
+
+    bad = client.send(Grasp.Goal(object_name="anvil", intention=0))
+    assert not bad.success and "valid objects: hammer, flashlight, light_bulb" in bad.message
+
+    results: dict = {}
+    first = threading.Thread(target=lambda: results.setdefault("first", client.grasp("hammer", "use")))
+    first.start()
+    time.sleep(1.0)
+    second = GraspClient(node=probe.node)
+    with pytest.raises(GraspRejected):
+        second.grasp("flashlight", "use")
+    client.cancel()
+    first.join(60)
+    assert "canceled" in results["first"].message and not results["first"].success
+
+
+def test_example_client_runs_against_the_graph(graph, server):
+    run = subprocess.run(["python", str(REPO / "examples" / "hri_pick_and_handover.py")], capture_output=True,
+                         text=True, timeout=120, env=graph["env"])
+    lines = run.stdout.strip().splitlines()
+    assert lines[0].startswith("hammer to use:") and lines[1].startswith("light_bulb to handoff:"), run.stderr
+    assert run.returncode == (0 if all(": success;" in ln for ln in lines) else 1)
