@@ -13,13 +13,18 @@ ENV := source $(CURDIR)/scripts/env.sh
 WS_INPUTS := $(shell find $(WS)/src $(CURDIR)/compat -name package.xml -o -name setup.py -o -name setup.cfg \
 	-o -name CMakeLists.txt -o -name '*.msg' -o -name '*.srv' -o -name '*.action' | sort)
 
-.PHONY: help setup venv build test lint demo clean
+.PHONY: help setup venv build test lint demo clean render synergy train eval bench-sim bench-train bench-decode bench-graph
 
 help:
 	@echo "make setup   venv (pinned requirements.txt), wheel CMake fix, ros2 shim, colcon build"
 	@echo "make test    setup, then the whole test suite (pytest; exit code = result)"
 	@echo "make demo    setup, then the main job (prints what ran)"
 	@echo "make lint    ruff over our Python"
+	@echo "make render  PNG of the scene (docs/scene.png; installs Debian's libosmesa6 if missing)"
+	@echo "make synergy the human-grasp pipeline: synthetic grasps, retargeting, targets, VAE/PCA artifacts"
+	@echo "make train   train the shipped policy's config (CONFIG=..., RUN=runs/<name>; resumes)"
+	@echo "make eval    evaluate a checkpoint (CHECKPOINT=DIR TRIALS=6000 SEED=0)"
+	@echo "make bench-sim / bench-train / bench-decode / bench-graph   benchmarks (print JSON last)"
 	@echo "make clean   remove the venv and the workspace build"
 
 setup: $(VENV)/.tog-installed $(VENV)/.tog-cmake-fixed $(VENV)/bin/ros2 $(WS)/install/.tog-built
@@ -61,3 +66,35 @@ demo: setup
 
 clean:
 	rm -rf $(VENV) $(WS)/build $(WS)/install $(WS)/log
+
+# ------------------------------------------------------------------ jobs and benchmarks
+CONFIG ?= training/configs/default.yaml
+RUN ?= runs/default
+CHECKPOINT ?= ros2_ws/src/tog_policy/tog_policy/policies/default
+TRIALS ?= 6000
+SEED ?= 0
+
+render: setup
+	@dpkg -s libosmesa6 >/dev/null 2>&1 || { apt-get update -qq && apt-get install -y -qq libosmesa6; }
+	$(ENV) && MUJOCO_GL=osmesa PYOPENGL_PLATFORM=osmesa python scripts/render_scene.py
+
+synergy: setup
+	$(ENV) && python -m training.synergy_pipeline --out runs/synergy --install
+
+train: setup
+	$(ENV) && python -m training.train --config $(CONFIG) --run-dir $(RUN) $$( [ -d $(RUN) ] && echo --resume )
+
+eval: setup
+	$(ENV) && python -m training.evaluate --checkpoint $(CHECKPOINT) --trials $(TRIALS) --seed $(SEED)
+
+bench-sim: setup
+	$(ENV) && python benchmarks/bench_sim.py
+
+bench-train: setup
+	$(ENV) && python benchmarks/bench_train.py
+
+bench-decode: setup
+	$(ENV) && python benchmarks/bench_decode.py
+
+bench-graph: setup
+	$(ENV) && python benchmarks/bench_graph.py --both

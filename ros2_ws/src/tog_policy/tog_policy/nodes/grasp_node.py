@@ -561,7 +561,7 @@ def _load_decoder(config: EnvConfig):
 
 
 def _default_checkpoint() -> str:
-    from tog_policy.checkpoint import default_checkpoint_dir
+    from tog_policy.shipped import default_checkpoint_dir
 
     path = default_checkpoint_dir()
     if not path.is_dir():

@@ -107,6 +107,9 @@ class SimNode(Node):
         self.paused = False
         self.episode_counts_start: dict[str, int] = {}
         self.episode_started = False
+        self._answered_stamp = -1
+        self._wall_start = time.monotonic()
+        self._sim_start_ns = 0
         self.arm_cmd: tuple[int, np.ndarray] | None = None  # (stamp ns, efforts)
         self.finger_cmd: tuple[int, np.ndarray] | None = None
         self.published_at = time.monotonic()
@@ -209,12 +212,14 @@ class SimNode(Node):
             self._maybe_step()
 
     def _maybe_step(self) -> None:
-        """Lockstep: advance once both commands answer the current stamp."""
-        if self.mode != "lockstep" or self.paused or self.sim.done:
-            return
+        """Note when both commands answer the current stamp; in lockstep, advance then."""
         now = self.sim.time_ns
-        if self.arm_cmd and self.finger_cmd and self.arm_cmd[0] == now and self.finger_cmd[0] == now:
+        if not (self.arm_cmd and self.finger_cmd and self.arm_cmd[0] == now and self.finger_cmd[0] == now):
+            return
+        if self._answered_stamp != now:
+            self._answered_stamp = now
             self.stats["command_latency_ms"].append((time.monotonic() - self.published_at) * 1e3)
+        if self.mode == "lockstep" and not self.paused and not self.sim.done:
             self.advance(self.arm_cmd[1], self.finger_cmd[1])
 
     def advance(self, efforts: np.ndarray | None, targets: np.ndarray | None) -> None:
@@ -247,16 +252,10 @@ class SimNode(Node):
         now = self.sim.time_ns
         fresh_arm = self.arm_cmd is not None and self.arm_cmd[0] == now
         fresh_fingers = self.finger_cmd is not None and self.finger_cmd[0] == now
-        if not (fresh_arm and fresh_fingers):
+        if not (fresh_arm and fresh_fingers) and self.episode_started:
             self.stats["missed_periods"] += 1
-        else:
-            self.stats["command_latency_ms"].append(self._answer_latency_ms)
         self.advance(self.arm_cmd[1] if fresh_arm else None,
                      self.finger_cmd[1] if (self.finger_cmd is not None) else None)
-
-    @property
-    def _answer_latency_ms(self) -> float:
-        return (time.monotonic() - self.published_at) * 1e3
 
     # ---------------------------------------------------------------- services
 
@@ -306,6 +305,7 @@ class SimNode(Node):
         out = {k: v for k, v in self.stats.items() if k != "command_latency_ms"}
         out.update(latency_ms_median=float(np.median(lat)), latency_ms_p99=float(np.percentile(lat, 99)),
                    latency_samples=len(self.stats["command_latency_ms"]), sim_time_s=self.sim.time_ns * 1e-9,
+                   wall_time_s=time.monotonic() - self._wall_start,
                    publish_counts=dict(self.counts.counts),
                    episode_publish_counts={t: n - self.episode_counts_start.get(t, 0)
                                            for t, n in self.counts.counts.items()})

@@ -1,0 +1,112 @@
+"""``make bench-graph``: the node graph in realtime mode, measured.
+
+Starts the graph (``ros2 run tog_sim bringup``, sim in ``realtime`` mode) and a grasp policy
+running episodes back to back, lets it run for ``--seconds`` (default 120), and reads the
+sim's own counters (``/sim/stats``). Prints, as its last line, JSON with the achieved
+control rate, the share of missed control periods (a period whose commands had not both
+arrived when the sim stepped: it then held the arm), the latency from the sim publishing a
+state to its receipt of both commands answering it (median, p99), and the real-time factor.
+``--composed`` runs sim, osc and decoder in one process instead (the default is one process
+each); ``--both`` measures both, one after the other, in the same run.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import random
+import signal
+import subprocess
+import sys
+import time
+
+
+def stats() -> dict:
+    import rclpy
+    from std_srvs.srv import Trigger
+
+    node = rclpy.create_node(f"bench_graph_{os.getpid()}_{random.randrange(10**6)}")
+    try:
+        client = node.create_client(Trigger, "/sim/stats")
+        if not client.wait_for_service(timeout_sec=20):
+            raise RuntimeError("no /sim/stats service: the graph did not come up")
+        future = client.call_async(Trigger.Request())
+        rclpy.spin_until_future_complete(node, future, timeout_sec=20)
+        return json.loads(future.result().message)
+    finally:
+        node.destroy_node()
+
+
+def measure(seconds: float, composed: bool, policy_args: list[str]) -> dict:
+    env = dict(os.environ, ROS_DOMAIN_ID=str(random.randint(101, 200)))
+    os.environ["ROS_DOMAIN_ID"] = env["ROS_DOMAIN_ID"]
+    import rclpy
+
+    rclpy.init()
+    bringup_cmd = ["ros2", "run", "tog_sim", "bringup", "-p", "mode:=realtime"] + (["--composed"] if composed else [])
+    bringup = subprocess.Popen(bringup_cmd, env=env, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
+                               start_new_session=True)
+    policy = None
+    try:
+        stats()  # the graph is up
+        policy = subprocess.Popen(["ros2", "run", "tog_policy", "grasp", "--episodes", "100000", *policy_args],
+                                  env=env, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
+                                  start_new_session=True)
+        time.sleep(10.0)  # discovery and the first episode's start
+        first, t0 = stats(), time.monotonic()
+        time.sleep(seconds)
+        last, t1 = stats(), time.monotonic()
+    finally:
+        for proc in (policy, bringup):
+            if proc is not None and proc.poll() is None:
+                proc.send_signal(signal.SIGINT)
+        for proc in (policy, bringup):
+            if proc is not None:
+                try:
+                    proc.wait(15)
+                except subprocess.TimeoutExpired:
+                    proc.kill()
+        rclpy.try_shutdown()
+    wall = t1 - t0
+    steps = last["steps"] - first["steps"]
+    missed = last["missed_periods"] - first["missed_periods"]
+    sim_s = last["sim_time_s"] - first["sim_time_s"]
+    return {
+        "composed": composed, "wall_s": round(wall, 2), "control_steps": steps,
+        "achieved_control_hz": steps / wall,
+        "missed_period_share": missed / max(steps, 1),
+        "latency_ms_median": last["latency_ms_median"], "latency_ms_p99": last["latency_ms_p99"],
+        "real_time_factor": sim_s / wall,
+        "held_arm_steps": last["held_arm"] - first["held_arm"],
+    }
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--seconds", type=float, default=120.0)
+    parser.add_argument("--composed", action="store_true")
+    parser.add_argument("--both", action="store_true", help="measure processes, then composed")
+    parser.add_argument("--policy", nargs=argparse.REMAINDER,
+                        default=["--intention", "handoff", "--object", "hammer", "--scripted"],
+                        help="arguments for ros2 run tog_policy grasp (default: the scripted grasp)")
+    args = parser.parse_args(argv)
+    modes = [False, True] if args.both else [args.composed]
+    results = [measure(args.seconds, composed, args.policy) for composed in modes]
+    for r in results:
+        print(f"{'composed' if r['composed'] else 'processes'}: {r['achieved_control_hz']:.2f} Hz, missed "
+              f"{100 * r['missed_period_share']:.2f}%, latency median {r['latency_ms_median']:.2f} ms, "
+              f"p99 {r['latency_ms_p99']:.2f} ms, RTF {r['real_time_factor']:.3f}", flush=True)
+    out = dict(results[0])
+    from tog_sim.env import EnvConfig
+
+    out["target_control_hz"] = EnvConfig().control_hz
+    if args.both:
+        out["composed_run"] = results[1]
+    out["policy"] = " ".join(args.policy)
+    print(json.dumps(out))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
