@@ -40,7 +40,7 @@ for topic in sorted(set(rb.counts) | set(mc.counts)):
 print("metadata:", {k: mc.custom[k] for k in ("object", "intent", "seed", "success") if k in mc.custom})
 PY
 echo "-- 4. ros2 run tog_sim replay $bag"
-ros2 run tog_sim replay "$bag" | head -1
+ros2 run tog_sim replay "$bag"
 echo "-- 5. shutting the graph down"
 cleanup
 trap - EXIT
