@@ -70,11 +70,15 @@ entry succeeds and so do most of its grid neighbours, so it is not a lucky point
 
 @dataclass(frozen=True)
 class ScriptTiming:
-    """Phase boundaries of the scripted grasp (s of episode time) and its motion sizes."""
+    """Phase boundaries of the scripted grasp (s of episode time) and its motion sizes.
 
-    pregrasp_until_s: float = 1.5
-    descend_until_s: float = 2.3
-    close_until_s: float = 3.1
+    Early enough that the lift also completes inside the default 5 s episode (measured: 6/6
+    pairs succeed with 5 s episodes and a 0.5 s hold, and with 7 s episodes and a 2 s hold).
+    """
+
+    pregrasp_until_s: float = 1.0
+    descend_until_s: float = 1.7
+    close_until_s: float = 2.4
     approach_height_m: float = 0.08
     lift_m: float = 0.32
 
