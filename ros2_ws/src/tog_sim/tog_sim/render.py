@@ -1,7 +1,7 @@
 """Offscreen picture of the scene: ``python -m tog_sim.render --out scene.png``.
 
 Renders the workspace camera (robot, table, the three objects) 4.5 s into the scripted grasp
-of the hammer by its handle, so the picture shows the hammer lifted in the hand. Needs an OpenGL backend: on these machines
+of the hammer by its handle (no spawn noise), so the picture shows the hammer lifted in the hand. Needs an OpenGL backend: on these machines
 ``MUJOCO_GL=osmesa`` (Debian package libosmesa6) or ``MUJOCO_GL=egl`` where a GPU exists;
 this module defaults MUJOCO_GL to osmesa when it is unset.
 """
@@ -35,7 +35,8 @@ def render_scene(
     from .env import BatchedGraspEnv, EnvConfig
     from .scripted import ScriptedGrasp
 
-    env = BatchedGraspEnv(EnvConfig(episode_s=max(seconds + 0.1, 1.0)), 1, num_threads=1)
+    config = EnvConfig(episode_s=max(seconds + 0.1, 1.0), object_position_noise_m=0.0, object_yaw_noise_rad=0.0)
+    env = BatchedGraspEnv(config, 1, num_threads=1)
     obs = env.reset(np.array([0]), objects=[object_name], intents=[intent])
     policy = ScriptedGrasp(env)
     for _ in range(int(round(seconds * env.config.control_hz))):
