@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import io
 import json
 import os
 import signal
@@ -24,7 +25,7 @@ def graph():
     domain = fresh_domain_id()
     env = ros_env(domain)
     os.environ.update(ROS_DOMAIN_ID=str(domain), ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST")
-    bringup = Process(["ros2", "run", "tog_sim", "bringup"], env=env)
+    bringup = Process(["ros2", "run", "tog_sim", "bringup", "-p", "camera_hz:=10.0"], env=env)
     probe = Probe("tog_recording_probe")
     probe.subscribe(JointState, "/joint_states")
     try:
@@ -83,10 +84,17 @@ def test_recorded_bags_are_lossless_and_readable_by_both_libraries(graph, tmp_pa
         assert mc.custom["seed"] == str(seed)
         assert set(mc.custom) >= {"success", "checkpoint_fingerprint", "synergy_sha256", "tog_version"}
         for topic in ("/joint_states", "/objects", "/arm/twist_cmd", "/arm/effort_cmd", "/hand/joint_targets",
-                      "/intention", "/episode_status", "/tf", "/clock"):
+                      "/intention", "/episode_status", "/tf", "/clock", "/camera/image/compressed"):
             assert mc.counts.get(topic, 0) > 0, f"{topic} missing from {path.name}"
             assert mc.counts[topic] == published[topic], \
                 f"{topic}: recorded {mc.counts[topic]}, published {published[topic]}"
+        assert mc.counts["/tf_static"] == 1  # the sim's latched static frames, written at each bag's start
+        frames = {t.child_frame_id for t in mc.messages["/tf_static"][0][1].transforms}
+        assert frames == {"base_link", "table"}
+        image = mc.messages["/camera/image/compressed"][0][1]
+        from PIL import Image
+
+        assert image.format == "jpeg" and Image.open(io.BytesIO(bytes(image.data))).size == (320, 240)
         stamps = {stamp_to_ns(m.header.stamp) for _, m in mc.messages["/joint_states"]}
         assert len(stamps) == 126  # reset state + 125 steps (a stalled step may be republished)
         # decoded values equal what the probe received, stamp by stamp

@@ -175,6 +175,10 @@ class GraphSimulation:
             lifted=lifted, done=self.done, success=success,
         )
 
+    def table_position(self) -> np.ndarray:
+        """The table body's position in the base frame (m)."""
+        return self.data.xpos[self.model.body(C.TABLE_BODY).id].copy()
+
     def frames(self):
         """(frame name, position, quaternion w-x-y-z) of every body and of the palm frame, in the base frame."""
         d = self.data

@@ -39,6 +39,7 @@ TOPIC_TYPES: dict[str, str] = {
 
 RECORDED_TOPICS: tuple[str, ...] = (
     JOINT_STATES, OBJECTS, ARM_TWIST_CMD, ARM_EFFORT_CMD, HAND_SYNERGY_CMD, HAND_JOINT_TARGETS,
-    INTENTION, EPISODE_STATUS, TF, TF_STATIC, CLOCK,
+    INTENTION, EPISODE_STATUS, TF, TF_STATIC, CLOCK, CAMERA_IMAGE,
 )
-"""Topics every episode bag holds (the camera image is added when pictures are switched on)."""
+"""Topics every episode bag records (the camera image only has messages when the sim's
+``camera_hz`` is on; /tf_static is latched and published once at start-up)."""

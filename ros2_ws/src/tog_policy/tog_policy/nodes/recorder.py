@@ -32,7 +32,7 @@ def message_class(type_name: str):
     return getattr(importlib.import_module(f"{package}.msg"), name)
 
 
-_UNSTAMPED = (INTENTION, TF_STATIC, CAMERA_IMAGE)
+_UNSTAMPED = (INTENTION, TF_STATIC)
 
 
 def sim_stamp_ns(topic: str, data: bytes) -> int | None:
@@ -66,6 +66,7 @@ class EpisodeRecorder:
         self.writer: bags.EpisodeBagWriter | None = None
         self.clock_ns = 0
         self._opened_at_clock = -1
+        self._static: bytes | None = None
         self.outside = dict.fromkeys(self.topics, 0)  # received while no bag was open
         self.error = ""
         self._clock_cls = message_class(TOPIC_TYPES[CLOCK])
@@ -81,6 +82,8 @@ class EpisodeRecorder:
         with self.lock:
             if topic == CLOCK:
                 self.clock_ns = stamp_to_ns(deserialize_message(data, self._clock_cls).clock)
+            if topic == TF_STATIC:
+                self._static = data  # latched once by the sim; every bag starts with it
             stamp = sim_stamp_ns(topic, data)
             if self.writer is None or (stamp if stamp is not None else self.clock_ns) <= self._opened_at_clock:
                 self.outside[topic] += 1  # between episodes, or the previous episode's state
@@ -97,6 +100,8 @@ class EpisodeRecorder:
             self.writer = bags.EpisodeBagWriter(path, self.topics, self.store, transient_local=_LATCHED_TOPICS)
             self._opened_at_clock = self.clock_ns  # the reset's state comes with a later /clock
             self.error = ""
+            if self._static is not None:
+                self.writer.write(TF_STATIC, max(self.clock_ns, 0), self._static)
 
     def wait_quiet(self, expect_done_status: bool = True, quiet_s: float = 0.3, timeout_s: float = 5.0) -> None:
         """Wait until nothing new arrived for ``quiet_s`` (the episode's last messages are in)."""

@@ -25,6 +25,12 @@ like a missing one. The node never dies on bad input.
 
 from __future__ import annotations
 
+import os
+
+os.environ.setdefault("MUJOCO_GL", "osmesa")  # offscreen camera on CPU-only machines (Debian libosmesa6)
+os.environ.setdefault("PYOPENGL_PLATFORM", os.environ["MUJOCO_GL"])
+
+import io  # noqa: E402
 import json
 import sys
 import time
@@ -44,6 +50,7 @@ from tog_sim.config import ConfigError, load_config
 from tog_sim.env import EnvConfig
 from tog_sim.graph import GraphSimulation, graph_fingerprint
 from tog_sim.nodes.common import (
+    LATCHED,
     RELIABLE,
     PublishCounts,
     ns_to_stamp,
@@ -56,12 +63,14 @@ from tog_sim.nodes.common import (
 from tog_sim.objects import OBJECT_NAMES
 from tog_sim.topics import (
     ARM_EFFORT_CMD,
+    CAMERA_IMAGE,
     CLOCK,
     EPISODE_STATUS,
     HAND_JOINT_TARGETS,
     JOINT_STATES,
     OBJECTS,
     TF,
+    TF_STATIC,
 )
 
 BASE_FRAME = "base_link"
@@ -80,6 +89,10 @@ class SimNode(Node):
         self.republish_s = float(p("republish_period_s", 0.1, ParameterDescriptor(
             description="lockstep: republish the state this often while waiting for commands (s)")).value)
         config_path = p("env_config", "", ParameterDescriptor(description="EnvConfig YAML; empty = defaults")).value
+        self.camera_hz = float(p("camera_hz", 0.0, ParameterDescriptor(
+            description="publish the workspace camera (sensor_msgs/CompressedImage, JPEG) at this sim-time rate; "
+                        "0 = off")).value)
+        camera_size = p("camera_size", [320, 240], ParameterDescriptor(description="camera image width, height")).value
         try:
             config = load_config(EnvConfig, config_path or None)
         except ConfigError as exc:
@@ -97,11 +110,15 @@ class SimNode(Node):
         self.create_service(SetBool, "/sim/pause", self.on_pause)
         self.create_service(Trigger, "/sim/step", self.on_single_step)
         self.create_service(Trigger, "/sim/stats", self.on_stats)
+        self.camera = None
+        if self.camera_hz > 0:
+            self.camera = self._make_camera(int(camera_size[0]), int(camera_size[1]))
         self.tf = None
         try:  # /tf needs tf2_msgs (the real package, or the workspace's stand-in)
             from tf2_msgs.msg import TFMessage
 
             self.tf = (TFMessage, self.create_publisher(TFMessage, TF, RELIABLE))
+            self.tf_static = self.create_publisher(TFMessage, TF_STATIC, LATCHED)
         except ImportError:
             self.get_logger().warning("tf2_msgs not found: /tf is not published")
         self.paused = False
@@ -116,6 +133,8 @@ class SimNode(Node):
         self.stats = {"steps": 0, "held_arm": 0, "held_fingers": 0, "rejected_commands": 0, "republished": 0,
                       "command_latency_ms": [], "missed_periods": 0}
         publish_graph_config(self, graph_fingerprint(config))
+        if self.tf is not None:
+            self.publish_static_frames()
         self.sim.reset("hammer", "use", 0)
         self.publish_state()
         if self.mode == "lockstep":
@@ -162,7 +181,51 @@ class SimNode(Node):
         self.counts.publish(self.pub_status, status)
         if self.tf is not None:
             self.counts.publish(self.tf[1], self.tf_message(joints.header.stamp))
+        if self.camera is not None:
+            self.publish_image(joints.header)
         self.published_at = time.monotonic()
+
+    def _make_camera(self, width: int, height: int):
+        """(renderer, publisher, steps between frames), or None with a warning if GL is unavailable."""
+        import mujoco
+        from sensor_msgs.msg import CompressedImage
+
+        try:
+            renderer = mujoco.Renderer(self.sim.model, height, width)
+        except Exception as exc:  # noqa: BLE001 - any GL failure means: no camera, and say why
+            self.get_logger().warning(f"camera off: offscreen rendering failed ({exc}); install libosmesa6 "
+                                      "or set MUJOCO_GL=egl")
+            return None
+        every = max(1, round(1e9 / self.period_ns / self.camera_hz))
+        return renderer, self.create_publisher(CompressedImage, CAMERA_IMAGE, RELIABLE), every
+
+    def publish_image(self, header) -> None:
+        """One JPEG of the workspace camera (every ``camera_hz`` of sim time)."""
+        from PIL import Image
+        from sensor_msgs.msg import CompressedImage
+
+        renderer, publisher, every = self.camera
+        if self.sim.status().step % every:
+            return
+        renderer.update_scene(self.sim.data, camera=C.WORKSPACE_CAMERA)
+        buffer = io.BytesIO()
+        Image.fromarray(renderer.render()).save(buffer, format="JPEG", quality=80)
+        msg = CompressedImage(format="jpeg", data=buffer.getvalue())
+        msg.header.stamp = header.stamp
+        msg.header.frame_id = C.WORKSPACE_CAMERA
+        self.counts.publish(publisher, msg)
+
+    def publish_static_frames(self) -> None:
+        """/tf_static: world -> base_link (identity: the robot base is the world origin) and the table."""
+        msg = self.tf[0]()
+        for parent, child, pos in (("world", BASE_FRAME, (0.0, 0.0, 0.0)),
+                                   (BASE_FRAME, "table", self.sim.table_position())):
+            t = TransformStamped()
+            t.header.frame_id, t.child_frame_id = parent, child
+            t.transform.translation.x, t.transform.translation.y, t.transform.translation.z = (float(v) for v in pos)
+            t.transform.rotation.w = 1.0
+            msg.transforms.append(t)
+        self.counts.publish(self.tf_static, msg)
 
     def tf_message(self, stamp):
         """tf2_msgs/TFMessage: every body, the palm frame and the objects as children of base_link."""
