@@ -274,3 +274,43 @@ def test_killed_node_is_restarted_and_the_episode_completes(graph):
         wait_until(lambda: run.proc.poll() is not None, 150.0, what="the grasp run to finish")
         out = json.loads(run.lines[-1])
     assert out["results"][0]["steps"] == EPISODE_STEPS, run.output
+
+
+def test_watchdog_stops_commanding_while_the_sim_is_silent(graph):
+    """SIGSTOP the sim mid-episode: the policy stops commanding and says why; SIGCONT: it resumes."""
+    bringup = graph["bringup"]
+    sim_pid = [int(ln.split("sim (pid ")[1].split(")")[0]) for ln in bringup.lines if "sim (pid " in ln][-1]
+    run = Process(["ros2", "run", "tog_policy", "grasp", "--intention", "handoff", "--object", "flashlight",
+                   "--scripted", "--timeout", "120"], env=graph["env"])
+    probe = graph["probe"]
+    probe.clear("/episode_status")
+    with run:
+        wait_until(lambda: any(m.step >= 10 for m in probe.got("/episode_status")), 60.0, what="the episode running")
+        os.kill(sim_pid, signal.SIGSTOP)
+        try:
+            run.wait_for_line("stopped commanding", timeout_s=10)
+        finally:
+            os.kill(sim_pid, signal.SIGCONT)
+        run.wait_for_line("joint states are back", timeout_s=20)
+        wait_until(lambda: run.proc.poll() is not None, 150.0, what="the grasp run to finish")
+    assert json.loads(run.lines[-1])["results"][0]["steps"] == EPISODE_STEPS
+
+
+def test_ctrl_c_stops_the_policy_without_a_traceback(graph):
+    probe = graph["probe"]
+    probe.clear("/episode_status")
+    run = Process(["ros2", "run", "tog_policy", "grasp", "--intention", "use", "--scripted", "--episodes", "50"],
+                  env=graph["env"])
+    wait_until(lambda: any(m.step >= 10 for m in probe.got("/episode_status")), 60.0, what="the episode running")
+    assert run.stop(signal.SIGINT) == 130
+    assert "Traceback" not in run.output, run.output
+
+
+def test_decoder_refuses_an_artifact_with_another_sha256(graph):
+    for value, message in (("deadbeef", "differs from expected_sha256 deadbeef"),
+                           ("0123", "expecting type 'STRING'")):  # a wrong-typed parameter: reason, no traceback
+        result = subprocess.run(["ros2", "run", "tog_synergy", "decoder", "--ros-args", "-p",
+                                 f"expected_sha256:={value}"], capture_output=True, text=True, timeout=60,
+                                env=graph["env"])
+        assert result.returncode == 1 and message in result.stderr, result.stderr
+        assert "Traceback" not in result.stderr

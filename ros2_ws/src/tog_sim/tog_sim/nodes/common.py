@@ -16,6 +16,7 @@ from collections.abc import Callable
 
 import rclpy
 from rcl_interfaces.msg import ParameterDescriptor, SetParametersResult
+from rclpy.exceptions import ParameterException
 from rclpy.executors import ExternalShutdownException, MultiThreadedExecutor
 from rclpy.node import Node
 from rclpy.qos import QoSDurabilityPolicy, QoSHistoryPolicy, QoSProfile, QoSReliabilityPolicy
@@ -152,14 +153,14 @@ def run_node(make_node: Callable[[], Node], threads: int = 1) -> int:
     """rclpy.init, build the node, spin until Ctrl-C / SIGTERM / shutdown; exit without a traceback.
 
     A node whose construction fails on bad configuration (ValueError, ConfigError, a missing
-    file) prints the reason and exits 1.
+    file, a parameter of the wrong type) prints the reason and exits 1.
     """
     rclpy.init(args=sys.argv)
     node = None
     try:
         try:
             node = make_node()
-        except (ValueError, OSError) as exc:
+        except (ValueError, OSError, ParameterException) as exc:
             print(f"{sys.argv[0].rsplit('/', 1)[-1]}: error: {exc}", file=sys.stderr)
             return 1
         executor = MultiThreadedExecutor(num_threads=threads) if threads > 1 else rclpy.executors.SingleThreadedExecutor()
