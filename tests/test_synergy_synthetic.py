@@ -76,11 +76,35 @@ def test_placement_mix_follows_config(small_root):
 
 def test_grasp_type_mix_follows_config(small_root):
     stats = dataset_statistics(small_root)
+    substitutions = json.loads((small_root / SYNTHETIC_METADATA).read_text())["type_substitutions"]
     for cell, mix in SMALL.part_grasp_types.items():
         counts = stats["grasp_types_per_part"].get(cell, {})
         n = sum(counts.values())
+        swapped = sum(1 for s in substitutions if f"{s['object']}/{s['part']}" == cell)
         for gtype, p in mix.items():
-            assert abs(counts.get(gtype, 0) - p * n) < 1.0, (cell, counts)
+            assert abs(counts.get(gtype, 0) - p * n) < 1.0 + swapped, (cell, counts)
+
+
+def test_infeasible_type_is_substituted_and_recorded(tmp_path, monkeypatch):
+    import tog_synergy.synthetic as synthetic
+
+    real = synthetic.synthesize_grasp
+
+    def no_power_sphere(obj, part, gtype, *args):
+        if gtype.name == "power_sphere":
+            raise synthetic.GenerationError("power_sphere does not fit (test)")
+        return real(obj, part, gtype, *args)
+
+    monkeypatch.setattr(synthetic, "synthesize_grasp", no_power_sphere)
+    cfg = GeneratorConfig(
+        n_participants=2, include_diversity_shapes=False,
+        placement={"hammer": {"use": {"handle": 1.0}, "handoff": {"handle": 1.0}}},
+        part_grasp_types={"hammer/handle": {"power_sphere": 0.5, "lateral_pinch": 0.5}},
+    )
+    meta = generate_dataset(cfg, tmp_path)
+    subs = meta["type_substitutions"]
+    assert subs and all(s["planned"] == "power_sphere" and s["used"] == "lateral_pinch" for s in subs)
+    assert meta["counts"]["type_substitutions"] == len(subs) == 2  # half of the 4 handle grasps
 
 
 def test_touching_fingertips_within_3mm_and_nothing_inside(small_root):

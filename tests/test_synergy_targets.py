@@ -32,7 +32,7 @@ def test_grasp_point_is_mean_of_thumb_index_middle_tips():
     np.testing.assert_allclose(grasp_points(kp), [0.01, 0.01, 0.01])
 
 
-@pytest.mark.filterwarnings("ignore:object 'light_bulb'")
+@pytest.mark.filterwarnings("ignore:object ")
 def test_kmeans_separates_the_intents_on_the_synthetic_set(synthetic_records):
     targets = compute_targets(synthetic_records, random_state=0)
     assert targets["synthetic"] is True
@@ -56,7 +56,7 @@ def test_single_intent_object_warns_and_gives_one_target():
     assert out["cluster_sizes"] == {"use": 10}
 
 
-@pytest.mark.filterwarnings("ignore:object 'light_bulb'")
+@pytest.mark.filterwarnings("ignore:object ")
 def test_targets_round_trip_and_bad_file(tmp_path, synthetic_records):
     targets = compute_targets(synthetic_records, random_state=0)
     path = tmp_path / "targets.json"
@@ -70,6 +70,15 @@ def test_targets_round_trip_and_bad_file(tmp_path, synthetic_records):
         load_targets(path)
 
 
+def test_weak_separation_is_flagged():
+    rng = np.random.default_rng(1)
+    pts = rng.normal(0, 0.01, (40, 3))
+    with pytest.warns(UserWarning, match="barely separate"):
+        out = compute_object_targets(pts, ["use", "handoff"] * 20, "x")
+    assert out["low_purity"] is True
+
+
+@pytest.mark.filterwarnings("ignore:object .x.. the clusters barely")
 def test_same_majority_in_both_clusters_still_gives_both_targets():
     rng = np.random.default_rng(0)
     pts = np.concatenate([rng.normal(0, 0.01, (20, 3)), rng.normal(1, 0.01, (20, 3))])

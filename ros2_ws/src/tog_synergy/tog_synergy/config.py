@@ -75,8 +75,8 @@ class GeneratorConfig:
     """Standard deviation of the hand's roll about the approach axis in power grasps (rad)."""
     style_std: float = 0.06
     """Relative standard deviation of per-grasp joint amplitudes and warps (grasp-to-grasp style)."""
-    max_attempts: int = 1000
-    """Placements tried per grasp before the generator gives up with an error."""
+    max_attempts: int = 600
+    """Placements tried per grasp type; then the cell's next most likely type is used (and recorded)."""
     include_diversity_shapes: bool = True
     """Also grasp the extra primitive shapes (cylinders, spheres, boxes) for posture diversity."""
     placement: dict[str, dict[str, dict[str, float]]] = field(default_factory=_default_placement)

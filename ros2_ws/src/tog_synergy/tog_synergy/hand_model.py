@@ -66,6 +66,10 @@ class HandShape:
     """Per-finger segment length scale, thumb first."""
     spread_scale: float = 1.0
     """Multiplies the rest spread of the fingers."""
+    approach_pitch_rad: float = 0.0
+    """This participant's habitual pitch of the hand about its radial (x) axis when approaching."""
+    approach_yaw_rad: float = 0.0
+    """This participant's habitual tilt of the hand about its distal (y) axis when approaching."""
     handedness: str = "right"
 
     @property
@@ -75,13 +79,15 @@ class HandShape:
 
 def sample_hand_shape(rng: np.random.Generator, length_mean_m: float, length_std_m: float,
                       handedness: str = "right") -> HandShape:
-    """A random participant hand: length ~ N(mean, std), 3-6% variation of the rest."""
+    """A random participant: hand length ~ N(mean, std), breadth, finger lengths, spread, approach habit."""
     length = float(np.clip(rng.normal(length_mean_m, length_std_m), 0.15, 0.23))
     return HandShape(
         hand_length_m=length,
         palm_breadth_scale=float(np.clip(rng.normal(1.0, 0.05), 0.85, 1.15)),
         finger_scales=tuple(float(v) for v in np.clip(rng.normal(1.0, 0.03, 5), 0.9, 1.1)),
         spread_scale=float(np.clip(rng.normal(1.0, 0.25), 0.4, 1.6)),
+        approach_pitch_rad=float(np.clip(rng.normal(0.0, 0.07), -0.15, 0.15)),
+        approach_yaw_rad=float(np.clip(rng.normal(0.0, 0.07), -0.15, 0.15)),
         handedness=handedness,
     )
 

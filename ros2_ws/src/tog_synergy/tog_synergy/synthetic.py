@@ -42,7 +42,6 @@ from .hand_model import (
     HandShape,
     chain_sample_segments,
     finger_chain,
-    hand_keypoints,
     palm_center,
     palm_points,
     sample_hand_shape,
@@ -85,10 +84,10 @@ DIVERSITY_SHAPES: dict[str, tuple[ObjectModel, str]] = {
         (_shape("syn_sphere_r026", "sphere", (0.026,)), "small_sphere"),
         (_shape("syn_sphere_r029", "sphere", (0.029,)), "small_sphere"),
         (_shape("syn_sphere_r032", "sphere", (0.032,)), "small_sphere"),
-        (_shape("syn_sphere_r036", "sphere", (0.036,)), "large_sphere"),
         (_shape("syn_sphere_r040", "sphere", (0.040,)), "large_sphere"),
         (_shape("syn_sphere_r044", "sphere", (0.044,)), "large_sphere"),
         (_shape("syn_sphere_r048", "sphere", (0.048,)), "large_sphere"),
+        (_shape("syn_sphere_r052", "sphere", (0.052,)), "large_sphere"),
         (_shape("syn_box_thin", "box", (0.04, 0.06, 0.008)), "box"),
         (_shape("syn_box_bar", "box", (0.012, 0.07, 0.012)), "box"),
         (_shape("syn_box_block", "box", (0.02, 0.045, 0.02)), "box"),
@@ -252,9 +251,13 @@ def _settle_tip(chain: _Chain, angles: np.ndarray, to_object, sdf, gap: float, t
     return candidates[np.flatnonzero(ok)[int(np.argmin(cost[ok]))]]
 
 
-def _hand_rotation(frame: SurfaceFrame, gtype: GraspType, rng: np.random.Generator,
+def _hand_rotation(frame: SurfaceFrame, gtype: GraspType, shape: HandShape, rng: np.random.Generator,
                    cfg: GeneratorConfig) -> np.ndarray:
-    """Hand-to-object rotation: palm (+z) facing the surface, radial (+x) along the part's axis."""
+    """Hand-to-object rotation: palm (+z) facing the surface, radial (+x) along the part's axis.
+
+    Around that: the participant's habitual pitch and tilt (HandShape.approach_*), a per-grasp
+    tilt of the approach and a roll about it.
+    """
     tilt_axis = np.cross(frame.normal, rng.normal(size=3))
     tilt_axis /= np.linalg.norm(tilt_axis)
     tilt = abs(rng.normal(0.0, cfg.approach_tilt_std_rad))
@@ -266,7 +269,11 @@ def _hand_rotation(frame: SurfaceFrame, gtype: GraspType, rng: np.random.Generat
     x_hand = frame.axis - (frame.axis @ z_hand) * z_hand
     x_hand = _rotate(x_hand / np.linalg.norm(x_hand), z_hand, roll)
     y_hand = np.cross(z_hand, x_hand)
-    return np.stack([x_hand, y_hand, z_hand], axis=1)
+    rotation = np.stack([x_hand, y_hand, z_hand], axis=1)
+    cp, sp = math.cos(shape.approach_pitch_rad), math.sin(shape.approach_pitch_rad)
+    cy, sy = math.cos(shape.approach_yaw_rad), math.sin(shape.approach_yaw_rad)
+    habit = np.array([[1, 0, 0], [0, cp, -sp], [0, sp, cp]]) @ np.array([[cy, 0, sy], [0, 1, 0], [-sy, 0, cy]])
+    return rotation @ habit
 
 
 def _rotate(v: np.ndarray, axis: np.ndarray, angle: float) -> np.ndarray:
@@ -282,7 +289,7 @@ def synthesize_grasp(obj: ObjectModel, part: str, gtype: GraspType, shape: HandS
         style = _sample_style(gtype, shape, rng, cfg.style_std)
         chains = {name: _Chain(name, gtype, shape, style) for name in CHAINS}
         frame = sample_part_frame(obj, part, rng)
-        rotation = _hand_rotation(frame, gtype, rng, cfg)
+        rotation = _hand_rotation(frame, gtype, shape, rng, cfg)
         if gtype.placement == "palm":
             anchor_hand = palm_center(shape, style.palm_arch)
             anchor_object = frame.point + cfg.palm_gap_m * frame.normal
@@ -327,10 +334,9 @@ def synthesize_grasp(obj: ObjectModel, part: str, gtype: GraspType, shape: HandS
             final[name] = angles
         if not ok:
             continue
-        keypoints = hand_keypoints(
-            shape, final["thumb"], {f: final[f] for f in LONG_FINGERS},
-            {f: float(style.abduction[i]) for i, f in enumerate(LONG_FINGERS)}, style.palm_arch,
-        )
+        keypoints = np.zeros((21, 3))  # the wrist (0) is the hand frame's origin
+        for name in CHAINS:  # exactly the chains that were closed and checked
+            keypoints[list(FINGER_KEYPOINTS[name])] = chains[name].joints(final[name][None])[0]
         all_samples = np.concatenate([palm] + [chains[f].samples(final[f][None])[0] for f in CHAINS])
         if float(sdf(to_object(all_samples)).min()) < -1e-6:
             continue
@@ -342,6 +348,28 @@ def synthesize_grasp(obj: ObjectModel, part: str, gtype: GraspType, shape: HandS
         f"no valid {gtype.name} grasp on {obj.name}/{part} in {cfg.max_attempts} attempts "
         f"(hand length {shape.hand_length_m:.3f} m); check part_grasp_types / family_grasp_types"
     )
+
+
+def _grasp_with_substitution(model: ObjectModel, entry: dict, mix: dict[str, float], shape: HandShape,
+                             rng: np.random.Generator, cfg: GeneratorConfig, substitutions: list[dict]) -> SyntheticGrasp:
+    """The planned grasp type; if this hand cannot perform it on this part, the next most likely
+    type of the cell's mix, then any other taxonomy type (recorded in ``substitutions``, so the
+    type mix stays auditable)."""
+    planned = entry["grasp_type"]
+    order = [planned] + sorted((t for t in mix if t != planned), key=lambda t: (-mix[t], t))
+    order += [t for t in GRASP_TYPES if t not in order]
+    errors = []
+    for gname in order:
+        try:
+            grasp = synthesize_grasp(model, entry["part"], GRASP_TYPES[gname], shape, rng, cfg)
+        except GenerationError as exc:
+            errors.append(str(exc))
+            continue
+        if gname != planned:
+            substitutions.append({"object": entry["object"], "part": entry["part"], "participant": entry["participant"],
+                                  "intent": entry["intent"], "planned": planned, "used": gname})
+        return grasp
+    raise GenerationError("; ".join(errors))
 
 
 def stratified_labels(mix: dict[str, float], n: int, rng: np.random.Generator) -> list[str]:
@@ -403,22 +431,24 @@ def generate_dataset(cfg: GeneratorConfig, root: str | Path) -> dict:
             for slot, gname in zip(slots, stratified_labels(mix, len(slots), rng)):
                 plan[slot]["grasp_type"] = gname
     counts = {"recordings": 0, "grasps": 0, "two_handed": 0, "moving_hands": 0, "attempts": 0}
+    substitutions: list[dict] = []
     for entry in plan:
-        model, _ = objects[entry["object"]]
+        model, family = objects[entry["object"]]
         shape = shapes[entry["participant"]]
-        gtype = GRASP_TYPES[entry["grasp_type"]]
+        mix = cfg.part_grasp_types[f"{entry['object']}/{entry['part']}"] if family is None else cfg.family_grasp_types[family]
         two_handed = entry["family"] in TWO_HANDED_FAMILIES and rng.random() < cfg.two_handed_fraction
-        main = synthesize_grasp(model, entry["part"], gtype, shape, rng, cfg)
+        main = _grasp_with_substitution(model, entry, mix, shape, rng, cfg, substitutions)
         hands: list[tuple[str, SyntheticGrasp]] = [(shape.handedness, main)]
         if two_handed:
             other = "left" if shape.handedness == "right" else "right"
-            hands.append((other, synthesize_grasp(model, entry["part"], gtype, shape, rng, cfg)))
+            hands.append((other, _grasp_with_substitution(model, entry, mix, shape, rng, cfg, substitutions)))
         _write_recording(root, entry, hands, rng, cfg)
         counts["recordings"] += 1
         counts["grasps"] += len(hands)
         counts["two_handed"] += int(two_handed)
         counts["attempts"] += sum(g.attempts for _, g in hands)
     counts["moving_hands"] = _count_moving(root, plan)
+    counts["type_substitutions"] = len(substitutions)
     metadata = {
         "synthetic": True,
         "description": "Synthetic human grasps generated by tog_synergy.synthetic in the ContactPose layout; "
@@ -428,7 +458,11 @@ def generate_dataset(cfg: GeneratorConfig, root: str | Path) -> dict:
         "config": to_dict(cfg),
         "objects": {n: (f or "task_object") for n, (_, f) in objects.items()},
         "counts": counts,
-        "participants": {str(p): {"hand_length_m": round(s.hand_length_m, 5), "handedness": s.handedness}
+        "type_substitutions": substitutions,
+        "participants": {str(p): {"hand_length_m": round(s.hand_length_m, 5), "handedness": s.handedness,
+                                  "spread_scale": round(s.spread_scale, 4),
+                                  "approach_pitch_rad": round(s.approach_pitch_rad, 4),
+                                  "approach_yaw_rad": round(s.approach_yaw_rad, 4)}
                          for p, s in shapes.items()},
     }
     (root / SYNTHETIC_MARKER).write_text(

@@ -5,7 +5,8 @@ Per grasp, the grasp point is the mean of the thumb, index and middle fingertips
 random_state) splits the grasp points; each cluster is labelled by its majority intent and its
 centre becomes that intent's target. Cluster sizes and label purity (the fraction of the
 cluster's grasps that have its label) are reported: they describe the data, they are not a
-pass/fail bound. An object grasped with one intent only gets a warning and a single target.
+pass/fail bound; below LOW_PURITY the object is flagged ``low_purity`` with a warning. An
+object grasped with one intent only gets a warning and a single target.
 
 ``targets.json`` (read by tog_sim by path; it does not import this package)::
 
@@ -24,6 +25,9 @@ import numpy as np
 from tog_sim.constants import INTENTS
 
 from .keypoints import GRASP_POINT_KEYPOINTS
+
+LOW_PURITY = 0.6
+"""Below this purity an object's targets are flagged ``low_purity`` and a warning is raised."""
 
 
 def grasp_points(keypoints: np.ndarray) -> np.ndarray:
@@ -67,6 +71,10 @@ def compute_object_targets(points: np.ndarray, intents: list[str] | np.ndarray, 
         result[label] = np.round(km.cluster_centers_[k], 6).tolist()
         result["cluster_sizes"][label] = int(len(members))
         result["purity"][label] = round(float((members == label).mean()), 4)
+    if min(result["purity"].values()) < LOW_PURITY:
+        result["low_purity"] = True
+        warnings.warn(f"object {object_name!r}: the clusters barely separate the intents (purity "
+                      f"{result['purity']}); its targets are weakly supported by the grasps", stacklevel=2)
     return result
 
 

@@ -19,7 +19,7 @@ generator:
   approach_tilt_std_rad: 0.2
   roll_std_rad: 0.25
   style_std: 0.06
-  max_attempts: 1000
+  max_attempts: 600
   include_diversity_shapes: true
   placement:
     hammer:
