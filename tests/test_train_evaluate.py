@@ -58,6 +58,8 @@ def test_scripted_policy_gives_known_numbers():
         assert cells[cell]["success_rate"] == success, cell
         assert cells[cell]["intent_accuracy"] == accuracy, cell
         assert cells[cell]["task_success_rate"] == task, cell
+    assert cells["hammer/handoff"]["intent_accuracy_all_trials"] == 1.0
+    assert cells["flashlight/handoff"]["intent_accuracy_all_trials"] == 0.0
     # Final grasp points: exactly on the chosen target, so the distances are the segment lengths.
     assert cells["hammer/use"]["mean_final_distance_m"]["use"] == pytest.approx(0.0, abs=1e-6)
     assert cells["hammer/use"]["mean_final_distance_m"]["handoff"] == pytest.approx(0.18, abs=1e-6)

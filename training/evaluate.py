@@ -13,6 +13,8 @@ intervals for the rates:
 - ``intent_accuracy``: among successful trials, the final grasp point is closer to the
   commanded intent's target than to the other one;
 - ``task_success_rate``: successful and at the right target;
+- ``intent_accuracy_all_trials``: the same closeness test over every trial, lifted or not (a
+  diagnostic for policies that reach the right part but do not lift yet);
 - ``posture_distance_to_human``: over successful trials, the RMSE (rad) between the final
   finger posture and the nearest retargeted human grasp of that object and intent;
 - ``mean_final_distance_m``: mean distance of the final grasp point to each target;
@@ -123,6 +125,7 @@ def _group(records: dict[str, np.ndarray], sel: np.ndarray, postures: dict | Non
         "trials": int(sel.sum()),
         "success_rate": rate, "success_rate_ci95": ci,
         "intent_accuracy": acc, "intent_accuracy_ci95": acc_ci,
+        "intent_accuracy_all_trials": _rate(correct)[0],
         "task_success_rate": task, "task_success_rate_ci95": task_ci,
         "lifted_rate": _rate(records["lifted"][sel].astype(bool))[0],
         "mean_episode_return": _mean(records["episode_return"][sel]) if "episode_return" in records else None,
