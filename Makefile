@@ -76,7 +76,7 @@ SEED ?= 0
 
 render: setup
 	@dpkg -s libosmesa6 >/dev/null 2>&1 || { apt-get update -qq && apt-get install -y -qq libosmesa6; }
-	$(ENV) && MUJOCO_GL=osmesa PYOPENGL_PLATFORM=osmesa python scripts/render_scene.py
+	$(ENV) && MUJOCO_GL=osmesa PYOPENGL_PLATFORM=osmesa python scripts/render_scene.py --out docs/scene.png
 
 synergy: setup
 	$(ENV) && python -m training.synergy_pipeline --out runs/synergy --install

@@ -44,7 +44,7 @@ def measure(seconds: float, composed: bool, policy_args: list[str]) -> dict:
     import rclpy
 
     rclpy.init()
-    bringup_cmd = ["ros2", "run", "tog_sim", "bringup", "-p", "mode:=realtime"] + (["--composed"] if composed else [])
+    bringup_cmd = ["ros2", "run", "tog_sim", "bringup", "-p", "sim:mode:=realtime"] + (["--composed"] if composed else [])
     bringup = subprocess.Popen(bringup_cmd, env=env, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
                                start_new_session=True)
     policy = None

@@ -14,6 +14,7 @@ from geometry_msgs.msg import TwistStamped
 from rclpy.action import ActionServer, CancelResponse, GoalResponse
 from rclpy.callback_groups import MutuallyExclusiveCallbackGroup, ReentrantCallbackGroup
 from rclpy.node import Node
+from rclpy.parameter import Parameter
 from sensor_msgs.msg import JointState
 from std_msgs.msg import String
 from tog_msgs.action import Grasp
@@ -108,7 +109,7 @@ class GraspNode(Node):
     """Answers the sim's states with policy commands; runs episodes on request."""
 
     def __init__(self, args):
-        super().__init__("grasp_policy")
+        super().__init__("grasp_policy", parameter_overrides=[Parameter("use_sim_time", value=True)])
         self.args = args
         try:
             self.env_config = load_config(EnvConfig, args.env_config or None)

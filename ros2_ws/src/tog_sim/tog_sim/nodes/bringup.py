@@ -111,7 +111,7 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--respawn-delay", type=float, default=1.0,
                         help="seconds before a dead node is restarted (negative: never)")
     parser.add_argument("-p", "--param", action="append", default=[], metavar="NAME:=VALUE",
-                        help="extra parameter for every node")
+                        help="extra parameter for every node (NODE:NAME:=VALUE for one node; the params file's node sections win over plain NAME:=VALUE)")
     args = parser.parse_args(argv)
     if not args.params_file.is_file():
         parser.error(f"parameters file {args.params_file} does not exist")

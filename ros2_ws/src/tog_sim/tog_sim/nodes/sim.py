@@ -131,7 +131,7 @@ class SimNode(Node):
         self.finger_cmd: tuple[int, np.ndarray] | None = None
         self.published_at = time.monotonic()
         self.stats = {"steps": 0, "held_arm": 0, "held_fingers": 0, "rejected_commands": 0, "republished": 0,
-                      "command_latency_ms": [], "missed_periods": 0}
+                      "command_latency_ms": [], "missed_periods": 0, "overruns": 0}
         publish_graph_config(self, graph_fingerprint(config))
         if self.tf is not None:
             self.publish_static_frames()
@@ -140,7 +140,10 @@ class SimNode(Node):
         if self.mode == "lockstep":
             steady_timer(self, self.republish_s, self.on_republish_timer)
         else:
-            steady_timer(self, self.period_ns * 1e-9 / self.rtf, self.on_realtime_tick)
+            self.step_period_s = self.period_ns * 1e-9 / self.rtf
+            self.next_step_at = time.monotonic() + self.step_period_s
+            # Poll finely and step on a deadline schedule, so timer jitter is not counted as missed.
+            steady_timer(self, min(0.002, self.step_period_s / 8), self.on_realtime_tick)
         self.get_logger().info(f"{self.mode} at {1e9 / self.period_ns:g} Hz control, physics dt "
                                f"{config.physics.timestep_s} s x {config.substeps} substeps")
 
@@ -310,13 +313,23 @@ class SimNode(Node):
             self.publish_state()
 
     def on_realtime_tick(self) -> None:
+        """Realtime: step when the control period's deadline has come, with the commands that
+        answer the current state if both arrived in time (else: hold, counted as missed)."""
+        now_wall = time.monotonic()
         if self.paused or self.sim.done:
+            self.next_step_at = now_wall + self.step_period_s
+            return
+        if now_wall < self.next_step_at:
             return
         now = self.sim.time_ns
         fresh_arm = self.arm_cmd is not None and self.arm_cmd[0] == now
         fresh_fingers = self.finger_cmd is not None and self.finger_cmd[0] == now
         if not (fresh_arm and fresh_fingers) and self.episode_started:
             self.stats["missed_periods"] += 1
+        self.next_step_at += self.step_period_s
+        if now_wall - self.next_step_at > 2 * self.step_period_s:  # far behind: do not burst to catch up
+            self.stats["overruns"] += 1
+            self.next_step_at = now_wall + self.step_period_s
         self.advance(self.arm_cmd[1] if fresh_arm else None,
                      self.finger_cmd[1] if (self.finger_cmd is not None) else None)
 
