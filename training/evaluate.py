@@ -19,7 +19,7 @@ intervals for the rates:
   finger posture and the nearest retargeted human grasp of that object and intent;
 - ``mean_final_distance_m``: mean distance of the final grasp point to each target;
 - ``mean_episode_return``: the env's (unscaled) reward summed over the trial.
-PNG plots: distance to each target per commanded intent per object; training reward and
+Per-trial arrays go to ``trials.npz``. PNG plots: distance to each target per commanded intent per object; training reward and
 success curves from the run's metrics.csv.
 """
 
@@ -159,7 +159,8 @@ def summarize(records: dict[str, np.ndarray], postures: dict | None, objects: tu
 
 def plot_distances(records: dict[str, np.ndarray], objects: tuple[str, ...], intents: tuple[str, ...],
                    path: Path) -> None:
-    """Bar chart like the paper's: mean (+- std) distance to each target, per commanded intent, per object."""
+    """Bar chart like the paper's: mean (+- std) distance to each target, per commanded intent, per object
+    (over successful trials; over all trials when none succeeded)."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -168,6 +169,9 @@ def plot_distances(records: dict[str, np.ndarray], objects: tuple[str, ...], int
     fig, axes = plt.subplots(1, len(objects), figsize=(4 * len(objects), 3.5), sharey=True)
     width = 0.8 / len(intents)
     success = records["success"].astype(bool)
+    which = "successful trials"
+    if not success.any():  # nothing lifted: show where the hand ended in every trial
+        success, which = np.ones_like(success), "all trials (none successful)"
     for o, (ax, obj) in enumerate(zip(np.atleast_1d(axes), objects)):
         for k, target in enumerate(intents):
             means, stds = [], []
@@ -180,7 +184,7 @@ def plot_distances(records: dict[str, np.ndarray], objects: tuple[str, ...], int
                    label=f"to {target} target", capsize=3)
         ax.set_xticks(np.arange(len(intents)), [f"intent {i}" for i in intents])
         ax.set_title(obj)
-    np.atleast_1d(axes)[0].set_ylabel("final grasp point distance (m), successful trials")
+    np.atleast_1d(axes)[0].set_ylabel(f"final grasp point distance (m)\n{which}")
     np.atleast_1d(axes)[0].legend()
     fig.tight_layout()
     fig.savefig(path, dpi=100)
@@ -269,6 +273,7 @@ def evaluate_checkpoint(checkpoint: str | Path, trials: int, seed: int, num_envs
         report["note"] = "TEST ENV (training.toy_env), not the grasping simulation"
     out = Path(out_dir) if out_dir is not None else checkpoint / "evaluation"
     out.mkdir(parents=True, exist_ok=True)
+    np.savez(out / "trials.npz", **records)  # per-trial arrays, for later analysis (np.load, no pickle)
     plot_distances(records, objects, intents, out / "distance_to_targets.png")
     for candidate in (checkpoint / "metrics.csv", checkpoint.parent / "metrics.csv",
                       checkpoint.parent.parent / "metrics.csv"):
