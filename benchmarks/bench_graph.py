@@ -31,9 +31,12 @@ def stats() -> dict:
         client = node.create_client(Trigger, "/sim/stats")
         if not client.wait_for_service(timeout_sec=20):
             raise RuntimeError("no /sim/stats service: the graph did not come up")
-        future = client.call_async(Trigger.Request())
-        rclpy.spin_until_future_complete(node, future, timeout_sec=20)
-        return json.loads(future.result().message)
+        for _attempt in range(3):
+            future = client.call_async(Trigger.Request())
+            rclpy.spin_until_future_complete(node, future, timeout_sec=30)
+            if future.done() and future.result() is not None:
+                return json.loads(future.result().message)
+        raise RuntimeError("/sim/stats did not answer")
     finally:
         node.destroy_node()
 

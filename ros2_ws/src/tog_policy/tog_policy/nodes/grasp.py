@@ -63,10 +63,20 @@ def parse_args(argv: list[str] | None):
     return args, ros_args
 
 
+def _spin(executor) -> None:
+    """Spin until shutdown; the shutdown itself is not an error."""
+    from rclpy.executors import ExternalShutdownException
+
+    try:
+        executor.spin()
+    except ExternalShutdownException:
+        pass
+
+
 def main(argv: list[str] | None = None) -> int:
     args, ros_args = parse_args(sys.argv[1:] if argv is None else argv)
     import rclpy
-    from rclpy.executors import ExternalShutdownException, MultiThreadedExecutor
+    from rclpy.executors import ExternalShutdownException, MultiThreadedExecutor, SingleThreadedExecutor
 
     from tog_policy.nodes.grasp_node import GraspNode, SetupError
 
@@ -79,10 +89,15 @@ def main(argv: list[str] | None = None) -> int:
         except SetupError as exc:
             print(f"grasp: error: {exc}", file=sys.stderr)
             return 1
-        executor = MultiThreadedExecutor(num_threads=4)
+        # One executor thread: rclpy's MultiThreadedExecutor busy-spins on this node's traffic
+        # (measured: 90% CPU, episodes 10x slower). Blocking work (episodes, Grasp goals) runs
+        # on other threads and waits on events the callbacks set.
+        executor = SingleThreadedExecutor()
         executor.add_node(node)
-        spinner = threading.Thread(target=executor.spin, daemon=True)
-        spinner.start()
+        action_executor = MultiThreadedExecutor(num_threads=2)
+        action_executor.add_node(node.action_node)
+        for ex in (executor, action_executor):
+            threading.Thread(target=_spin, args=(ex,), daemon=True).start()
         if args.serve:
             try:
                 node.serve()

@@ -14,7 +14,6 @@ from geometry_msgs.msg import TwistStamped
 from rclpy.action import ActionServer, CancelResponse, GoalResponse
 from rclpy.callback_groups import MutuallyExclusiveCallbackGroup, ReentrantCallbackGroup
 from rclpy.node import Node
-from rclpy.parameter import Parameter
 from sensor_msgs.msg import JointState
 from std_msgs.msg import String
 from tog_msgs.action import Grasp
@@ -109,7 +108,9 @@ class GraspNode(Node):
     """Answers the sim's states with policy commands; runs episodes on request."""
 
     def __init__(self, args):
-        super().__init__("grasp_policy", parameter_overrides=[Parameter("use_sim_time", value=True)])
+        # No use_sim_time here: every output copies the stamp of the state it answers, and
+        # rclpy's /clock-driven time source slowed this node's executor tenfold (measured).
+        super().__init__("grasp_policy")
         self.args = args
         try:
             self.env_config = load_config(EnvConfig, args.env_config or None)
@@ -159,7 +160,10 @@ class GraspNode(Node):
         self._last_status: EpisodeStatus | None = None
         self._running = threading.Lock()
         self._seed_counter = 0
-        self.action_server = ActionServer(self, Grasp, "/grasp", execute_callback=self.execute_goal,
+        # The Grasp action lives on a node of its own with a multi-threaded executor: a goal's
+        # execute callback blocks for the whole episode while this node keeps answering states.
+        self.action_node = rclpy.create_node(f"{self.get_name()}_action")
+        self.action_server = ActionServer(self.action_node, Grasp, "/grasp", execute_callback=self.execute_goal,
                                           goal_callback=self.on_goal,
                                           cancel_callback=lambda _goal: CancelResponse.ACCEPT,
                                           callback_group=ReentrantCallbackGroup())
@@ -202,7 +206,8 @@ class GraspNode(Node):
     def publish_intent(self) -> None:
         msg = GraspIntention(intention=INTENTS.index(self.intent), object_name=self._object)
         msg.header.frame_id = IN_FORCE_FRAME
-        msg.header.stamp = self.get_clock().now().to_msg()
+        if self._states:  # sim time: the latest state's stamp
+            msg.header.stamp = self._states[max(self._states)].header.stamp
         self.counts.publish(self.pub_intention, msg)
 
     # ---------------------------------------------------------------- graph config
@@ -536,6 +541,11 @@ class GraspNode(Node):
             with self._running:
                 results.append(self.run_episode(self.args.object, self._next_seed(), self.args.timeout))
         return results
+
+    def destroy_node(self):
+        self.action_server.destroy()
+        self.action_node.destroy_node()
+        return super().destroy_node()
 
     def shutdown_recording(self) -> None:
         if self.recorder is not None:

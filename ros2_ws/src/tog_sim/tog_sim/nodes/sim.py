@@ -30,9 +30,11 @@ import os
 os.environ.setdefault("MUJOCO_GL", "osmesa")  # offscreen camera on CPU-only machines (Debian libosmesa6)
 os.environ.setdefault("PYOPENGL_PLATFORM", os.environ["MUJOCO_GL"])
 
+import functools  # noqa: E402
 import io  # noqa: E402
 import json
 import sys
+import threading
 import time
 
 import numpy as np
@@ -74,6 +76,17 @@ from tog_sim.topics import (
 )
 
 BASE_FRAME = "base_link"
+
+
+def _locked(method):
+    """Run a callback under the node's lock (the realtime loop thread steps the sim too)."""
+
+    @functools.wraps(method)
+    def wrapper(self, *args):
+        with self.lock:
+            return method(self, *args)
+
+    return wrapper
 
 
 class SimNode(Node):
@@ -121,10 +134,11 @@ class SimNode(Node):
             self.tf_static = self.create_publisher(TFMessage, TF_STATIC, LATCHED)
         except ImportError:
             self.get_logger().warning("tf2_msgs not found: /tf is not published")
+        self.lock = threading.RLock()
         self.paused = False
         self.episode_counts_start: dict[str, int] = {}
         self.episode_started = False
-        self._answered_stamp = -1
+        self._pending_answers: dict[int, list] = {}  # stamp -> [published at, arm in, fingers in]
         self._wall_start = time.monotonic()
         self._sim_start_ns = 0
         self.arm_cmd: tuple[int, np.ndarray] | None = None  # (stamp ns, efforts)
@@ -141,9 +155,11 @@ class SimNode(Node):
             steady_timer(self, self.republish_s, self.on_republish_timer)
         else:
             self.step_period_s = self.period_ns * 1e-9 / self.rtf
-            self.next_step_at = time.monotonic() + self.step_period_s
-            # Poll finely and step on a deadline schedule, so timer jitter is not counted as missed.
-            steady_timer(self, min(0.002, self.step_period_s / 8), self.on_realtime_tick)
+            # A thread of its own sleeps to each control period's deadline (no executor timer
+            # jitter, no polling); command callbacks and services share self.lock with it.
+            self._stop_loop = threading.Event()
+            self._loop = threading.Thread(target=self._realtime_loop, name="sim_realtime", daemon=True)
+            self._loop.start()
         self.get_logger().info(f"{self.mode} at {1e9 / self.period_ns:g} Hz control, physics dt "
                                f"{config.physics.timestep_s} s x {config.substeps} substeps")
 
@@ -187,6 +203,9 @@ class SimNode(Node):
         if self.camera is not None:
             self.publish_image(joints.header)
         self.published_at = time.monotonic()
+        self._pending_answers.setdefault(stamp_ns, [self.published_at, False, False])
+        while len(self._pending_answers) > 16:
+            del self._pending_answers[min(self._pending_answers)]
 
     def _make_camera(self, width: int, height: int):
         """(renderer, publisher, steps between frames), or None with a warning if GL is unavailable."""
@@ -265,26 +284,36 @@ class SimNode(Node):
                                 throttle_duration_sec=1.0)
         return None
 
+    @_locked
     def on_effort(self, msg: JointState) -> None:
         efforts = self._parse(msg, C.ARM_JOINT_NAMES, "effort")
         if efforts is not None:
             self.arm_cmd = (stamp_to_ns(msg.header.stamp), efforts)
+            self._note_answer(self.arm_cmd[0], 1)
             self._maybe_step()
 
+    @_locked
     def on_targets(self, msg: JointState) -> None:
         targets = self._parse(msg, C.FINGER_JOINT_NAMES, "position")
         if targets is not None:
             self.finger_cmd = (stamp_to_ns(msg.header.stamp), targets)
+            self._note_answer(self.finger_cmd[0], 2)
             self._maybe_step()
 
+    def _note_answer(self, stamp: int, which: int) -> None:
+        """Latency from a state's (first) publication to the receipt of both commands answering it."""
+        entry = self._pending_answers.get(stamp)
+        if entry is None or (entry[1] and entry[2]):
+            return
+        entry[which] = True
+        if entry[1] and entry[2]:
+            self.stats["command_latency_ms"].append((time.monotonic() - entry[0]) * 1e3)
+
     def _maybe_step(self) -> None:
-        """Note when both commands answer the current stamp; in lockstep, advance then."""
+        """Lockstep: advance once both commands answer the current stamp."""
         now = self.sim.time_ns
         if not (self.arm_cmd and self.finger_cmd and self.arm_cmd[0] == now and self.finger_cmd[0] == now):
             return
-        if self._answered_stamp != now:
-            self._answered_stamp = now
-            self.stats["command_latency_ms"].append((time.monotonic() - self.published_at) * 1e3)
         if self.mode == "lockstep" and not self.paused and not self.sim.done:
             self.advance(self.arm_cmd[1], self.finger_cmd[1])
 
@@ -304,6 +333,7 @@ class SimNode(Node):
 
     # ---------------------------------------------------------------- timers
 
+    @_locked
     def on_republish_timer(self) -> None:
         # Only within an episode someone started: the idle state after start-up stays quiet, so
         # a bag opened before a reset holds nothing of the previous episode.
@@ -312,29 +342,37 @@ class SimNode(Node):
             self.stats["republished"] += 1
             self.publish_state()
 
-    def on_realtime_tick(self) -> None:
-        """Realtime: step when the control period's deadline has come, with the commands that
-        answer the current state if both arrived in time (else: hold, counted as missed)."""
-        now_wall = time.monotonic()
-        if self.paused or self.sim.done:
-            self.next_step_at = now_wall + self.step_period_s
-            return
-        if now_wall < self.next_step_at:
-            return
-        now = self.sim.time_ns
-        fresh_arm = self.arm_cmd is not None and self.arm_cmd[0] == now
-        fresh_fingers = self.finger_cmd is not None and self.finger_cmd[0] == now
-        if not (fresh_arm and fresh_fingers) and self.episode_started:
-            self.stats["missed_periods"] += 1
-        self.next_step_at += self.step_period_s
-        if now_wall - self.next_step_at > 2 * self.step_period_s:  # far behind: do not burst to catch up
-            self.stats["overruns"] += 1
-            self.next_step_at = now_wall + self.step_period_s
-        self.advance(self.arm_cmd[1] if fresh_arm else None,
-                     self.finger_cmd[1] if (self.finger_cmd is not None) else None)
+    def _realtime_loop(self) -> None:
+        """Realtime: at each control period's deadline, step with the commands that answer the
+        current state if both arrived in time (else: hold the arm, counted as missed)."""
+        next_step_at = time.monotonic() + self.step_period_s
+        while not self._stop_loop.is_set():
+            delay = next_step_at - time.monotonic()
+            if delay > 0 and self._stop_loop.wait(delay):
+                return
+            with self.lock:
+                if not (self.paused or self.sim.done):
+                    now = self.sim.time_ns
+                    fresh_arm = self.arm_cmd is not None and self.arm_cmd[0] == now
+                    fresh_fingers = self.finger_cmd is not None and self.finger_cmd[0] == now
+                    if not (fresh_arm and fresh_fingers) and self.episode_started:
+                        self.stats["missed_periods"] += 1
+                    self.advance(self.arm_cmd[1] if fresh_arm else None,
+                                 self.finger_cmd[1] if self.finger_cmd is not None else None)
+            next_step_at += self.step_period_s
+            if time.monotonic() - next_step_at > 2 * self.step_period_s:  # far behind: no burst to catch up
+                self.stats["overruns"] += 1
+                next_step_at = time.monotonic() + self.step_period_s
+
+    def destroy_node(self):
+        if getattr(self, "_stop_loop", None) is not None:
+            self._stop_loop.set()
+            self._loop.join(2.0)
+        return super().destroy_node()
 
     # ---------------------------------------------------------------- services
 
+    @_locked
     def on_reset(self, request, response):
         try:
             intent = C.INTENTS[request.intention]
@@ -358,11 +396,13 @@ class SimNode(Node):
         self.publish_state()
         return response
 
+    @_locked
     def on_pause(self, request, response):
         self.paused = bool(request.data)
         response.success, response.message = True, "paused" if self.paused else "running"
         return response
 
+    @_locked
     def on_single_step(self, _request, response):
         if not self.paused:
             response.success, response.message = False, "single-step needs the sim paused (/sim/pause true)"
@@ -376,6 +416,7 @@ class SimNode(Node):
             response.success, response.message = True, f"stepped to t = {self.sim.time_ns * 1e-9:.3f} s"
         return response
 
+    @_locked
     def on_stats(self, _request, response):
         lat = np.array(self.stats["command_latency_ms"]) if self.stats["command_latency_ms"] else np.zeros(1)
         out = {k: v for k, v in self.stats.items() if k != "command_latency_ms"}
