@@ -12,7 +12,7 @@ import time
 from pathlib import Path
 
 import pytest
-from rosutil import REPO, Process, fresh_domain_id, ros_available, ros_env
+from rosutil import REPO, Process, fresh_domain_id, ros_available, ros_env, wait_until
 
 pytestmark = pytest.mark.skipif(not ros_available(), reason="needs the sourced workspace (make test)")
 
@@ -187,3 +187,33 @@ def test_example_client_runs_against_the_graph(graph, server):
     lines = run.stdout.strip().splitlines()
     assert lines[0].startswith("hammer to use:") and lines[1].startswith("light_bulb to handoff:"), run.stderr
     assert run.returncode == (0 if all(": success;" in ln for ln in lines) else 1)
+
+
+def test_sigkilled_recorder_leaves_finished_bags_intact(graph, tmp_path):
+    """SIGKILL the recording policy mid-episode: finished bags read back whole, the interrupted
+    one is listed as incomplete by the summary tool."""
+    from tog_msgs.msg import EpisodeStatus
+
+    from tog_sim import bags
+
+    probe = graph["probe"]
+    probe.subscribe(EpisodeStatus, "/episode_status")
+    time.sleep(0.5)
+    run = Process(["ros2", "run", "tog_policy", "grasp", "--intention", "use", "--object", "flashlight",
+                   "--scripted", "--episodes", "3", "--seed", "3", "--record", str(tmp_path)], env=graph["env"])
+    with run:
+        def second_episode_running() -> bool:
+            ids = {m.episode_id for m in probe.got("/episode_status") if m.step >= 30}
+            return len(ids) >= 2
+        wait_until(second_episode_running, 120.0, what="the second episode under way")
+        os.killpg(run.proc.pid, signal.SIGKILL)
+        run.proc.wait(10)
+    bag_dirs = sorted(p for p in tmp_path.iterdir() if p.is_dir())
+    assert len(bag_dirs) == 2, bag_dirs
+    finished = bags.read_mcap(bag_dirs[0])
+    assert finished.complete and finished.counts["/joint_states"] >= 126
+    assert bags.read_rosbags(bag_dirs[0]).counts == finished.counts
+    summary = subprocess.run(["ros2", "run", "tog_sim", "bag_summary", str(tmp_path), "--json"],
+                             capture_output=True, text=True, env=graph["env"])
+    rows = {r["bag"]: r for r in json.loads(summary.stdout.strip().splitlines()[-1])}
+    assert rows[bag_dirs[0].name]["complete"] and not rows[bag_dirs[1].name]["complete"]
