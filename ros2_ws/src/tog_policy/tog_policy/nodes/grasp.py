@@ -65,12 +65,17 @@ def parse_args(argv: list[str] | None):
 
 def _spin(executor) -> None:
     """Spin until shutdown; the shutdown itself is not an error."""
+    import rclpy
     from rclpy.executors import ExternalShutdownException
 
     try:
         executor.spin()
     except ExternalShutdownException:
         pass
+    except Exception:
+        if rclpy.ok():
+            raise
+        # Ctrl-C: a callback raced the context's shutdown (e.g. "publisher's context is invalid")
 
 
 def main(argv: list[str] | None = None) -> int:

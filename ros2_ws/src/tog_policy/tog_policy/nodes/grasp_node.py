@@ -417,6 +417,8 @@ class GraspNode(Node):
                 self.get_logger().error(f"not recording this episode: {exc}")
                 bag = None
         response = self.reset_sim(object_name, self.intent, seed)
+        if bag is not None:
+            self.recorder.begin_episode(stamp_to_ns(response.start_stamp))
         episode_id = int(response.message.split(":")[0].split()[-1])
         self.runner.new_episode(episode_id, object_name, self.intent)
         self.publish_intent()

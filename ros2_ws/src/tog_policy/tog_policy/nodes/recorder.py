@@ -1,7 +1,8 @@
 """Episode recording inside a node: raw subscriptions to every graph topic -> one MCAP bag per episode.
 
-A bag opened before a reset records from the reset's ``/clock`` on: anything still stamped
-with the previous episode's time (a republished state) stays out. Raw subscriptions hand over the CDR bytes as received (``rclpy.serialize_message`` would add
+A bag is opened before the reset and records from the episode's first stamp (the reset's
+answer carries it) on: anything stamped earlier (the previous episode's republished state)
+stays out. Raw subscriptions hand over the CDR bytes as received (``rclpy.serialize_message`` would add
 trailing bytes that rosbags rejects). Each message is stamped in sim time: its own header stamp (every
 graph message copies the stamp of the state it answers), or the latest ``/clock`` for the
 few without one. Reliable QoS, deep queues: in lockstep mode
@@ -65,7 +66,8 @@ class EpisodeRecorder:
         self.lock = threading.Lock()
         self.writer: bags.EpisodeBagWriter | None = None
         self.clock_ns = 0
-        self._opened_at_clock = -1
+        self._episode_start: int | None = None
+        self._pending: list = []
         self._static: bytes | None = None
         self.outside = dict.fromkeys(self.topics, 0)  # received while no bag was open
         self.error = ""
@@ -85,20 +87,40 @@ class EpisodeRecorder:
             if topic == TF_STATIC:
                 self._static = data  # latched once by the sim; every bag starts with it
             stamp = sim_stamp_ns(topic, data)
-            if self.writer is None or (stamp if stamp is not None else self.clock_ns) <= self._opened_at_clock:
-                self.outside[topic] += 1  # between episodes, or the previous episode's state
+            if self.writer is None:
+                self.outside[topic] += 1  # between episodes
                 return
-            try:
-                self.writer.write(topic, stamp if stamp is not None else self.clock_ns, data)
-            except OSError as exc:  # disk full mid-episode: end the bag cleanly, the grasp goes on
-                self._fail(f"recording stopped: {exc.strerror}")
+            if self._episode_start is None:  # the reset's answer (the episode's first stamp) is pending
+                self._pending.append((topic, stamp, data))
+                return
+            self._write(topic, stamp, data)
+
+    def _write(self, topic: str, stamp: int | None, data: bytes) -> None:
+        """Write one message of the episode; anything stamped before its first state stays out."""
+        if stamp is not None and stamp < self._episode_start:
+            self.outside[topic] += 1  # the previous episode's state (e.g. republished while idle)
+            return
+        try:
+            self.writer.write(topic, stamp if stamp is not None else self.clock_ns, data)
+        except OSError as exc:  # disk full mid-episode: end the bag cleanly, the grasp goes on
+            self._fail(f"recording stopped: {exc.strerror}")
+
+    def begin_episode(self, start_stamp_ns: int) -> None:
+        """The episode's first stamp (from the reset's answer): flush what arrived before it."""
+        with self.lock:
+            self._episode_start = int(start_stamp_ns)
+            pending, self._pending = self._pending, []
+            for topic, stamp, data in pending:
+                if self.writer is not None:
+                    self._write(topic, stamp, data)
 
     def start(self, path: Path) -> None:
         """Open the episode's bag (raises BagError before the episode if it cannot be written)."""
         bags.check_writable(Path(path).parent)
         with self.lock:
             self.writer = bags.EpisodeBagWriter(path, self.topics, self.store, transient_local=_LATCHED_TOPICS)
-            self._opened_at_clock = self.clock_ns  # the reset's state comes with a later /clock
+            self._episode_start = None
+            self._pending = []
             self.error = ""
             if self._static is not None:
                 self.writer.write(TF_STATIC, max(self.clock_ns, 0), self._static)

@@ -393,6 +393,7 @@ class SimNode(Node):
         p = response.initial_object_pose
         p.position.x, p.position.y, p.position.z = (float(x) for x in pos)
         p.orientation.x, p.orientation.y, p.orientation.z, p.orientation.w = quat_wxyz_to_xyzw(quat)
+        ns_to_stamp(self.sim.time_ns, response.start_stamp)
         self.publish_state()
         return response
 
