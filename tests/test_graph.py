@@ -63,6 +63,11 @@ def summary(result: subprocess.CompletedProcess) -> dict:
     return json.loads(result.stdout.strip().splitlines()[-1])
 
 
+def last_json(proc) -> dict:
+    """The JSON summary a grasp process printed (stderr log lines may interleave after it)."""
+    return json.loads(next(ln for ln in reversed(proc.lines) if ln.startswith("{")))
+
+
 def episode_joint_states(probe, episode_id: int) -> dict[int, np.ndarray]:
     """step -> joint positions of one episode, joined with /episode_status by stamp."""
     from tog_sim.nodes.common import stamp_to_ns
@@ -208,14 +213,16 @@ def test_intention_topic_precedence_and_out_of_range_values(graph):
 
     probe = graph["probe"]
     pub = probe.node.create_publisher(GraspIntention, "/intention", LATCHED)
-    pub.publish(GraspIntention(intention=7, object_name=""))
-    ignored = grasp(graph, "--intention", "use", "--object", "light_bulb", "--scripted")
-    assert summary(ignored)["results"][0]["intent"] == "use"
-    assert "ignored /intention with out-of-range value 7" in ignored.stderr
-    pub.publish(GraspIntention(intention=GraspIntention.HANDOFF, object_name=""))
-    topic_wins = grasp(graph, "--intention", "use", "--object", "light_bulb", "--scripted")
-    assert summary(topic_wins)["results"][0]["intent"] == "handoff", topic_wins.stderr
-    probe.node.destroy_publisher(pub)
+    try:
+        pub.publish(GraspIntention(intention=7, object_name=""))
+        ignored = grasp(graph, "--intention", "use", "--object", "light_bulb", "--scripted")
+        assert summary(ignored)["results"][0]["intent"] == "use"
+        assert "ignored /intention with out-of-range value 7" in ignored.stderr
+        pub.publish(GraspIntention(intention=GraspIntention.HANDOFF, object_name=""))
+        topic_wins = grasp(graph, "--intention", "use", "--object", "light_bulb", "--scripted")
+        assert summary(topic_wins)["results"][0]["intent"] == "handoff", topic_wins.stderr
+    finally:
+        probe.node.destroy_publisher(pub)
 
 
 def test_bad_commands_are_refused_and_the_graph_holds(graph):
@@ -272,8 +279,7 @@ def test_killed_node_is_restarted_and_the_episode_completes(graph):
         bringup.wait_for_line("osc exited with -9", timeout_s=10)
         bringup.wait_for_line("restarted osc", timeout_s=20)
         wait_until(lambda: run.proc.poll() is not None, 150.0, what="the grasp run to finish")
-        out = json.loads(run.lines[-1])
-    assert out["results"][0]["steps"] == EPISODE_STEPS, run.output
+    assert last_json(run)["results"][0]["steps"] == EPISODE_STEPS, run.output
 
 
 def test_watchdog_stops_commanding_while_the_sim_is_silent(graph):
@@ -283,9 +289,10 @@ def test_watchdog_stops_commanding_while_the_sim_is_silent(graph):
     run = Process(["ros2", "run", "tog_policy", "grasp", "--intention", "handoff", "--object", "flashlight",
                    "--scripted", "--timeout", "120"], env=graph["env"])
     probe = graph["probe"]
-    probe.clear("/episode_status")
+    before = max((m.episode_id for m in probe.got("/episode_status")), default=-1)
     with run:
-        wait_until(lambda: any(m.step >= 10 for m in probe.got("/episode_status")), 60.0, what="the episode running")
+        wait_until(lambda: any(m.episode_id > before and 10 <= m.step <= 60 for m in probe.got("/episode_status")),
+                   60.0, what="our episode under way")
         os.kill(sim_pid, signal.SIGSTOP)
         try:
             run.wait_for_line("stopped commanding", timeout_s=10)
@@ -293,16 +300,18 @@ def test_watchdog_stops_commanding_while_the_sim_is_silent(graph):
             os.kill(sim_pid, signal.SIGCONT)
         run.wait_for_line("joint states are back", timeout_s=20)
         wait_until(lambda: run.proc.poll() is not None, 150.0, what="the grasp run to finish")
-    assert json.loads(run.lines[-1])["results"][0]["steps"] == EPISODE_STEPS
+    assert last_json(run)["results"][0]["steps"] == EPISODE_STEPS, run.output
 
 
 def test_ctrl_c_stops_the_policy_without_a_traceback(graph):
     probe = graph["probe"]
-    probe.clear("/episode_status")
+    before = max((m.episode_id for m in probe.got("/episode_status")), default=-1)
     run = Process(["ros2", "run", "tog_policy", "grasp", "--intention", "use", "--scripted", "--episodes", "50"],
                   env=graph["env"])
-    wait_until(lambda: any(m.step >= 10 for m in probe.got("/episode_status")), 60.0, what="the episode running")
-    assert run.stop(signal.SIGINT) == 130
+    wait_until(lambda: any(m.episode_id > before and m.step >= 10 for m in probe.got("/episode_status")), 60.0,
+               what="our episode under way")
+    code = run.stop(signal.SIGINT)
+    assert code == 130, f"exit code {code}:\n{run.output}"
     assert "Traceback" not in run.output, run.output
 
 

@@ -17,16 +17,22 @@ intent in force is published on ``/intention`` (transient local).
 
 from __future__ import annotations
 
-import argparse
-import json
+import signal
 import sys
-import threading
-import time
 
-import numpy as np
+# Ctrl-C while the heavy imports below are still loading: exit 130 quietly (rclpy installs its
+# own handler once it starts).
+signal.signal(signal.SIGINT, lambda *_: sys.exit(130))
 
-from tog_sim.constants import INTENTS
-from tog_sim.objects import OBJECT_NAMES
+import argparse  # noqa: E402
+import json  # noqa: E402
+import threading  # noqa: E402
+import time  # noqa: E402
+
+import numpy as np  # noqa: E402
+
+from tog_sim.constants import INTENTS  # noqa: E402
+from tog_sim.objects import OBJECT_NAMES  # noqa: E402
 
 
 def parse_args(argv: list[str] | None):
@@ -85,6 +91,7 @@ def main(argv: list[str] | None = None) -> int:
 
     from tog_policy.nodes.grasp_node import GraspNode, SetupError
 
+    signal.signal(signal.SIGINT, signal.default_int_handler)  # rclpy chains to it: KeyboardInterrupt
     rclpy.init(args=[sys.argv[0], *ros_args])
     node = None
     code = 1

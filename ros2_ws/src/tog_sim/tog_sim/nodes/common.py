@@ -168,6 +168,10 @@ def run_node(make_node: Callable[[], Node], threads: int = 1) -> int:
         executor.spin()
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
+    except Exception:
+        if rclpy.ok():
+            raise
+        # a signal shut the context down while a callback was publishing: that is the shutdown
     finally:
         if node is not None:
             node.destroy_node()

@@ -38,6 +38,7 @@ import threading
 import time
 
 import numpy as np
+import rclpy
 from geometry_msgs.msg import Pose, TransformStamped, Twist
 from rcl_interfaces.msg import ParameterDescriptor
 from rclpy.node import Node
@@ -351,6 +352,8 @@ class SimNode(Node):
             if delay > 0 and self._stop_loop.wait(delay):
                 return
             with self.lock:
+                if not rclpy.ok():
+                    return
                 if not (self.paused or self.sim.done):
                     now = self.sim.time_ns
                     fresh_arm = self.arm_cmd is not None and self.arm_cmd[0] == now
