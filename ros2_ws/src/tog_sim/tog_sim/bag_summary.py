@@ -19,10 +19,7 @@ import numpy as np
 from tog_sim import constants as C
 from tog_sim.bags import BagError, read_mcap
 from tog_sim.objects import OBJECT_NAMES
-
-
-def _ns(stamp) -> int:
-    return int(stamp.sec) * 1_000_000_000 + int(stamp.nanosec)
+from tog_sim.topics import stamp_to_ns
 
 
 def grasp_point(env, joint_state, objects, object_name: str, intent: str) -> np.ndarray:
@@ -59,8 +56,8 @@ def summarize(folder: Path) -> list[dict]:
                "distance_to_intent_target_m": last.distance_to_target_m if last else float("nan"),
                "distance_to_other_target_m": last.distance_to_other_target_m if last else float("nan"),
                "steps": last.step if last else 0}
-        states = {_ns(m.header.stamp): m for _, m in got.messages.get("/joint_states", [])}
-        objects = {_ns(m.header.stamp): m for _, m in got.messages.get("/objects", [])}
+        states = {stamp_to_ns(m.header.stamp): m for _, m in got.messages.get("/joint_states", [])}
+        objects = {stamp_to_ns(m.header.stamp): m for _, m in got.messages.get("/objects", [])}
         common = sorted(set(states) & set(objects))
         if common and row["object"] in OBJECT_NAMES and row["intent"] in C.INTENTS:
             if env is None:

@@ -22,10 +22,7 @@ from tog_sim.bags import BagError, read_rosbags
 from tog_sim.config import ConfigError, load_config
 from tog_sim.env import EnvConfig
 from tog_sim.graph import GraphSimulation, mjcf_sha256
-
-
-def _ns(stamp) -> int:
-    return int(stamp.sec) * 1_000_000_000 + int(stamp.nanosec)
+from tog_sim.topics import stamp_to_ns
 
 
 def _by_name(msg, names, field) -> np.ndarray:
@@ -43,9 +40,9 @@ def replay(bag: Path, config: EnvConfig) -> dict:
             raise BagError(f"{bag}: metadata lacks {key!r}: not a tog episode bag (or never closed)")
     fingerprint = json.loads(custom.get("checkpoint_fingerprint", "{}"))
     recorded_mjcf = fingerprint.get("mjcf_sha256")
-    states = {_ns(m.header.stamp): m for _, m in contents.messages.get("/joint_states", [])}
-    efforts = {_ns(m.header.stamp): m for _, m in contents.messages.get("/arm/effort_cmd", [])}
-    targets = {_ns(m.header.stamp): m for _, m in contents.messages.get("/hand/joint_targets", [])}
+    states = {stamp_to_ns(m.header.stamp): m for _, m in contents.messages.get("/joint_states", [])}
+    efforts = {stamp_to_ns(m.header.stamp): m for _, m in contents.messages.get("/arm/effort_cmd", [])}
+    targets = {stamp_to_ns(m.header.stamp): m for _, m in contents.messages.get("/hand/joint_targets", [])}
     if not states:
         raise BagError(f"{bag} holds no /joint_states")
     sim = GraphSimulation(config)

@@ -43,3 +43,8 @@ RECORDED_TOPICS: tuple[str, ...] = (
 )
 """Topics every episode bag records (the camera image only has messages when the sim's
 ``camera_hz`` is on; /tf_static is latched and published once at start-up)."""
+
+
+def stamp_to_ns(stamp) -> int:
+    """A builtin_interfaces/Time (a message's stamp, ROS or rosbags/mcap decoded) -> nanoseconds."""
+    return int(stamp.sec) * 1_000_000_000 + int(stamp.nanosec)

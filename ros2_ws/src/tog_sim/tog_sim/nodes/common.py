@@ -23,17 +23,13 @@ from rclpy.qos import QoSDurabilityPolicy, QoSHistoryPolicy, QoSProfile, QoSReli
 from std_srvs.srv import Trigger
 
 from tog_sim.config import ConfigError, field_docs, from_dict, to_dict
+from tog_sim.topics import stamp_to_ns  # noqa: F401 (re-exported for the nodes)
 
 RELIABLE = QoSProfile(history=QoSHistoryPolicy.KEEP_LAST, depth=1000, reliability=QoSReliabilityPolicy.RELIABLE)
 """Graph topics: reliable, deep enough that nothing overflows at the graph's rates."""
 LATCHED = QoSProfile(history=QoSHistoryPolicy.KEEP_LAST, depth=10, reliability=QoSReliabilityPolicy.RELIABLE,
                      durability=QoSDurabilityPolicy.TRANSIENT_LOCAL)
 """Intent in force, graph configuration, static frames: late joiners get the last values."""
-
-
-def stamp_to_ns(stamp) -> int:
-    """builtin_interfaces/Time -> integer nanoseconds."""
-    return int(stamp.sec) * 1_000_000_000 + int(stamp.nanosec)
 
 
 def ns_to_stamp(ns: int, stamp) -> None:
