@@ -9,7 +9,6 @@ without an error that names the field (``tog_policy.checkpoint.FingerprintMismat
 from __future__ import annotations
 
 import hashlib
-from dataclasses import asdict, is_dataclass
 from pathlib import Path
 from typing import Any
 
@@ -34,28 +33,19 @@ def decoder_identity(decoder: Any, env_config: Any) -> tuple[str | None, str | N
 
 
 def grasp_fingerprint(env_config: Any, decoder: Any, observation_layout, action_layout) -> dict[str, Any]:
-    """Flat dict: MJCF sha256, physics dt and substeps, control rate, episode length, OSC gains,
-    action scales, hand action mode, intent targets, synergy sha256, observation / action layout."""
-    from tog_sim.scene import scene_xml
+    """Flat dict: the sim's own fields (``tog_sim.graph.graph_fingerprint``: MJCF sha256, physics
+    dt and substeps, control rate, episode length, OSC gains, action scales, targets) plus the hand
+    action mode, the object-category switch, the synergy sha256 and the observation / action layout."""
+    from tog_sim.graph import graph_fingerprint
 
-    physics = env_config.physics
     synergy_sha256, synergy_kind = decoder_identity(decoder, env_config)
-    fp: dict[str, Any] = {
-        "mjcf_sha256": _sha256_text(scene_xml(physics)),
-        "physics_timestep_s": physics.timestep_s,
-        "substeps": env_config.substeps,
-        "control_hz": env_config.control_hz,
-        "episode_s": env_config.episode_s,
-        "action_position_scale_m": env_config.action_position_scale_m,
-        "action_rotation_scale_rad": env_config.action_rotation_scale_rad,
+    fp: dict[str, Any] = dict(graph_fingerprint(env_config))
+    fp.update({
         "hand_action_mode": env_config.hand_action_mode,
         "observe_object_category": env_config.observe_object_category,
-        "targets_sha256": _sha256_file(env_config.targets_path) if env_config.targets_path else "placeholder",
         "synergy_sha256": synergy_sha256,
         "synergy_kind": synergy_kind,
         "observation_layout": [[n, s.start, s.stop] for n, s in observation_layout],
         "action_layout": [[n, s.start, s.stop] for n, s in action_layout],
-    }
-    osc = asdict(env_config.osc) if is_dataclass(env_config.osc) else dict(env_config.osc)
-    fp.update({f"osc.{k}": v for k, v in osc.items()})
+    })
     return fp
