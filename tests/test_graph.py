@@ -219,8 +219,10 @@ def test_intention_topic_precedence_and_out_of_range_values(graph):
         assert summary(ignored)["results"][0]["intent"] == "use"
         assert "ignored /intention with out-of-range value 7" in ignored.stderr
         pub.publish(GraspIntention(intention=GraspIntention.HANDOFF, object_name=""))
-        topic_wins = grasp(graph, "--intention", "use", "--object", "light_bulb", "--scripted")
-        assert summary(topic_wins)["results"][0]["intent"] == "handoff", topic_wins.stderr
+        # The latched /intention reaches the policy once discovery matches the two: from then on
+        # it wins over --intention (a value arriving mid-episode applies from the next episode).
+        topic_wins = grasp(graph, "--intention", "use", "--object", "light_bulb", "--scripted", "--episodes", "2")
+        assert summary(topic_wins)["results"][-1]["intent"] == "handoff", topic_wins.stderr
     finally:
         probe.node.destroy_publisher(pub)
 
