@@ -114,8 +114,6 @@ class GraphSimulation:
         if self.done:
             raise RuntimeError("the episode is over: reset first")
         self.finger_targets = np.asarray(finger_targets, dtype=float)
-        if self._hold_q is not None and not np.array_equal(arm_torques, self._hold_torques_cache):
-            self._hold_q = None  # a real command ends the hold
         out = self.env.step_commands(np.asarray(arm_torques, dtype=float)[None], self.finger_targets[None])
         self._last = out
         self.time_ns += self.control_period_ns
@@ -133,10 +131,11 @@ class GraphSimulation:
         arm_mass = mass[np.ix_(self._arm_v, self._arm_v)]
         kp, kd = self.HOLD_KP, 2.0 * np.sqrt(self.HOLD_KP)
         pd = kp * (self._hold_q - d.qpos[self._arm_q]) - kd * d.qvel[self._arm_v]
-        self._hold_torques_cache = d.qfrc_bias[self._arm_v] + arm_mass @ pd
-        return self._hold_torques_cache
+        return d.qfrc_bias[self._arm_v] + arm_mass @ pd
 
-    _hold_torques_cache = None
+    def release_hold(self) -> None:
+        """A real arm command arrived: the next hold anchors at the configuration of that moment."""
+        self._hold_q = None
 
     def joint_state(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Positions (rad), velocities (rad/s), actuator efforts (N m) of ALL_JOINT_NAMES."""

@@ -141,7 +141,6 @@ class SimNode(Node):
         self.episode_started = False
         self._pending_answers: dict[int, list] = {}  # stamp -> [published at, arm in, fingers in]
         self._wall_start = time.monotonic()
-        self._sim_start_ns = 0
         self.arm_cmd: tuple[int, np.ndarray] | None = None  # (stamp ns, efforts)
         self.finger_cmd: tuple[int, np.ndarray] | None = None
         self.published_at = time.monotonic()
@@ -323,6 +322,8 @@ class SimNode(Node):
         if efforts is None:
             self.stats["held_arm"] += 1
             efforts = self.sim.hold_torques()
+        else:
+            self.sim.release_hold()
         if targets is None:
             self.stats["held_fingers"] += 1
             targets = self.sim.finger_targets
