@@ -162,3 +162,25 @@ def test_default_targets_postures_and_report():
     assert report["synthetic"] is True and "SYNTHETIC" in report["note"]
     assert report["dataset"]["grasps"] >= 2500
     assert load_synergy(default_path("vae", 2, conditional=True)).condition_dim == len(CONDITION_NAMES)
+
+
+@pytest.mark.parametrize("kind", ["vae", "pca"])
+def test_default_dim2_synergy_reaches_an_open_hand_and_a_closed_one(kind):
+    """The policy must open the hand to approach and close it to lift, both inside the latent box
+    (pipeline ``pregrasp_fraction``): without pre-grasp postures every decoded hand was half closed."""
+    model = load_synergy(default_path(kind, 2))
+    assert model.metadata["n_pregrasp"] > 0
+    u = np.stack(np.meshgrid(np.linspace(0, 1, 21), np.linspace(0, 1, 21)), -1).reshape(-1, 2)
+    q = model.decode_numpy(model.latent_low + u * (model.latent_high - model.latent_low))  # inside the box
+    flexion = q[:, 1:] - LOWER[1:]
+    assert flexion.max(axis=1).min() < 0.3, "no decoded posture is open enough to reach around an object"
+    assert flexion.mean(axis=1).max() > 0.6, "no decoded posture is closed enough to hold one"
+
+
+def test_pregrasp_postures_are_open_seeded_and_within_limits():
+    from tog_synergy.pipeline import pregrasp_postures
+
+    q = pregrasp_postures(50, 0.15, seed=3)
+    assert q.shape == (50, 16) and (q >= LOWER - 1e-6).all() and (q <= UPPER + 1e-6).all()
+    assert (q[:, 1:] - LOWER[1:]).max() <= 0.15 + 1e-6 and (UPPER[0] - q[:, 0]).max() <= 0.15 + 1e-6
+    np.testing.assert_array_equal(q, pregrasp_postures(50, 0.15, seed=3))

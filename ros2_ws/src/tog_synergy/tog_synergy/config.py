@@ -174,8 +174,22 @@ class PipelineConfig:
     """Grid points per latent axis for the smoothness metric."""
     torch_threads: int = 1
     """torch threads while training (1 keeps results bit-for-bit reproducible)."""
+    pregrasp_fraction: float = 0.1
+    """Open-hand (pre-grasp) postures added to the PCA / VAE training set, as a fraction of its
+    human grasps. Human grasp data (ContactPose too) holds only closed grasps, so without them no
+    latent decodes to a hand open enough to reach around an object: measured with the scripted
+    arm motion over a 5 x 5 latent grid, 0 of 150 descents lifted anything, against 41 of 150
+    when the hand approached open. 0 trains on the human grasps alone, as the paper does.
+    The metrics (held-out RMSE, smoothness) are always on human grasps only."""
+    pregrasp_flexion_max_rad: float = 0.15
+    """Pre-grasp postures: each finger flexion joint uniform in [0, this] rad, the thumb
+    abduction uniform within this of its upper limit (swung in front of the palm)."""
+    pregrasp_seed: int = 0
+    """Seed of the pre-grasp posture draws."""
 
     def __post_init__(self) -> None:
+        if not 0.0 <= self.pregrasp_fraction < 1.0:
+            raise ValueError(f"pregrasp_fraction must be in [0, 1), got {self.pregrasp_fraction}")
         if self.data_source not in ("synthetic", "contactpose"):
             raise ValueError(f"data_source must be 'synthetic' or 'contactpose', got {self.data_source!r}")
         if not 0.0 < self.holdout_fraction < 1.0:

@@ -28,7 +28,7 @@ from .fit import fit_pca, train_vae
 from .metrics import latent_smoothness, reconstruction_rmse
 from .models import CONDITION_NAMES, condition_vectors, file_sha256
 from .postures import save_retargeted_postures
-from .retarget import retarget
+from .retarget import joint_limits, retarget
 from .synthetic import dataset_statistics, generate_dataset
 from .targets import compute_targets, grasp_points, save_targets
 
@@ -44,6 +44,19 @@ def split_participants(participants: np.ndarray, holdout_fraction: float, seed: 
     n_hold = max(1, int(round(holdout_fraction * len(unique))))
     held = np.random.default_rng(seed).permutation(unique)[:n_hold]
     return np.isin(participants, held)
+
+
+def pregrasp_postures(n: int, flexion_max_rad: float, seed: int) -> np.ndarray:
+    """(n, 16) open-hand postures (rad, FINGER_JOINT_NAMES order) around the RH8D's open hand.
+
+    Flexion joints uniform in [0, flexion_max_rad] above their lower limit, thumb abduction
+    uniform within flexion_max_rad of its upper limit (``PipelineConfig.pregrasp_fraction``).
+    """
+    lower, upper = joint_limits()
+    rng = np.random.default_rng(seed)
+    q = lower + rng.uniform(0.0, flexion_max_rad, (n, len(lower)))
+    q[:, 0] = upper[0] - rng.uniform(0.0, flexion_max_rad, n)
+    return np.clip(q, lower, upper).astype(np.float32)
 
 
 def run_pipeline(cfg: PipelineConfig, out: str | Path, install: bool = False, log=print) -> dict:
@@ -92,19 +105,22 @@ def run_pipeline(cfg: PipelineConfig, out: str | Path, install: bool = False, lo
 
     held = split_participants(participants, cfg.holdout_fraction, cfg.split_seed)
     train_q, test_q = postures[~held], postures[held]
+    fit_q = np.concatenate([train_q, pregrasp_postures(int(round(cfg.pregrasp_fraction * len(train_q))),
+                                                       cfg.pregrasp_flexion_max_rad, cfg.pregrasp_seed)])
     conds = condition_vectors(list(objects), len(objects), CONDITION_NAMES)
     base_meta = {"synthetic": synthetic, "data_note": note, "pipeline_config_sha256": config_hash(cfg),
-                 "n_train": int((~held).sum()), "n_heldout": int(held.sum())}
+                 "n_train": int((~held).sum()), "n_heldout": int(held.sum()),
+                 "n_pregrasp": int(len(fit_q) - len(train_q))}
     models_report: dict[str, dict] = {}
     t1 = time.perf_counter()
     fitted = {}
     for k in cfg.latent_dims:
         for kind in ("pca", "vae"):
             if kind == "pca":
-                model = fit_pca(train_q, k, cfg.pca, dict(base_meta))
+                model = fit_pca(fit_q, k, cfg.pca, dict(base_meta))
                 extra = {}
             else:
-                model, extra = train_vae(train_q, k, cfg.vae, metadata=dict(base_meta), threads=cfg.torch_threads)
+                model, extra = train_vae(fit_q, k, cfg.vae, metadata=dict(base_meta), threads=cfg.torch_threads)
             metrics = {"heldout_rmse": reconstruction_rmse(model, test_q),
                        "train_rmse_rad": reconstruction_rmse(model, train_q)["overall_rad"],
                        "smoothness": latent_smoothness(model, cfg.smoothness_grid_points)}
@@ -152,7 +168,8 @@ def run_pipeline(cfg: PipelineConfig, out: str | Path, install: bool = False, lo
         "targets": targets,
         "target_warnings": [str(w.message) for w in target_warnings],
         "split": {"heldout_participants": sorted(int(p) for p in np.unique(participants[held])),
-                  "n_train": int((~held).sum()), "n_heldout": int(held.sum())},
+                  "n_train": int((~held).sum()), "n_heldout": int(held.sum()),
+                 "n_pregrasp": int(len(fit_q) - len(train_q))},
         "models": models_report,
         "vae_vs_pca": comparison,
     }

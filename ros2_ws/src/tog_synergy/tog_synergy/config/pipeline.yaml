@@ -126,3 +126,6 @@ split_seed: 0
 kmeans_seed: 0
 smoothness_grid_points: 10
 torch_threads: 1
+pregrasp_fraction: 0.1
+pregrasp_flexion_max_rad: 0.15
+pregrasp_seed: 0
