@@ -95,6 +95,21 @@ def test_reward_terms_stay_in_their_documented_ranges_and_sum_to_the_reward():
             assert np.all(values >= weight * lo - 1e-9) and np.all(values <= weight * hi + 1e-9), name
 
 
+def test_height_reward_can_require_the_object_to_touch_the_hand():
+    from tog_sim.rewards import compute_reward
+
+    n = 3
+    args = (np.zeros((n, 3, 3)), np.zeros((n, 3)), np.tile([0.0, 0.0, -1.0], (n, 1)), np.zeros((n, 3)),
+            np.array([0.1, 0.1, 0.5]), np.zeros(n, bool))
+    touching = np.array([True, False, True])
+    _, free = compute_reward(RewardScales(object_height=100.0), *args, touching)
+    _, gated = compute_reward(RewardScales(object_height=100.0, height_requires_touch=True), *args, touching)
+    np.testing.assert_allclose(free["object_height"], [10.0, 10.0, 30.0])  # capped at height_cap_m 0.3
+    np.testing.assert_allclose(gated["object_height"], [10.0, 0.0, 30.0])
+    with pytest.raises(ValueError, match="touching_hand"):
+        compute_reward(RewardScales(height_requires_touch=True), *args)
+
+
 def test_nan_inf_and_out_of_range_actions_are_clipped_counted_and_never_propagated():
     env = BatchedGraspEnv(SHORT, 3, num_threads=1)
     env.reset(np.arange(3))

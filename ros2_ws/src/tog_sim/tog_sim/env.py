@@ -356,7 +356,8 @@ class BatchedGraspEnv:
         lifted_now = is_lifted(s["lift_height_m"], self._touching, cfg.lift_threshold_m) & ~diverged
         self._lift_streak = np.where(lifted_now, self._lift_streak + 1, 0)
         reward, terms = compute_reward(
-            cfg.reward, s["tips"], s["palm_pos"], s["palm_normal"], s["target"], s["lift_height_m"], lifted_now
+            cfg.reward, s["tips"], s["palm_pos"], s["palm_normal"], s["target"], s["lift_height_m"], lifted_now,
+            self._touching,
         )
         reward = np.where(diverged, 0.0, np.nan_to_num(reward))
         terms = {k: np.where(diverged, 0.0, np.nan_to_num(v)) for k, v in terms.items()}

@@ -10,7 +10,7 @@ the current state (no memory), returns an (N,) array, and has the documented ran
 |---|---|---|
 | fingertips_to_target | 1 - tanh(10 * mean distance of thumb, index, middle tips to the target) | [0, 1] |
 | palm_to_target | 1 - tanh(3 * distance of PALM_SITE to the target) | [0, 1] |
-| object_height | clip(lift height above rest, 0, height_cap_m) in metres | [0, height_cap_m] |
+| object_height | clip(lift height above rest, 0, height_cap_m) in metres (0 while not touching the hand if height_requires_touch) | [0, height_cap_m] |
 | lifted | 1 if lifted by lift_threshold_m while touching the hand, else 0 | {0, 1} |
 | palm_down | cos(angle between the palm normal and world -z) | [-1, 1] |
 
@@ -41,6 +41,9 @@ class RewardScales:
     """Weight of the palm-facing-down cosine (authors: 0.2)."""
     height_cap_m: float = 0.30
     """Lift height above which object_height stops growing (m)."""
+    height_requires_touch: bool = False
+    """Pay object_height only while the object touches the hand (a knocked or tipped object
+    earns nothing). The authors pay it always; the training configs switch this on."""
 
 
 TERM_NAMES: tuple[str, ...] = ("fingertips_to_target", "palm_to_target", "object_height", "lifted", "palm_down")
@@ -93,12 +96,21 @@ def compute_reward(
     target_pos: np.ndarray,
     lift_height_m: np.ndarray,
     lifted_now: np.ndarray,
+    touching_hand: np.ndarray | None = None,
 ) -> tuple[np.ndarray, dict[str, np.ndarray]]:
-    """Total reward (N,) and the weighted terms (name -> (N,)) whose sum it is."""
+    """Total reward (N,) and the weighted terms (name -> (N,)) whose sum it is.
+
+    ``touching_hand`` (N,) bool is needed when ``scales.height_requires_touch`` is set.
+    """
+    height = object_height(lift_height_m, scales.height_cap_m)
+    if scales.height_requires_touch:
+        if touching_hand is None:
+            raise ValueError("height_requires_touch needs touching_hand")
+        height = np.where(touching_hand, height, 0.0)
     terms = {
         "fingertips_to_target": scales.fingertips_to_target * fingertips_to_target(fingertip_pos, target_pos),
         "palm_to_target": scales.palm_to_target * palm_to_target(palm_pos, target_pos),
-        "object_height": scales.object_height * object_height(lift_height_m, scales.height_cap_m),
+        "object_height": scales.object_height * height,
         "lifted": scales.lifted * lifted(lifted_now),
         "palm_down": scales.palm_down * palm_down(palm_normal_world),
     }
