@@ -61,3 +61,18 @@ def test_bptt_replay_matches_rollout(bptt_length, rnn_type):
         wrong, _, _ = trainer.model.forward_sequence(mb["obs"], torch.zeros_like(mb["episode_starts"]),
                                                      mb["initial_state"])
     assert not torch.allclose(wrong, mean, atol=1e-4)
+
+
+def test_staggered_starts_put_the_envs_out_of_phase_and_keep_time_limits():
+    base = {"env_kind": "toy", "env": {"episode_steps": 20}, "num_envs": 16,
+            "ppo": {"horizon": 8, "num_minibatches": 2}, "network": {"rnn_hidden": 16, "input_mlp": [16], "mlp": [16]}}
+    flat = Trainer(TrainConfig(**{**base, "ppo": PPOConfig(horizon=8, num_minibatches=2),
+                                  "network": NetworkConfig(rnn_hidden=16, input_mlp=(16,), mlp=(16,))}))
+    assert (flat.env.episode_step == 0).all()
+    trainer = Trainer(TrainConfig(**{**base, "stagger_episode_starts": True, "ppo": PPOConfig(horizon=8, num_minibatches=2),
+                                     "network": NetworkConfig(rnn_hidden=16, input_mlp=(16,), mlp=(16,))}))
+    start = trainer.env.episode_step.copy()
+    assert len(np.unique(start)) > 4 and start.min() >= 0 and start.max() < 20
+    trainer.collect()
+    # every env ends its first episode at the time limit, i.e. after 20 - start steps
+    np.testing.assert_array_equal(trainer.env.episode_step, (start + 8) % 20)

@@ -155,6 +155,10 @@ class TrainConfig:
     """Envs of the separate validation env."""
     log_every: int = 1
     """Print a progress line every this many iterations (the CSV gets every iteration)."""
+    stagger_episode_starts: bool = False
+    """Start each env's first episode at a random step of its time limit, so that the envs'
+    episodes are out of phase and every rollout holds every phase of the task (IsaacGymEnvs
+    randomizes its progress buffer the same way); only the first episode of each env is shorter."""
     ppo: PPOConfig = PPOConfig()
     """PPO hyperparameters."""
     network: NetworkConfig = NetworkConfig()
@@ -238,6 +242,8 @@ class Trainer:
         state_shape = tuple(self.model.initial_state(config.num_envs).shape)
         self.storage = RolloutStorage(config.ppo.horizon, config.num_envs, obs_dim, action_dim, state_shape)
         self.obs = self.env.reset(training_seeds(config.seed, config.num_envs))
+        if config.stagger_episode_starts:
+            self.env.episode_step[:] = self.np_rng.integers(0, self.env_config.episode_steps, config.num_envs)
         self.state = self.model.initial_state(config.num_envs)
         self.episode_starts = torch.ones(config.num_envs, dtype=torch.bool)
         self.episode_return = np.zeros(config.num_envs)

@@ -135,6 +135,11 @@ class ToyGraspEnv:
         self.episode_id = np.zeros(n, np.int64)
         self._next_episode_id = 0
 
+    @property
+    def episode_step(self) -> np.ndarray:
+        """Control steps into each env's episode (the array itself, as BatchedGraspEnv's)."""
+        return self.t
+
     @staticmethod
     def _layout(names: list[tuple[str, int]]) -> list[tuple[str, slice]]:
         out, start = [], 0

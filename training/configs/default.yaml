@@ -6,6 +6,9 @@ env:
   stand_in_latent_dim: 2          # latent dim of the synergy (and of the stand-in until the artifact exists)
   observe_object_category: true
   targets_path: ros2_ws/src/tog_synergy/tog_synergy/artifacts/targets.json   # k-means grasp targets (synergy pipeline)
+  reward:
+    object_height: 100.0          # per metre of lift (authors: 15); 0.245 m now pays about as much as the lifted bonus
+    height_requires_touch: true   # only while the object touches the hand
 seed: 0
 num_envs: 256
 physics_threads: 2
@@ -15,9 +18,10 @@ max_wall_time_s: 10800            # ... and 3 h of training wall time
 checkpoint_every: 25
 keep_checkpoints: 3
 validation_every: 25
-validation_trials: 60             # 10 per object x intent cell, validation seeds (never evaluation seeds)
-validation_envs: 60
+validation_trials: 120            # 20 per object x intent cell, validation seeds (never evaluation seeds)
+validation_envs: 120
 log_every: 1
+stagger_episode_starts: true      # envs' episodes out of phase, so each rollout holds every phase
 ppo:
   horizon: 32
   bptt_length: 0                  # BPTT over the whole 32-step rollout sequence
