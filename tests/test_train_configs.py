@@ -7,7 +7,7 @@ import pytest
 from tog_sim.config import ConfigError, load_config
 from training.ppo import TrainConfig, load_train_config
 
-CONFIGS = sorted((Path(__file__).resolve().parents[1] / "training" / "configs").glob("*.yaml"))
+CONFIGS = sorted((Path(__file__).resolve().parents[1] / "training" / "configs").rglob("*.yaml"))
 
 
 @pytest.mark.parametrize("path", CONFIGS, ids=[p.stem for p in CONFIGS])
@@ -28,3 +28,33 @@ def test_unknown_key_is_rejected():
         load_config(TrainConfig, {"ppo": {"horizn": 32}})
     with pytest.raises(ConfigError, match="divisible"):
         load_config(TrainConfig, {"num_envs": 10, "ppo": {"num_minibatches": 4}})
+
+
+def test_base_chain_merges_mappings_key_by_key(tmp_path):
+    (tmp_path / "a.yaml").write_text("num_envs: 64\nenv: {hand_action_mode: vae, stand_in_latent_dim: 2}\n"
+                                     "ppo: {horizon: 16, num_minibatches: 4}\n")
+    (tmp_path / "sub").mkdir()
+    (tmp_path / "sub" / "b.yaml").write_text("base: ../a.yaml\nenv: {stand_in_latent_dim: 3}\nseed: 5\n")
+    cfg = load_train_config(tmp_path / "sub" / "b.yaml")
+    assert cfg.env == {"hand_action_mode": "vae", "stand_in_latent_dim": 3}
+    assert (cfg.seed, cfg.num_envs, cfg.ppo.horizon) == (5, 64, 16)
+
+
+def test_base_chain_errors_name_the_file(tmp_path):
+    (tmp_path / "loop.yaml").write_text("base: loop.yaml\n")
+    with pytest.raises(ConfigError, match="loops"):
+        load_train_config(tmp_path / "loop.yaml")
+    (tmp_path / "orphan.yaml").write_text("base: missing.yaml\n")
+    with pytest.raises(ConfigError, match="missing.yaml.*does not exist"):
+        load_train_config(tmp_path / "orphan.yaml")
+
+
+def test_experiment_arms_differ_from_the_shipped_config_only_where_they_say():
+    root = Path(__file__).resolve().parents[1] / "training" / "configs"
+    default = load_train_config(root / "default.yaml")
+    arms = sorted((root / "experiments").glob("*.yaml"))
+    assert len(arms) == 11
+    for arm in arms:
+        cfg = load_train_config(arm)
+        assert cfg.total_env_steps == 10_000_000 and cfg.ppo == default.ppo and cfg.network == default.network
+        assert cfg.env["reward"] == default.env["reward"] and cfg.num_envs == default.num_envs

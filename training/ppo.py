@@ -171,8 +171,42 @@ class TrainConfig:
 
 
 def load_train_config(path: str | Path | dict | None) -> TrainConfig:
-    """Load a TrainConfig from YAML (unknown keys rejected, listing the valid ones)."""
+    """Load a TrainConfig from YAML (unknown keys rejected, listing the valid ones).
+
+    A file may start from another: ``base: ../default.yaml`` (relative to the file) loads that
+    one first and applies this file's keys over it, mappings merged key by key. So an
+    experiment arm states only how it differs from the shipped policy's config.
+    """
+    if isinstance(path, (str, Path)):
+        return load_config(TrainConfig, resolve_config_file(Path(path)))
     return load_config(TrainConfig, path)
+
+
+def resolve_config_file(path: Path, _seen: tuple[Path, ...] = ()) -> dict:
+    """The dict of a training YAML with its ``base`` chain applied (see ``load_train_config``)."""
+    path = path.resolve()
+    if path in _seen:
+        raise ConfigError(f"{path}: 'base' chain loops: {' -> '.join(map(str, _seen + (path,)))}")
+    if not path.is_file():
+        where = f" (the base of {_seen[-1]})" if _seen else ""
+        raise ConfigError(f"training config {path}{where} does not exist; the committed ones are in "
+                          f"training/configs/")
+    data = yaml.safe_load(path.read_text()) or {}
+    if not isinstance(data, dict):
+        raise ConfigError(f"{path}: expected a mapping at the top level, got {type(data).__name__}")
+    base = data.pop("base", None)
+    if base is None:
+        return data
+    if not isinstance(base, str):
+        raise ConfigError(f"{path}: 'base' must be a file path, got {base!r}")
+    return _merge(resolve_config_file(path.parent / base, _seen + (path,)), data)
+
+
+def _merge(base: dict, over: dict) -> dict:
+    out = dict(base)
+    for key, value in over.items():
+        out[key] = _merge(out[key], value) if isinstance(value, dict) and isinstance(out.get(key), dict) else value
+    return out
 
 
 # ---------------------------------------------------------------------------------------------
