@@ -1,0 +1,57 @@
+"""make experiments end to end on TEST ENV arms: trains, resumes, evaluates, writes docs/results.md."""
+
+import json
+
+import torch
+import yaml
+
+from training import experiments
+
+torch.set_num_threads(1)
+
+TOY_ARM = {
+    "env_kind": "toy",
+    "env": {"episode_steps": 10},
+    "num_envs": 12,
+    "total_env_steps": 12 * 8 * 4,
+    "checkpoint_every": 2,
+    "validation_every": 2,
+    "validation_trials": 6,
+    "validation_envs": 6,
+    "log_every": 100,
+    "ppo": {"horizon": 8, "num_minibatches": 2},
+    "network": {"rnn_hidden": 8, "input_mlp": [8], "mlp": [8]},
+}
+
+
+def test_experiments_train_evaluate_and_report(tmp_path, capsys):
+    arms = tmp_path / "arms"
+    arms.mkdir()
+    (arms / "base.yml").write_text(yaml.safe_dump(TOY_ARM))  # not an arm (.yml), a base
+    (arms / "vae_d2_s0.yaml").write_text("base: base.yml\nseed: 0\n")
+    (arms / "vae_d2_no_category.yaml").write_text("base: base.yml\nseed: 1\n")
+    docs, runs = tmp_path / "docs", tmp_path / "runs"
+    argv = ["--arms-dir", str(arms), "--runs", str(runs), "--docs", str(docs), "--trials", "12", "--num-envs", "6"]
+    experiments.main(argv)
+    out = json.loads(capsys.readouterr().out.strip().splitlines()[-1])
+    assert out["arms_reported"] == ["vae_d2_no_category", "vae_d2_s0"]
+    report = json.loads((docs / "results" / "arms" / "vae_d2_s0.json").read_text())
+    assert report["trials"] == 12 and report["config"].endswith("vae_d2_s0.yaml")
+    assert report["training"]["env_steps"] <= TOY_ARM["total_env_steps"]
+    text = (docs / "results.md").read_text()
+    assert "synthetic" in text and "| VAE synergy | 83% |" in text
+    assert "not run: `make experiments ARMS=\"joint_s0 joint_s1\"`" in text
+    assert (docs / "results" / "figures" / "distance_vae_d2_s0.png").is_file()
+    assert (docs / "results" / "figures" / "curves_object_category.png").is_file()
+    # rerun: the arms are at their budget and their evaluations are newer than best/: nothing retrains
+    stamp = (runs / "vae_d2_s0" / "evaluation" / "evaluation.json").stat().st_mtime
+    experiments.main(argv)
+    assert (runs / "vae_d2_s0" / "evaluation" / "evaluation.json").stat().st_mtime == stamp
+    capsys.readouterr()
+
+
+def test_unknown_arm_is_refused_with_the_list(tmp_path):
+    import pytest
+
+    with pytest.raises(SystemExit, match="committed arms: .*vae_d2_s0"):
+        experiments.main(["--arms", "vae_d7", "--docs", str(tmp_path)])

@@ -1,0 +1,332 @@
+"""The paper's experiments with our trainer: train what is missing, evaluate, write docs/results.md.
+
+    python -m training.experiments                     # make experiments: every arm, resumable
+    python -m training.experiments --arms vae_d1 joint_s0
+    python -m training.experiments --report-only       # regenerate docs/results.md from what exists
+
+An arm is a committed config in ``training/configs/experiments/`` (a delta of the shipped
+policy's ``default.yaml``, at the same 10 M env-step budget). For each arm, in order:
+1. train into ``runs/experiments/<arm>`` with ``--resume`` semantics (an arm that has reached
+   its budget is left alone, so the command can run over several days, stopped and restarted);
+2. evaluate the arm's ``best/`` checkpoint, the one chosen on validation seeds during training
+   (never on evaluation seeds), with the evaluation harness (``training.evaluate``: 6000
+   trials, 1000 per object x intent); an evaluation newer than its checkpoint is reused;
+3. copy the arm's report (without per-trial arrays) to ``docs/results/arms/<arm>.json`` and
+   its distance-to-target figure to ``docs/results/figures/``.
+Then ``docs/results.md`` is regenerated from the reports on disk: the paper's three tables side
+by side with ours (95% intervals, intent accuracy, posture distance to the human grasps), the
+training curves (mean and spread over seeds) and the distance figures with and without the
+object category. Arms without a report are listed as not run, with the command that runs them.
+Only reports and figures go into docs/; checkpoints stay under runs/ (not committed).
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import json
+import shutil
+import time
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+REPO = Path(__file__).resolve().parents[1]
+ARMS_DIR = REPO / "training" / "configs" / "experiments"
+RUNS_DIR = REPO / "runs" / "experiments"
+DOCS_DIR = REPO / "docs"
+SHIPPED_POLICY = REPO / "ros2_ws" / "src" / "tog_policy" / "tog_policy" / "policies" / "default"
+
+
+@dataclass(frozen=True)
+class Row:
+    """One row of a results table: a method, the arms (seeds) behind it, the paper's success."""
+
+    label: str
+    arms: tuple[str, ...]
+    paper_success: float
+    paper_note: str = ""
+
+
+TABLES: dict[str, tuple[str, tuple[Row, ...]]] = {
+    "action_space": ("Action space (latent dim 2 for the synergies)", (
+        Row("joint (16 finger joints)", ("joint_s0", "joint_s1"), 0.66),
+        Row("PCA synergy", ("pca_d2_s0", "pca_d2_s1"), 0.71),
+        Row("VAE synergy", ("vae_d2_s0", "vae_d2_s1"), 0.83),
+    )),
+    "latent_dims": ("VAE latent dimension", (
+        Row("1", ("vae_d1",), 0.59),
+        Row("2", ("vae_d2_s0", "vae_d2_s1"), 0.83),
+        Row("3", ("vae_d3",), 0.68),
+        Row("4", ("vae_d4",), 0.84),
+        Row("5", ("vae_d5",), 0.81),
+    )),
+    "object_category": ("Object-category observation (VAE, latent dim 2)", (
+        Row("with the object category", ("vae_d2_s0", "vae_d2_s1"), 0.83,
+            "every successful trial ends closer to the commanded intent's target"),
+        Row("without the object category", ("vae_d2_no_category",), 0.82,
+            "both intents end near the handoff target"),
+    )),
+}
+
+
+def arm_configs(arms_dir: Path = ARMS_DIR) -> dict[str, Path]:
+    """Arm name -> config path, every committed arm."""
+    return {p.stem: p for p in sorted(arms_dir.glob("*.yaml"))}
+
+
+# ---------------------------------------------------------------------------------------------
+# Training and evaluation of one arm
+# ---------------------------------------------------------------------------------------------
+def train_arm(config: Path, run_dir: Path, log=print) -> dict[str, Any]:
+    """Train (or resume) one arm up to its budget; returns the run's training figures."""
+    from training.ppo import Trainer, load_train_config
+
+    cfg = load_train_config(config)
+    trainer = Trainer(cfg, run_dir)
+    t0 = time.perf_counter()
+    trainer.train(resume=True)
+    log(f"{config.stem}: {trainer.env_steps} env steps, {trainer.wall_time_s:.0f} s training wall time "
+        f"(this call {time.perf_counter() - t0:.0f} s)")
+    trainer.env.close() if hasattr(trainer.env, "close") else None
+    return {"env_steps": trainer.env_steps, "wall_time_s": trainer.wall_time_s}
+
+
+def evaluate_arm(run_dir: Path, trials: int, seed: int, num_envs: int, log=print) -> dict[str, Any] | None:
+    """Evaluate ``run_dir/best`` (chosen on validation seeds); reuse an evaluation newer than it."""
+    from training.evaluate import evaluate_checkpoint
+
+    best = run_dir / "best"
+    if not (best / "meta.json").is_file():
+        log(f"{run_dir.name}: no best/ checkpoint yet (validation has not run); not evaluated")
+        return None
+    out = run_dir / "evaluation"
+    report_path = out / "evaluation.json"
+    if report_path.is_file() and report_path.stat().st_mtime > (best / "meta.json").stat().st_mtime:
+        report = json.loads(report_path.read_text())
+        if report.get("trials") == trials and report.get("seed") == seed:
+            return report
+    report = evaluate_checkpoint(best, trials, seed, num_envs, out)
+    log(f"{run_dir.name}: success {report['success_rate']:.3f}, intent accuracy {report['intent_accuracy']}, "
+        f"{report['trials']} trials in {report['eval_wall_time_s']:.0f} s")
+    return report
+
+
+def publish_arm(name: str, run_dir: Path, docs: Path) -> None:
+    """Copy an arm's evaluation report, figure and training curve (not its checkpoint) under docs/results/."""
+    report = run_dir / "evaluation" / "evaluation.json"
+    if not report.is_file():
+        return
+    (docs / "results" / "arms").mkdir(parents=True, exist_ok=True)
+    (docs / "results" / "figures").mkdir(parents=True, exist_ok=True)
+    data = json.loads(report.read_text())
+    data["arm"] = name
+    data["config"] = f"training/configs/experiments/{name}.yaml"
+    data["checkpoint"] = f"runs/experiments/{name}/best (not committed; rerun: make experiments ARMS={name})"
+    (docs / "results" / "arms" / f"{name}.json").write_text(json.dumps(data, indent=2))
+    figure = run_dir / "evaluation" / "distance_to_targets.png"
+    if figure.is_file():
+        shutil.copy2(figure, docs / "results" / "figures" / f"distance_{name}.png")
+    curve = run_dir / "metrics.csv"
+    if curve.is_file():
+        (docs / "results" / "curves").mkdir(parents=True, exist_ok=True)
+        with curve.open() as f:
+            rows = list(csv.DictReader(f))
+        keep = ("env_steps", "episode_return", "success_rate", "val_success_rate")
+        with (docs / "results" / "curves" / f"{name}.csv").open("w", newline="") as f:
+            writer = csv.DictWriter(f, fieldnames=keep)
+            writer.writeheader()
+            for r in rows:
+                writer.writerow({k: r.get(k, "") for k in keep})
+
+
+# ---------------------------------------------------------------------------------------------
+# The report
+# ---------------------------------------------------------------------------------------------
+def _pct(x: float | None) -> str:
+    return "n/a" if x is None else f"{100 * x:.1f}%"
+
+
+def _ci(ci: list[float] | None) -> str:
+    return "" if not ci else f" [{100 * ci[0]:.1f}, {100 * ci[1]:.1f}]"
+
+
+def _num(x: float | None, fmt: str = "{:.3f}") -> str:
+    return "n/a" if x is None else fmt.format(x)
+
+
+def _load_reports(docs: Path) -> dict[str, dict]:
+    return {p.stem: json.loads(p.read_text()) for p in sorted((docs / "results" / "arms").glob("*.json"))}
+
+
+def _row_cells(row: Row, reports: dict[str, dict]) -> list[str]:
+    have = [a for a in row.arms if a in reports]
+    if not have:
+        return ["not run: `make experiments ARMS=\"" + " ".join(row.arms) + "\"`", "", "", "", "", ""]
+    seeds = []
+    for a in have:
+        r = reports[a]
+        seeds.append(f"{a}: {_pct(r['success_rate'])}{_ci(r.get('success_rate_ci95'))}")
+    mean = float(np.mean([reports[a]["success_rate"] for a in have]))
+    best = max(have, key=lambda a: reports[a]["success_rate"])
+    rb = reports[best]
+    steps = ", ".join(f"{reports[a]['training'].get('env_steps', 0) / 1e6:.1f} M" for a in have)
+    return [
+        f"{_pct(rb['success_rate'])}{_ci(rb.get('success_rate_ci95'))} ({best})" + (f"; mean over seeds {_pct(mean)}" if len(have) > 1 else ""),
+        "<br>".join(seeds) if len(have) > 1 else "",
+        f"{_num(rb.get('intent_accuracy'))}",
+        f"{_pct(rb.get('task_success_rate'))}",
+        _num(rb.get("posture_distance_to_human")),
+        steps,
+    ]
+
+
+def plot_curves(docs: Path, table: str) -> str | None:
+    """Training return and success per row of ``table``: mean over seeds, shaded min..max."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, (ax1, ax2) = plt.subplots(1, 2, figsize=(10, 3.5))
+    drawn = False
+    for row in TABLES[table][1]:
+        curves = []
+        for arm in row.arms:
+            path = docs / "results" / "curves" / f"{arm}.csv"
+            if not path.is_file():
+                continue
+            with path.open() as f:
+                rows = [r for r in csv.DictReader(f) if r["episode_return"] not in ("", "nan")]
+            if rows:
+                curves.append(np.array([[float(r["env_steps"]), float(r["episode_return"]),
+                                         float(r["success_rate"]) if r["success_rate"] not in ("", "nan") else 0.0]
+                                        for r in rows]))
+        if not curves:
+            continue
+        grid = np.linspace(0, min(c[-1, 0] for c in curves), 200)
+        for ax, col in ((ax1, 1), (ax2, 2)):
+            ys = np.stack([np.interp(grid, c[:, 0], c[:, col]) for c in curves])
+            line = ax.plot(grid / 1e6, ys.mean(0), label=f"{row.label} ({len(curves)} seed{'s' * (len(curves) > 1)})")
+            if len(curves) > 1:
+                ax.fill_between(grid / 1e6, ys.min(0), ys.max(0), color=line[0].get_color(), alpha=0.2)
+        drawn = True
+    if not drawn:
+        plt.close(fig)
+        return None
+    ax1.set_xlabel("M env steps")
+    ax1.set_ylabel("episode return (training)")
+    ax2.set_xlabel("M env steps")
+    ax2.set_ylabel("success rate (training, stochastic)")
+    ax2.set_ylim(0, 1)
+    ax2.legend(fontsize=7)
+    fig.suptitle(TABLES[table][0])
+    fig.tight_layout()
+    name = f"figures/curves_{table}.png"
+    fig.savefig(docs / "results" / name, dpi=100)
+    plt.close(fig)
+    return name
+
+
+def write_results(docs: Path = DOCS_DIR, arms: dict[str, Path] | None = None) -> Path:
+    """Regenerate ``docs/results.md`` from the reports under ``docs/results/``; returns its path."""
+    arms = arm_configs() if arms is None else arms
+    reports = _load_reports(docs)
+    (docs / "results" / "figures").mkdir(parents=True, exist_ok=True)
+    lines = [
+        "# Results: the paper's experiments, rerun with tog's trainer",
+        "",
+        "Generated by `make experiments` (`python -m training.experiments`); do not edit by hand.",
+        "",
+        "**The human-grasp data behind the synergies and the grasp targets is synthetic**: our seeded",
+        "generator writing the ContactPose layout (`docs/synergy/README.md`), because ContactPose cannot",
+        "be downloaded on the machines this was built on. No number here is a ContactPose result. To",
+        "rerun everything on the real data: download ContactPose, set `data_source: contactpose` and",
+        "`contactpose_root:` in `ros2_ws/src/tog_synergy/tog_synergy/config/pipeline.yaml`, run",
+        "`make synergy` (new synergy artifacts and targets), then `make train` and `make experiments`",
+        "(the checkpoints' fingerprints include the synergy sha256, so old ones are refused).",
+        "",
+        "Method: every arm is a committed config in `training/configs/experiments/`, a delta of the",
+        "shipped policy's `training/configs/default.yaml`, trained for the same budget (its",
+        "`total_env_steps`) on 2 CPU cores. Its evaluated checkpoint is the arm's best on validation",
+        "seeds during training (never the evaluation seeds), evaluated with `make eval` semantics:",
+        "6000 trials (1000 per object x intent), deterministic actions, evaluation seeds. Success",
+        "rates carry 95% Wilson intervals. Intent accuracy: among successful trials, the fraction",
+        "whose final grasp point is closer to the commanded intent's target. Posture distance: RMSE",
+        "(rad) between the final finger posture and the nearest retargeted human grasp of that",
+        "object and intent (the paper's \"human-like grasps\", as a number). The paper evaluated",
+        "5000 trials of its best policy per method after about a billion GPU env steps.",
+        "",
+    ]
+    header = ("| {} | paper success | our success, best seed [95% CI] | per seed | intent accuracy | "
+              "task success | posture distance (rad) | env steps of the chosen checkpoint |")
+    for key, (title, rows) in TABLES.items():
+        lines += [f"## {title}", "", header.format("setting"), "|" + "---|" * 8]
+        for row in rows:
+            cells = _row_cells(row, reports)
+            paper = f"{100 * row.paper_success:.0f}%" + (f" ({row.paper_note})" if row.paper_note else "")
+            lines.append(f"| {row.label} | {paper} | " + " | ".join(cells) + " |")
+        lines.append("")
+        curve = plot_curves(docs, key)
+        if curve:
+            lines += [f"![training curves: {title}](results/{curve})", ""]
+    lines += ["## Distance to each target, with and without the object category", ""]
+    for arm in ("vae_d2_s0", "vae_d2_no_category"):
+        fig = docs / "results" / "figures" / f"distance_{arm}.png"
+        lines.append(f"![{arm}](results/figures/distance_{arm}.png)" if fig.is_file() else f"- {arm}: not run yet.")
+    lines.append("")
+    shipped = SHIPPED_POLICY / "evaluation" / "evaluation.json"
+    if shipped.is_file():
+        s = json.loads(shipped.read_text())
+        t = s.get("training", {})
+        lines += ["## The shipped policy", "",
+                  f"`training/configs/default.yaml`, {t.get('env_steps', 0) / 1e6:.1f} M env steps, "
+                  f"{t.get('wall_time_s', 0) / 3600:.2f} h: success {_pct(s['success_rate'])}"
+                  f"{_ci(s.get('success_rate_ci95'))}, intent accuracy {_num(s.get('intent_accuracy'))}, "
+                  f"posture distance {_num(s.get('posture_distance_to_human'))} rad "
+                  f"({s['trials']} trials). The `vae_d2_s0` arm is the same config at the arms' budget.", ""]
+    missing = [a for a in arms if a not in reports]
+    lines += ["## Arms", "", f"{len(arms) - len(missing)} of {len(arms)} arms have an evaluation report "
+              "(`docs/results/arms/<arm>.json`)."]
+    if missing:
+        lines.append("Not run yet: " + ", ".join(f"`{a}`" for a in missing) + ". Run them with `make experiments`.")
+    lines.append("")
+    path = docs / "results.md"
+    path.write_text("\n".join(lines))
+    return path
+
+
+def main(argv: list[str] | None = None) -> None:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    parser.add_argument("--arms", nargs="*", default=None, help="arm names (default: every committed arm)")
+    parser.add_argument("--arms-dir", type=Path, default=ARMS_DIR, help="folder of arm configs")
+    parser.add_argument("--runs", type=Path, default=RUNS_DIR, help="folder of the arms' run directories")
+    parser.add_argument("--docs", type=Path, default=DOCS_DIR, help="docs folder (results.md, results/)")
+    parser.add_argument("--trials", type=int, default=6000, help="evaluation trials per arm")
+    parser.add_argument("--seed", type=int, default=0, help="evaluation seed")
+    parser.add_argument("--num-envs", type=int, default=200, help="envs stepped in parallel when evaluating")
+    parser.add_argument("--no-train", action="store_true", help="evaluate and report only what is trained")
+    parser.add_argument("--report-only", action="store_true", help="only regenerate docs/results.md")
+    args = parser.parse_args(argv)
+    arms = arm_configs(args.arms_dir)
+    chosen = list(arms) if args.arms is None else args.arms
+    unknown = [a for a in chosen if a not in arms]
+    if unknown:
+        raise SystemExit(f"unknown arm(s) {', '.join(unknown)}; committed arms: {', '.join(arms)}")
+    if not args.report_only:
+        for name in chosen:
+            run_dir = args.runs / name
+            if not args.no_train:
+                train_arm(arms[name], run_dir)
+            if evaluate_arm(run_dir, args.trials, args.seed, args.num_envs) is not None:
+                publish_arm(name, run_dir, args.docs)
+    path = write_results(args.docs, arms)
+    reports = _load_reports(args.docs)
+    print(json.dumps({"results": str(path), "arms_reported": sorted(reports),
+                      "success_rate": {a: r["success_rate"] for a, r in reports.items()}}))
+
+
+if __name__ == "__main__":
+    main()
