@@ -34,6 +34,16 @@ def test_scripted_grasp_also_lifts_through_the_stand_in_synergy_decoder():
     assert sum(r["success"] for r in results) >= 4, results
 
 
+def test_scripted_grasp_lifts_through_the_shipped_vae_synergy():
+    """The default graph runs the VAE d2 synergy: the scripted grasp must work there too."""
+    from tog_synergy.artifacts import default_path
+    from tog_synergy.models import load_synergy
+
+    cfg = override(EnvConfig(), {"hand_action_mode": "vae"})  # placeholder targets: the script's offsets fit them
+    results = acceptance_check(cfg, episode_s=5.0, hold_s=0.5, decoder=load_synergy(default_path("vae", 2)))
+    assert sum(r["success"] for r in results) >= 4, results
+
+
 def test_scripted_actions_are_valid_env_actions():
     env = BatchedGraspEnv(EnvConfig(), 4, num_threads=1)
     policy = ScriptedGrasp(env)

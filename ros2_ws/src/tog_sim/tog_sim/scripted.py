@@ -7,7 +7,8 @@ the target object / intent from the env, and produces env actions:
    pointing away from the robot, the grasp centre ``approach_height_m`` above the target;
 2. descend onto the target (plus a per-part offset in the palm frame);
 3. close the hand (joint mode: a per-part posture, optionally through a hook pre-shape;
-   synergy modes: the latent box corner that the stand-in decoder maps to a power grasp);
+   synergy modes: from the latent whose decoded posture is the most open to the latent whose
+   decoded posture is nearest the part's joint-mode posture, searched once over a latent grid);
 4. lift by ``lift_m`` and hold.
 
 Phase times are in seconds of episode time (the env's ``episode_step`` / control_hz).
@@ -97,6 +98,8 @@ class ScriptedGrasp:
         self.hand_mode = env.config.hand_action_mode
         self._start_target = np.zeros((env.num_envs, 3))
         self._last_episode = np.full(env.num_envs, -1)
+        if self.hand_mode != "joint":
+            self._open_latent, self._close_latent = synergy_grasp_actions(env)
 
     def act(self, obs: np.ndarray) -> np.ndarray:
         """Env actions (N, action_dim) in [-1, 1] for observations (N, obs_dim)."""
@@ -142,18 +145,41 @@ class ScriptedGrasp:
             posture = OPEN_HAND_RAD + first * (hook - OPEN_HAND_RAD) + second * (final - hook)
             actions[:, 6:] = 2 * (posture - FINGER_LOWER_RAD) / (FINGER_UPPER_RAD - FINGER_LOWER_RAD) - 1
         else:
-            # Synergy latent: -1 = the low corner (open for the stand-in), +1 = the high corner.
-            actions[:, 6:] = (2 * closure - 1)[:, None]
+            close = np.array([self._close_latent[(OBJECT_NAMES[o], INTENTS[i])]
+                              for o, i in zip(env.object_index, env.intent_index)])
+            actions[:, 6:] = self._open_latent + closure[:, None] * (close - self._open_latent)
         return np.clip(actions, -1.0, 1.0)
 
 
-def acceptance_check(config=None, episode_s: float = 7.0, hold_s: float = 2.0, num_threads: int = 1) -> list[dict]:
+def synergy_grasp_actions(env, points_per_axis: int = 41, samples: int = 4096):
+    """Hand actions for the scripted grasp in a synergy mode: (open (latent_dim,), {(object, intent): close}).
+
+    Decodes a grid over the action box ([-1, 1] per latent axis; ``samples`` seeded random points
+    above 2 dims): "open" is the point whose decoded posture has the smallest largest flexion
+    (thumb abduction aside), each part's "close" the point nearest its joint-mode final posture.
+    """
+    dim = env.action_dim - 6
+    if dim <= 2:
+        axes = [np.linspace(-1.0, 1.0, points_per_axis)] * dim
+        grid = np.stack(np.meshgrid(*axes, indexing="ij"), axis=-1).reshape(-1, dim)
+    else:
+        grid = np.random.default_rng(0).uniform(-1.0, 1.0, (samples, dim))
+    postures = env.hand_targets(grid)
+    open_action = grid[np.argmin((postures[:, 1:] - FINGER_LOWER_RAD[1:]).max(axis=1))]
+    close = {key: grid[np.argmin(((postures - np.asarray(g.final_posture_rad)) ** 2).mean(axis=1))]
+             for key, g in PART_GRASPS.items()}
+    return open_action, close
+
+
+def acceptance_check(config=None, episode_s: float = 7.0, hold_s: float = 2.0, num_threads: int = 1,
+                     decoder=None) -> list[dict]:
     """The sim's acceptance test: scripted grasp of every object at every intent point.
 
     Runs one env per (object, intent) without spawn noise for ``episode_s``; an entry passes
     when the object ends the episode lifted by the env's lift_threshold_m while touching the
     hand for the last ``hold_s`` (the env's success flag with success_hold_s = hold_s), with no
-    divergence. Penetration is sampled at every control step. Returns one dict per pair.
+    divergence. Penetration is sampled at every control step. ``decoder``: a synergy decoder for
+    the pca / vae modes (default: the env's stand-in). Returns one dict per pair.
     """
     from .config import override
     from .env import BatchedGraspEnv, EnvConfig
@@ -164,7 +190,7 @@ def acceptance_check(config=None, episode_s: float = 7.0, hold_s: float = 2.0, n
         {"episode_s": episode_s, "success_hold_s": hold_s, "object_position_noise_m": 0.0, "object_yaw_noise_rad": 0.0},
     )
     pairs = [(o, i) for o in OBJECT_NAMES for i in INTENTS]
-    env = BatchedGraspEnv(cfg, len(pairs), num_threads=num_threads)
+    env = BatchedGraspEnv(cfg, len(pairs), decoder=decoder, num_threads=num_threads)
     obs = env.reset(np.arange(len(pairs)), objects=[p[0] for p in pairs], intents=[p[1] for p in pairs])
     policy = ScriptedGrasp(env)
     hold_steps = int(round(hold_s * cfg.control_hz))
