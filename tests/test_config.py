@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from pathlib import Path
 from typing import Literal
 
 import pytest
@@ -92,3 +93,18 @@ def test_bad_files(tmp_path):
 
 def test_field_docs():
     assert field_docs(Gains) == {"kp": "Position stiffness (N/m).", "damping_ratio": "Critical damping at 1."}
+
+
+def test_package_uris_resolve_inside_installed_packages_and_fail_clearly():
+    from tog_sim.config import ConfigError, resolve_resource
+    from tog_sim.env import EnvConfig
+
+    graph_env = resolve_resource("package://tog_sim/config/env.yaml")
+    assert graph_env.is_file() and graph_env.parent.name == "config"
+    cfg = load_config(EnvConfig, "package://tog_sim/config/env.yaml")
+    assert cfg.hand_action_mode == "vae" and resolve_resource(cfg.targets_path).is_file()
+    assert resolve_resource("relative/file.yaml") == Path("relative/file.yaml")
+    with pytest.raises(ConfigError, match="not importable"):
+        resolve_resource("package://no_such_package/x.yaml")
+    with pytest.raises(ConfigError, match="package://<package>/<path"):
+        resolve_resource("package://tog_sim")

@@ -22,6 +22,7 @@ from rosutil import Process, fresh_domain_id, ros_available, ros_env, wait_until
 pytestmark = pytest.mark.skipif(not ros_available(), reason="needs the sourced workspace (make test)")
 
 EPISODE_STEPS = 125  # EnvConfig defaults: 5 s at 25 Hz
+GRAPH_ENV = "package://tog_sim/config/env.yaml"  # the graph's env (graph.yaml), the shipped policy's
 
 
 @pytest.fixture(scope="module")
@@ -84,10 +85,15 @@ def episode_joint_states(probe, episode_id: int) -> dict[int, np.ndarray]:
 def env_joint_states(object_name: str, intent: str, seed: int) -> tuple[dict[int, np.ndarray], bool]:
     """The trainer's env at batch size 1 with the same scripted policy: step -> joint positions."""
     from tog_sim import constants as C
+    from tog_sim.config import load_config
     from tog_sim.env import BatchedGraspEnv, EnvConfig
     from tog_sim.scripted import ScriptedGrasp
+    from tog_synergy.artifacts import default_path
+    from tog_synergy.models import load_synergy
 
-    env = BatchedGraspEnv(EnvConfig(), 1, num_threads=1, auto_reset=False)
+    cfg = load_config(EnvConfig, GRAPH_ENV)  # what bringup's graph.yaml gives the sim
+    env = BatchedGraspEnv(cfg, 1, decoder=load_synergy(default_path(cfg.hand_action_mode, cfg.stand_in_latent_dim)),
+                          num_threads=1, auto_reset=False)
     m = env.model
     q = np.array([m.jnt_qposadr[m.joint(n).id] for n in C.ALL_JOINT_NAMES])
     policy = ScriptedGrasp(env)

@@ -160,7 +160,7 @@ def test_action_success_reject_cancel_and_bad_goal(graph, server):
     probe = graph["probe"]
     client = GraspClient(node=probe.node)
     feedback = []
-    result = client.grasp("light_bulb", "handoff", record=True, feedback=feedback.append)
+    result = client.grasp("flashlight", "handoff", record=True, feedback=feedback.append)
     assert result.success, result.message
     assert result.distance_to_intent_target_m < result.distance_to_other_target_m
     assert Path(result.bag_path).is_dir()

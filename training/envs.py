@@ -34,7 +34,8 @@ def make_env(env_kind: str, env_overrides: dict, num_envs: int, num_threads: int
                                f"{exc}. Use env_kind: toy for the test env.") from exc
         overrides = dict(env_overrides)
         targets = overrides.get("targets_path")
-        if targets and not Path(targets).is_absolute() and not Path(targets).exists():
+        if targets and not targets.startswith("package://") and not Path(targets).is_absolute() \
+                and not Path(targets).exists():
             overrides["targets_path"] = str(REPO / targets)  # committed configs name it from the repo root
         env_cfg = load_config(EnvConfig, overrides)
         decoder = load_decoder(env_cfg, synergy_path)

@@ -5,7 +5,7 @@ env:
   hand_action_mode: vae
   stand_in_latent_dim: 2          # latent dim of the synergy (and of the stand-in until the artifact exists)
   observe_object_category: true
-  targets_path: ros2_ws/src/tog_synergy/tog_synergy/artifacts/targets.json   # k-means grasp targets (synergy pipeline)
+  targets_path: package://tog_synergy/artifacts/targets.json   # k-means grasp targets (synergy pipeline)
   reward:
     object_height: 100.0          # per metre of lift (authors: 15); 0.245 m now pays about as much as the lifted bonus
     height_requires_touch: true   # only while the object touches the hand

@@ -44,6 +44,10 @@ class _EpisodeView:
         self.object_index = np.zeros(1, dtype=int)
         self.intent_index = np.zeros(1, dtype=int)
 
+    def hand_targets(self, hand_actions: np.ndarray) -> np.ndarray:
+        """The env's action -> finger target mapping (the script decodes latents with it)."""
+        return self._env.hand_targets(hand_actions)
+
 
 class PolicyRunner:
     """Observation -> action -> commands for one robot (batch size 1)."""

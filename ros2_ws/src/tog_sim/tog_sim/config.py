@@ -136,13 +136,35 @@ def to_dict(cfg: Any) -> dict:
     return plain(cfg)
 
 
+PACKAGE_SCHEME = "package://"
+
+
+def resolve_resource(path: str | Path) -> Path:
+    """A file path; ``package://<python package>/<relative path>`` names a file shipped inside an
+    installed Python package (found with importlib, so it works with or without ROS, installed or
+    from the source tree). Paths without the scheme are returned as they are."""
+    text = str(path)
+    if not text.startswith(PACKAGE_SCHEME):
+        return Path(path)
+    package, _, relative = text[len(PACKAGE_SCHEME):].partition("/")
+    if not package or not relative:
+        raise ConfigError(f"{text}: expected package://<package>/<path inside it>")
+    import importlib.util
+
+    spec = importlib.util.find_spec(package)
+    if spec is None or not spec.submodule_search_locations:
+        raise ConfigError(f"{text}: Python package {package!r} is not importable (source scripts/env.sh)")
+    return Path(list(spec.submodule_search_locations)[0]) / relative
+
+
 def load_config(cls: type[T], source: str | Path | dict | None = None) -> T:
-    """Load ``cls`` from a YAML file path, a dict, or None (all defaults)."""
+    """Load ``cls`` from a YAML file path (``package://`` accepted, see ``resolve_resource``), a dict,
+    or None (all defaults)."""
     if source is None:
         return cls()
     if isinstance(source, dict):
         return from_dict(cls, source)
-    path = Path(source)
+    path = resolve_resource(source)
     if not path.is_file():
         raise ConfigError(f"config file {path} does not exist")
     try:

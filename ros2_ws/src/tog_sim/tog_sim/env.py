@@ -36,7 +36,6 @@ import json
 import math
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, field
-from pathlib import Path
 from typing import Literal
 
 import mujoco
@@ -45,6 +44,7 @@ import yaml
 
 from . import commands
 from . import constants as C
+from .config import resolve_resource
 from .decoders import (
     FINGER_LOWER_RAD,
     FINGER_UPPER_RAD,
@@ -104,8 +104,9 @@ class EnvConfig:
     observe_object_category: bool = True
     """Include the object one-hot in the observation (the paper's ablation removes it)."""
     targets_path: str = ""
-    """Grasp targets file (JSON/YAML: {object: {intent: [x, y, z]}}, object frame, m);
-    "" = the geometric placeholder targets of tog_sim.objects."""
+    """Grasp targets file (JSON/YAML: {object: {intent: [x, y, z]}}, object frame, m), a path or
+    package://<package>/<path> (e.g. package://tog_synergy/artifacts/targets.json, the synergy
+    pipeline's k-means targets); "" = the geometric placeholder targets of tog_sim.objects."""
     lift_threshold_m: float = 0.245
     """Lift above the resting height that counts as lifted (m; authors: z > 0.45 from 0.205)."""
     success_hold_s: float = 0.5
@@ -150,7 +151,7 @@ def load_targets(path: str) -> np.ndarray:
     targets = np.array([[OBJECTS[o].placeholder_targets[i] for i in C.INTENTS] for o in OBJECT_NAMES], dtype=float)
     if not path:
         return targets
-    file = Path(path)
+    file = resolve_resource(path)
     if not file.is_file():
         raise FileNotFoundError(f"targets file {file} does not exist (targets_path='' uses the placeholders)")
     data = json.loads(file.read_text()) if file.suffix == ".json" else yaml.safe_load(file.read_text())

@@ -11,12 +11,12 @@ from __future__ import annotations
 
 import hashlib
 from dataclasses import asdict, dataclass
-from pathlib import Path
 
 import mujoco
 import numpy as np
 
 from . import constants as C
+from .config import resolve_resource
 from .env import BatchedGraspEnv, EnvConfig
 from .objects import OBJECT_NAMES, get_object
 from .scene import scene_xml
@@ -39,7 +39,7 @@ def graph_fingerprint(config: EnvConfig) -> dict:
         "episode_s": config.episode_s,
         "action_position_scale_m": config.action_position_scale_m,
         "action_rotation_scale_rad": config.action_rotation_scale_rad,
-        "targets_sha256": (hashlib.sha256(Path(config.targets_path).read_bytes()).hexdigest()
+        "targets_sha256": (hashlib.sha256(resolve_resource(config.targets_path).read_bytes()).hexdigest()
                            if config.targets_path else "placeholder"),
     }
     fp.update({f"osc.{k}": v for k, v in asdict(config.osc).items()})

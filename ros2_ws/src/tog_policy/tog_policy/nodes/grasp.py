@@ -44,7 +44,9 @@ def parse_args(argv: list[str] | None):
     parser.add_argument("--seed", type=int, default=0, help="seed of the first episode (then +1 each)")
     parser.add_argument("--checkpoint", default=None, help="policy checkpoint directory (default: shipped policy)")
     parser.add_argument("--scripted", action="store_true", help="run the scripted grasp, not a learned policy")
-    parser.add_argument("--env-config", default="", help="EnvConfig YAML of the running sim (default: defaults)")
+    parser.add_argument("--env-config", default="package://tog_sim/config/env.yaml",
+                        help="EnvConfig YAML of the running sim (default: the graph's, tog_sim/config/env.yaml); "
+                             "'' = EnvConfig defaults")
     parser.add_argument("--timeout", type=float, default=60.0, help="wall-clock limit per episode (s)")
     parser.add_argument("--allow-intent-switch", action="store_true",
                         help="apply a new /intention mid-episode (untrained behaviour)")

@@ -2,7 +2,7 @@
 # All nodes run on sim time (/clock from the sim node).
 /**:
   ros__parameters:
-    env_config: ""            # EnvConfig YAML shared by sim and osc; empty = defaults (must match the policy's)
+    env_config: package://tog_sim/config/env.yaml   # EnvConfig shared by sim and osc (the shipped policy's env); "" = EnvConfig defaults
 sim:
   ros__parameters:
     mode: lockstep            # lockstep (deterministic) | realtime
