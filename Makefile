@@ -13,7 +13,7 @@ ENV := source $(CURDIR)/scripts/env.sh
 WS_INPUTS := $(shell find $(WS)/src $(CURDIR)/compat -name package.xml -o -name setup.py -o -name setup.cfg \
 	-o -name CMakeLists.txt -o -name '*.msg' -o -name '*.srv' -o -name '*.action' | sort)
 
-.PHONY: help setup venv build test lint demo clean render synergy train eval experiments bench-sim bench-train bench-decode bench-graph
+.PHONY: help setup venv build test lint demo clean render synergy train eval ship experiments bench-sim bench-train bench-decode bench-graph
 
 help:
 	@echo "make setup   venv (pinned requirements.txt), wheel CMake fix, ros2 shim, colcon build"
@@ -24,6 +24,7 @@ help:
 	@echo "make synergy the human-grasp pipeline: synthetic grasps, retargeting, targets, VAE/PCA artifacts"
 	@echo "make train   train the shipped policy's config (CONFIG=..., RUN=runs/<name>; resumes)"
 	@echo "make eval    evaluate a checkpoint (CHECKPOINT=DIR TRIALS=6000 SEED=0)"
+	@echo "make ship    evaluate RUN's validation-chosen best/ (TRIALS) and install it as the shipped policy"
 	@echo "make experiments  the paper's experiments: train missing arms (resumable), evaluate, docs/results.md (ARMS=...)"
 	@echo "make bench-sim / bench-train / bench-decode / bench-graph   benchmarks (print JSON last)"
 	@echo "make clean   remove the venv and the workspace build"
@@ -87,6 +88,9 @@ train: setup
 
 eval: setup
 	$(ENV) && python -m training.evaluate --checkpoint $(CHECKPOINT) --trials $(TRIALS) --seed $(SEED)
+
+ship: setup
+	$(ENV) && python -m training.export --checkpoint $(RUN)/best --out $(CHECKPOINT) --evaluate $(TRIALS) --seed $(SEED)
 
 experiments: setup
 	$(ENV) && python -m training.experiments $(if $(ARMS),--arms $(ARMS),)
