@@ -52,6 +52,7 @@ from tog_policy.checkpoint import (
 from tog_policy.network import NetworkConfig, RecurrentActorCritic, squash_action
 from tog_policy.normalization import ObservationNormalizer, ReturnScaler
 from tog_sim.config import ConfigError, load_config, to_dict
+from training.demos import DemoConfig, Demonstrations, collect_demonstrations
 from training.envs import env_fingerprint, intent_names, make_env, object_names
 from training.seeds import training_seeds
 
@@ -161,6 +162,8 @@ class TrainConfig:
     randomizes its progress buffer the same way); only the first episode of each env is shorter."""
     ppo: PPOConfig = PPOConfig()
     """PPO hyperparameters."""
+    demos: DemoConfig = DemoConfig()
+    """Behaviour-cloning warm start from scripted demonstrations (training.demos; off by default)."""
     network: NetworkConfig = NetworkConfig()
     """Actor-critic network."""
 
@@ -287,6 +290,7 @@ class Trainer:
         self.wall_time_s = 0.0
         self.best_validation: list[float] | None = None
         self._validation_env = None
+        self.demos: Demonstrations | None = None
 
     @property
     def total_iterations(self) -> int:
@@ -388,12 +392,62 @@ class Trainer:
         out["initial_state"] = init.reshape(init.shape[0], -1, init.shape[-1])
         return out
 
+    # --- demonstrations (training.demos) ---------------------------------------------------------
+    def ensure_demonstrations(self) -> Demonstrations | None:
+        """Collect the scripted demonstrations once (deterministic for the config); None when off."""
+        cfg = self.config
+        if cfg.demos.source == "none":
+            return None
+        if self.demos is None:
+            self.demos = collect_demonstrations(cfg.demos, cfg.env_kind, cfg.env, cfg.seed, cfg.physics_threads,
+                                                cfg.synergy_path)
+        return self.demos
+
+    def bc_loss(self, episode_ids: np.ndarray) -> torch.Tensor:
+        """Mean squared error between the actor's mean action and the demonstrated action."""
+        demos = self.demos
+        steps, _, obs_dim = demos.obs.shape
+        obs = demos.obs[:, episode_ids].reshape(-1, obs_dim)
+        obs = self._normalize(obs, update=False).reshape(steps, len(episode_ids), obs_dim)
+        starts = torch.zeros(steps, len(episode_ids), dtype=torch.bool)
+        starts[0] = True
+        mean, _, _ = self.model.forward_sequence(obs, starts, self.model.initial_state(len(episode_ids)))
+        return ((mean - torch.from_numpy(demos.actions[:, episode_ids])) ** 2).mean()
+
+    def pretrain(self, log=print) -> dict[str, float]:
+        """Behaviour cloning of the demonstrations before PPO (normalizer fitted on them first)."""
+        demos, dc = self.ensure_demonstrations(), self.config.demos
+        if demos is None or dc.pretrain_updates <= 0:
+            return {}
+        t0 = time.perf_counter()
+        if self.config.ppo.normalize_observations:
+            self._normalize(demos.obs.reshape(-1, demos.obs.shape[-1]), update=True)
+        optimizer = torch.optim.Adam(self.model.parameters(), lr=dc.pretrain_learning_rate)
+        first = last = float("nan")
+        for step in range(dc.pretrain_updates):
+            ids = self.np_rng.choice(demos.episodes, min(dc.pretrain_batch, demos.episodes), replace=False)
+            loss = self.bc_loss(ids)
+            optimizer.zero_grad()
+            loss.backward()
+            torch.nn.utils.clip_grad_norm_(self.model.parameters(), self.config.ppo.max_grad_norm)
+            optimizer.step()
+            first = loss.item() if step == 0 else first
+            last = loss.item()
+        stats = {"bc_pretrain_loss_first": first, "bc_pretrain_loss_last": last,
+                 "bc_pretrain_s": time.perf_counter() - t0, "demo_episodes": demos.episodes,
+                 "demo_success_rate": demos.success_rate}
+        log(f"behaviour cloning: {dc.pretrain_updates} updates, loss {first:.4f} -> {last:.4f} "
+            f"({stats['bc_pretrain_s']:.0f} s)")
+        return stats
+
     def update(self) -> dict[str, float]:
         """PPO epochs over minibatches of envs with truncated BPTT; returns loss statistics."""
         cfg, st = self.config.ppo, self.storage
         num_envs = st.rewards.shape[1]
-        sums = {"policy_loss": 0.0, "value_loss": 0.0, "entropy": 0.0, "kl": 0.0, "clip_fraction": 0.0}
+        sums = {"policy_loss": 0.0, "value_loss": 0.0, "entropy": 0.0, "kl": 0.0, "clip_fraction": 0.0,
+                "bc_loss": 0.0}
         updates = 0
+        bc_weight = self.config.demos.bc_weight(self.iteration) if self.demos is not None else 0.0
         for _ in range(cfg.update_epochs):
             perm = self.np_rng.permutation(num_envs)
             for env_ids in np.array_split(perm, cfg.num_minibatches):
@@ -414,6 +468,12 @@ class Trainer:
                     value_loss = 0.5 * ((value - ret) ** 2).mean()
                 entropy = dist.entropy().sum(-1).mean()
                 loss = policy_loss + cfg.value_coef * value_loss - cfg.entropy_coef * entropy
+                bc = torch.zeros(())
+                if bc_weight > 0:
+                    ids = self.np_rng.choice(self.demos.episodes, min(self.config.demos.bc_batch, self.demos.episodes),
+                                             replace=False)
+                    bc = self.bc_loss(ids)
+                    loss = loss + bc_weight * bc
 
                 with torch.no_grad():
                     # Analytic KL(old || new) of the diagonal Gaussians (old std from the rollout).
@@ -434,7 +494,8 @@ class Trainer:
                 torch.nn.utils.clip_grad_norm_(self.model.parameters(), cfg.max_grad_norm)
                 self.optimizer.step()
                 for key, v in (("policy_loss", policy_loss.item()), ("value_loss", value_loss.item()),
-                               ("entropy", entropy.item()), ("kl", kl), ("clip_fraction", clip_fraction)):
+                               ("entropy", entropy.item()), ("kl", kl), ("clip_fraction", clip_fraction),
+                               ("bc_loss", bc.item())):
                     sums[key] += v
                 updates += 1
         stats = {k: v / updates for k, v in sums.items()}
@@ -443,6 +504,7 @@ class Trainer:
         stats["explained_variance"] = float("nan") if var == 0 else 1.0 - (returns - values).var().item() / var
         stats["learning_rate"] = self.optimizer.param_groups[0]["lr"]
         stats["action_std"] = self.model.action_std().mean().item()
+        stats["bc_weight"] = bc_weight
         return stats
 
     # --- one iteration ------------------------------------------------------------------------
@@ -617,6 +679,12 @@ class Trainer:
         elif resume:
             print(f"--resume: no checkpoint in {self.run_dir / 'checkpoints'}; starting fresh", flush=True)
         (self.run_dir / "train.yaml").write_text(yaml.safe_dump(to_dict(cfg), sort_keys=False))
+        if cfg.demos.source != "none" and cfg.demos.bc_weight(self.iteration) > 0:
+            t0 = time.perf_counter()
+            self.ensure_demonstrations()  # also on resume: the BC term needs them until it decays
+            if self.iteration == 0:
+                (self.run_dir / "pretrain.json").write_text(json.dumps(self.pretrain(), indent=2))
+            self.wall_time_s += time.perf_counter() - t0  # demonstrations and BC count as training time
         log = MetricsLog(self.run_dir / "metrics.csv", keep_until=self.iteration)
         board = tensorboard_writer(self.run_dir / "tensorboard")
         rows = []

@@ -4,6 +4,7 @@ A seed is what ``env.reset(seeds)`` gets for one env; the env draws later episod
 env from the stream the seed starts. The ranges are far apart so no run can reach the next:
 
 - training    [0, 2**30):         run seed s, env i -> s * 100_000 + i
+                                  demonstrations (training.demos): s * 100_000 + 50_000 + k
 - validation  [2**30, 2**31):     seed s, trial i   -> 2**30 + s * 1_000_000 + i
 - evaluation  [2**31, 2**32):     seed s, trial i   -> 2**31 + s * 1_000_000 + i
 """
@@ -27,11 +28,17 @@ def _check(seed: int, count: int, limit: int, what: str) -> None:
 
 def training_seeds(seed: int, num_envs: int) -> np.ndarray:
     """Reset seeds of the training envs for run seed ``seed``."""
-    _check(seed, num_envs, _MAX_ENVS, "training")
+    _check(seed, num_envs, _MAX_ENVS // 2, "training")  # the second half holds the demonstrations
     out = seed * _MAX_ENVS + np.arange(num_envs, dtype=np.int64)
     if out[-1] >= VALIDATION_BASE:
         raise ValueError(f"training seed {seed} too large (range must stay below {VALIDATION_BASE})")
     return out
+
+
+def demonstration_seeds(seed: int, num_episodes: int) -> np.ndarray:
+    """Seeds of the scripted demonstration episodes of run seed ``seed`` (training range, second half)."""
+    _check(seed, num_episodes, _MAX_ENVS // 2, "demonstration")
+    return training_seeds(seed, 1)[0] + _MAX_ENVS // 2 + np.arange(num_episodes, dtype=np.int64)
 
 
 def validation_seeds(seed: int, num_trials: int) -> np.ndarray:

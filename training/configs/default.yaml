@@ -22,6 +22,14 @@ validation_trials: 120            # 20 per object x intent cell, validation seed
 validation_envs: 120
 log_every: 1
 stagger_episode_starts: true      # envs' episodes out of phase, so each rollout holds every phase
+demos:                            # behaviour-cloning warm start (training/demos.py); PPO alone had 0 lifts after 4.2 M steps
+  source: scripted                # successful episodes of tog_sim.scripted.ScriptedGrasp in this env (VAE latent actions)
+  episodes: 256
+  num_envs: 128
+  pretrain_updates: 400           # BC alone: validation success 0.48, intent accuracy 1.0
+  bc_coef: 1.0                    # BC term in the PPO loss, decaying linearly ...
+  bc_decay_iterations: 300        # ... to 0 over 300 iterations (2.5 M env steps); plain PPO after
+  bc_batch: 8
 ppo:
   horizon: 32
   bptt_length: 0                  # BPTT over the whole 32-step rollout sequence
@@ -48,4 +56,4 @@ network:
   input_mlp: [256]
   mlp: [128]
   activation: elu
-  init_log_std: -0.5
+  init_log_std: -1.0              # std 0.37: exploration around the cloned grasp

@@ -1,0 +1,70 @@
+"""Behaviour-cloning warm start (training.demos): deterministic successful demonstrations, BC, decay."""
+
+import numpy as np
+import pytest
+import torch
+
+from tog_policy.network import NetworkConfig
+from training.demos import DemoConfig, collect_demonstrations
+from training.ppo import PPOConfig, TrainConfig, Trainer
+from training.seeds import demonstration_seeds, evaluation_seeds, training_seeds, validation_seeds
+
+torch.set_num_threads(1)
+
+ENV = {"hand_action_mode": "vae", "stand_in_latent_dim": 2}
+DEMOS = DemoConfig(source="scripted", episodes=3, num_envs=6, max_rounds=2, pretrain_updates=40, pretrain_batch=3,
+                   bc_decay_iterations=4, bc_batch=2)
+
+
+@pytest.fixture(scope="module")
+def demos():
+    return collect_demonstrations(DEMOS, "grasp", ENV, seed=0, physics_threads=1)
+
+
+def test_demonstrations_are_deterministic_successes(demos):
+    from tog_sim.env import BatchedGraspEnv, EnvConfig
+    from training.envs import make_env
+
+    assert demos.episodes == 3 and demos.obs.shape[:2] == demos.actions.shape[:2] == (125, 3)
+    assert np.abs(demos.actions).max() <= 1.0 and 0 < demos.success_rate <= 1
+    again = collect_demonstrations(DEMOS, "grasp", ENV, seed=0, physics_threads=1)
+    np.testing.assert_array_equal(again.obs, demos.obs)
+    # replaying a kept episode's actions from its first observation's env reproduces a success
+    env, _, _ = make_env("grasp", ENV, DEMOS.num_envs, 1)
+    assert isinstance(env, BatchedGraspEnv) and isinstance(env.config, EnvConfig)
+    env.auto_reset = False
+    obs = env.reset(demonstration_seeds(0, DEMOS.num_envs))
+    match = [i for i in range(DEMOS.num_envs) if np.array_equal(obs[i], demos.obs[0, 0])]
+    assert match, "the first demonstration does not start from a demonstration seed"
+    actions = np.zeros((DEMOS.num_envs, env.action_dim))
+    for t in range(125):
+        actions[match[0]] = demos.actions[t, 0]
+        obs, _, _, _, info = env.step(actions)
+    env.close()
+    assert info["success"][match[0]]
+
+
+def test_demonstration_seeds_are_disjoint_from_every_other_range():
+    demo = set(demonstration_seeds(0, 1000)) | set(demonstration_seeds(3, 1000))
+    for other in (training_seeds(0, 50_000), training_seeds(3, 50_000), validation_seeds(0, 1000),
+                  evaluation_seeds(0, 1000)):
+        assert not demo & set(other)
+
+
+def test_behaviour_cloning_imitates_and_its_weight_decays(demos):
+    cfg = TrainConfig(env_kind="grasp", env=ENV, num_envs=4, physics_threads=1, demos=DEMOS,
+                      ppo=PPOConfig(horizon=8, num_minibatches=2),
+                      network=NetworkConfig(rnn_hidden=32, input_mlp=(32,), mlp=(32,)))
+    trainer = Trainer(cfg)
+    trainer.demos = demos
+    stats = trainer.pretrain(log=lambda *_: None)
+    assert stats["bc_pretrain_loss_last"] < 0.5 * stats["bc_pretrain_loss_first"], stats
+    assert [DEMOS.bc_weight(i) for i in (0, 2, 4, 9)] == [1.0, 0.5, 0.0, 0.0]
+    row = trainer.iterate()
+    assert row["bc_weight"] == 1.0 and row["bc_loss"] > 0
+    trainer.env.close()
+
+
+def test_scripted_demonstrations_need_the_grasp_env():
+    with pytest.raises(ValueError, match="needs env_kind 'grasp'"):
+        collect_demonstrations(DEMOS, "toy", {}, seed=0)

@@ -1,0 +1,123 @@
+"""Scripted demonstrations for a behaviour-cloning warm start of PPO (``TrainConfig.demos``).
+
+Why: on 2 CPU cores PPO from scratch found a local optimum within 4 M env steps (hand pressed
+onto the object, which maximizes the reach terms) and did not lift in that time; the paper's
+policy saw about a billion steps. A policy that starts from demonstrations of a grasp that
+lifts sees the lift reward from its first rollout. The demonstrations come from
+``tog_sim.scripted.ScriptedGrasp`` (no learning, no human data) acting in the training env
+itself, through the same action space (the synergy latent in pca/vae modes); only the
+episodes that end in success are kept. The method (DAPG-style, Rajeswaran et al. 2018): BC
+pretraining of the actor, then a BC term added to the PPO loss whose weight decays linearly
+to zero, after which training is plain PPO.
+
+Seeds: the demonstration envs use ``training.seeds.demonstration_seeds`` (inside the training
+range, never a validation or evaluation seed). Collection is deterministic for a config, so a
+resumed run rebuilds the same demonstrations instead of storing them in every checkpoint.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Literal
+
+import numpy as np
+
+
+@dataclass(frozen=True)
+class DemoConfig:
+    """Behaviour-cloning warm start from scripted demonstrations (off by default)."""
+
+    source: Literal["none", "scripted"] = "none"
+    """none: plain PPO; scripted: demonstrations of tog_sim.scripted.ScriptedGrasp."""
+    episodes: int = 256
+    """Successful demonstration episodes to keep (collection stops there or at max_rounds)."""
+    num_envs: int = 128
+    """Envs of the collection env (one round = one episode of each)."""
+    max_rounds: int = 10
+    """Collection rounds at most."""
+    pretrain_updates: int = 400
+    """Gradient steps of pure behaviour cloning before the first PPO iteration."""
+    pretrain_batch: int = 32
+    """Demonstration episodes per pretraining gradient step."""
+    pretrain_learning_rate: float = 1e-3
+    """Adam learning rate of the pretraining (a fresh optimizer; PPO's is untouched)."""
+    bc_coef: float = 1.0
+    """Weight of the behaviour-cloning loss added to the PPO loss at the first iteration."""
+    bc_decay_iterations: int = 300
+    """The BC weight decays linearly to 0 over this many PPO iterations (then plain PPO)."""
+    bc_batch: int = 8
+    """Demonstration episodes in the BC term of each PPO minibatch."""
+
+    def __post_init__(self) -> None:
+        if self.episodes <= 0 or self.num_envs <= 0 or self.max_rounds <= 0:
+            raise ValueError("demos: episodes, num_envs and max_rounds must be positive")
+        if self.pretrain_batch <= 0 or self.bc_batch <= 0:
+            raise ValueError("demos: pretrain_batch and bc_batch must be positive")
+
+    def bc_weight(self, iteration: int) -> float:
+        """BC loss weight at PPO iteration ``iteration`` (0-based)."""
+        if self.source == "none" or self.bc_decay_iterations <= 0:
+            return 0.0
+        return self.bc_coef * max(0.0, 1.0 - iteration / self.bc_decay_iterations)
+
+
+@dataclass
+class Demonstrations:
+    """Successful scripted episodes: raw observations (T, E, obs_dim) and actions (T, E, A) in [-1, 1]."""
+
+    obs: np.ndarray
+    actions: np.ndarray
+    success_rate: float
+    """Fraction of the collected episodes that succeeded (all kept ones did)."""
+    collected: int
+    """Episodes run."""
+
+    @property
+    def episodes(self) -> int:
+        return self.obs.shape[1]
+
+
+def collect_demonstrations(config: DemoConfig, env_kind: str, env_overrides: dict, seed: int,
+                           physics_threads: int = 2, synergy_path: str | None = None, log=print) -> Demonstrations:
+    """Run the scripted grasp in the training env until ``config.episodes`` successes; deterministic."""
+    from tog_sim.scripted import ScriptedGrasp
+    from training.envs import make_env
+    from training.seeds import demonstration_seeds
+
+    if env_kind != "grasp":
+        raise ValueError(f"demos.source 'scripted' needs env_kind 'grasp' (the scripted grasp), got {env_kind!r}")
+    env, env_cfg, _ = make_env(env_kind, env_overrides, config.num_envs, physics_threads, synergy_path)
+    env.auto_reset = False
+    steps = env_cfg.episode_steps
+    kept_obs, kept_act = [], []
+    runs = successes = 0
+    try:
+        for round_ in range(config.max_rounds):
+            seeds = demonstration_seeds(seed, config.num_envs * config.max_rounds)[round_ * config.num_envs:
+                                                                                    (round_ + 1) * config.num_envs]
+            obs = env.reset(seeds)
+            policy = ScriptedGrasp(env)
+            obs_seq = np.zeros((steps, config.num_envs, env.obs_dim), np.float32)
+            act_seq = np.zeros((steps, config.num_envs, env.action_dim), np.float32)
+            for t in range(steps):
+                action = policy.act(obs)
+                obs_seq[t], act_seq[t] = obs, action
+                obs, _, _, _, info = env.step(action)
+            ok = np.asarray(info["success"], bool)
+            runs += config.num_envs
+            successes += int(ok.sum())
+            kept_obs.append(obs_seq[:, ok])
+            kept_act.append(act_seq[:, ok])
+            if successes >= config.episodes:
+                break
+    finally:
+        env.close()
+    obs_all = np.concatenate(kept_obs, axis=1)[:, : config.episodes]
+    act_all = np.concatenate(kept_act, axis=1)[:, : config.episodes]
+    if obs_all.shape[1] == 0:
+        raise RuntimeError(f"the scripted grasp succeeded in none of {runs} demonstration episodes; "
+                           "check the env config (targets, hand mode) or set demos.source: none")
+    demos = Demonstrations(obs_all, act_all, successes / runs, runs)
+    log(f"demonstrations: kept {demos.episodes} successful scripted episodes of {runs} run "
+        f"(success {demos.success_rate:.2f})")
+    return demos
