@@ -13,7 +13,7 @@ torch.set_num_threads(1)
 
 ENV = {"hand_action_mode": "vae", "stand_in_latent_dim": 2}
 DEMOS = DemoConfig(source="scripted", episodes=3, num_envs=6, max_rounds=2, pretrain_updates=40, pretrain_batch=3,
-                   bc_decay_iterations=4, bc_batch=2)
+                   critic_warmup_iterations=1, bc_decay_iterations=4, bc_batch=2)
 
 
 @pytest.fixture(scope="module")
@@ -59,9 +59,16 @@ def test_behaviour_cloning_imitates_and_its_weight_decays(demos):
     trainer.demos = demos
     stats = trainer.pretrain(log=lambda *_: None)
     assert stats["bc_pretrain_loss_last"] < 0.5 * stats["bc_pretrain_loss_first"], stats
-    assert [DEMOS.bc_weight(i) for i in (0, 2, 4, 9)] == [1.0, 0.5, 0.0, 0.0]
+    assert [DEMOS.bc_weight(i) for i in (1, 3, 5, 9)] == [1.0, 0.5, 0.0, 0.0]
+    # the critic warm-up fits the value head only: the actor (and the shared trunk) stay as cloned
+    actor = {k: v.clone() for k, v in trainer.model.state_dict().items() if not k.startswith("value.")}
+    value = trainer.model.value.weight.clone()
     row = trainer.iterate()
-    assert row["bc_weight"] == 1.0 and row["bc_loss"] > 0
+    assert row["critic_warmup"] == 1.0 and row["bc_weight"] == 0.0
+    assert all(torch.equal(v, trainer.model.state_dict()[k]) for k, v in actor.items())
+    assert not torch.equal(value, trainer.model.value.weight)
+    row = trainer.iterate()
+    assert row["bc_weight"] == 1.0 and row["bc_loss"] > 0 and "critic_warmup" not in row
     trainer.env.close()
 
 

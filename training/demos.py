@@ -47,6 +47,17 @@ class DemoConfig:
     """The BC weight decays linearly to 0 over this many PPO iterations (then plain PPO)."""
     bc_batch: int = 8
     """Demonstration episodes in the BC term of each PPO minibatch."""
+    critic_warmup_iterations: int = 30
+    """First PPO iterations that fit only the value head (actor and trunk frozen, BC weight
+    schedule paused): advantages from an untrained critic are noise, and PPO steps on noise
+    random-walk the cloned policy away (measured: validation success 0.48 -> 0 in 10
+    iterations, also at lr 2e-5)."""
+    critic_warmup_learning_rate: float = 1e-3
+    """Adam learning rate of the value head during the warm-up."""
+    freeze_normalizer: bool = True
+    """Keep the observation normalizer fitted on the demonstrations (no running updates in PPO):
+    updating it on the first rollouts shifts every input of the cloned policy (measured: the
+    cloned policy's validation success fell from 0.48 to 0 within 25 iterations with updates on)."""
 
     def __post_init__(self) -> None:
         if self.episodes <= 0 or self.num_envs <= 0 or self.max_rounds <= 0:
@@ -54,11 +65,16 @@ class DemoConfig:
         if self.pretrain_batch <= 0 or self.bc_batch <= 0:
             raise ValueError("demos: pretrain_batch and bc_batch must be positive")
 
+    def warming_up(self, iteration: int) -> bool:
+        """True while PPO iteration ``iteration`` (0-based) only fits the value head."""
+        return self.source != "none" and iteration < self.critic_warmup_iterations
+
     def bc_weight(self, iteration: int) -> float:
-        """BC loss weight at PPO iteration ``iteration`` (0-based)."""
+        """BC loss weight at PPO iteration ``iteration`` (0-based; decay starts after the warm-up)."""
         if self.source == "none" or self.bc_decay_iterations <= 0:
             return 0.0
-        return self.bc_coef * max(0.0, 1.0 - iteration / self.bc_decay_iterations)
+        after = max(0, iteration - self.critic_warmup_iterations)
+        return self.bc_coef * max(0.0, 1.0 - after / self.bc_decay_iterations)
 
 
 @dataclass

@@ -312,8 +312,9 @@ class Trainer:
         term_sums: dict[str, float] = {}
         reward_sum = 0.0
         finished = {"episodes": 0, "diverged": 0.0}
+        update_normalizer = not (self.config.demos.source != "none" and self.config.demos.freeze_normalizer)
         for t in range(cfg.horizon):
-            obs = self._normalize(self.obs, update=True)
+            obs = self._normalize(self.obs, update=update_normalizer)
             st.obs[t], st.episode_starts[t], st.states[t] = obs, self.episode_starts, self.state
             t0 = time.perf_counter()
             mean, value, self.state = self.model(obs, self.episode_starts, self.state)
@@ -440,6 +441,30 @@ class Trainer:
             f"({stats['bc_pretrain_s']:.0f} s)")
         return stats
 
+    def _critic_warmup(self) -> dict[str, float]:
+        """One iteration's epochs fitting only the value head to the rollout's returns."""
+        cfg, st = self.config.ppo, self.storage
+        if getattr(self, "_value_optimizer", None) is None:
+            self._value_optimizer = torch.optim.Adam(self.model.value.parameters(),
+                                                     lr=self.config.demos.critic_warmup_learning_rate)
+        losses = []
+        for _ in range(cfg.update_epochs):
+            for env_ids in np.array_split(self.np_rng.permutation(st.rewards.shape[1]), cfg.num_minibatches):
+                mb = self.minibatch(env_ids)
+                with torch.no_grad():
+                    features = self.model.features_sequence(mb["obs"], mb["episode_starts"], mb["initial_state"])
+                value_loss = 0.5 * ((self.model.value(features).squeeze(-1) - mb["returns"]) ** 2).mean()
+                self._value_optimizer.zero_grad()
+                value_loss.backward()
+                self._value_optimizer.step()
+                losses.append(value_loss.item())
+        values, returns = st.values.flatten(), st.returns.flatten()
+        var = returns.var().item()
+        return {"policy_loss": 0.0, "value_loss": float(np.mean(losses)), "entropy": 0.0, "kl": 0.0,
+                "clip_fraction": 0.0, "bc_loss": 0.0, "bc_weight": 0.0, "critic_warmup": 1.0,
+                "explained_variance": float("nan") if var == 0 else 1.0 - (returns - values).var().item() / var,
+                "learning_rate": self.optimizer.param_groups[0]["lr"], "action_std": self.model.action_std().mean().item()}
+
     def update(self) -> dict[str, float]:
         """PPO epochs over minibatches of envs with truncated BPTT; returns loss statistics."""
         cfg, st = self.config.ppo, self.storage
@@ -448,6 +473,8 @@ class Trainer:
                 "bc_loss": 0.0}
         updates = 0
         bc_weight = self.config.demos.bc_weight(self.iteration) if self.demos is not None else 0.0
+        if self.demos is not None and self.config.demos.warming_up(self.iteration):
+            return self._critic_warmup()
         for _ in range(cfg.update_epochs):
             perm = self.np_rng.permutation(num_envs)
             for env_ids in np.array_split(perm, cfg.num_minibatches):

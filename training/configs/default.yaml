@@ -24,17 +24,18 @@ log_every: 1
 stagger_episode_starts: true      # envs' episodes out of phase, so each rollout holds every phase
 demos:                            # behaviour-cloning warm start (training/demos.py); PPO alone had 0 lifts after 4.2 M steps
   source: scripted                # successful episodes of tog_sim.scripted.ScriptedGrasp in this env (VAE latent actions)
-  episodes: 256
+  episodes: 512
   num_envs: 128
-  pretrain_updates: 400           # BC alone: validation success 0.48, intent accuracy 1.0
+  pretrain_updates: 800           # BC alone (256 episodes, 400 updates): validation success 0.48, intent accuracy 1.0
+  critic_warmup_iterations: 30    # fit the value head first (actor frozen): PPO on an untrained critic undid the BC policy
   bc_coef: 1.0                    # BC term in the PPO loss, decaying linearly ...
-  bc_decay_iterations: 300        # ... to 0 over 300 iterations (2.5 M env steps); plain PPO after
-  bc_batch: 8
+  bc_decay_iterations: 1000       # ... to 0 over 1000 iterations after the warm-up (8 M env steps)
+  bc_batch: 32
 ppo:
   horizon: 32
   bptt_length: 0                  # BPTT over the whole 32-step rollout sequence
   update_epochs: 4
-  num_minibatches: 4              # split by env: 64 envs x 32 steps per minibatch
+  num_minibatches: 1              # full batch (256 envs x 32 steps): fine-tuning needs low-noise steps
   gamma: 0.99
   gae_lambda: 0.95
   clip_coef: 0.2
@@ -42,8 +43,8 @@ ppo:
   value_coef: 0.5
   entropy_coef: 0.001
   max_grad_norm: 1.0
-  learning_rate: 0.0003
-  lr_schedule: adaptive
+  learning_rate: 0.00001          # fine-tuning a cloned policy: lr 3e-5 (4 minibatches) still undid it in 15 iterations
+  lr_schedule: constant
   desired_kl: 0.01
   normalize_observations: true
   scale_returns: true
@@ -56,4 +57,4 @@ network:
   input_mlp: [256]
   mlp: [128]
   activation: elu
-  init_log_std: -1.0              # std 0.37: exploration around the cloned grasp
+  init_log_std: -2.3              # std 0.1: with std 0.37 the cloned grasp lifted in 0.4% of stochastic rollouts

@@ -110,6 +110,10 @@ class RecurrentActorCritic(nn.Module):
         out, (h, c) = self.rnn(x, (h.contiguous(), c.contiguous()))
         return out, torch.cat([h, c], dim=-1)
 
+    def features_sequence(self, obs: torch.Tensor, episode_starts: torch.Tensor, state: torch.Tensor) -> torch.Tensor:
+        """The trunk's output (T, B, features) over a sequence, the input of both heads."""
+        return self._trunk(obs, episode_starts, state)[0]
+
     def forward_sequence(
         self, obs: torch.Tensor, episode_starts: torch.Tensor, state: torch.Tensor
     ) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
@@ -120,6 +124,11 @@ class RecurrentActorCritic(nn.Module):
         the step before the sequence. Returns action mean (T, B, A), value (T, B) and the
         final state.
         """
+        features, state = self._trunk(obs, episode_starts, state)
+        return self.action_mean(features), self.value(features).squeeze(-1), state
+
+    def _trunk(self, obs: torch.Tensor, episode_starts: torch.Tensor,
+               state: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
         x = self.input_mlp(obs)
         keep = (~episode_starts).to(x.dtype)
         # Cut the sequence only at steps where some env starts an episode; between cuts one
@@ -130,8 +139,7 @@ class RecurrentActorCritic(nn.Module):
             o, state = self._rnn_step(x[start:stop], state * keep[start].view(1, -1, 1))
             outs.append(o)
         out = outs[0] if len(outs) == 1 else torch.cat(outs, dim=0)
-        features = self.mlp(out)
-        return self.action_mean(features), self.value(features).squeeze(-1), state
+        return self.mlp(out), state
 
     def forward(
         self, obs: torch.Tensor, episode_starts: torch.Tensor, state: torch.Tensor
