@@ -75,3 +75,34 @@ def test_behaviour_cloning_imitates_and_its_weight_decays(demos):
 def test_scripted_demonstrations_need_the_grasp_env():
     with pytest.raises(ValueError, match="needs env_kind 'grasp'"):
         collect_demonstrations(DEMOS, "toy", {}, seed=0)
+
+
+def test_scripted_offsets_replace_part_grasps_and_unknown_cells_are_refused():
+    from tog_sim.scripted import PART_GRASPS
+
+    cfg = DemoConfig(scripted_offsets={"hammer/handoff": (0.01, -0.02, -0.01)})
+    grasp = cfg.part_grasps()[("hammer", "handoff")]
+    assert (grasp.offset_along_fingers_m, grasp.offset_across_m, grasp.height_offset_m) == (0.01, -0.02, -0.01)
+    assert grasp.final_posture_rad == PART_GRASPS[("hammer", "handoff")].final_posture_rad
+    with pytest.raises(ValueError, match="unknown cell 'anvil/use'"):
+        DemoConfig(scripted_offsets={"anvil/use": (0.0, 0.0, 0.0)}).part_grasps()
+
+
+def test_dagger_round_labels_the_learners_states_with_the_expert():
+    from training.demos import dagger_round
+
+    cfg = DemoConfig(source="scripted", num_envs=2, max_rounds=1, dagger_envs=3)
+    still = lambda obs: np.zeros((obs.shape[0], 8))  # noqa: E731  a learner that never moves
+    obs, actions, success = dagger_round(still, cfg, "grasp", ENV, seed=0, round_=0, physics_threads=1)
+    assert obs.shape[:2] == actions.shape[:2] == (125, 3) and success == 0.0
+    # the hand never moved, so the observed palm stays put while the expert keeps asking to approach
+    assert np.abs(actions[:, :, :3]).max() > 0.5
+    np.testing.assert_allclose(obs[-1, :, 30:33], obs[0, :, 30:33], atol=0.02)
+
+
+def test_sweep_reports_a_choice_per_cell():
+    from training.sweep_scripted import sweep
+
+    out = sweep("grasp", ENV, [("flashlight", "use")], [0.0], [0.0], [-0.008], seeds=1, threads=1)
+    assert set(out) == {"flashlight/use"} and out["flashlight/use"]["offsets"] == [0.0, 0.0, -0.008]
+    assert 0.0 <= out["flashlight/use"]["task_success"] <= 1.0

@@ -17,7 +17,7 @@ resumed run rebuilds the same demonstrations instead of storing them in every ch
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Literal
 
 import numpy as np
@@ -29,6 +29,10 @@ class DemoConfig:
 
     source: Literal["none", "scripted"] = "none"
     """none: plain PPO; scripted: demonstrations of tog_sim.scripted.ScriptedGrasp."""
+    scripted_offsets: dict[str, tuple[float, float, float]] = field(default_factory=dict)
+    """Per "object/intent": the scripted grasp's (offset_along_fingers_m, offset_across_m,
+    height_offset_m) for this env's targets (tog_sim.scripted.PART_GRASPS is tuned for the
+    placeholder targets); chosen with ``python -m training.sweep_scripted``."""
     episodes: int = 256
     """Successful demonstration episodes to keep (collection stops there or at max_rounds)."""
     num_envs: int = 128
@@ -47,6 +51,15 @@ class DemoConfig:
     """The BC weight decays linearly to 0 over this many PPO iterations (then plain PPO)."""
     bc_batch: int = 8
     """Demonstration episodes in the BC term of each PPO minibatch."""
+    dagger_rounds: int = 0
+    """DAgger rounds after the BC pretraining (Ross et al. 2011): the cloned policy acts, the
+    scripted grasp labels every state it visits, the labelled episodes join the data set, and
+    BC runs again (``dagger_updates``). Plain BC drifts off the demonstrated states and fails
+    there; DAgger teaches it the expert's correction from the states it reaches itself."""
+    dagger_envs: int = 128
+    """Episodes the cloned policy runs per DAgger round."""
+    dagger_updates: int = 300
+    """BC gradient steps after each DAgger round."""
     critic_warmup_iterations: int = 30
     """First PPO iterations that fit only the value head (actor and trunk frozen, BC weight
     schedule paused): advantages from an untrained critic are noise, and PPO steps on noise
@@ -68,6 +81,22 @@ class DemoConfig:
     def warming_up(self, iteration: int) -> bool:
         """True while PPO iteration ``iteration`` (0-based) only fits the value head."""
         return self.source != "none" and iteration < self.critic_warmup_iterations
+
+    def part_grasps(self) -> dict:
+        """PART_GRASPS entries with ``scripted_offsets`` applied, for ScriptedGrasp(part_grasps=...)."""
+        from dataclasses import replace
+
+        from tog_sim.scripted import PART_GRASPS
+
+        out = {}
+        for key, (along, across, height) in self.scripted_offsets.items():
+            cell = tuple(key.split("/"))
+            if cell not in PART_GRASPS:
+                raise ValueError(f"demos.scripted_offsets: unknown cell {key!r}; valid: "
+                                 f"{', '.join('/'.join(c) for c in PART_GRASPS)}")
+            out[cell] = replace(PART_GRASPS[cell], offset_along_fingers_m=along, offset_across_m=across,
+                                height_offset_m=height)
+        return out
 
     def bc_weight(self, iteration: int) -> float:
         """BC loss weight at PPO iteration ``iteration`` (0-based; decay starts after the warm-up)."""
@@ -93,6 +122,36 @@ class Demonstrations:
         return self.obs.shape[1]
 
 
+def dagger_round(policy_act, config: DemoConfig, env_kind: str, env_overrides: dict, seed: int, round_: int,
+                 physics_threads: int = 2, synergy_path: str | None = None) -> tuple[np.ndarray, np.ndarray, float]:
+    """One DAgger round: ``policy_act(obs) -> actions`` drives; the scripted grasp labels each state.
+
+    Returns the learner's observations (T, E, obs_dim), the expert's actions there (T, E, A) and
+    the learner's success rate in the round. Seeds: the demonstration range after the
+    collection's, one block per round.
+    """
+    from tog_sim.scripted import ScriptedGrasp
+    from training.envs import make_env
+    from training.seeds import demonstration_seeds
+
+    env, env_cfg, _ = make_env(env_kind, env_overrides, config.dagger_envs, physics_threads, synergy_path)
+    env.auto_reset = False
+    first = config.num_envs * config.max_rounds + round_ * config.dagger_envs
+    seeds = demonstration_seeds(seed, first + config.dagger_envs)[first:]
+    try:
+        obs = env.reset(seeds)
+        expert = ScriptedGrasp(env, part_grasps=config.part_grasps())
+        steps = env_cfg.episode_steps
+        obs_seq = np.zeros((steps, config.dagger_envs, env.obs_dim), np.float32)
+        act_seq = np.zeros((steps, config.dagger_envs, env.action_dim), np.float32)
+        for t in range(steps):
+            obs_seq[t], act_seq[t] = obs, expert.act(obs)
+            obs, _, _, _, info = env.step(policy_act(obs))
+        return obs_seq, act_seq, float(np.mean(info["success"]))
+    finally:
+        env.close()
+
+
 def collect_demonstrations(config: DemoConfig, env_kind: str, env_overrides: dict, seed: int,
                            physics_threads: int = 2, synergy_path: str | None = None, log=print) -> Demonstrations:
     """Run the scripted grasp in the training env until ``config.episodes`` successes; deterministic."""
@@ -112,7 +171,7 @@ def collect_demonstrations(config: DemoConfig, env_kind: str, env_overrides: dic
             seeds = demonstration_seeds(seed, config.num_envs * config.max_rounds)[round_ * config.num_envs:
                                                                                     (round_ + 1) * config.num_envs]
             obs = env.reset(seeds)
-            policy = ScriptedGrasp(env)
+            policy = ScriptedGrasp(env, part_grasps=config.part_grasps())
             obs_seq = np.zeros((steps, config.num_envs, env.obs_dim), np.float32)
             act_seq = np.zeros((steps, config.num_envs, env.action_dim), np.float32)
             for t in range(steps):

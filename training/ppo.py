@@ -424,21 +424,46 @@ class Trainer:
         if self.config.ppo.normalize_observations:
             self._normalize(demos.obs.reshape(-1, demos.obs.shape[-1]), update=True)
         optimizer = torch.optim.Adam(self.model.parameters(), lr=dc.pretrain_learning_rate)
-        first = last = float("nan")
-        for step in range(dc.pretrain_updates):
-            ids = self.np_rng.choice(demos.episodes, min(dc.pretrain_batch, demos.episodes), replace=False)
-            loss = self.bc_loss(ids)
-            optimizer.zero_grad()
-            loss.backward()
-            torch.nn.utils.clip_grad_norm_(self.model.parameters(), self.config.ppo.max_grad_norm)
-            optimizer.step()
-            first = loss.item() if step == 0 else first
-            last = loss.item()
-        stats = {"bc_pretrain_loss_first": first, "bc_pretrain_loss_last": last,
-                 "bc_pretrain_s": time.perf_counter() - t0, "demo_episodes": demos.episodes,
+
+        def fit(updates: int) -> tuple[float, float]:
+            first = last = float("nan")
+            for step in range(updates):
+                ids = self.np_rng.choice(self.demos.episodes, min(dc.pretrain_batch, self.demos.episodes),
+                                         replace=False)
+                loss = self.bc_loss(ids)
+                optimizer.zero_grad()
+                loss.backward()
+                torch.nn.utils.clip_grad_norm_(self.model.parameters(), self.config.ppo.max_grad_norm)
+                optimizer.step()
+                first = loss.item() if step == 0 else first
+                last = loss.item()
+            return first, last
+
+        first, last = fit(dc.pretrain_updates)
+        stats = {"bc_pretrain_loss_first": first, "bc_pretrain_loss_last": last, "demo_episodes": demos.episodes,
                  "demo_success_rate": demos.success_rate}
         log(f"behaviour cloning: {dc.pretrain_updates} updates, loss {first:.4f} -> {last:.4f} "
-            f"({stats['bc_pretrain_s']:.0f} s)")
+            f"({time.perf_counter() - t0:.0f} s)")
+        if dc.dagger_rounds:
+            from tog_policy.policy import Policy
+            from training.demos import Demonstrations, dagger_round
+
+            rounds = []
+            for k in range(dc.dagger_rounds):
+                policy = Policy(self.policy_checkpoint(), batch_size=dc.dagger_envs)
+                obs, actions, learner_success = dagger_round(
+                    lambda o, p=policy: p.act(o, deterministic=True), dc, self.config.env_kind, self.config.env,
+                    self.config.seed, k, self.config.physics_threads, self.config.synergy_path)
+                self.demos = Demonstrations(np.concatenate([self.demos.obs, obs], axis=1),
+                                            np.concatenate([self.demos.actions, actions], axis=1),
+                                            self.demos.success_rate, self.demos.collected)
+                first, last = fit(dc.dagger_updates)
+                rounds.append({"learner_success": learner_success, "loss_first": first, "loss_last": last,
+                               "episodes": self.demos.episodes})
+                log(f"DAgger round {k + 1}: the cloned policy succeeded in {learner_success:.2f} of "
+                    f"{dc.dagger_envs} episodes; BC on {self.demos.episodes} episodes, loss {first:.4f} -> {last:.4f}")
+            stats["dagger_rounds"] = rounds
+        stats["bc_pretrain_s"] = time.perf_counter() - t0
         return stats
 
     def _critic_warmup(self) -> dict[str, float]:

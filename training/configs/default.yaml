@@ -24,6 +24,15 @@ log_every: 1
 stagger_episode_starts: true      # envs' episodes out of phase, so each rollout holds every phase
 demos:                            # behaviour-cloning warm start (training/demos.py); PPO alone had 0 lifts after 4.2 M steps
   source: scripted                # successful episodes of tog_sim.scripted.ScriptedGrasp in this env (VAE latent actions)
+  scripted_offsets:               # [along fingers, across, height] m for the k-means targets: python -m training.sweep_scripted
+    hammer/use: [0.0, -0.02, -0.02]
+    hammer/handoff: [-0.02, 0.01, -0.012]
+    flashlight/use: [-0.02, -0.02, -0.02]
+    flashlight/handoff: [0.0, -0.02, -0.02]
+    light_bulb/use: [0.02, -0.01, -0.004]
+    light_bulb/handoff: [0.03, -0.03, -0.025]   # the wide sweep's only 4/4 point (neighbourhood 0.22: fragile)
+  dagger_rounds: 4                # the cloned policy acts, the scripted grasp labels its states, BC again
+  dagger_updates: 300
   episodes: 512
   num_envs: 128
   pretrain_updates: 800           # BC alone (256 episodes, 400 updates): validation success 0.48, intent accuracy 1.0

@@ -87,11 +87,14 @@ class ScriptTiming:
 class ScriptedGrasp:
     """Scripted grasp policy for a BatchedGraspEnv: ``actions = policy.act(obs)`` each step."""
 
-    def __init__(self, env, timing: ScriptTiming | None = None, grasps: list[PartGrasp] | None = None):
-        """``grasps`` (one per env) overrides the PART_GRASPS lookup, e.g. to sweep parameters."""
+    def __init__(self, env, timing: ScriptTiming | None = None, grasps: list[PartGrasp] | None = None,
+                 part_grasps: dict[tuple[str, str], PartGrasp] | None = None):
+        """``grasps`` (one per env) overrides the PART_GRASPS lookup, e.g. to sweep parameters;
+        ``part_grasps`` replaces entries of PART_GRASPS by (object, intent)."""
         if grasps is not None and len(grasps) != env.num_envs:
             raise ValueError(f"grasps must have one entry per env ({env.num_envs}), got {len(grasps)}")
         self.grasps = grasps
+        self.part_grasps = {**PART_GRASPS, **(part_grasps or {})}
         self.env = env
         self.timing = timing or ScriptTiming()
         self.layout = dict(env.observation_layout)
@@ -115,7 +118,7 @@ class ScriptedGrasp:
         self._last_episode = env.episode_id.copy()
 
         grasps = self.grasps or [
-            PART_GRASPS[(OBJECT_NAMES[o], INTENTS[i])] for o, i in zip(env.object_index, env.intent_index)
+            self.part_grasps[(OBJECT_NAMES[o], INTENTS[i])] for o, i in zip(env.object_index, env.intent_index)
         ]
         axis = np.einsum("nij,nj->ni", obj_rot, np.array([g.part_axis_obj for g in grasps]))
         axis[:, 2] = 0.0
