@@ -67,6 +67,10 @@ class DemoConfig:
     iterations, also at lr 2e-5)."""
     critic_warmup_learning_rate: float = 1e-3
     """Adam learning rate of the value head during the warm-up."""
+    value_detached: bool = True
+    """The value loss trains the value head only, not the trunk it shares with the actor: value
+    gradients through the shared trunk moved the cloned policy's features (measured: reach and
+    lift rewards both collapsed 20 iterations after the warm-up at lr 1e-5, KL 5e-4 per iteration)."""
     freeze_normalizer: bool = True
     """Keep the observation normalizer fitted on the demonstrations (no running updates in PPO):
     updating it on the first rollouts shifts every input of the cloned policy (measured: the

@@ -504,7 +504,12 @@ class Trainer:
             perm = self.np_rng.permutation(num_envs)
             for env_ids in np.array_split(perm, cfg.num_minibatches):
                 mb = self.minibatch(env_ids)
-                mean, value, _ = self.model.forward_sequence(mb["obs"], mb["episode_starts"], mb["initial_state"])
+                if self.config.demos.source != "none" and self.config.demos.value_detached:
+                    features = self.model.features_sequence(mb["obs"], mb["episode_starts"], mb["initial_state"])
+                    mean = self.model.action_mean(features)
+                    value = self.model.value(features.detach()).squeeze(-1)
+                else:
+                    mean, value, _ = self.model.forward_sequence(mb["obs"], mb["episode_starts"], mb["initial_state"])
                 std = self.model.action_std()
                 dist = torch.distributions.Normal(mean, std)
                 log_ratio = dist.log_prob(mb["raw_actions"]).sum(-1) - mb["log_probs"]
