@@ -106,3 +106,18 @@ def test_sweep_reports_a_choice_per_cell():
     out = sweep("grasp", ENV, [("flashlight", "use")], [0.0], [0.0], [-0.008], seeds=1, threads=1)
     assert set(out) == {"flashlight/use"} and out["flashlight/use"]["offsets"] == [0.0, 0.0, -0.008]
     assert 0.0 <= out["flashlight/use"]["task_success"] <= 1.0
+
+
+def test_train_counts_the_demonstration_and_dagger_episodes_as_env_steps(tmp_path):
+    import json
+
+    demos = DemoConfig(source="scripted", episodes=2, num_envs=4, max_rounds=1, pretrain_updates=2, pretrain_batch=2,
+                       dagger_rounds=1, dagger_envs=2, dagger_updates=2, critic_warmup_iterations=1, bc_batch=2)
+    cfg = TrainConfig(env_kind="grasp", env=ENV, num_envs=4, physics_threads=1, demos=demos, total_env_steps=751,
+                      checkpoint_every=1, ppo=PPOConfig(horizon=4, num_minibatches=2),
+                      network=NetworkConfig(rnn_hidden=8, input_mlp=(8,), mlp=(8,)))
+    trainer = Trainer(cfg, tmp_path)
+    trainer.train()
+    stats = json.loads((tmp_path / "pretrain.json").read_text())
+    assert stats["env_steps"] == 125 * (4 + 2) and len(stats["dagger_rounds"]) == 1
+    assert trainer.env_steps == stats["env_steps"] + 4 * 4  # they count toward the budget; then one iteration

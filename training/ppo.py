@@ -740,7 +740,12 @@ class Trainer:
             t0 = time.perf_counter()
             self.ensure_demonstrations()  # also on resume: the BC term needs them until it decays
             if self.iteration == 0:
-                (self.run_dir / "pretrain.json").write_text(json.dumps(self.pretrain(), indent=2))
+                stats = self.pretrain()
+                # the demonstration and DAgger episodes are env steps of this run too
+                dc, steps = cfg.demos, getattr(self.env_config, "episode_steps", 0)
+                stats["env_steps"] = steps * (self.demos.collected + dc.dagger_rounds * dc.dagger_envs)
+                self.env_steps += stats["env_steps"]
+                (self.run_dir / "pretrain.json").write_text(json.dumps(stats, indent=2))
             self.wall_time_s += time.perf_counter() - t0  # demonstrations and BC count as training time
         log = MetricsLog(self.run_dir / "metrics.csv", keep_until=self.iteration)
         board = tensorboard_writer(self.run_dir / "tensorboard")
