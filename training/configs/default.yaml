@@ -13,7 +13,7 @@ seed: 0
 num_envs: 256
 physics_threads: 2
 torch_threads: 1
-total_env_steps: 30000000         # the issue's budget: 30 M env steps ...
+total_env_steps: 2000000          # the issue allows 30 M; PPO fine-tuning after the warm-up lowered validation success in every run (docs/training.md)
 max_wall_time_s: 10800            # ... and 3 h of training wall time
 checkpoint_every: 25
 keep_checkpoints: 3
@@ -31,8 +31,9 @@ demos:                            # behaviour-cloning warm start (training/demos
     flashlight/handoff: [0.0, -0.02, -0.02]
     light_bulb/use: [0.02, -0.01, -0.004]
     light_bulb/handoff: [0.03, -0.03, -0.025]   # the wide sweep's only 4/4 point (neighbourhood 0.22: fragile)
-  dagger_rounds: 4                # the cloned policy acts, the scripted grasp labels its states, BC again
-  dagger_updates: 300
+  dagger_rounds: 10               # the cloned policy acts, the scripted grasp labels its states, BC again
+  dagger_envs: 256                # (4 rounds of 128: validation success 0.76, intent accuracy 0.98)
+  dagger_updates: 400
   episodes: 512
   num_envs: 128
   pretrain_updates: 800           # BC alone (256 episodes, 400 updates): validation success 0.48, intent accuracy 1.0
