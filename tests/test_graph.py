@@ -82,8 +82,10 @@ def episode_joint_states(probe, episode_id: int) -> dict[int, np.ndarray]:
     return out
 
 
-def env_joint_states(object_name: str, intent: str, seed: int) -> tuple[dict[int, np.ndarray], bool]:
-    """The trainer's env at batch size 1 with the same scripted policy: step -> joint positions."""
+def env_joint_states(object_name: str, intent: str, seed: int,
+                     checkpoint=None) -> tuple[dict[int, np.ndarray], bool]:
+    """The trainer's env at batch size 1 with the same policy (scripted, or the checkpoint's
+    deterministic action): step -> joint positions."""
     from tog_sim import constants as C
     from tog_sim.config import load_config
     from tog_sim.env import BatchedGraspEnv, EnvConfig
@@ -96,7 +98,12 @@ def env_joint_states(object_name: str, intent: str, seed: int) -> tuple[dict[int
                           num_threads=1, auto_reset=False)
     m = env.model
     q = np.array([m.jnt_qposadr[m.joint(n).id] for n in C.ALL_JOINT_NAMES])
-    policy = ScriptedGrasp(env)
+    if checkpoint is None:
+        policy = ScriptedGrasp(env)
+    else:
+        from tog_policy.policy import Policy
+
+        policy = Policy.load(checkpoint, batch_size=1)
     obs = env.reset(np.array([seed]), [object_name], [intent])
     states = {0: env.datas[0].qpos[q].copy()}
     for step in range(1, EPISODE_STEPS + 1):
@@ -170,6 +177,33 @@ def test_cli_bad_arguments_exit_2(graph):
     assert bad_object.returncode == 2 and "'hammer', 'flashlight', 'light_bulb'" in bad_object.stderr
     missing = grasp(graph, "--intention", "use", "--checkpoint", "/nonexistent/ckpt", timeout=60)
     assert missing.returncode == 1 and "cannot load the policy" in missing.stderr
+
+
+def test_the_shipped_policy_runs_by_default_with_lockstep_parity(graph):
+    """`ros2 run tog_policy grasp` with no policy flag runs the shipped checkpoint; one episode per
+    object x intent, per-step joint states equal the trainer's env driven by the same checkpoint."""
+    from tog_policy.shipped import default_checkpoint_dir
+
+    shipped = default_checkpoint_dir()
+    assert (shipped / "meta.json").is_file(), f"no shipped policy at {shipped} (make ship)"
+    probe = graph["probe"]
+    worst, successes = 0.0, 0
+    for object_name in ("hammer", "flashlight", "light_bulb"):
+        for intent in ("use", "handoff"):
+            probe.clear("/joint_states")
+            result = grasp(graph, "--intention", intent, "--object", object_name, "--seed", "200")
+            out = summary(result)
+            assert out["episodes"] == 1 and out["policy"] == "checkpoint", result.stderr
+            time.sleep(0.2)
+            ep = out["results"][0]
+            graph_states = episode_joint_states(probe, ep["episode_id"])
+            env_states, env_success = env_joint_states(object_name, intent, ep["seed"], shipped)
+            assert sorted(graph_states) == list(range(EPISODE_STEPS + 1)), "lost or extra steps"
+            for step, q in env_states.items():
+                worst = max(worst, float(np.max(np.abs(graph_states[step] - q))))
+            assert ep["success"] == env_success
+            successes += ep["success"]
+    assert worst <= 1e-9, f"largest joint deviation graph vs env: {worst:.3e} rad"
 
 
 def test_lockstep_parity_with_the_trainer_env(graph):
