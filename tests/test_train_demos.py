@@ -93,8 +93,10 @@ def test_dagger_round_labels_the_learners_states_with_the_expert():
 
     cfg = DemoConfig(source="scripted", num_envs=2, max_rounds=1, dagger_envs=3)
     still = lambda obs: np.zeros((obs.shape[0], 8))  # noqa: E731  a learner that never moves
-    obs, actions, success = dagger_round(still, cfg, "grasp", ENV, seed=0, round_=0, physics_threads=1)
+    obs, actions, success, per_cell = dagger_round(still, cfg, "grasp", ENV, seed=0, round_=0, physics_threads=1,
+                                                   cell_weights=np.array([[0, 0], [1, 0], [0, 0]]))
     assert obs.shape[:2] == actions.shape[:2] == (125, 3) and success == 0.0
+    assert per_cell["flashlight/use"] == 0.0 and per_cell["hammer/use"] is None  # only the weighted cell ran
     # the hand never moved, so the observed palm stays put while the expert keeps asking to approach
     assert np.abs(actions[:, :, :3]).max() > 0.5
     np.testing.assert_allclose(obs[-1, :, 30:33], obs[0, :, 30:33], atol=0.02)

@@ -60,6 +60,10 @@ class DemoConfig:
     """Episodes the cloned policy runs per DAgger round."""
     dagger_updates: int = 300
     """BC gradient steps after each DAgger round."""
+    dagger_focus: bool = False
+    """Draw each DAgger round's (object, intent) cells in proportion to the cloned policy's
+    failure rate per cell in the previous round (plus 0.1), instead of uniformly: the data goes
+    where the policy still fails (the first round is uniform)."""
     critic_warmup_iterations: int = 30
     """First PPO iterations that fit only the value head (actor and trunk frozen, BC weight
     schedule paused): advantages from an untrained critic are noise, and PPO steps on noise
@@ -127,13 +131,17 @@ class Demonstrations:
 
 
 def dagger_round(policy_act, config: DemoConfig, env_kind: str, env_overrides: dict, seed: int, round_: int,
-                 physics_threads: int = 2, synergy_path: str | None = None) -> tuple[np.ndarray, np.ndarray, float]:
+                 physics_threads: int = 2, synergy_path: str | None = None,
+                 cell_weights: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray, float, dict]:
     """One DAgger round: ``policy_act(obs) -> actions`` drives; the scripted grasp labels each state.
 
-    Returns the learner's observations (T, E, obs_dim), the expert's actions there (T, E, A) and
-    the learner's success rate in the round. Seeds: the demonstration range after the
-    collection's, one block per round.
+    Returns the learner's observations (T, E, obs_dim), the expert's actions there (T, E, A), the
+    learner's success rate in the round and its success per "object/intent" cell. Seeds: the
+    demonstration range after the collection's, one block per round. ``cell_weights``
+    (objects x intents) sets how often each cell is drawn (None: the env's uniform draw).
     """
+    from tog_sim.constants import INTENTS
+    from tog_sim.objects import OBJECT_NAMES
     from tog_sim.scripted import ScriptedGrasp
     from training.envs import make_env
     from training.seeds import demonstration_seeds
@@ -143,7 +151,13 @@ def dagger_round(policy_act, config: DemoConfig, env_kind: str, env_overrides: d
     first = config.num_envs * config.max_rounds + round_ * config.dagger_envs
     seeds = demonstration_seeds(seed, first + config.dagger_envs)[first:]
     try:
-        obs = env.reset(seeds)
+        objects = intents = None
+        if cell_weights is not None:
+            p = np.asarray(cell_weights, float).ravel()
+            cells = np.random.default_rng(int(seeds[0])).choice(p.size, config.dagger_envs, p=p / p.sum())
+            objects = [OBJECT_NAMES[c // len(INTENTS)] for c in cells]
+            intents = [INTENTS[c % len(INTENTS)] for c in cells]
+        obs = env.reset(seeds, objects=objects, intents=intents)
         expert = ScriptedGrasp(env, part_grasps=config.part_grasps())
         steps = env_cfg.episode_steps
         obs_seq = np.zeros((steps, config.dagger_envs, env.obs_dim), np.float32)
@@ -151,7 +165,13 @@ def dagger_round(policy_act, config: DemoConfig, env_kind: str, env_overrides: d
         for t in range(steps):
             obs_seq[t], act_seq[t] = obs, expert.act(obs)
             obs, _, _, _, info = env.step(policy_act(obs))
-        return obs_seq, act_seq, float(np.mean(info["success"]))
+        success = np.asarray(info["success"], bool)
+        per_cell = {}
+        for o, obj in enumerate(OBJECT_NAMES):
+            for i, intent in enumerate(INTENTS):
+                sel = (info["object_index"] == o) & (info["intent_index"] == i)
+                per_cell[f"{obj}/{intent}"] = float(success[sel].mean()) if sel.any() else None
+        return obs_seq, act_seq, float(success.mean()), per_cell
     finally:
         env.close()
 

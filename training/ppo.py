@@ -449,17 +449,21 @@ class Trainer:
             from training.demos import Demonstrations, dagger_round
 
             rounds = []
+            weights = None
             for k in range(dc.dagger_rounds):
                 policy = Policy(self.policy_checkpoint(), batch_size=dc.dagger_envs)
-                obs, actions, learner_success = dagger_round(
+                obs, actions, learner_success, per_cell = dagger_round(
                     lambda o, p=policy: p.act(o, deterministic=True), dc, self.config.env_kind, self.config.env,
-                    self.config.seed, k, self.config.physics_threads, self.config.synergy_path)
+                    self.config.seed, k, self.config.physics_threads, self.config.synergy_path, weights)
+                if dc.dagger_focus:
+                    rates = np.array([1.0 - (v if v is not None else 0.0) for v in per_cell.values()])
+                    weights = rates + 0.1
                 self.demos = Demonstrations(np.concatenate([self.demos.obs, obs], axis=1),
                                             np.concatenate([self.demos.actions, actions], axis=1),
                                             self.demos.success_rate, self.demos.collected)
                 first, last = fit(dc.dagger_updates)
-                rounds.append({"learner_success": learner_success, "loss_first": first, "loss_last": last,
-                               "episodes": self.demos.episodes})
+                rounds.append({"learner_success": learner_success, "learner_success_per_cell": per_cell,
+                               "loss_first": first, "loss_last": last, "episodes": self.demos.episodes})
                 log(f"DAgger round {k + 1}: the cloned policy succeeded in {learner_success:.2f} of "
                     f"{dc.dagger_envs} episodes; BC on {self.demos.episodes} episodes, loss {first:.4f} -> {last:.4f}")
             stats["dagger_rounds"] = rounds

@@ -31,9 +31,10 @@ demos:                            # behaviour-cloning warm start (training/demos
     flashlight/handoff: [0.0, -0.02, -0.02]
     light_bulb/use: [0.02, -0.01, -0.004]
     light_bulb/handoff: [0.03, -0.03, -0.025]   # the wide sweep's only 4/4 point (neighbourhood 0.22: fragile)
-  dagger_rounds: 10               # the cloned policy acts, the scripted grasp labels its states, BC again
+  dagger_rounds: 14               # the cloned policy acts, the scripted grasp labels its states, BC again
   dagger_envs: 256                # (4 rounds of 128: validation success 0.76, intent accuracy 0.98)
   dagger_updates: 400
+  dagger_focus: true              # rounds draw cells by the cloned policy's failure rate (flashlight/use was 0.07 with uniform rounds)
   episodes: 512
   num_envs: 128
   pretrain_updates: 800           # BC alone (256 episodes, 400 updates): validation success 0.48, intent accuracy 1.0
