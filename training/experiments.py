@@ -259,6 +259,13 @@ def write_results(docs: Path = DOCS_DIR, arms: dict[str, Path] | None = None) ->
         "object and intent (the paper's \"human-like grasps\", as a number). The paper evaluated",
         "5000 trials of its best policy per method after about a billion GPU env steps.",
         "",
+        "**Not the paper's training method.** Every arm inherits the shipped recipe (`docs/training.md`):",
+        "scripted demonstrations in the arm's own action space, behaviour cloning and DAgger, then PPO",
+        "fine-tuning, with the checkpoint chosen on validation seeds. So these tables compare how well each",
+        "action space and latent dimension carries that recipe, not PPO from scratch as in the paper: on 2",
+        "CPU cores PPO from scratch lifted nothing in 4.3 M env steps (`docs/training.md`). Arms without a",
+        "learned synergy (joint) clone the scripted grasp's hand-tuned joint postures directly.",
+        "",
     ]
     header = ("| {} | paper success | our success, best seed [95% CI] | per seed | intent accuracy | "
               "task success | posture distance (rad) | env steps of the chosen checkpoint |")
