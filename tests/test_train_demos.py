@@ -123,3 +123,23 @@ def test_train_counts_the_demonstration_and_dagger_episodes_as_env_steps(tmp_pat
     stats = json.loads((tmp_path / "pretrain.json").read_text())
     assert stats["env_steps"] == 125 * (4 + 2) and len(stats["dagger_rounds"]) == 1
     assert trainer.env_steps == stats["env_steps"] + 4 * 4  # they count toward the budget; then one iteration
+
+
+def test_dagger_keep_best_restores_the_best_measured_policy(tmp_path):
+    import json
+
+    demos = DemoConfig(source="scripted", episodes=2, num_envs=4, max_rounds=1, pretrain_updates=2, pretrain_batch=2,
+                       dagger_rounds=2, dagger_envs=6, dagger_updates=3, dagger_keep_best=True,
+                       critic_warmup_iterations=1, bc_batch=2)
+    cfg = TrainConfig(env_kind="grasp", env=ENV, num_envs=4, physics_threads=1, demos=demos, total_env_steps=1,
+                      ppo=PPOConfig(horizon=4, num_minibatches=2),
+                      network=NetworkConfig(rnn_hidden=8, input_mlp=(8,), mlp=(8,)))
+    trainer = Trainer(cfg, tmp_path)
+    trainer.train()
+    stats = json.loads((tmp_path / "pretrain.json").read_text())
+    rounds = stats["dagger_rounds"]
+    assert len(rounds) == 3 and rounds[-1]["measurement_only"]
+    kept = stats["dagger_kept"]
+    assert kept["balanced_success"] == max(r["balanced_success"] for r in rounds)
+    assert rounds[kept["policy_of_round"]]["balanced_success"] == kept["balanced_success"]
+    assert stats["env_steps"] == 125 * (4 + 3 * 6)

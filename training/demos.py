@@ -64,6 +64,11 @@ class DemoConfig:
     """Draw each DAgger round's (object, intent) cells in proportion to the cloned policy's
     failure rate per cell in the previous round (plus 0.1), instead of uniformly: the data goes
     where the policy still fails (the first round is uniform)."""
+    dagger_keep_best: bool = False
+    """Keep the cloned policy with the best cell-balanced success (mean over object x intent cells)
+    seen in the DAgger rounds: each round measures the policy the previous one left, and one last
+    round (no data added) measures the final one. Retraining moves the policy a lot between rounds
+    (measured per cell: flashlight/use 0.95, 0.60, 0.01 in three successive rounds)."""
     critic_warmup_iterations: int = 30
     """First PPO iterations that fit only the value head (actor and trunk frozen, BC weight
     schedule paused): advantages from an untrained critic are noise, and PPO steps on noise

@@ -450,11 +450,25 @@ class Trainer:
 
             rounds = []
             weights = None
-            for k in range(dc.dagger_rounds):
+            best = (-1.0, None, -1)  # (cell-balanced success, weights, round whose policy it is)
+
+            def run(k: int, cell_weights):
+                snapshot = {name: t.detach().clone() for name, t in self.model.state_dict().items()}
                 policy = Policy(self.policy_checkpoint(), batch_size=dc.dagger_envs)
-                obs, actions, learner_success, per_cell = dagger_round(
-                    lambda o, p=policy: p.act(o, deterministic=True), dc, self.config.env_kind, self.config.env,
-                    self.config.seed, k, self.config.physics_threads, self.config.synergy_path, weights)
+                out = dagger_round(lambda o, p=policy: p.act(o, deterministic=True), dc, self.config.env_kind,
+                                   self.config.env, self.config.seed, k, self.config.physics_threads,
+                                   self.config.synergy_path, cell_weights)
+                rates = [v for v in out[3].values() if v is not None]
+                return out, float(np.mean(rates)) if rates else 0.0, snapshot
+
+            for k in range(dc.dagger_rounds + (1 if dc.dagger_keep_best else 0)):
+                (obs, actions, learner_success, per_cell), balanced, snapshot = run(k, weights)
+                if balanced > best[0]:
+                    best = (balanced, snapshot, k)
+                if k == dc.dagger_rounds:  # the measurement of the final policy: no data, no training
+                    rounds.append({"learner_success": learner_success, "learner_success_per_cell": per_cell,
+                                   "balanced_success": balanced, "measurement_only": True})
+                    break
                 if dc.dagger_focus:
                     rates = np.array([1.0 - (v if v is not None else 0.0) for v in per_cell.values()])
                     weights = rates + 0.1
@@ -463,10 +477,16 @@ class Trainer:
                                             self.demos.success_rate, self.demos.collected)
                 first, last = fit(dc.dagger_updates)
                 rounds.append({"learner_success": learner_success, "learner_success_per_cell": per_cell,
-                               "loss_first": first, "loss_last": last, "episodes": self.demos.episodes})
+                               "balanced_success": balanced, "loss_first": first, "loss_last": last,
+                               "episodes": self.demos.episodes})
                 log(f"DAgger round {k + 1}: the cloned policy succeeded in {learner_success:.2f} of "
                     f"{dc.dagger_envs} episodes; BC on {self.demos.episodes} episodes, loss {first:.4f} -> {last:.4f}")
             stats["dagger_rounds"] = rounds
+            if dc.dagger_keep_best:
+                self.model.load_state_dict(best[1])
+                stats["dagger_kept"] = {"policy_of_round": best[2], "balanced_success": best[0]}
+                log(f"DAgger: kept the policy measured in round {best[2] + 1} "
+                    f"(cell-balanced success {best[0]:.2f} on its round's episodes)")
         stats["bc_pretrain_s"] = time.perf_counter() - t0
         return stats
 
@@ -747,7 +767,8 @@ class Trainer:
                 stats = self.pretrain()
                 # the demonstration and DAgger episodes are env steps of this run too
                 dc, steps = cfg.demos, getattr(self.env_config, "episode_steps", 0)
-                stats["env_steps"] = steps * (self.demos.collected + dc.dagger_rounds * dc.dagger_envs)
+                rounds = dc.dagger_rounds + (1 if dc.dagger_rounds and dc.dagger_keep_best else 0)
+                stats["env_steps"] = steps * (self.demos.collected + rounds * dc.dagger_envs)
                 self.env_steps += stats["env_steps"]
                 (self.run_dir / "pretrain.json").write_text(json.dumps(stats, indent=2))
             self.wall_time_s += time.perf_counter() - t0  # demonstrations and BC count as training time
