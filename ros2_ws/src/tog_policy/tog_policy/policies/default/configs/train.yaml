@@ -81,9 +81,10 @@ demos:
   bc_coef: 1.0
   bc_decay_iterations: 1000
   bc_batch: 32
-  dagger_rounds: 10
+  dagger_rounds: 14
   dagger_envs: 256
   dagger_updates: 400
+  dagger_focus: true
   critic_warmup_iterations: 30
   critic_warmup_learning_rate: 0.001
   value_detached: true
