@@ -25,10 +25,12 @@ def test_wilson_interval_hand_computed():
 
 
 def test_seed_ranges_are_disjoint():
-    train = training_seeds(999, 100_000)
+    train = training_seeds(999, 50_000)
     val, ev = validation_seeds(999, 1_000_000), evaluation_seeds(999, 1_000_000)
     assert train.max() < validation_seeds(0, 1).min() and val.max() < evaluation_seeds(0, 1).min()
     assert len(np.intersect1d(ev, val)) == 0
+    with pytest.raises(ValueError, match="at most 50000 training seeds"):
+        training_seeds(0, 50_001)  # the second half of each run's block holds its demonstrations
 
 
 def test_trial_cells_are_balanced():
