@@ -56,5 +56,6 @@ def test_experiment_arms_differ_from_the_shipped_config_only_where_they_say():
     assert len(arms) == 11
     for arm in arms:
         cfg = load_train_config(arm)
-        assert cfg.total_env_steps == 10_000_000 and cfg.ppo == default.ppo and cfg.network == default.network
+        assert cfg.total_env_steps == default.total_env_steps <= 10_000_000  # one budget, at most 10 M (issue 8)
+        assert cfg.ppo == default.ppo and cfg.network == default.network
         assert cfg.env["reward"] == default.env["reward"] and cfg.num_envs == default.num_envs

@@ -5,7 +5,7 @@
     python -m training.experiments --report-only       # regenerate docs/results.md from what exists
 
 An arm is a committed config in ``training/configs/experiments/`` (a delta of the shipped
-policy's ``default.yaml``, at the same 10 M env-step budget). For each arm, in order:
+policy's ``default.yaml``, with its budget: 2 M env steps, demonstrations included). For each arm, in order:
 1. train into ``runs/experiments/<arm>`` with ``--resume`` semantics (an arm that has reached
    its budget is left alone, so the command can run over several days, stopped and restarted);
 2. evaluate the arm's ``best/`` checkpoint, the one chosen on validation seeds during training
