@@ -12,7 +12,10 @@ to zero, after which training is plain PPO.
 
 Seeds: the demonstration envs use ``training.seeds.demonstration_seeds`` (inside the training
 range, never a validation or evaluation seed). Collection is deterministic for a config, so a
-resumed run rebuilds the same demonstrations instead of storing them in every checkpoint.
+resumed run rebuilds the same scripted demonstrations instead of storing them in every
+checkpoint. The DAgger episodes are not rebuilt (that would rerun the pretraining): a run
+resumed while the BC term is still on uses the scripted demonstrations alone for it, so such a
+resume is not bit-identical to an uninterrupted run.
 """
 
 from __future__ import annotations
@@ -135,6 +138,20 @@ class Demonstrations:
         return self.obs.shape[1]
 
 
+def _record_episode(env, obs: np.ndarray, steps: int, act, label=None) -> tuple[np.ndarray, np.ndarray, dict]:
+    """One episode of every env from ``obs`` (its reset): ``act(obs)`` drives and ``label(obs)``
+    (default: the action taken) is recorded. Returns observations (T, N, obs_dim), labels
+    (T, N, A) and the last step's info."""
+    obs_seq = np.zeros((steps, env.num_envs, env.obs_dim), np.float32)
+    lab_seq = np.zeros((steps, env.num_envs, env.action_dim), np.float32)
+    info: dict = {}
+    for t in range(steps):
+        action = act(obs)
+        obs_seq[t], lab_seq[t] = obs, action if label is None else label(obs)
+        obs, _, _, _, info = env.step(action)
+    return obs_seq, lab_seq, info
+
+
 def dagger_round(policy_act, config: DemoConfig, env_kind: str, env_overrides: dict, seed: int, round_: int,
                  physics_threads: int = 2, synergy_path: str | None = None,
                  cell_weights: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray, float, dict]:
@@ -164,12 +181,7 @@ def dagger_round(policy_act, config: DemoConfig, env_kind: str, env_overrides: d
             intents = [INTENTS[c % len(INTENTS)] for c in cells]
         obs = env.reset(seeds, objects=objects, intents=intents)
         expert = ScriptedGrasp(env, part_grasps=config.part_grasps())
-        steps = env_cfg.episode_steps
-        obs_seq = np.zeros((steps, config.dagger_envs, env.obs_dim), np.float32)
-        act_seq = np.zeros((steps, config.dagger_envs, env.action_dim), np.float32)
-        for t in range(steps):
-            obs_seq[t], act_seq[t] = obs, expert.act(obs)
-            obs, _, _, _, info = env.step(policy_act(obs))
+        obs_seq, act_seq, info = _record_episode(env, obs, env_cfg.episode_steps, policy_act, expert.act)
         success = np.asarray(info["success"], bool)
         per_cell = {}
         for o, obj in enumerate(OBJECT_NAMES):
@@ -201,12 +213,7 @@ def collect_demonstrations(config: DemoConfig, env_kind: str, env_overrides: dic
                                                                                     (round_ + 1) * config.num_envs]
             obs = env.reset(seeds)
             policy = ScriptedGrasp(env, part_grasps=config.part_grasps())
-            obs_seq = np.zeros((steps, config.num_envs, env.obs_dim), np.float32)
-            act_seq = np.zeros((steps, config.num_envs, env.action_dim), np.float32)
-            for t in range(steps):
-                action = policy.act(obs)
-                obs_seq[t], act_seq[t] = obs, action
-                obs, _, _, _, info = env.step(action)
+            obs_seq, act_seq, info = _record_episode(env, obs, steps, policy.act)
             ok = np.asarray(info["success"], bool)
             runs += config.num_envs
             successes += int(ok.sum())

@@ -12,7 +12,7 @@ from typing import Any
 
 import numpy as np
 
-from tog_sim.config import config_hash, load_config, to_dict
+from tog_sim.config import PACKAGE_SCHEME, config_hash, load_config, to_dict
 from tog_sim.constants import INTENTS
 
 REPO = Path(__file__).resolve().parents[1]
@@ -34,7 +34,7 @@ def make_env(env_kind: str, env_overrides: dict, num_envs: int, num_threads: int
                                f"{exc}. Use env_kind: toy for the test env.") from exc
         overrides = dict(env_overrides)
         targets = overrides.get("targets_path")
-        if targets and not targets.startswith("package://") and not Path(targets).is_absolute() \
+        if targets and not targets.startswith(PACKAGE_SCHEME) and not Path(targets).is_absolute() \
                 and not Path(targets).exists():
             overrides["targets_path"] = str(REPO / targets)  # committed configs name it from the repo root
         env_cfg = load_config(EnvConfig, overrides)

@@ -90,7 +90,8 @@ def train_arm(config: Path, run_dir: Path, log=print) -> dict[str, Any]:
     trainer.train(resume=True)
     log(f"{config.stem}: {trainer.env_steps} env steps, {trainer.wall_time_s:.0f} s training wall time "
         f"(this call {time.perf_counter() - t0:.0f} s)")
-    trainer.env.close() if hasattr(trainer.env, "close") else None
+    if hasattr(trainer.env, "close"):
+        trainer.env.close()
     return {"env_steps": trainer.env_steps, "wall_time_s": trainer.wall_time_s}
 
 

@@ -440,13 +440,14 @@ class Trainer:
             return first, last
 
         first, last = fit(dc.pretrain_updates)
+        episodes_run = demos.collected
         stats = {"bc_pretrain_loss_first": first, "bc_pretrain_loss_last": last, "demo_episodes": demos.episodes,
                  "demo_success_rate": demos.success_rate}
         log(f"behaviour cloning: {dc.pretrain_updates} updates, loss {first:.4f} -> {last:.4f} "
             f"({time.perf_counter() - t0:.0f} s)")
         if dc.dagger_rounds:
             from tog_policy.policy import Policy
-            from training.demos import Demonstrations, dagger_round
+            from training.demos import dagger_round
 
             rounds = []
             weights = None
@@ -463,6 +464,7 @@ class Trainer:
 
             for k in range(dc.dagger_rounds + (1 if dc.dagger_keep_best else 0)):
                 (obs, actions, learner_success, per_cell), balanced, snapshot = run(k, weights)
+                episodes_run += dc.dagger_envs
                 if balanced > best[0]:
                     best = (balanced, snapshot, k)
                 if k == dc.dagger_rounds:  # the measurement of the final policy: no data, no training
@@ -488,6 +490,8 @@ class Trainer:
                 log(f"DAgger: kept the policy measured in round {best[2] + 1} "
                     f"(cell-balanced success {best[0]:.2f} on its round's episodes)")
         stats["bc_pretrain_s"] = time.perf_counter() - t0
+        # the demonstration and DAgger episodes are env steps of this run too
+        stats["env_steps"] = episodes_run * getattr(self.env_config, "episode_steps", 0)
         return stats
 
     def _critic_warmup(self) -> dict[str, float]:
@@ -507,12 +511,18 @@ class Trainer:
                 value_loss.backward()
                 self._value_optimizer.step()
                 losses.append(value_loss.item())
-        values, returns = st.values.flatten(), st.returns.flatten()
-        var = returns.var().item()
         return {"policy_loss": 0.0, "value_loss": float(np.mean(losses)), "entropy": 0.0, "kl": 0.0,
                 "clip_fraction": 0.0, "bc_loss": 0.0, "bc_weight": 0.0, "critic_warmup": 1.0,
-                "explained_variance": float("nan") if var == 0 else 1.0 - (returns - values).var().item() / var,
-                "learning_rate": self.optimizer.param_groups[0]["lr"], "action_std": self.model.action_std().mean().item()}
+                **self._rollout_value_stats()}
+
+    def _rollout_value_stats(self) -> dict[str, float]:
+        """Explained variance of the rollout's values, learning rate and action std (every update's row)."""
+        st = self.storage
+        values, returns = st.values.flatten(), st.returns.flatten()
+        var = returns.var().item()
+        return {"explained_variance": float("nan") if var == 0 else 1.0 - (returns - values).var().item() / var,
+                "learning_rate": self.optimizer.param_groups[0]["lr"],
+                "action_std": self.model.action_std().mean().item()}
 
     def update(self) -> dict[str, float]:
         """PPO epochs over minibatches of envs with truncated BPTT; returns loss statistics."""
@@ -580,11 +590,7 @@ class Trainer:
                     sums[key] += v
                 updates += 1
         stats = {k: v / updates for k, v in sums.items()}
-        values, returns = st.values.flatten(), st.returns.flatten()
-        var = returns.var().item()
-        stats["explained_variance"] = float("nan") if var == 0 else 1.0 - (returns - values).var().item() / var
-        stats["learning_rate"] = self.optimizer.param_groups[0]["lr"]
-        stats["action_std"] = self.model.action_std().mean().item()
+        stats.update(self._rollout_value_stats())
         stats["bc_weight"] = bc_weight
         return stats
 
@@ -765,11 +771,7 @@ class Trainer:
             self.ensure_demonstrations()  # also on resume: the BC term needs them until it decays
             if self.iteration == 0:
                 stats = self.pretrain()
-                # the demonstration and DAgger episodes are env steps of this run too
-                dc, steps = cfg.demos, getattr(self.env_config, "episode_steps", 0)
-                rounds = dc.dagger_rounds + (1 if dc.dagger_rounds and dc.dagger_keep_best else 0)
-                stats["env_steps"] = steps * (self.demos.collected + rounds * dc.dagger_envs)
-                self.env_steps += stats["env_steps"]
+                self.env_steps += stats.get("env_steps", 0)
                 (self.run_dir / "pretrain.json").write_text(json.dumps(stats, indent=2))
             self.wall_time_s += time.perf_counter() - t0  # demonstrations and BC count as training time
         log = MetricsLog(self.run_dir / "metrics.csv", keep_until=self.iteration)
