@@ -41,6 +41,10 @@ def test_experiments_train_evaluate_and_report(tmp_path, capsys):
     text = (docs / "results.md").read_text()
     assert "synthetic" in text and "| VAE synergy | 83% |" in text
     assert "not run: `make experiments ARMS=\"joint_s0 joint_s1\"`" in text
+    assert len(report["weights_sha256"]) == 64
+    assert report["validation"]["best_success_rate"] >= report["validation"]["first_success_rate"]
+    assert "## Success per object and intent" in text and "| vae_d2_s0 |" in text
+    assert "Order, ours: with the object category" in text or "Order, ours: without the object category" in text
     assert (docs / "results" / "figures" / "distance_vae_d2_s0.png").is_file()
     assert (docs / "results" / "figures" / "curves_object_category.png").is_file()
     # rerun: the arms are at their budget and their evaluations are newer than best/: nothing retrains
@@ -55,3 +59,22 @@ def test_unknown_arm_is_refused_with_the_list(tmp_path):
 
     with pytest.raises(SystemExit, match="committed arms: .*vae_d2_s0"):
         experiments.main(["--arms", "vae_d7", "--docs", str(tmp_path)])
+
+
+def _report(rate, lo, hi):
+    return {"success_rate": rate, "success_rate_ci95": [lo, hi]}
+
+
+def test_ordering_marks_overlapping_intervals_and_compares_with_the_paper():
+    rows = experiments.TABLES["action_space"][1]
+    reports = {"joint_s0": _report(0.50, 0.48, 0.52), "pca_d2_s0": _report(0.70, 0.68, 0.72),
+               "pca_d2_s1": _report(0.60, 0.58, 0.62), "vae_d2_s0": _report(0.71, 0.69, 0.73)}
+    text = experiments.ordering(rows, reports)
+    # best seed per row; PCA's CI overlaps VAE's, joint's does not overlap PCA's
+    assert text.startswith("Order, ours: VAE synergy ≈ PCA synergy > joint (16 finger joints).")
+    assert text.endswith("Same order.")
+    reports["joint_s1"] = _report(0.90, 0.88, 0.92)
+    text = experiments.ordering(rows, reports)
+    assert text.startswith("Order, ours: joint (16 finger joints) > VAE synergy ≈ PCA synergy.")
+    assert "The order differs" in text
+    assert experiments.ordering(rows, {"joint_s0": _report(0.5, 0.4, 0.6)}) is None

@@ -126,10 +126,14 @@ def publish_arm(name: str, run_dir: Path, docs: Path) -> None:
     data["arm"] = name
     data["config"] = f"training/configs/experiments/{name}.yaml"
     data["checkpoint"] = f"runs/experiments/{name}/best (not committed; rerun: make experiments ARMS={name})"
-    (docs / "results" / "arms" / f"{name}.json").write_text(json.dumps(data, indent=2))
     figure = run_dir / "evaluation" / "distance_to_targets.png"
     if figure.is_file():
         shutil.copy2(figure, docs / "results" / "figures" / f"distance_{name}.png")
+    data.update(_imitation_and_validation(run_dir, data.get("training", {}).get("iteration")))
+    weights = run_dir / "best" / "model.safetensors"
+    if weights.is_file():
+        data["weights_sha256"] = _sha256(weights)
+    (docs / "results" / "arms" / f"{name}.json").write_text(json.dumps(data, indent=2))
     curve = run_dir / "metrics.csv"
     if curve.is_file():
         (docs / "results" / "curves").mkdir(parents=True, exist_ok=True)
@@ -141,6 +145,52 @@ def publish_arm(name: str, run_dir: Path, docs: Path) -> None:
             writer.writeheader()
             for r in rows:
                 writer.writerow({k: r.get(k, "") for k in keep})
+
+
+def _sha256(path: Path) -> str:
+    import hashlib
+
+    return hashlib.sha256(path.read_bytes()).hexdigest()
+
+
+def _float(x: str | None) -> float | None:
+    try:
+        v = float(x)  # type: ignore[arg-type]
+    except (TypeError, ValueError):
+        return None
+    return None if np.isnan(v) else v
+
+
+def _imitation_and_validation(run_dir: Path, chosen_iteration: int | None) -> dict[str, Any]:
+    """What the imitation phase reached and what validation chose, from the run's own records.
+
+    ``imitation``: the scripted demonstrator's success in the arm's action space and the cloned
+    policy's success in the last DAgger round (``pretrain.json``). ``validation``: the first
+    validation's success (after imitation and the critic warm-up, before PPO moves the actor
+    much), the best one and the chosen checkpoint's (``metrics.csv``)."""
+    out: dict[str, Any] = {}
+    pretrain = run_dir / "pretrain.json"
+    if pretrain.is_file():
+        p = json.loads(pretrain.read_text())
+        rounds = p.get("dagger_rounds") or []
+        out["imitation"] = {
+            "demonstrator_success_rate": p.get("demo_success_rate"),
+            "dagger_rounds": sum(1 for r in rounds if not r.get("measurement_only")),
+            "last_dagger_learner_success": rounds[-1]["learner_success"] if rounds else None,
+            "env_steps": p.get("env_steps"),
+            "wall_time_s": p.get("bc_pretrain_s"),
+        }
+    metrics = run_dir / "metrics.csv"
+    if metrics.is_file():
+        with metrics.open() as f:
+            val = [(int(r["iteration"]), _float(r.get("val_success_rate"))) for r in csv.DictReader(f)
+                   if "iteration" in r and _float(r.get("val_success_rate")) is not None]
+        if val:
+            chosen = [v for it, v in val if it == chosen_iteration]
+            out["validation"] = {"first_iteration": val[0][0], "first_success_rate": val[0][1],
+                                 "best_success_rate": max(v for _, v in val),
+                                 "chosen_success_rate": chosen[0] if chosen else None}
+    return out
 
 
 # ---------------------------------------------------------------------------------------------
@@ -182,6 +232,100 @@ def _row_cells(row: Row, reports: dict[str, dict]) -> list[str]:
         _num(rb.get("posture_distance_to_human")),
         steps,
     ]
+
+
+ARM_ORDER = ("joint_s0", "joint_s1", "pca_d2_s0", "pca_d2_s1", "vae_d1", "vae_d2_s0", "vae_d2_s1", "vae_d3",
+             "vae_d4", "vae_d5", "vae_d2_no_category")
+
+
+def _ordered(reports: dict[str, dict]) -> list[str]:
+    known = [a for a in ARM_ORDER if a in reports]
+    return known + sorted(a for a in reports if a not in ARM_ORDER)
+
+
+def ordering(rows: tuple[Row, ...], reports: dict[str, dict]) -> str | None:
+    """Our order of a table's rows (best seed's success; ">" where the 95% intervals are disjoint,
+    "≈" where they overlap) next to the paper's order of the same rows."""
+    ours = []
+    for row in rows:
+        have = [a for a in row.arms if a in reports]
+        if have:
+            best = max(have, key=lambda a: reports[a]["success_rate"])
+            r = reports[best]
+            ci = r.get("success_rate_ci95") or [r["success_rate"], r["success_rate"]]
+            ours.append((r["success_rate"], ci, row))
+    if len(ours) < 2:
+        return None
+    ours.sort(key=lambda t: -t[0])
+    text = ours[0][2].label
+    for (_, ci_above, _), (_, ci_below, row) in zip(ours, ours[1:]):
+        text += (" > " if ci_below[1] < ci_above[0] else " ≈ ") + row.label
+    paper = sorted((t[2] for t in ours), key=lambda row: -row.paper_success)
+    same = [t[2].label for t in ours] == [row.label for row in paper]
+    return (f"Order, ours: {text}. The paper's, same rows: "
+            + " > ".join(f"{row.label} ({100 * row.paper_success:.0f}%)" for row in paper)
+            + (". Same order." if same else ". The order differs (discussed in the issue-8 closing note)."))
+
+
+def _cells_table(reports: dict[str, dict]) -> list[str]:
+    arms = _ordered(reports)
+    if not arms:
+        return []
+    cells = list(next(iter(reports.values())).get("cells", {}))
+    lines = ["## Success per object and intent", "",
+             "| arm | all | " + " | ".join(cells) + " |", "|" + "---|" * (len(cells) + 2)]
+    for a in arms:
+        c = reports[a].get("cells", {})
+        lines.append(f"| {a} | {_pct(reports[a]['success_rate'])} | "
+                     + " | ".join(_pct(c.get(k, {}).get("success_rate")) for k in cells) + " |")
+    return lines + [""]
+
+
+def _imitation_table(reports: dict[str, dict]) -> list[str]:
+    arms = [a for a in _ordered(reports) if "imitation" in reports[a] or "validation" in reports[a]]
+    if not arms:
+        return []
+    lines = ["## Where each arm's success comes from: imitation, then PPO fine-tuning", "",
+             "The scripted demonstrator acts in the arm's own action space, so its success bounds what "
+             "cloning it can give. Validation success (stochastic seeds of the validation range, "
+             "`validation_trials` per check) after imitation is the first check, after the critic warm-up; "
+             "the chosen checkpoint is the best check.", "",
+             "| arm | scripted demonstrator | cloned policy, last DAgger round | first validation | "
+             "best validation | evaluation of the chosen checkpoint | chosen at iteration |",
+             "|" + "---|" * 7]
+    for a in arms:
+        r = reports[a]
+        im, va = r.get("imitation", {}), r.get("validation", {})
+        lines.append(f"| {a} | {_pct(im.get('demonstrator_success_rate'))} | "
+                     f"{_pct(im.get('last_dagger_learner_success'))} | "
+                     f"{_pct(va.get('first_success_rate'))} (it {va.get('first_iteration', 'n/a')}) | "
+                     f"{_pct(va.get('best_success_rate'))} | {_pct(r['success_rate'])} | "
+                     f"{r.get('training', {}).get('iteration', 'n/a')} |")
+    return lines + [""]
+
+
+def _reproduction(reports: dict[str, dict], shipped: dict, shipped_dir: Path) -> str:
+    """Does the ``vae_d2_s0`` arm (the shipped config, same seed) reproduce the shipped policy?"""
+    arm = reports.get("vae_d2_s0")
+    if arm is None:
+        return "The `vae_d2_s0` arm has not run yet, so the shipped run's reproduction is not checked."
+    same_eval = arm.get("trials") == shipped.get("trials") and arm.get("seed") == shipped.get("seed")
+    cells = {k: v.get("success_rate") for k, v in arm.get("cells", {}).items()}
+    shipped_cells = {k: v.get("success_rate") for k, v in shipped.get("cells", {}).items()}
+    weights = shipped_dir / "model.safetensors"
+    sha = arm.get("weights_sha256")
+    if sha and weights.is_file():
+        same_weights = sha == _sha256(weights)
+        weights_text = ("its chosen checkpoint's weights are byte-identical to the shipped ones (sha256)"
+                        if same_weights else "its chosen checkpoint's weights differ from the shipped ones")
+    else:
+        weights_text = "its weights were not hashed"
+    if same_eval and cells == shipped_cells:
+        verdict = "The `vae_d2_s0` arm reproduces the shipped policy: the same success in every cell of the same 6000 trials"
+    else:
+        verdict = (f"The `vae_d2_s0` arm does not reproduce the shipped policy exactly: success "
+                   f"{_pct(arm['success_rate'])} against {_pct(shipped['success_rate'])}")
+    return f"{verdict}, and {weights_text}."
 
 
 def plot_curves(docs: Path, table: str) -> str | None:
@@ -277,6 +421,9 @@ def write_results(docs: Path = DOCS_DIR, arms: dict[str, Path] | None = None) ->
             paper = f"{100 * row.paper_success:.0f}%" + (f" ({row.paper_note})" if row.paper_note else "")
             lines.append(f"| {row.label} | {paper} | " + " | ".join(cells) + " |")
         lines.append("")
+        order = ordering(rows, reports)
+        if order:
+            lines += [order, ""]
         curve = plot_curves(docs, key)
         if curve:
             lines += [f"![training curves: {title}](results/{curve})", ""]
@@ -285,16 +432,21 @@ def write_results(docs: Path = DOCS_DIR, arms: dict[str, Path] | None = None) ->
         fig = docs / "results" / "figures" / f"distance_{arm}.png"
         lines.append(f"![{arm}](results/figures/distance_{arm}.png)" if fig.is_file() else f"- {arm}: not run yet.")
     lines.append("")
+    lines += _cells_table(reports)
+    lines += _imitation_table(reports)
     shipped = SHIPPED_POLICY / "evaluation" / "evaluation.json"
     if shipped.is_file():
         s = json.loads(shipped.read_text())
         t = s.get("training", {})
         lines += ["## The shipped policy", "",
-                  f"`training/configs/default.yaml`, {t.get('env_steps', 0) / 1e6:.1f} M env steps, "
+                  f"`training/configs/default.yaml`, chosen at {t.get('env_steps', 0) / 1e6:.1f} M env steps, "
                   f"{t.get('wall_time_s', 0) / 3600:.2f} h: success {_pct(s['success_rate'])}"
                   f"{_ci(s.get('success_rate_ci95'))}, intent accuracy {_num(s.get('intent_accuracy'))}, "
                   f"posture distance {_num(s.get('posture_distance_to_human'))} rad "
-                  f"({s['trials']} trials). The `vae_d2_s0` arm is the same config at the arms' budget.", ""]
+                  f"({s['trials']} trials); the checkpoint chosen on validation in a run of the full "
+                  "2 M env-step budget. The `vae_d2_s0` arm is the same config and seed at the same budget, so "
+                  "training is deterministic exactly when that arm is the shipped policy. "
+                  + _reproduction(reports, s, SHIPPED_POLICY), ""]
     missing = [a for a in arms if a not in reports]
     lines += ["## Arms", "", f"{len(arms) - len(missing)} of {len(arms)} arms have an evaluation report "
               "(`docs/results/arms/<arm>.json`)."]
