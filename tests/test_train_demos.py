@@ -110,6 +110,28 @@ def test_sweep_reports_a_choice_per_cell():
     assert 0.0 <= out["flashlight/use"]["task_success"] <= 1.0
 
 
+def test_sweep_refines_weak_cells_on_the_wide_grid_and_keeps_the_better(tmp_path, capsys):
+    import json
+
+    import yaml
+
+    from training.sweep_scripted import WIDE_ALONG_ACROSS, WIDE_HEIGHT, main, sweep
+
+    narrow = sweep("grasp", ENV, [("flashlight", "use")], [0.0], [0.0], [-0.008], seeds=1, threads=1)
+    config = tmp_path / "arm.yaml"
+    config.write_text(yaml.safe_dump({"env_kind": "grasp", "env": ENV, "physics_threads": 1}))
+    main(["--config", str(config), "--cells", "flashlight/use", "--along", "0", "--across", "0",
+          "--height", "-0.008", "--seeds", "1", "--refine-below", "1.01"])  # every score is below 1.01
+    captured = capsys.readouterr()
+    row = json.loads(captured.out)["flashlight/use"]
+    assert row["task_success"] >= narrow["flashlight/use"]["task_success"]
+    if row.get("grid") == "wide":
+        assert row["offsets"][0] in WIDE_ALONG_ACROSS and row["offsets"][2] in WIDE_HEIGHT
+    else:
+        assert row["offsets"] == [0.0, 0.0, -0.008]
+    assert "scripted_offsets:" in captured.err and "flashlight/use: " in captured.err
+
+
 def test_train_counts_the_demonstration_and_dagger_episodes_as_env_steps(tmp_path):
     import json
 

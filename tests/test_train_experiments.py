@@ -78,3 +78,18 @@ def test_ordering_marks_overlapping_intervals_and_compares_with_the_paper():
     assert text.startswith("Order, ours: joint (16 finger joints) > VAE synergy ≈ PCA synergy.")
     assert "The order differs" in text
     assert experiments.ordering(rows, {"joint_s0": _report(0.5, 0.4, 0.6)}) is None
+
+
+def test_demonstrator_check_runs_the_arms_scripted_grasp_and_is_reused(tmp_path):
+    arm = experiments.ARMS_DIR / "joint_s0.yaml"
+    data = experiments.demonstrator_check(arm, tmp_path, per_cell=1)
+    assert data["seeds_per_cell"] == 1 and len(data["cells"]) == 6
+    assert all(v in (0.0, 1.0) for v in data["cells"].values())
+    assert abs(data["task_success"] - sum(data["cells"].values()) / 6) < 1e-9
+    saved = tmp_path / "evaluation" / "demonstrator_check.json"
+    stamp = saved.stat().st_mtime
+    assert experiments.demonstrator_check(arm, tmp_path, per_cell=1) == data
+    assert saved.stat().st_mtime == stamp
+    toy = tmp_path / "toy.yaml"
+    toy.write_text(yaml.safe_dump(TOY_ARM))
+    assert experiments.demonstrator_check(toy, tmp_path / "toy") is None

@@ -11,7 +11,9 @@ policy's ``default.yaml``, with its budget: 2 M env steps, demonstrations includ
 2. evaluate the arm's ``best/`` checkpoint, the one chosen on validation seeds during training
    (never on evaluation seeds), with the evaluation harness (``training.evaluate``: 6000
    trials, 1000 per object x intent); an evaluation newer than its checkpoint is reused;
-3. copy the arm's report (without per-trial arrays) to ``docs/results/arms/<arm>.json`` and
+3. check the arm's scripted demonstrator (its action space, its swept offsets) on 40 fresh seeds
+   per cell, so the report can tell the demonstrator's share of the arm's success from learning's;
+4. copy the arm's report (without per-trial arrays) to ``docs/results/arms/<arm>.json`` and
    its distance-to-target figure to ``docs/results/figures/``.
 Then ``docs/results.md`` is regenerated from the reports on disk: the paper's three tables side
 by side with ours (95% intervals, intent accuracy, posture distance to the human grasps), the
@@ -115,7 +117,34 @@ def evaluate_arm(run_dir: Path, trials: int, seed: int, num_envs: int, log=print
     return report
 
 
-def publish_arm(name: str, run_dir: Path, docs: Path) -> None:
+DEMONSTRATOR_SEEDS_PER_CELL = 40
+
+
+def demonstrator_check(config: Path, run_dir: Path, per_cell: int = DEMONSTRATOR_SEEDS_PER_CELL) -> dict | None:
+    """The arm's scripted demonstrator (its action space, its offsets) on fresh seeds: task success
+    per cell (``training.sweep_scripted.check``); kept in the run's evaluation/ and reused. None when
+    the arm has no scripted demonstrator."""
+    from training.ppo import load_train_config
+
+    cfg = load_train_config(config)
+    if cfg.env_kind != "grasp" or cfg.demos.source != "scripted":
+        return None
+    path = run_dir / "evaluation" / "demonstrator_check.json"
+    if path.is_file():
+        data = json.loads(path.read_text())
+        if data.get("seeds_per_cell") == per_cell:
+            return data
+    from tog_sim.constants import INTENTS
+    from tog_sim.objects import OBJECT_NAMES
+    from training.sweep_scripted import check
+
+    data = check(cfg, [(o, i) for o in OBJECT_NAMES for i in INTENTS], per_cell, cfg.physics_threads)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    path.write_text(json.dumps(data, indent=2))
+    return data
+
+
+def publish_arm(name: str, run_dir: Path, docs: Path, demonstrator: dict | None = None) -> None:
     """Copy an arm's evaluation report, figure and training curve (not its checkpoint) under docs/results/."""
     report = run_dir / "evaluation" / "evaluation.json"
     if not report.is_file():
@@ -130,6 +159,8 @@ def publish_arm(name: str, run_dir: Path, docs: Path) -> None:
     if figure.is_file():
         shutil.copy2(figure, docs / "results" / "figures" / f"distance_{name}.png")
     data.update(_imitation_and_validation(run_dir, data.get("training", {}).get("iteration")))
+    if demonstrator is not None:
+        data["demonstrator_check"] = demonstrator
     weights = run_dir / "best" / "model.safetensors"
     if weights.is_file():
         data["weights_sha256"] = _sha256(weights)
@@ -234,7 +265,7 @@ def _row_cells(row: Row, reports: dict[str, dict]) -> list[str]:
     ]
 
 
-ARM_ORDER = ("joint_s0", "joint_s1", "pca_d2_s0", "pca_d2_s1", "vae_d1", "vae_d2_s0", "vae_d2_s1", "vae_d3",
+ARM_ORDER = ("joint_s0", "joint_s1", "joint_s0_vae_offsets", "pca_d2_s0", "pca_d2_s1", "vae_d1", "vae_d2_s0", "vae_d2_s1", "vae_d3",
              "vae_d4", "vae_d5", "vae_d2_no_category")
 
 
@@ -286,21 +317,36 @@ def _imitation_table(reports: dict[str, dict]) -> list[str]:
     if not arms:
         return []
     lines = ["## Where each arm's success comes from: imitation, then PPO fine-tuning", "",
-             "The scripted demonstrator acts in the arm's own action space, so its success bounds what "
-             "cloning it can give. Validation success (stochastic seeds of the validation range, "
-             "`validation_trials` per check) after imitation is the first check, after the critic warm-up; "
-             "the chosen checkpoint is the best check.", "",
-             "| arm | scripted demonstrator | cloned policy, last DAgger round | first validation | "
-             "best validation | evaluation of the chosen checkpoint | chosen at iteration |",
-             "|" + "---|" * 7]
+             "The scripted demonstrator acts in the arm's own action space, so its success roughly bounds "
+             "what cloning it gives. Validation: deterministic actions on the validation seeds "
+             "(`validation_trials`, 20 per cell) every `validation_every` iterations. With the shipped "
+             "settings the first check (iteration 25) falls inside the critic warm-up (30 iterations, actor "
+             "frozen), so it measures the cloned policy before PPO; the chosen checkpoint is the best check "
+             "(task success first).", "",
+             "| arm | scripted demonstrator: success while collecting | its task success, fresh seeds | "
+             "cloned policy, last DAgger round | first validation | best validation | "
+             "evaluation of the chosen checkpoint | chosen at iteration |",
+             "|" + "---|" * 8]
     for a in arms:
         r = reports[a]
         im, va = r.get("imitation", {}), r.get("validation", {})
         lines.append(f"| {a} | {_pct(im.get('demonstrator_success_rate'))} | "
+                     f"{_pct(r.get('demonstrator_check', {}).get('task_success'))} | "
                      f"{_pct(im.get('last_dagger_learner_success'))} | "
                      f"{_pct(va.get('first_success_rate'))} (it {va.get('first_iteration', 'n/a')}) | "
                      f"{_pct(va.get('best_success_rate'))} | {_pct(r['success_rate'])} | "
                      f"{r.get('training', {}).get('iteration', 'n/a')} |")
+    checked = [a for a in arms if "demonstrator_check" in reports[a]]
+    if checked:
+        cells = list(reports[checked[0]]["demonstrator_check"]["cells"])
+        n = reports[checked[0]]["demonstrator_check"]["seeds_per_cell"]
+        lines += ["", f"The scripted demonstrator per cell (task success: lifted, and closer to the commanded "
+                  f"intent's target; {n} fresh seeds per cell, `python -m training.sweep_scripted --config "
+                  "<arm config> --check N`):", "",
+                  "| arm | all | " + " | ".join(cells) + " |", "|" + "---|" * (len(cells) + 2)]
+        for a in checked:
+            d = reports[a]["demonstrator_check"]
+            lines.append(f"| {a} | {_pct(d['task_success'])} | " + " | ".join(_pct(d["cells"].get(c)) for c in cells) + " |")
     return lines + [""]
 
 
@@ -409,7 +455,16 @@ def write_results(docs: Path = DOCS_DIR, arms: dict[str, Path] | None = None) ->
         "fine-tuning, with the checkpoint chosen on validation seeds. So these tables compare how well each",
         "action space and latent dimension carries that recipe, not PPO from scratch as in the paper: on 2",
         "CPU cores PPO from scratch lifted nothing in 4.3 M env steps (`docs/training.md`). Arms without a",
-        "learned synergy (joint) clone the scripted grasp's hand-tuned joint postures directly.",
+        "learned synergy (joint) clone the scripted grasp's hand-tuned joint postures directly; the",
+        "synergy arms close the hand at the latent whose decoded posture is nearest to them.",
+        "",
+        "**Each arm's demonstrator is tuned in its own action space.** The scripted grasp's per-part",
+        "offsets are swept for each action space by the same procedure that tuned the shipped config's",
+        "(`python -m training.sweep_scripted --config <arm> --refine-below 0.75`: a 5 x 5 x 3 grid, 4 seeds",
+        "per point, and a wide 7 x 7 x 4 grid for cells below 0.75), and written into the arm's config.",
+        "Because cloning cannot do much better than its demonstrator, an arm's result is partly its",
+        "demonstrator's: the table \"Where each arm's success comes from\" below separates the two, and",
+        "`joint_s0_vae_offsets` (the joint arm with the VAE's offsets) measures how much tuning alone moves it.",
         "",
     ]
     header = ("| {} | paper success | our success, best seed [95% CI] | per seed | intent accuracy | "
@@ -481,7 +536,7 @@ def main(argv: list[str] | None = None) -> None:
             if not args.no_train:
                 train_arm(arms[name], run_dir)
             if evaluate_arm(run_dir, args.trials, args.seed, args.num_envs) is not None:
-                publish_arm(name, run_dir, args.docs)
+                publish_arm(name, run_dir, args.docs, demonstrator_check(arms[name], run_dir))
     path = write_results(args.docs, arms)
     reports = _load_reports(args.docs)
     print(json.dumps({"results": str(path), "arms_reported": sorted(reports),

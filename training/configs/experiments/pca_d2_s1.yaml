@@ -5,3 +5,14 @@ base: ../default.yaml
 env:
   hand_action_mode: pca
 seed: 1
+demos:
+  # The scripted demonstrator's offsets swept in this arm's own action space, as the shipped
+  # config's were in its (same procedure, sweep seeds 900000 on):
+  #   python -m training.sweep_scripted --config training/configs/experiments/pca_d2_s0.yaml --refine-below 0.75
+  scripted_offsets:
+    hammer/use: [0, -0.02, -0.02]       # sweep score 1.00, neighbourhood 1.00
+    hammer/handoff: [-0.02, 0.01, -0.02]  # sweep score 1.00, neighbourhood 0.89
+    flashlight/use: [-0.02, 0.01, -0.02]  # sweep score 1.00, neighbourhood 1.00
+    flashlight/handoff: [0, -0.02, -0.02]  # sweep score 1.00, neighbourhood 1.00
+    light_bulb/use: [0.02, -0.02, -0.02]  # sweep score 1.00, neighbourhood 1.00
+    light_bulb/handoff: [-0.03, -0.01, -0.025]  # sweep score 0.25, neighbourhood 0.06 (wide grid)

@@ -5,3 +5,14 @@ base: ../default.yaml
 env:
   stand_in_latent_dim: 3
 seed: 0
+demos:
+  # The scripted demonstrator's offsets swept in this arm's own action space, as the shipped
+  # config's were in its (same procedure, sweep seeds 900000 on):
+  #   python -m training.sweep_scripted --config training/configs/experiments/vae_d3.yaml --refine-below 0.75
+  scripted_offsets:
+    hammer/use: [0, -0.02, -0.02]       # sweep score 1.00, neighbourhood 1.00
+    hammer/handoff: [0, 0, -0.02]       # sweep score 1.00, neighbourhood 0.53
+    flashlight/use: [-0.02, -0.02, -0.02]  # sweep score 1.00, neighbourhood 1.00
+    flashlight/handoff: [0, -0.02, -0.02]  # sweep score 1.00, neighbourhood 1.00
+    light_bulb/use: [0.02, 0.01, -0.012]  # sweep score 1.00, neighbourhood 0.44
+    light_bulb/handoff: [0.02, -0.03, -0.025]  # sweep score 0.50, neighbourhood 0.11 (wide grid)
