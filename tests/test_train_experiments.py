@@ -52,6 +52,17 @@ def test_experiments_train_evaluate_and_report(tmp_path, capsys):
     experiments.main(argv)
     assert (runs / "vae_d2_s0" / "evaluation" / "evaluation.json").stat().st_mtime == stamp
     capsys.readouterr()
+    # the arm's config changes (another seed): its run is refused, not resumed or reused, and kept
+    (arms / "vae_d2_s0.yaml").write_text("base: base.yml\nseed: 5\n")
+    import pytest
+
+    with pytest.raises(SystemExit, match="1 arm"):
+        experiments.main(argv)
+    printed = capsys.readouterr().out
+    assert "vae_d2_s0: skipped:" in printed and "seed: 0 -> 5" in printed and "move or delete" in printed
+    assert json.loads(printed.strip().splitlines()[-1])["refused"] == ["vae_d2_s0"]
+    assert (runs / "vae_d2_s0" / "evaluation" / "evaluation.json").stat().st_mtime == stamp
+    assert yaml.safe_load((runs / "vae_d2_s0" / "train.yaml").read_text())["seed"] == 0
 
 
 def test_unknown_arm_is_refused_with_the_list(tmp_path):

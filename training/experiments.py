@@ -82,10 +82,42 @@ def arm_configs(arms_dir: Path = ARMS_DIR) -> dict[str, Path]:
 # ---------------------------------------------------------------------------------------------
 # Training and evaluation of one arm
 # ---------------------------------------------------------------------------------------------
+class ArmConfigChanged(RuntimeError):
+    """An arm's run directory was trained from another config than the arm's committed one."""
+
+
+def _differences(old: Any, new: Any, prefix: str = "") -> list[str]:
+    if isinstance(old, dict) and isinstance(new, dict):
+        out = []
+        for key in sorted(set(old) | set(new), key=str):
+            out += _differences(old.get(key), new.get(key), f"{prefix}{key}.")
+        return out
+    return [] if old == new else [f"{prefix.rstrip('.')}: {old!r} -> {new!r}"]
+
+
+def check_run_config(config: Path, run_dir: Path) -> None:
+    """Refuse to resume ``run_dir`` when the arm's config no longer resolves to what trained it
+    (``run_dir/train.yaml``): a resumed or reused run would then report numbers of another config."""
+    from tog_sim.config import to_dict
+    from training.ppo import load_train_config
+
+    saved = run_dir / "train.yaml"
+    if not saved.is_file():
+        return
+    diffs = _differences(to_dict(load_train_config(saved)), to_dict(load_train_config(config)))
+    if diffs:
+        shown = "; ".join(diffs[:4]) + (f"; and {len(diffs) - 4} more" if len(diffs) > 4 else "")
+        raise ArmConfigChanged(
+            f"{run_dir} was trained from another config than {config.name} ({shown}). Nothing was "
+            f"changed: move or delete {run_dir} to retrain the arm, or restore its config.")
+
+
 def train_arm(config: Path, run_dir: Path, log=print) -> dict[str, Any]:
-    """Train (or resume) one arm up to its budget; returns the run's training figures."""
+    """Train (or resume) one arm up to its budget; returns the run's training figures.
+    Raises ``ArmConfigChanged`` when the run directory holds a run of another config."""
     from training.ppo import Trainer, load_train_config
 
+    check_run_config(config, run_dir)
     cfg = load_train_config(config)
     trainer = Trainer(cfg, run_dir)
     t0 = time.perf_counter()
@@ -530,17 +562,29 @@ def main(argv: list[str] | None = None) -> None:
     unknown = [a for a in chosen if a not in arms]
     if unknown:
         raise SystemExit(f"unknown arm(s) {', '.join(unknown)}; committed arms: {', '.join(arms)}")
+    refused = {}
     if not args.report_only:
         for name in chosen:
             run_dir = args.runs / name
-            if not args.no_train:
-                train_arm(arms[name], run_dir)
+            try:
+                if args.no_train:
+                    check_run_config(arms[name], run_dir)
+                else:
+                    train_arm(arms[name], run_dir)
+            except ArmConfigChanged as err:
+                print(f"{name}: skipped: {err}", flush=True)
+                refused[name] = str(err)
+                continue
             if evaluate_arm(run_dir, args.trials, args.seed, args.num_envs) is not None:
                 publish_arm(name, run_dir, args.docs, demonstrator_check(arms[name], run_dir))
     path = write_results(args.docs, arms)
     reports = _load_reports(args.docs)
     print(json.dumps({"results": str(path), "arms_reported": sorted(reports),
-                      "success_rate": {a: r["success_rate"] for a, r in reports.items()}}))
+                      "success_rate": {a: r["success_rate"] for a, r in reports.items()},
+                      "refused": sorted(refused)}))
+    if refused:
+        raise SystemExit(f"{len(refused)} arm(s) refused (their run directories hold runs of another config): "
+                         + ", ".join(sorted(refused)))
 
 
 if __name__ == "__main__":
