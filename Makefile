@@ -29,7 +29,15 @@ help:
 	@echo "make bench-sim / bench-train / bench-decode / bench-graph   benchmarks (print JSON last)"
 	@echo "make clean   remove the venv and the workspace build"
 
-setup: $(VENV)/.tog-installed $(VENV)/.tog-cmake-fixed $(VENV)/bin/ros2 $(WS)/install/.tog-built
+setup: $(VENV)/.tog-installed $(VENV)/.tog-cmake-fixed $(VENV)/bin/ros2 $(WS)/install/.tog-built $(VENV)/.tog-osmesa
+
+# The sim's camera renders offscreen with Debian's libosmesa6 (tog_sim.offscreen): installed here
+# where apt can (root); without it the sim runs with its camera off and says so.
+$(VENV)/.tog-osmesa: $(VENV)/.tog-installed
+	@dpkg -s libosmesa6 >/dev/null 2>&1 || { [ "$$(id -u)" = 0 ] && command -v apt-get >/dev/null && \
+		apt-get update -qq && apt-get install -y -qq libosmesa6 >/dev/null; } || \
+		echo "tog: libosmesa6 is missing and could not be installed: the sim's camera stays off (apt-get install libosmesa6)"
+	@dpkg -s libosmesa6 >/dev/null 2>&1 && touch $@ || true
 
 $(VENV)/.tog-installed: requirements.txt
 	@command -v $(PYTHON) >/dev/null || { echo "tog needs $(PYTHON) (the ROS 2 Jazzy wheels are built for CPython 3.11)"; exit 1; }
@@ -77,7 +85,6 @@ TRIALS ?= 6000
 SEED ?= 0
 
 render: setup
-	@dpkg -s libosmesa6 >/dev/null 2>&1 || { apt-get update -qq && apt-get install -y -qq libosmesa6; }
 	$(ENV) && MUJOCO_GL=osmesa PYOPENGL_PLATFORM=osmesa python scripts/render_scene.py --out docs/scene.png
 
 synergy: setup

@@ -1,5 +1,6 @@
 """Every committed training config loads; unknown keys are rejected with the valid ones listed."""
 
+import dataclasses
 from pathlib import Path
 
 import pytest
@@ -53,9 +54,16 @@ def test_experiment_arms_differ_from_the_shipped_config_only_where_they_say():
     root = Path(__file__).resolve().parents[1] / "training" / "configs"
     default = load_train_config(root / "default.yaml")
     arms = sorted((root / "experiments").glob("*.yaml"))
-    assert len(arms) == 11
+    assert len(arms) == 12  # the paper's 11 arms and the joint arm's demonstrator-tuning control
+    offsets = {}
     for arm in arms:
         cfg = load_train_config(arm)
         assert cfg.total_env_steps == default.total_env_steps <= 10_000_000  # one budget, at most 10 M (issue 8)
         assert cfg.ppo == default.ppo and cfg.network == default.network
         assert cfg.env["reward"] == default.env["reward"] and cfg.num_envs == default.num_envs
+        # the demonstrator differs only in its offsets, swept in the arm's own action space
+        assert dataclasses.replace(cfg.demos, scripted_offsets=default.demos.scripted_offsets) == default.demos
+        offsets[arm.stem] = cfg.demos.scripted_offsets
+    assert offsets["joint_s0"] == offsets["joint_s1"] != offsets["joint_s0_vae_offsets"]
+    assert offsets["joint_s0_vae_offsets"] == offsets["vae_d2_s0"] == default.demos.scripted_offsets
+    assert offsets["pca_d2_s0"] == offsets["pca_d2_s1"] != offsets["vae_d2_s0"]

@@ -3,13 +3,13 @@
 Renders the workspace camera (robot, table, the three objects) 4.5 s into the scripted grasp
 of the hammer by its handle (no spawn noise), so the picture shows the hammer lifted in the hand. Needs an OpenGL backend: on these machines
 ``MUJOCO_GL=osmesa`` (Debian package libosmesa6) or ``MUJOCO_GL=egl`` where a GPU exists;
-this module defaults MUJOCO_GL to osmesa when it is unset.
+this module defaults MUJOCO_GL to osmesa when it is unset and libOSMesa is installed
+(``tog_sim.offscreen``).
 """
 
 from __future__ import annotations
 
 import argparse
-import os
 from pathlib import Path
 
 import numpy as np
@@ -24,7 +24,10 @@ def render_scene(
     intent: str = "use",
 ) -> Path:
     """Run the scripted grasp for ``seconds`` of sim time and write a PNG of the workspace camera."""
-    os.environ.setdefault("MUJOCO_GL", "osmesa")
+    from .offscreen import INSTALL_HINT, default_offscreen_gl
+
+    if default_offscreen_gl() is None:
+        raise RuntimeError(f"no offscreen OpenGL for the picture: {INSTALL_HINT}")
     import matplotlib
 
     matplotlib.use("Agg")

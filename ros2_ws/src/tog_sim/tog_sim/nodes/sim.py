@@ -25,13 +25,12 @@ like a missing one. The node never dies on bad input.
 
 from __future__ import annotations
 
-import os
+from tog_sim.offscreen import INSTALL_HINT, default_offscreen_gl
 
-os.environ.setdefault("MUJOCO_GL", "osmesa")  # offscreen camera on CPU-only machines (Debian libosmesa6)
-os.environ.setdefault("PYOPENGL_PLATFORM", os.environ["MUJOCO_GL"])
+default_offscreen_gl()  # before mujoco is imported: osmesa for the camera where libOSMesa is installed
 
-import functools  # noqa: E402
-import io  # noqa: E402
+import functools
+import io
 import json
 import sys
 import threading
@@ -215,8 +214,7 @@ class SimNode(Node):
         try:
             renderer = mujoco.Renderer(self.sim.model, height, width)
         except Exception as exc:  # noqa: BLE001 - any GL failure means: no camera, and say why
-            self.get_logger().warning(f"camera off: offscreen rendering failed ({exc}); install libosmesa6 "
-                                      "or set MUJOCO_GL=egl")
+            self.get_logger().warning(f"camera off: offscreen rendering failed ({exc}); {INSTALL_HINT}")
             return None
         every = max(1, round(1e9 / self.period_ns / self.camera_hz))
         return renderer, self.create_publisher(CompressedImage, CAMERA_IMAGE, RELIABLE), every
