@@ -44,7 +44,8 @@ def test_experiments_train_evaluate_and_report(tmp_path, capsys):
     assert len(report["weights_sha256"]) == 64
     assert report["validation"]["best_success_rate"] >= report["validation"]["first_success_rate"]
     assert "## Success per object and intent" in text and "| vae_d2_s0 |" in text
-    assert "Order, ours: with the object category" in text or "Order, ours: without the object category" in text
+    assert "Order by success, ours: with the object category" in text or "Order by success, ours: without" in text
+    assert "Order by task success (lifted and at the commanded intent's target), ours: " in text
     assert (docs / "results" / "figures" / "distance_vae_d2_s0.png").is_file()
     assert (docs / "results" / "figures" / "curves_object_category.png").is_file()
     # rerun: the arms are at their budget and their evaluations are newer than best/: nothing retrains
@@ -82,13 +83,23 @@ def test_ordering_marks_overlapping_intervals_and_compares_with_the_paper():
                "pca_d2_s1": _report(0.60, 0.58, 0.62), "vae_d2_s0": _report(0.71, 0.69, 0.73)}
     text = experiments.ordering(rows, reports)
     # best seed per row; PCA's CI overlaps VAE's, joint's does not overlap PCA's
-    assert text.startswith("Order, ours: VAE synergy ≈ PCA synergy > joint (16 finger joints).")
+    assert text.startswith("Order by success, ours: VAE synergy ≈ PCA synergy > joint (16 finger joints).")
     assert text.endswith("Same order.")
     reports["joint_s1"] = _report(0.90, 0.88, 0.92)
     text = experiments.ordering(rows, reports)
-    assert text.startswith("Order, ours: joint (16 finger joints) > VAE synergy ≈ PCA synergy.")
+    assert text.startswith("Order by success, ours: joint (16 finger joints) > VAE synergy ≈ PCA synergy.")
     assert "The order differs" in text
     assert experiments.ordering(rows, {"joint_s0": _report(0.5, 0.4, 0.6)}) is None
+    # joint ≈ PCA with joint on top does not contradict the paper's PCA > joint
+    text = experiments.ordering(rows, {"joint_s0": _report(0.71, 0.69, 0.73), "pca_d2_s0": _report(0.70, 0.68, 0.72)})
+    assert text.endswith("Consistent with it within the 95% intervals (rows joined by ≈ are not told apart).")
+    # by task success: the same rule on task_success_rate (absent there: the row is left out)
+    reports = {"joint_s0": {**_report(0.9, 0.88, 0.92), "task_success_rate": 0.5, "task_success_rate_ci95": [0.48, 0.52]},
+               "vae_d2_s0": {**_report(0.8, 0.78, 0.82), "task_success_rate": 0.8, "task_success_rate_ci95": [0.78, 0.82]},
+               "pca_d2_s0": _report(0.85, 0.83, 0.87)}
+    text = experiments.ordering(rows, reports, "task_success_rate")
+    assert text.startswith("Order by task success (lifted and at the commanded intent's target), ours: "
+                           "VAE synergy > joint (16 finger joints).") and "Same order." in text
 
 
 def test_demonstrator_check_runs_the_arms_scripted_grasp_and_is_reused(tmp_path):

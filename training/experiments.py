@@ -306,28 +306,37 @@ def _ordered(reports: dict[str, dict]) -> list[str]:
     return known + sorted(a for a in reports if a not in ARM_ORDER)
 
 
-def ordering(rows: tuple[Row, ...], reports: dict[str, dict]) -> str | None:
-    """Our order of a table's rows (best seed's success; ">" where the 95% intervals are disjoint,
-    "≈" where they overlap) next to the paper's order of the same rows."""
+def ordering(rows: tuple[Row, ...], reports: dict[str, dict], key: str = "success_rate") -> str | None:
+    """Our order of a table's rows (best seed's ``key``, success or task success; ">" where the 95%
+    intervals are disjoint, "≈" where they overlap) next to the paper's order of the same rows (the
+    paper reports success only)."""
     ours = []
     for row in rows:
-        have = [a for a in row.arms if a in reports]
+        have = [a for a in row.arms if a in reports and reports[a].get(key) is not None]
         if have:
-            best = max(have, key=lambda a: reports[a]["success_rate"])
+            best = max(have, key=lambda a: reports[a][key])
             r = reports[best]
-            ci = r.get("success_rate_ci95") or [r["success_rate"], r["success_rate"]]
-            ours.append((r["success_rate"], ci, row))
+            ci = r.get(f"{key}_ci95") or [r[key], r[key]]
+            ours.append((r[key], ci, row))
     if len(ours) < 2:
         return None
     ours.sort(key=lambda t: -t[0])
     text = ours[0][2].label
+    group = [0]  # rows joined by "≈" share a group: our data does not order them
     for (_, ci_above, _), (_, ci_below, row) in zip(ours, ours[1:]):
-        text += (" > " if ci_below[1] < ci_above[0] else " ≈ ") + row.label
+        apart = ci_below[1] < ci_above[0]
+        text += (" > " if apart else " ≈ ") + row.label
+        group.append(group[-1] + apart)
     paper = sorted((t[2] for t in ours), key=lambda row: -row.paper_success)
     same = [t[2].label for t in ours] == [row.label for row in paper]
-    return (f"Order, ours: {text}. The paper's, same rows: "
+    conflict = any(group[i] < group[j] and ours[i][2].paper_success < ours[j][2].paper_success
+                   for i in range(len(ours)) for j in range(len(ours)))
+    what = "task success (lifted and at the commanded intent's target)" if key == "task_success_rate" else "success"
+    return (f"Order by {what}, ours: {text}. The paper's (success), same rows: "
             + " > ".join(f"{row.label} ({100 * row.paper_success:.0f}%)" for row in paper)
-            + (". Same order." if same else ". The order differs (discussed in the issue-8 closing note)."))
+            + (". Same order." if same else
+               ". Consistent with it within the 95% intervals (rows joined by ≈ are not told apart)." if not conflict
+               else ". The order differs (discussed in the issue-8 closing note)."))
 
 
 def _cells_table(reports: dict[str, dict]) -> list[str]:
@@ -508,9 +517,10 @@ def write_results(docs: Path = DOCS_DIR, arms: dict[str, Path] | None = None) ->
             paper = f"{100 * row.paper_success:.0f}%" + (f" ({row.paper_note})" if row.paper_note else "")
             lines.append(f"| {row.label} | {paper} | " + " | ".join(cells) + " |")
         lines.append("")
-        order = ordering(rows, reports)
-        if order:
-            lines += [order, ""]
+        for metric in ("success_rate", "task_success_rate"):
+            order = ordering(rows, reports, metric)
+            if order:
+                lines += [order, ""]
         curve = plot_curves(docs, key)
         if curve:
             lines += [f"![training curves: {title}](results/{curve})", ""]
