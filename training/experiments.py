@@ -364,9 +364,10 @@ def _imitation_table(reports: dict[str, dict]) -> list[str]:
              "settings the first check (iteration 25) falls inside the critic warm-up (30 iterations, actor "
              "frozen), so it measures the cloned policy before PPO; the chosen checkpoint is the best check "
              "(task success first).", "",
-             "| arm | scripted demonstrator: success while collecting | its task success, fresh seeds | "
-             "cloned policy, last DAgger round | first validation | best validation | "
-             "evaluation of the chosen checkpoint | chosen at iteration |",
+             "| arm | demonstrator: success while collecting | demonstrator: task success, fresh seeds | "
+             "cloned policy: success in the last DAgger round (cells drawn by failure rate) | "
+             "first validation: success | best validation: success | "
+             "evaluation of the chosen checkpoint: success | chosen at iteration |",
              "|" + "---|" * 8]
     for a in arms:
         r = reports[a]
