@@ -261,7 +261,10 @@ def test_intention_topic_precedence_and_out_of_range_values(graph):
         pub.publish(GraspIntention(intention=GraspIntention.HANDOFF, object_name=""))
         # The latched /intention reaches the policy once discovery matches the two: from then on
         # it wins over --intention (a value arriving mid-episode applies from the next episode).
-        topic_wins = grasp(graph, "--intention", "use", "--object", "light_bulb", "--scripted", "--episodes", "2")
+        # Discovery can outlast the first episode on a loaded machine: three episodes leave room.
+        topic_wins = grasp(graph, "--intention", "use", "--object", "light_bulb", "--scripted", "--episodes", "3")
+        assert "intent handoff applies from the next episode" in topic_wins.stderr or \
+            summary(topic_wins)["results"][0]["intent"] == "handoff", topic_wins.stderr
         assert summary(topic_wins)["results"][-1]["intent"] == "handoff", topic_wins.stderr
     finally:
         probe.node.destroy_publisher(pub)
