@@ -115,3 +115,23 @@ def test_demonstrator_check_runs_the_arms_scripted_grasp_and_is_reused(tmp_path)
     toy = tmp_path / "toy.yaml"
     toy.write_text(yaml.safe_dump(TOY_ARM))
     assert experiments.demonstrator_check(toy, tmp_path / "toy") is None
+
+
+def test_the_shipped_policy_stands_in_for_vae_d2_s0_only_while_that_arm_is_not_rerun(tmp_path):
+    committed = experiments.arm_configs()
+    assert experiments.shipped_stand_in(committed)["stand_in"] == "the shipped policy"  # same config
+    docs = tmp_path / "docs"
+    experiments.write_results(docs, committed)
+    text = (docs / "results.md").read_text()
+    assert "(vae_d2_s0: the shipped policy, same config, not rerun)" in text
+    assert "has not been rerun yet" in text and "Not run yet: " in text and "`vae_d2_s0`" in text.split("Not run yet: ")[1]
+    # another config under that name (here: a toy one) gets no stand-in
+    toy = tmp_path / "vae_d2_s0.yaml"
+    toy.write_text(yaml.safe_dump(TOY_ARM))
+    assert experiments.shipped_stand_in({"vae_d2_s0": toy}) is None
+    # once the arm has its own report, it is shown, not the shipped policy
+    (docs / "results" / "arms").mkdir(parents=True, exist_ok=True)
+    (docs / "results" / "arms" / "vae_d2_s0.json").write_text(json.dumps(
+        {**_report(0.5, 0.45, 0.55), "training": {"env_steps": 1}, "cells": {}}))
+    experiments.write_results(docs, committed)
+    assert "the shipped policy, same config" not in (docs / "results.md").read_text()
