@@ -579,8 +579,8 @@ def write_results(docs: Path = DOCS_DIR, arms: dict[str, Path] | None = None) ->
                   f"{_ci(s.get('success_rate_ci95'))}, intent accuracy {_num(s.get('intent_accuracy'))}, "
                   f"posture distance {_num(s.get('posture_distance_to_human'))} rad "
                   f"({s['trials']} trials); the checkpoint chosen on validation in a run of the full "
-                  "2 M env-step budget. The `vae_d2_s0` arm is the same config and seed at the same budget, so "
-                  "training is deterministic exactly when that arm is the shipped policy. "
+                  "2 M env-step budget. The `vae_d2_s0` arm is the same config and seed at the same budget: if "
+                  "training is deterministic, that arm's run reproduces the shipped policy. "
                   + _reproduction(reports, s, SHIPPED_POLICY), ""]
     missing = [a for a in arms if a not in run_reports]
     lines += ["## Arms", "", f"{len(arms) - len(missing)} of {len(arms)} arms have an evaluation report "
