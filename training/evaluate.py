@@ -109,15 +109,22 @@ def _mean(x: np.ndarray) -> float | None:
     return float(np.mean(x)) if x.size else None
 
 
+def intent_correct(dist_to_targets: np.ndarray, intent_index: np.ndarray) -> np.ndarray:
+    """Per trial: the final grasp point is closer to the commanded intent's target than to any other
+    (``dist_to_targets``: trials x intents)."""
+    rows = np.arange(len(intent_index))
+    own = dist_to_targets[rows, intent_index]
+    others = np.ones(dist_to_targets.shape, dtype=bool)
+    others[rows, intent_index] = False
+    return own < np.where(others, dist_to_targets, np.inf).min(axis=1)
+
+
 def _group(records: dict[str, np.ndarray], sel: np.ndarray, postures: dict | None,
            intents: tuple[str, ...]) -> dict[str, Any]:
     success = records["success"][sel].astype(bool)
     intent = records["intent_index"][sel]
     dist = records["dist_to_targets"][sel]
-    own = dist[np.arange(len(intent)), intent]
-    others = np.ones(dist.shape, dtype=bool)
-    others[np.arange(len(intent)), intent] = False
-    correct = own < np.where(others, dist, np.inf).min(axis=1)
+    correct = intent_correct(dist, intent)
     rate, ci = _rate(success)
     acc, acc_ci = _rate(correct, success)
     task, task_ci = _rate(success & correct)

@@ -195,7 +195,9 @@ def publish_arm(name: str, run_dir: Path, docs: Path, demonstrator: dict | None 
         data["demonstrator_check"] = demonstrator
     weights = run_dir / "best" / "model.safetensors"
     if weights.is_file():
-        data["weights_sha256"] = _sha256(weights)
+        from tog_synergy.models import file_sha256
+
+        data["weights_sha256"] = file_sha256(weights)
     (docs / "results" / "arms" / f"{name}.json").write_text(json.dumps(data, indent=2))
     curve = run_dir / "metrics.csv"
     if curve.is_file():
@@ -208,12 +210,6 @@ def publish_arm(name: str, run_dir: Path, docs: Path, demonstrator: dict | None 
             writer.writeheader()
             for r in rows:
                 writer.writerow({k: r.get(k, "") for k in keep})
-
-
-def _sha256(path: Path) -> str:
-    import hashlib
-
-    return hashlib.sha256(path.read_bytes()).hexdigest()
 
 
 def _float(x: str | None) -> float | None:
@@ -409,13 +405,16 @@ def _reproduction(reports: dict[str, dict], shipped: dict, shipped_dir: Path) ->
     weights = shipped_dir / "model.safetensors"
     sha = arm.get("weights_sha256")
     if sha and weights.is_file():
-        same_weights = sha == _sha256(weights)
+        from tog_synergy.models import file_sha256
+
+        same_weights = sha == file_sha256(weights)
         weights_text = ("its chosen checkpoint's weights are byte-identical to the shipped ones (sha256)"
                         if same_weights else "its chosen checkpoint's weights differ from the shipped ones")
     else:
         weights_text = "its weights were not hashed"
     if same_eval and cells == shipped_cells:
-        verdict = "The `vae_d2_s0` arm reproduces the shipped policy: the same success in every cell of the same 6000 trials"
+        verdict = ("The `vae_d2_s0` arm reproduces the shipped policy: the same success in every cell of the "
+                   f"same {arm.get('trials')} trials")
     else:
         verdict = (f"The `vae_d2_s0` arm does not reproduce the shipped policy exactly: success "
                    f"{_pct(arm['success_rate'])} against {_pct(shipped['success_rate'])}")

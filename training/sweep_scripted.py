@@ -25,6 +25,32 @@ import numpy as np
 
 WIDE_ALONG_ACROSS = [-0.03, -0.02, -0.01, 0.0, 0.01, 0.02, 0.03]
 WIDE_HEIGHT = [-0.025, -0.02, -0.012, -0.004]
+SWEEP_FIRST_SEED = 900_000
+CHECK_FIRST_SEED = 950_000  # fresh seeds for --check, apart from the sweep's
+
+
+def _scripted_task_success(env_kind: str, env_overrides: dict, cells: list[tuple[str, str]], first_seed: int,
+                           threads: int, synergy_path: str | None, **grasp) -> np.ndarray:
+    """One episode of the scripted grasp per entry of ``cells`` (object, intent), seeds from
+    ``first_seed``; ``grasp``: ScriptedGrasp's ``grasps=`` or ``part_grasps=``. Per episode: lifted
+    and closer to the commanded intent's target (task success)."""
+    from tog_sim.constants import INTENTS
+    from tog_sim.scripted import ScriptedGrasp
+    from training.envs import make_env
+    from training.evaluate import intent_correct
+
+    env, cfg, _ = make_env(env_kind, env_overrides, len(cells), threads, synergy_path)
+    try:
+        env.auto_reset = False
+        obs = env.reset(np.arange(len(cells)) + first_seed, objects=[c[0] for c in cells],
+                        intents=[c[1] for c in cells])
+        policy = ScriptedGrasp(env, **grasp)
+        for _ in range(cfg.episode_steps):
+            obs, _, _, _, info = env.step(policy.act(obs))
+    finally:
+        env.close()
+    intent = np.array([INTENTS.index(c[1]) for c in cells])
+    return np.asarray(info["success"], bool) & intent_correct(info["dist_to_targets"], intent)
 
 
 def sweep(env_kind: str, env_overrides: dict, cells: list[tuple[str, str]], along: list[float],
@@ -32,26 +58,15 @@ def sweep(env_kind: str, env_overrides: dict, cells: list[tuple[str, str]], alon
           synergy_path: str | None = None) -> dict:
     from dataclasses import replace
 
-    from tog_sim.constants import INTENTS
-    from tog_sim.scripted import PART_GRASPS, ScriptedGrasp
-    from training.envs import make_env
+    from tog_sim.scripted import PART_GRASPS
 
     offsets = list(itertools.product(along, across, height))
     rows = [(c, k, s) for c in cells for k in range(len(offsets)) for s in range(seeds)]
-    env, cfg, _ = make_env(env_kind, env_overrides, len(rows), threads, synergy_path)
-    env.auto_reset = False
-    obs = env.reset(np.arange(len(rows)) + 900_000, objects=[r[0][0] for r in rows],
-                    intents=[r[0][1] for r in rows])
     grasps = [replace(PART_GRASPS[c], offset_along_fingers_m=offsets[k][0], offset_across_m=offsets[k][1],
                       height_offset_m=offsets[k][2]) for c, k, _ in rows]
-    policy = ScriptedGrasp(env, grasps=grasps)
-    for _ in range(cfg.episode_steps):
-        obs, _, _, _, info = env.step(policy.act(obs))
-    env.close()
-    intent = np.array([INTENTS.index(c[1]) for c, _, _ in rows])
-    dist = info["dist_to_targets"]
-    correct = dist[np.arange(len(rows)), intent] < dist[np.arange(len(rows)), 1 - intent]
-    score = (info["success"] & correct).reshape(len(cells), len(along), len(across), len(height), seeds).mean(-1)
+    ok = _scripted_task_success(env_kind, env_overrides, [c for c, _, _ in rows], SWEEP_FIRST_SEED, threads,
+                                synergy_path, grasps=grasps)
+    score = ok.reshape(len(cells), len(along), len(across), len(height), seeds).mean(-1)
     out = {}
     for ci, cell in enumerate(cells):
         g = score[ci]
@@ -106,23 +121,10 @@ def main(argv: list[str] | None = None) -> None:
 
 
 def check(cfg, cells: list[tuple[str, str]], n: int, threads: int = 2) -> dict:
-    """The scripted grasp with the config's ``demos`` offsets on ``n`` fresh seeds per cell (seeds
-    950000 on, apart from the sweep's 900000 on): task success per cell and overall."""
-    from tog_sim.constants import INTENTS
-    from tog_sim.scripted import ScriptedGrasp
-    from training.envs import make_env
-
-    rows = [c for c in cells for _ in range(n)]
-    env, env_cfg, _ = make_env(cfg.env_kind, cfg.env, len(rows), threads, cfg.synergy_path)
-    env.auto_reset = False
-    obs = env.reset(np.arange(len(rows)) + 950_000, objects=[r[0] for r in rows], intents=[r[1] for r in rows])
-    policy = ScriptedGrasp(env, part_grasps=cfg.demos.part_grasps())
-    for _ in range(env_cfg.episode_steps):
-        obs, _, _, _, info = env.step(policy.act(obs))
-    env.close()
-    intent = np.array([INTENTS.index(r[1]) for r in rows])
-    dist = info["dist_to_targets"]
-    ok = info["success"] & (dist[np.arange(len(rows)), intent] < dist[np.arange(len(rows)), 1 - intent])
+    """The scripted grasp with the config's ``demos`` offsets on ``n`` fresh seeds per cell
+    (``CHECK_FIRST_SEED`` on): task success per cell and overall."""
+    ok = _scripted_task_success(cfg.env_kind, cfg.env, [c for c in cells for _ in range(n)], CHECK_FIRST_SEED,
+                                threads, cfg.synergy_path, part_grasps=cfg.demos.part_grasps())
     per_cell = ok.reshape(len(cells), n).mean(1)
     return {"task_success": float(ok.mean()), "seeds_per_cell": n,
             "cells": {"/".join(c): float(v) for c, v in zip(cells, per_cell)}}
