@@ -42,8 +42,13 @@ def test_experiments_train_evaluate_and_report(tmp_path, capsys):
     assert "synthetic" in text and "| VAE synergy | 83% |" in text
     assert "not run: `make experiments ARMS=\"joint_s0 joint_s1\"`" in text
     assert len(report["weights_sha256"]) == 64
-    assert report["validation"]["best_success_rate"] >= report["validation"]["first_success_rate"]
+    v = report["validation"]
+    assert v["best_success_rate"] >= v["first_success_rate"] and v["last_iteration"] >= v["first_iteration"]
+    assert v["best_task_success_rate"] >= max(v["first_task_success_rate"], v["last_task_success_rate"])
     assert "## Success per object and intent" in text and "| vae_d2_s0 |" in text
+    task_table = text.split("## Task success per object and intent")[1].split("\n## ")[0]
+    assert f"| vae_d2_s0 | {100 * report['task_success_rate']:.1f}% |" in task_table
+    assert "[results_discussion.md](results_discussion.md)" in text
     assert "Order by success, ours: with the object category" in text or "Order by success, ours: without" in text
     assert "Order by task success (lifted and at the commanded intent's target), ours: " in text
     assert (docs / "results" / "figures" / "distance_vae_d2_s0.png").is_file()
@@ -83,16 +88,17 @@ def test_ordering_marks_overlapping_intervals_and_compares_with_the_paper():
                "pca_d2_s1": _report(0.60, 0.58, 0.62), "vae_d2_s0": _report(0.71, 0.69, 0.73)}
     text = experiments.ordering(rows, reports)
     # best seed per row; PCA's CI overlaps VAE's, joint's does not overlap PCA's
-    assert text.startswith("Order by success, ours: VAE synergy ≈ PCA synergy > joint (16 finger joints).")
+    assert text.startswith("Order by success, ours (best seed per row): VAE synergy ≈ PCA synergy > joint (16 finger joints).")
     assert text.endswith("Same order.")
     reports["joint_s1"] = _report(0.90, 0.88, 0.92)
     text = experiments.ordering(rows, reports)
-    assert text.startswith("Order by success, ours: joint (16 finger joints) > VAE synergy ≈ PCA synergy.")
-    assert "The order differs" in text
+    assert text.startswith("Order by success, ours (best seed per row): joint (16 finger joints) > VAE synergy ≈ PCA synergy.")
+    assert "The order differs (why: [results_discussion.md](results_discussion.md))." in text
     assert experiments.ordering(rows, {"joint_s0": _report(0.5, 0.4, 0.6)}) is None
     # joint ≈ PCA with joint on top does not contradict the paper's PCA > joint
     text = experiments.ordering(rows, {"joint_s0": _report(0.71, 0.69, 0.73), "pca_d2_s0": _report(0.70, 0.68, 0.72)})
     assert text.endswith("Consistent with it within the 95% intervals (rows joined by ≈ are not told apart).")
+    assert text.startswith("Order by success, ours: joint")  # one seed per row: no "best seed" qualifier
     # by task success: the same rule on task_success_rate (absent there: the row is left out)
     reports = {"joint_s0": {**_report(0.9, 0.88, 0.92), "task_success_rate": 0.5, "task_success_rate_ci95": [0.48, 0.52]},
                "vae_d2_s0": {**_report(0.8, 0.78, 0.82), "task_success_rate": 0.8, "task_success_rate_ci95": [0.78, 0.82]},

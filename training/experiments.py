@@ -39,6 +39,7 @@ REPO = Path(__file__).resolve().parents[1]
 ARMS_DIR = REPO / "training" / "configs" / "experiments"
 RUNS_DIR = REPO / "runs" / "experiments"
 DOCS_DIR = REPO / "docs"
+DISCUSSION = DOCS_DIR / "results_discussion.md"  # hand-written: where our order agrees with the paper's, and why
 SHIPPED_POLICY = REPO / "ros2_ws" / "src" / "tog_policy" / "tog_policy" / "policies" / "default"
 
 
@@ -242,13 +243,17 @@ def _imitation_and_validation(run_dir: Path, chosen_iteration: int | None) -> di
     metrics = run_dir / "metrics.csv"
     if metrics.is_file():
         with metrics.open() as f:
-            val = [(int(r["iteration"]), _float(r.get("val_success_rate"))) for r in csv.DictReader(f)
-                   if "iteration" in r and _float(r.get("val_success_rate")) is not None]
+            val = [(int(r["iteration"]), _float(r.get("val_success_rate")), _float(r.get("val_task_success_rate")))
+                   for r in csv.DictReader(f) if "iteration" in r and _float(r.get("val_success_rate")) is not None]
         if val:
-            chosen = [v for it, v in val if it == chosen_iteration]
+            chosen = [v for it, v, _ in val if it == chosen_iteration]
+            tasks = [t for _, _, t in val if t is not None]
             out["validation"] = {"first_iteration": val[0][0], "first_success_rate": val[0][1],
-                                 "best_success_rate": max(v for _, v in val),
-                                 "chosen_success_rate": chosen[0] if chosen else None}
+                                 "best_success_rate": max(v for _, v, _ in val),
+                                 "chosen_success_rate": chosen[0] if chosen else None,
+                                 "last_iteration": val[-1][0], "last_success_rate": val[-1][1],
+                                 "first_task_success_rate": val[0][2], "last_task_success_rate": val[-1][2],
+                                 "best_task_success_rate": max(tasks) if tasks else None}
     return out
 
 
@@ -332,25 +337,31 @@ def ordering(rows: tuple[Row, ...], reports: dict[str, dict], key: str = "succes
     conflict = any(group[i] < group[j] and ours[i][2].paper_success < ours[j][2].paper_success
                    for i in range(len(ours)) for j in range(len(ours)))
     what = "task success (lifted and at the commanded intent's target)" if key == "task_success_rate" else "success"
-    return (f"Order by {what}, ours: {text}. The paper's (success), same rows: "
+    seeds = " (best seed per row)" if any(sum(a in reports for a in t[2].arms) > 1 for t in ours) else ""
+    return (f"Order by {what}, ours{seeds}: {text}. The paper's (success), same rows: "
             + " > ".join(f"{row.label} ({100 * row.paper_success:.0f}%)" for row in paper)
             + (". Same order." if same else
                ". Consistent with it within the 95% intervals (rows joined by ≈ are not told apart)." if not conflict
-               else ". The order differs (discussed in the issue-8 closing note)."))
+               else f". The order differs (why: [{DISCUSSION.name}]({DISCUSSION.name}))."))
 
 
 def _cells_table(reports: dict[str, dict]) -> list[str]:
+    """Success per object x intent, then task success (lifted by the commanded intent's part) per cell."""
     arms = _ordered(reports)
     if not arms:
         return []
     cells = list(next(iter(reports.values())).get("cells", {}))
-    lines = ["## Success per object and intent", "",
-             "| arm | all | " + " | ".join(cells) + " |", "|" + "---|" * (len(cells) + 2)]
-    for a in arms:
-        c = reports[a].get("cells", {})
-        lines.append(f"| {_arm_label(a, reports[a])} | {_pct(reports[a]['success_rate'])} | "
-                     + " | ".join(_pct(c.get(k, {}).get("success_rate")) for k in cells) + " |")
-    return lines + [""]
+    lines = []
+    for key, title in (("success_rate", "Success per object and intent"),
+                       ("task_success_rate", "Task success per object and intent (lifted, and closer to the "
+                                             "commanded intent's target)")):
+        lines += [f"## {title}", "", "| arm | all | " + " | ".join(cells) + " |", "|" + "---|" * (len(cells) + 2)]
+        for a in arms:
+            c = reports[a].get("cells", {})
+            lines.append(f"| {_arm_label(a, reports[a])} | {_pct(reports[a].get(key))} | "
+                         + " | ".join(_pct(c.get(k, {}).get(key)) for k in cells) + " |")
+        lines.append("")
+    return lines
 
 
 def _imitation_table(reports: dict[str, dict]) -> list[str]:
@@ -363,12 +374,15 @@ def _imitation_table(reports: dict[str, dict]) -> list[str]:
              "(`validation_trials`, 20 per cell) every `validation_every` iterations. With the shipped "
              "settings the first check (iteration 25) falls inside the critic warm-up (30 iterations, actor "
              "frozen), so it measures the cloned policy before PPO; the chosen checkpoint is the best check "
-             "(task success first).", "",
+             "(task success first). The task-success column shows what PPO did to the policy over the whole "
+             "budget: the first check (before PPO), the best, and the last check (the end of training); "
+             "each check is 120 trials, so differences under about 0.1 are noise.", "",
              "| arm | demonstrator: success while collecting | demonstrator: task success, fresh seeds | "
              "cloned policy: success in the last DAgger round (cells drawn by failure rate) | "
              "first validation: success | best validation: success | "
+             "validation task success: first → best → last | "
              "evaluation of the chosen checkpoint: success | chosen at iteration |",
-             "|" + "---|" * 8]
+             "|" + "---|" * 9]
     for a in arms:
         r = reports[a]
         im, va = r.get("imitation", {}), r.get("validation", {})
@@ -376,7 +390,10 @@ def _imitation_table(reports: dict[str, dict]) -> list[str]:
                      f"{_pct(r.get('demonstrator_check', {}).get('task_success'))} | "
                      f"{_pct(im.get('last_dagger_learner_success'))} | "
                      f"{_pct(va.get('first_success_rate'))} (it {va.get('first_iteration', 'n/a')}) | "
-                     f"{_pct(va.get('best_success_rate'))} | {_pct(r['success_rate'])} | "
+                     f"{_pct(va.get('best_success_rate'))} | "
+                     f"{_pct(va.get('first_task_success_rate'))} → {_pct(va.get('best_task_success_rate'))} → "
+                     f"{_pct(va.get('last_task_success_rate'))} (it {va.get('last_iteration', 'n/a')}) | "
+                     f"{_pct(r['success_rate'])} | "
                      f"{r.get('training', {}).get('iteration', 'n/a')} |")
     checked = [a for a in arms if "demonstrator_check" in reports[a]]
     if checked:
@@ -444,7 +461,7 @@ def plot_curves(docs: Path, table: str) -> str | None:
                                         for r in rows]))
         if not curves:
             continue
-        grid = np.linspace(0, min(c[-1, 0] for c in curves), 200)
+        grid = np.linspace(max(c[0, 0] for c in curves), min(c[-1, 0] for c in curves), 200)
         for ax, col in ((ax1, 1), (ax2, 2)):
             ys = np.stack([np.interp(grid, c[:, 0], c[:, col]) for c in curves])
             line = ax.plot(grid / 1e6, ys.mean(0), label=f"{row.label} ({len(curves)} seed{'s' * (len(curves) > 1)})")
@@ -538,6 +555,9 @@ def write_results(docs: Path = DOCS_DIR, arms: dict[str, Path] | None = None) ->
         "demonstrator's: the table \"Where each arm's success comes from\" below separates the two, and",
         "`joint_s0_vae_offsets` (the joint arm with the VAE's offsets) measures how much tuning alone moves it.",
         "",
+        f"**Where our order agrees with the paper's, where it does not, and why**: [{DISCUSSION.name}]"
+        f"({DISCUSSION.name}) (written by hand from these tables).",
+        "",
     ]
     header = ("| {} | paper success | our success, best seed [95% CI] | per seed | intent accuracy | "
               "task success | posture distance (rad) | env steps of the chosen checkpoint |")
@@ -554,7 +574,10 @@ def write_results(docs: Path = DOCS_DIR, arms: dict[str, Path] | None = None) ->
                 lines += [order, ""]
         curve = plot_curves(docs, key)
         if curve:
-            lines += [f"![training curves: {title}](results/{curve})", ""]
+            lines += [f"![training curves: {title}](results/{curve})", "",
+                      "Training curves from the first PPO iteration (the env steps before it went to the "
+                      "demonstrations and DAgger rounds): return and success of the stochastic training "
+                      "episodes, mean over seeds, shaded from the lowest to the highest seed.", ""]
     lines += ["## Distance to each target, with and without the object category", ""]
     for arm in ("vae_d2_s0", "vae_d2_no_category"):
         fig = docs / "results" / "figures" / f"distance_{arm}.png"
