@@ -123,21 +123,17 @@ def test_demonstrator_check_runs_the_arms_scripted_grasp_and_is_reused(tmp_path)
     assert experiments.demonstrator_check(toy, tmp_path / "toy") is None
 
 
-def test_the_shipped_policy_stands_in_for_vae_d2_s0_only_while_that_arm_is_not_rerun(tmp_path):
-    committed = experiments.arm_configs()
-    assert experiments.shipped_stand_in(committed)["stand_in"] == "the shipped policy"  # same config
-    docs = tmp_path / "docs"
-    experiments.write_results(docs, committed)
-    text = (docs / "results.md").read_text()
-    assert "(vae_d2_s0: the shipped policy, same config, not rerun)" in text
-    assert "has not been rerun yet" in text and "Not run yet: " in text and "`vae_d2_s0`" in text.split("Not run yet: ")[1]
-    # another config under that name (here: a toy one) gets no stand-in
-    toy = tmp_path / "vae_d2_s0.yaml"
-    toy.write_text(yaml.safe_dump(TOY_ARM))
-    assert experiments.shipped_stand_in({"vae_d2_s0": toy}) is None
-    # once the arm has its own report, it is shown, not the shipped policy
-    (docs / "results" / "arms").mkdir(parents=True, exist_ok=True)
-    (docs / "results" / "arms" / "vae_d2_s0.json").write_text(json.dumps(
-        {**_report(0.5, 0.45, 0.55), "training": {"env_steps": 1}, "cells": {}}))
-    experiments.write_results(docs, committed)
-    assert "the shipped policy, same config" not in (docs / "results.md").read_text()
+def test_reproduction_check_compares_the_vae_d2_s0_arm_with_the_shipped_policy_cell_by_cell_and_by_hash():
+    shipped = json.loads((experiments.SHIPPED_POLICY / "evaluation" / "evaluation.json").read_text())
+    committed = json.loads((experiments.DOCS_DIR / "results" / "arms" / "vae_d2_s0.json").read_text())
+    text = experiments._reproduction({"vae_d2_s0": committed}, shipped, experiments.SHIPPED_POLICY)
+    assert text.startswith("The `vae_d2_s0` arm reproduces the shipped policy: the same success in every cell")
+    assert "byte-identical" in text
+    # one cell off by one trial, and other weights: both are reported
+    cells = {k: dict(v) for k, v in committed["cells"].items()}
+    cells["hammer/use"]["success_rate"] -= 0.001
+    changed = {**committed, "cells": cells, "weights_sha256": "0" * 64}
+    text = experiments._reproduction({"vae_d2_s0": changed}, shipped, experiments.SHIPPED_POLICY)
+    assert text.startswith("The `vae_d2_s0` arm does not reproduce the shipped policy exactly")
+    assert "weights differ from the shipped ones" in text
+    assert "has not run yet" in experiments._reproduction({}, shipped, experiments.SHIPPED_POLICY)

@@ -40,6 +40,7 @@ ARMS_DIR = REPO / "training" / "configs" / "experiments"
 RUNS_DIR = REPO / "runs" / "experiments"
 DOCS_DIR = REPO / "docs"
 DISCUSSION = DOCS_DIR / "results_discussion.md"  # hand-written: where our order agrees with the paper's, and why
+SHIPPED_CONFIG = REPO / "training" / "configs" / "default.yaml"
 SHIPPED_POLICY = REPO / "ros2_ws" / "src" / "tog_policy" / "tog_policy" / "policies" / "default"
 
 
@@ -276,10 +277,6 @@ def _load_reports(docs: Path) -> dict[str, dict]:
     return {p.stem: json.loads(p.read_text()) for p in sorted((docs / "results" / "arms").glob("*.json"))}
 
 
-def _arm_label(arm: str, report: dict) -> str:
-    return f"{arm}: {report['stand_in']}, same config, not rerun" if report.get("stand_in") else arm
-
-
 def _row_cells(row: Row, reports: dict[str, dict]) -> list[str]:
     have = [a for a in row.arms if a in reports]
     if not have:
@@ -293,7 +290,7 @@ def _row_cells(row: Row, reports: dict[str, dict]) -> list[str]:
     rb = reports[best]
     steps = ", ".join(f"{reports[a]['training'].get('env_steps', 0) / 1e6:.1f} M" for a in have)
     return [
-        f"{_pct(rb['success_rate'])}{_ci(rb.get('success_rate_ci95'))} ({_arm_label(best, rb)})" + (f"; mean over seeds {_pct(mean)}" if len(have) > 1 else ""),
+        f"{_pct(rb['success_rate'])}{_ci(rb.get('success_rate_ci95'))} ({best})" + (f"; mean over seeds {_pct(mean)}" if len(have) > 1 else ""),
         "<br>".join(seeds) if len(have) > 1 else "",
         f"{_num(rb.get('intent_accuracy'))}",
         f"{_pct(rb.get('task_success_rate'))}",
@@ -358,25 +355,31 @@ def _cells_table(reports: dict[str, dict]) -> list[str]:
         lines += [f"## {title}", "", "| arm | all | " + " | ".join(cells) + " |", "|" + "---|" * (len(cells) + 2)]
         for a in arms:
             c = reports[a].get("cells", {})
-            lines.append(f"| {_arm_label(a, reports[a])} | {_pct(reports[a].get(key))} | "
+            lines.append(f"| {a} | {_pct(reports[a].get(key))} | "
                          + " | ".join(_pct(c.get(k, {}).get(key)) for k in cells) + " |")
         lines.append("")
     return lines
 
 
 def _imitation_table(reports: dict[str, dict]) -> list[str]:
+    from training.ppo import load_train_config
+
     arms = [a for a in _ordered(reports) if "imitation" in reports[a] or "validation" in reports[a]]
     if not arms:
         return []
+    shipped = load_train_config(SHIPPED_CONFIG)  # the settings every arm inherits
+    every, trials, warmup = shipped.validation_every, shipped.validation_trials, shipped.demos.critic_warmup_iterations
     lines = ["## Where each arm's success comes from: imitation, then PPO fine-tuning", "",
              "The scripted demonstrator acts in the arm's own action space, so its success roughly bounds "
-             "what cloning it gives. Validation: deterministic actions on the validation seeds "
-             "(`validation_trials`, 20 per cell) every `validation_every` iterations. With the shipped "
-             "settings the first check (iteration 25) falls inside the critic warm-up (30 iterations, actor "
-             "frozen), so it measures the cloned policy before PPO; the chosen checkpoint is the best check "
-             "(task success first). The task-success column shows what PPO did to the policy over the whole "
-             "budget: the first check (before PPO), the best, and the last check (the end of training); "
-             "each check is 120 trials, so differences under about 0.1 are noise.", "",
+             f"what cloning it gives. Validation: deterministic actions on {trials} validation-seed trials "
+             f"(`validation_trials`) every {every} iterations (`validation_every`). With the shipped "
+             f"settings the first check (iteration {every}) falls inside the critic warm-up ({warmup} "
+             "iterations, actor frozen), so it measures the cloned policy before PPO; the chosen checkpoint "
+             "is the best check (task success first). The task-success column shows what PPO did to the "
+             "policy over the whole budget: the first check (before PPO), the best, and the last check (the "
+             f"end of training); each check is {trials} trials, so differences under about "
+             f"{1.96 * (0.5 / trials) ** 0.5:.2f} (the 95% margin of a difference of two such rates near 50%) "
+             "can be noise.", "",
              "| arm | demonstrator: success while collecting | demonstrator: task success, fresh seeds | "
              "cloned policy: success in the last DAgger round (cells drawn by failure rate) | "
              "first validation: success | best validation: success | "
@@ -412,10 +415,9 @@ def _imitation_table(reports: dict[str, dict]) -> list[str]:
 def _reproduction(reports: dict[str, dict], shipped: dict, shipped_dir: Path) -> str:
     """Does the ``vae_d2_s0`` arm (the shipped config, same seed) reproduce the shipped policy?"""
     arm = reports.get("vae_d2_s0")
-    if arm is None or arm.get("stand_in"):
-        return ("The `vae_d2_s0` arm has not been rerun yet (`make experiments ARMS=vae_d2_s0`), so the "
-                "tables show the shipped policy in its place, marked so, and whether training reproduces "
-                "it is not checked yet.")
+    if arm is None:
+        return ("The `vae_d2_s0` arm has not run yet (`make experiments ARMS=vae_d2_s0`), so whether "
+                "training reproduces the shipped policy is not checked.")
     same_eval = arm.get("trials") == shipped.get("trials") and arm.get("seed") == shipped.get("seed")
     cells = {k: v.get("success_rate") for k, v in arm.get("cells", {}).items()}
     shipped_cells = {k: v.get("success_rate") for k, v in shipped.get("cells", {}).items()}
@@ -485,35 +487,10 @@ def plot_curves(docs: Path, table: str) -> str | None:
     return name
 
 
-STAND_IN_ARM = "vae_d2_s0"
-
-
-def shipped_stand_in(arms: dict[str, Path], shipped_dir: Path = SHIPPED_POLICY) -> dict | None:
-    """The shipped policy's evaluation, standing in for the ``vae_d2_s0`` arm until that arm is rerun:
-    only when the shipped run's config resolves to exactly that arm's (same recipe, seed and budget)."""
-    from tog_sim.config import to_dict
-    from training.ppo import load_train_config
-
-    config, evaluation = shipped_dir / "configs" / "train.yaml", shipped_dir / "evaluation" / "evaluation.json"
-    if STAND_IN_ARM not in arms or not config.is_file() or not evaluation.is_file():
-        return None
-    if _differences(to_dict(load_train_config(config)), to_dict(load_train_config(arms[STAND_IN_ARM]))):
-        return None
-    data = json.loads(evaluation.read_text())
-    data["stand_in"] = "the shipped policy"
-    return data
-
-
 def write_results(docs: Path = DOCS_DIR, arms: dict[str, Path] | None = None) -> Path:
-    """Regenerate ``docs/results.md`` from the reports under ``docs/results/``; returns its path.
-    Until ``vae_d2_s0`` is rerun, the shipped policy (trained from the same config) stands in for it,
-    marked so in every table."""
+    """Regenerate ``docs/results.md`` from the reports under ``docs/results/``; returns its path."""
     arms = arm_configs() if arms is None else arms
     reports = _load_reports(docs)
-    run_reports = dict(reports)
-    stand_in = shipped_stand_in(arms) if STAND_IN_ARM not in reports else None
-    if stand_in is not None:
-        reports[STAND_IN_ARM] = stand_in
     (docs / "results" / "figures").mkdir(parents=True, exist_ok=True)
     lines = [
         "# Results: the paper's experiments, rerun with tog's trainer",
@@ -581,13 +558,7 @@ def write_results(docs: Path = DOCS_DIR, arms: dict[str, Path] | None = None) ->
     lines += ["## Distance to each target, with and without the object category", ""]
     for arm in ("vae_d2_s0", "vae_d2_no_category"):
         fig = docs / "results" / "figures" / f"distance_{arm}.png"
-        shipped_fig = SHIPPED_POLICY / "evaluation" / "distance_to_targets.png"
-        if fig.is_file():
-            lines.append(f"![{arm}](results/figures/distance_{arm}.png)")
-        elif reports.get(arm, {}).get("stand_in") and shipped_fig.is_file():
-            lines.append(f"![{arm}: the shipped policy, same config](../{shipped_fig.relative_to(REPO).as_posix()})")
-        else:
-            lines.append(f"- {arm}: not run yet.")
+        lines.append(f"![{arm}](results/figures/distance_{arm}.png)" if fig.is_file() else f"- {arm}: not run yet.")
     lines.append("")
     lines += _cells_table(reports)
     lines += _imitation_table(reports)
@@ -604,7 +575,7 @@ def write_results(docs: Path = DOCS_DIR, arms: dict[str, Path] | None = None) ->
                   "2 M env-step budget. The `vae_d2_s0` arm is the same config and seed at the same budget: if "
                   "training is deterministic, that arm's run reproduces the shipped policy. "
                   + _reproduction(reports, s, SHIPPED_POLICY), ""]
-    missing = [a for a in arms if a not in run_reports]
+    missing = [a for a in arms if a not in reports]
     lines += ["## Arms", "", f"{len(arms) - len(missing)} of {len(arms)} arms have an evaluation report "
               "(`docs/results/arms/<arm>.json`)."]
     if missing:
