@@ -175,6 +175,9 @@ def test_cli_bad_arguments_exit_2(graph):
     assert bad_intent.returncode == 2 and "choose from 'use', 'handoff'" in bad_intent.stderr
     bad_object = grasp(graph, "--intention", "use", "--object", "anvil", timeout=60)
     assert bad_object.returncode == 2 and "'hammer', 'flashlight', 'light_bulb'" in bad_object.stderr
+    for wait in ("nan", "-1"):
+        bad_wait = grasp(graph, "--intention", "use", "--intention-wait", wait, timeout=60)
+        assert bad_wait.returncode == 2 and "--intention-wait must be in [0, 60] seconds" in bad_wait.stderr
     missing = grasp(graph, "--intention", "use", "--checkpoint", "/nonexistent/ckpt", timeout=60)
     assert missing.returncode == 1 and "cannot load the policy" in missing.stderr
 
@@ -254,18 +257,17 @@ def test_intention_topic_precedence_and_out_of_range_values(graph):
     probe = graph["probe"]
     pub = probe.node.create_publisher(GraspIntention, "/intention", LATCHED)
     try:
+        # The latched /intention reaches the policy once discovery matches the two, which has
+        # no "done" signal (make bench-discovery: up to 3.2 s here, more under load): a long
+        # --intention-wait, which returns as soon as the message arrives, takes timing out of it.
         pub.publish(GraspIntention(intention=7, object_name=""))
-        ignored = grasp(graph, "--intention", "use", "--object", "light_bulb", "--scripted")
+        ignored = grasp(graph, "--intention", "use", "--object", "light_bulb", "--scripted", "--intention-wait", "30")
         assert summary(ignored)["results"][0]["intent"] == "use"
-        assert "ignored /intention with out-of-range value 7" in ignored.stderr
+        assert "ignored /intention with out-of-range value 7" in ignored.stderr, ignored.stderr
         pub.publish(GraspIntention(intention=GraspIntention.HANDOFF, object_name=""))
-        # The latched /intention reaches the policy once discovery matches the two: from then on
-        # it wins over --intention (a value arriving mid-episode applies from the next episode).
-        # Discovery can outlast the first episode on a loaded machine: three episodes leave room.
-        topic_wins = grasp(graph, "--intention", "use", "--object", "light_bulb", "--scripted", "--episodes", "3")
-        assert "intent handoff applies from the next episode" in topic_wins.stderr or \
-            summary(topic_wins)["results"][0]["intent"] == "handoff", topic_wins.stderr
-        assert summary(topic_wins)["results"][-1]["intent"] == "handoff", topic_wins.stderr
+        topic_wins = grasp(graph, "--intention", "use", "--object", "light_bulb", "--scripted", "--episodes", "2",
+                           "--intention-wait", "30")
+        assert [r["intent"] for r in summary(topic_wins)["results"]] == ["handoff", "handoff"], topic_wins.stderr
     finally:
         probe.node.destroy_publisher(pub)
 

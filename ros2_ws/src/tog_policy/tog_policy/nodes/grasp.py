@@ -12,7 +12,11 @@ a JSON summary. Exit code: 0 if every episode succeeded, 1 otherwise, 2 on bad a
 Intent precedence: a Grasp action goal's intent, then the latest ``/intention``, then
 ``--intention``. An intent that arrives mid-episode applies from the next episode, unless
 ``--allow-intent-switch`` (the policy was not trained on intent switches mid-episode). The
-intent in force is published on ``/intention`` (transient local).
+intent in force is published on ``/intention`` (transient local). Before the first episode the
+node waits up to ``--intention-wait`` seconds (default 4) for a latched ``/intention``: DDS
+discovery has no "done" signal, and on localhost it took up to 3.2 s here (``make
+bench-discovery``; Fast DDS announces a participant every 3 s). One that arrives later applies
+from the next episode.
 """
 
 from __future__ import annotations
@@ -48,6 +52,10 @@ def parse_args(argv: list[str] | None):
                         help="EnvConfig YAML of the running sim (default: the graph's, tog_sim/config/env.yaml); "
                              "'' = EnvConfig defaults")
     parser.add_argument("--timeout", type=float, default=60.0, help="wall-clock limit per episode (s)")
+    parser.add_argument("--intention-wait", type=float, default=4.0, metavar="S",
+                        help="at start-up, wait up to S seconds for another node's latched /intention before the "
+                             "first episode (DDS discovery on localhost took up to 3.2 s here: make "
+                             "bench-discovery); it returns as soon as one arrives; 0 = do not wait")
     parser.add_argument("--allow-intent-switch", action="store_true",
                         help="apply a new /intention mid-episode (untrained behaviour)")
     parser.add_argument("--record", default=None, metavar="DIR", help="record each episode as an MCAP bag in DIR")
@@ -63,6 +71,8 @@ def parse_args(argv: list[str] | None):
         parser.error("--episodes must be >= 1")
     if args.seed < 0 or args.seed >= 2**32:
         parser.error("--seed must be in [0, 2**32)")
+    if not 0.0 <= args.intention_wait <= 60.0:  # also refuses nan
+        parser.error("--intention-wait must be in [0, 60] seconds")
     if args.scripted and args.checkpoint:
         parser.error("--scripted and --checkpoint exclude each other")
     unknown = [a for a in ros_args if not a.startswith("--ros-args")] if "--ros-args" not in ros_args else []

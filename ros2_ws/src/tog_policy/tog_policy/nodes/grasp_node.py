@@ -237,12 +237,14 @@ class GraspNode(Node):
                     raise SetupError(f"graph field {key!r} from node {node!r} is {value!r}, the policy was built "
                                      f"for {expected[key]!r}: start the graph with the checkpoint's configuration")
 
-    def wait_for_latched_intention(self, timeout_s: float = 3.0, discovery_s: float = 1.5) -> None:
-        """If another node publishes /intention, take its latched value before the first episode.
+    def wait_for_latched_intention(self, timeout_s: float = 3.0) -> None:
+        """If another node latches /intention, take its value before the first episode.
 
-        Discovery of that publisher can take a moment after start-up, so this first waits until
-        the node is ``discovery_s`` old before deciding there is none."""
-        while time.monotonic() - self._created_at < discovery_s and not self.intention_heard:
+        DDS discovery has no "done" signal, so this waits until the node is
+        ``--intention-wait`` seconds old (or the message arrives) before deciding there is no
+        such publisher; then, for a publisher already discovered whose message has not arrived
+        yet, up to ``timeout_s`` more."""
+        while time.monotonic() - self._created_at < self.args.intention_wait and not self.intention_heard:
             time.sleep(0.02)
         deadline = time.monotonic() + timeout_s
         while (self.count_publishers(INTENTION) > 1 and not self.intention_heard
