@@ -317,10 +317,13 @@ def test_bad_commands_are_refused_and_the_graph_holds(graph):
 def test_killed_node_is_restarted_and_the_episode_completes(graph):
     """SIGKILL the osc mid-episode: sim and policy keep running, bringup restarts osc, lockstep resumes."""
     bringup = graph["bringup"]
+    probe = graph["probe"]
+    before = max((m.episode_id for m in probe.got("/episode_status")), default=-1)
     run = Process(["ros2", "run", "tog_policy", "grasp", "--intention", "use", "--object", "hammer", "--scripted",
                    "--seed", "11", "--timeout", "120"], env=graph["env"])
     with run:
-        time.sleep(1.5)
+        wait_until(lambda: any(m.episode_id > before and m.step >= 10 for m in probe.got("/episode_status")),
+                   60.0, what="our episode under way")
         osc_pid = [int(ln.split("osc (pid ")[1].split(")")[0]) for ln in bringup.lines if "osc (pid " in ln][-1]
         os.kill(osc_pid, signal.SIGKILL)
         bringup.wait_for_line("osc exited with -9", timeout_s=10)
