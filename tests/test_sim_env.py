@@ -32,6 +32,14 @@ def test_layouts_cover_obs_and_action_vectors():
     no_category = BatchedGraspEnv(override(SHORT, {"observe_object_category": False}), 1, num_threads=1)
     assert "object_onehot" not in dict(no_category.observation_layout)
     assert no_category.obs_dim == env.obs_dim - len(OBJECT_NAMES)
+    no_target = BatchedGraspEnv(override(SHORT, {"observe_intent_target": False}), 1, num_threads=1)
+    assert not {"target_pos", "target_rel_palm"} & set(dict(no_target.observation_layout))
+    assert no_target.obs_dim == env.obs_dim - 6
+    # The fields left are the same values in the same order.
+    full, cut = dict(env.observation_layout), dict(no_target.observation_layout)
+    obs_full, obs_cut = env.reset(np.array([5, 5]))[0], no_target.reset(np.array([5]))[0]
+    for name, field in cut.items():
+        np.testing.assert_array_equal(obs_cut[field], obs_full[full[name]], err_msg=name)
 
 
 def test_batched_env_equals_single_envs_across_an_auto_reset():

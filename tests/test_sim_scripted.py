@@ -53,3 +53,18 @@ def test_scripted_actions_are_valid_env_actions():
         assert actions.shape == (4, env.action_dim)
         assert np.all(np.abs(actions) <= 1.0)
         obs, *_ = env.step(actions)
+
+
+def test_the_demonstrator_is_privileged_when_the_policy_does_not_observe_the_target():
+    """observe_intent_target=false removes the target from the observation, not from the script:
+    it then reads the env's targets table, and acts as it does with the target observed (up to
+    the float32 rounding of the observed target)."""
+    envs = [BatchedGraspEnv(override(EnvConfig(), {"observe_intent_target": seen}), 6, num_threads=1)
+            for seen in (True, False)]
+    assert "target_pos" not in dict(envs[1].observation_layout)
+    policies = [ScriptedGrasp(env) for env in envs]
+    obs = [env.reset(np.arange(6)) for env in envs]
+    for _ in range(40):
+        actions = [policy.act(o) for policy, o in zip(policies, obs)]
+        np.testing.assert_allclose(actions[1], actions[0], atol=1e-4)
+        obs = [env.step(a)[0] for env, a in zip(envs, actions)]

@@ -48,6 +48,10 @@ class _EpisodeView:
         """The env's action -> finger target mapping (the script decodes latents with it)."""
         return self._env.hand_targets(hand_actions)
 
+    def intent_target_in_object(self) -> np.ndarray:
+        """The commanded intent's grasp target in the object frame (the env's targets table)."""
+        return self._env.intent_target_in_object(self.object_index, self.intent_index)
+
 
 class PolicyRunner:
     """Observation -> action -> commands for one robot (batch size 1)."""

@@ -103,6 +103,11 @@ class EnvConfig:
     """Std of Gaussian noise added to the (clipped) actions (0 = off)."""
     observe_object_category: bool = True
     """Include the object one-hot in the observation (the paper's ablation removes it)."""
+    observe_intent_target: bool = True
+    """Include the intent's grasp target point (target_pos, target_rel_palm) in the observation.
+    The paper's policy does not observe it; without it, only the category and the intent tell the
+    policy where to grasp (the ablation arm vae_d2_no_category_no_target). A checkpoint's
+    fingerprint holds it through its observation layout."""
     targets_path: str = ""
     """Grasp targets file (JSON/YAML: {object: {intent: [x, y, z]}}, object frame, m), a path or
     package://<package>/<path> (e.g. package://tog_synergy/artifacts/targets.json, the synergy
@@ -197,7 +202,7 @@ class BatchedGraspEnv:
             (hand_name, slice(6, 6 + hand_dim)),
         ]
         self.action_dim = 6 + hand_dim
-        self.observation_layout = observation_layout(config.observe_object_category)
+        self.observation_layout = observation_layout(config.observe_object_category, config.observe_intent_target)
         self.obs_dim = self.observation_layout[-1][1].stop
 
         # Indices, looked up by name.
@@ -394,6 +399,15 @@ class BatchedGraspEnv:
                 self._reset_env(int(i))
         return self._observe(), reward, terms, done, info
 
+    def intent_target_in_object(self, object_index: np.ndarray | None = None,
+                                intent_index: np.ndarray | None = None) -> np.ndarray:
+        """The commanded intent's grasp target (N, 3) in each env's object frame (m), or for the
+        given object and intent indices: privileged, for the scripted demonstrator when the
+        policy does not observe the target."""
+        objects = self.object_index if object_index is None else np.asarray(object_index)
+        intents = self.intent_index if intent_index is None else np.asarray(intent_index)
+        return self._targets[objects, intents]
+
     def hand_targets(self, hand_actions: np.ndarray) -> np.ndarray:
         """Finger joint targets (N, 16) in rad for hand actions in [-1, 1] (per the hand mode)."""
         n = np.asarray(hand_actions).shape[0]
@@ -566,6 +580,7 @@ class BatchedGraspEnv:
             self.object_index,
             self.intent_index,
             self.config.observe_object_category,
+            self.config.observe_intent_target,
         )
         if self.config.observation_noise_std > 0:
             obs = obs + np.stack(

@@ -19,8 +19,8 @@ Layout (``observation_layout``), in order:
 | object_pos | 3 | target object frame origin (m) |
 | object_quat | 4 | target object orientation |
 | object_pos_in_palm | 3 | object origin expressed in the palm frame (m) |
-| target_pos | 3 | the intent's grasp target point (m), moves with the object |
-| target_rel_palm | 3 | target_pos - palm_pos (m), base frame |
+| target_pos | 3 | the intent's grasp target point (m), moves with the object (absent if not observed) |
+| target_rel_palm | 3 | target_pos - palm_pos (m), base frame (absent if not observed) |
 | object_onehot | 3 | object category, OBJECT_NAMES order (absent if not observed) |
 | intent_onehot | 2 | intent, INTENTS order |
 """
@@ -33,7 +33,8 @@ from .constants import ARM_JOINT_NAMES, FINGER_JOINT_NAMES, INTENTS
 from .objects import OBJECT_NAMES
 
 
-def observation_layout(observe_object_category: bool = True) -> list[tuple[str, slice]]:
+def observation_layout(observe_object_category: bool = True,
+                       observe_intent_target: bool = True) -> list[tuple[str, slice]]:
     """(name, slice) of every observation field, in order (the checkpoint carries this)."""
     sizes = [
         ("arm_qpos", len(ARM_JOINT_NAMES)),
@@ -44,9 +45,9 @@ def observation_layout(observe_object_category: bool = True) -> list[tuple[str, 
         ("object_pos", 3),
         ("object_quat", 4),
         ("object_pos_in_palm", 3),
-        ("target_pos", 3),
-        ("target_rel_palm", 3),
     ]
+    if observe_intent_target:
+        sizes += [("target_pos", 3), ("target_rel_palm", 3)]
     if observe_object_category:
         sizes.append(("object_onehot", len(OBJECT_NAMES)))
     sizes.append(("intent_onehot", len(INTENTS)))
@@ -100,6 +101,7 @@ def build_observation(
     object_index: np.ndarray,
     intent_index: np.ndarray,
     observe_object_category: bool = True,
+    observe_intent_target: bool = True,
 ) -> np.ndarray:
     """Observations (N, obs_dim) float32 from raw state; layout in ``observation_layout``.
 
@@ -123,9 +125,9 @@ def build_observation(
         object_pos,
         canonical_quat(object_quat),
         object_in_palm,
-        target,
-        target - palm_pos,
     ]
+    if observe_intent_target:
+        parts += [target, target - palm_pos]
     if observe_object_category:
         parts.append(np.eye(len(OBJECT_NAMES))[np.asarray(object_index, dtype=int)])
     parts.append(np.eye(len(INTENTS))[np.asarray(intent_index, dtype=int)])

@@ -23,7 +23,7 @@ import numpy as np
 from .constants import INTENTS
 from .decoders import FINGER_LOWER_RAD, FINGER_UPPER_RAD, OPEN_HAND_RAD
 from .objects import OBJECT_NAMES
-from .observation import quat_to_matrix_batch
+from .observation import quat_to_matrix_batch, target_world
 from .osc import rotation_error_axis_angle
 
 
@@ -112,7 +112,11 @@ class ScriptedGrasp:
         palm_pos = obs[:, self.layout["palm_pos"]].astype(float)
         palm_rot = quat_to_matrix_batch(obs[:, self.layout["palm_quat"]].astype(float))
         obj_rot = quat_to_matrix_batch(obs[:, self.layout["object_quat"]].astype(float))
-        target = obs[:, self.layout["target_pos"]].astype(float)
+        if "target_pos" in self.layout:
+            target = obs[:, self.layout["target_pos"]].astype(float)
+        else:  # the policy does not observe the target: the demonstrator is privileged
+            target = target_world(obs[:, self.layout["object_pos"]].astype(float),
+                                  obs[:, self.layout["object_quat"]].astype(float), env.intent_target_in_object())
         new = env.episode_id != self._last_episode
         self._start_target[new] = target[new]
         self._last_episode = env.episode_id.copy()
