@@ -54,7 +54,9 @@ def test_experiment_arms_differ_from_the_shipped_config_only_where_they_say():
     root = Path(__file__).resolve().parents[1] / "training" / "configs"
     default = load_train_config(root / "default.yaml")
     arms = sorted((root / "experiments").glob("*.yaml"))
-    assert len(arms) == 12  # the paper's 11 arms and the joint arm's demonstrator-tuning control
+    # the paper's 11 arms, the joint arm's demonstrator-tuning control, second seeds of VAE d3 and
+    # d4, and the two arms without the target point in the observation
+    assert len(arms) == 16
     offsets = {}
     for arm in arms:
         cfg = load_train_config(arm)
@@ -67,3 +69,10 @@ def test_experiment_arms_differ_from_the_shipped_config_only_where_they_say():
     assert offsets["joint_s0"] == offsets["joint_s1"] != offsets["joint_s0_vae_offsets"]
     assert offsets["joint_s0_vae_offsets"] == offsets["vae_d2_s0"] == default.demos.scripted_offsets
     assert offsets["pca_d2_s0"] == offsets["pca_d2_s1"] != offsets["vae_d2_s0"]
+    for d in (3, 4):  # a second seed: the same action space, so the same offsets
+        assert offsets[f"vae_d{d}"] == offsets[f"vae_d{d}_s1"]
+    observed = {a.stem: (load_train_config(a).env.get("observe_object_category", True),
+                         load_train_config(a).env.get("observe_intent_target", True)) for a in arms}
+    assert {a for a, seen in observed.items() if seen != (True, True)} == {
+        "vae_d2_no_category", "vae_d2_no_target", "vae_d2_no_category_no_target"}
+    assert observed["vae_d2_no_category_no_target"] == (False, False)

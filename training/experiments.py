@@ -63,14 +63,20 @@ TABLES: dict[str, tuple[str, tuple[Row, ...]]] = {
     "latent_dims": ("VAE latent dimension", (
         Row("1", ("vae_d1",), 0.59),
         Row("2", ("vae_d2_s0", "vae_d2_s1"), 0.83),
-        Row("3", ("vae_d3",), 0.68),
-        Row("4", ("vae_d4",), 0.84),
+        Row("3", ("vae_d3", "vae_d3_s1"), 0.68),
+        Row("4", ("vae_d4", "vae_d4_s1"), 0.84),
         Row("5", ("vae_d5",), 0.81),
     )),
     "object_category": ("Object-category observation (VAE, latent dim 2)", (
         Row("with the object category", ("vae_d2_s0", "vae_d2_s1"), 0.83,
             "every successful trial ends closer to the commanded intent's target"),
         Row("without the object category", ("vae_d2_no_category",), 0.82,
+            "both intents end near the handoff target"),
+    )),
+    "intent_target": ("Without the target point in the observation, as the paper observes (VAE, latent dim 2)", (
+        Row("with the object category", ("vae_d2_no_target",), 0.83,
+            "every successful trial ends closer to the commanded intent's target"),
+        Row("without the object category", ("vae_d2_no_category_no_target",), 0.82,
             "both intents end near the handoff target"),
     )),
 }
@@ -299,8 +305,9 @@ def _row_cells(row: Row, reports: dict[str, dict]) -> list[str]:
     ]
 
 
-ARM_ORDER = ("joint_s0", "joint_s1", "joint_s0_vae_offsets", "pca_d2_s0", "pca_d2_s1", "vae_d1", "vae_d2_s0", "vae_d2_s1", "vae_d3",
-             "vae_d4", "vae_d5", "vae_d2_no_category")
+ARM_ORDER = ("joint_s0", "joint_s1", "joint_s0_vae_offsets", "pca_d2_s0", "pca_d2_s1", "vae_d1", "vae_d2_s0", "vae_d2_s1",
+             "vae_d3", "vae_d3_s1", "vae_d4", "vae_d4_s1", "vae_d5", "vae_d2_no_category", "vae_d2_no_target",
+             "vae_d2_no_category_no_target")
 
 
 def _ordered(reports: dict[str, dict]) -> list[str]:
@@ -555,8 +562,8 @@ def write_results(docs: Path = DOCS_DIR, arms: dict[str, Path] | None = None) ->
                       "Training curves from the first PPO iteration (the env steps before it went to the "
                       "demonstrations and DAgger rounds): return and success of the stochastic training "
                       "episodes, mean over seeds, shaded from the lowest to the highest seed.", ""]
-    lines += ["## Distance to each target, with and without the object category", ""]
-    for arm in ("vae_d2_s0", "vae_d2_no_category"):
+    lines += ["## Distance to each target, with and without the object category (and the target point)", ""]
+    for arm in ("vae_d2_s0", "vae_d2_no_category", "vae_d2_no_target", "vae_d2_no_category_no_target"):
         fig = docs / "results" / "figures" / f"distance_{arm}.png"
         lines.append(f"![{arm}](results/figures/distance_{arm}.png)" if fig.is_file() else f"- {arm}: not run yet.")
     lines.append("")

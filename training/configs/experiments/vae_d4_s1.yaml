@@ -1,0 +1,18 @@
+# Paper experiment arm (issue 8). Latent dims: VAE synergy, latent dim 4, seed 1 (the second seed of vae_d4; same action space, so the same swept offsets).
+# Everything not set here, the 2 M env-step budget included, comes from the shipped policy's config (base). Run all arms: make experiments
+# One arm: python -m training.train --config training/configs/experiments/vae_d4_s1.yaml --run-dir runs/experiments/vae_d4_s1
+base: ../default.yaml
+env:
+  stand_in_latent_dim: 4
+seed: 1
+demos:
+  # The scripted demonstrator's offsets swept in this arm's own action space, as the shipped
+  # config's were in its (same procedure, sweep seeds 900000 on):
+  #   python -m training.sweep_scripted --config training/configs/experiments/vae_d4.yaml --refine-below 0.75
+  scripted_offsets:
+    hammer/use: [0, -0.02, -0.02]       # sweep score 1.00, neighbourhood 1.00
+    hammer/handoff: [-0.02, 0.02, -0.012]  # sweep score 1.00, neighbourhood 0.92
+    flashlight/use: [-0.02, -0.02, -0.02]  # sweep score 1.00, neighbourhood 1.00
+    flashlight/handoff: [0, -0.02, -0.012]  # sweep score 1.00, neighbourhood 1.00
+    light_bulb/use: [0.02, 0, -0.02]    # sweep score 1.00, neighbourhood 0.78
+    light_bulb/handoff: [0.02, -0.03, -0.012]  # sweep score 1.00, neighbourhood 0.67 (wide grid)
