@@ -81,11 +81,16 @@ class GraspClient:
             _wait(self._handle.cancel_goal_async(), 10.0, "cancel acknowledgement")
 
     def close(self) -> None:
+        if self._own:
+            # Stop the spin thread before destroying what it waits on: a thread still inside
+            # rclpy's wait when the interpreter exits aborts the process ("terminate called
+            # without an active exception", seen once in CI as exit code -6).
+            self._executor.shutdown(timeout_sec=5.0)
+            self._thread.join(timeout=5.0)
         self._client.destroy()
         if self._own:
             import rclpy
 
-            self._executor.shutdown()
             self.node.destroy_node()
             rclpy.try_shutdown()
 
