@@ -57,9 +57,10 @@ def test_experiment_arms_differ_from_the_shipped_config_only_where_they_say():
     # the paper's 11 arms, the joint arm's demonstrator-tuning control, second seeds of VAE d3 and
     # d4, and the two arms without the target point in the observation
     assert len(arms) == 16
-    offsets = {}
+    offsets, observed = {}, {}
     for arm in arms:
         cfg = load_train_config(arm)
+        observed[arm.stem] = (cfg.env.get("observe_object_category", True), cfg.env.get("observe_intent_target", True))
         assert cfg.total_env_steps == default.total_env_steps <= 10_000_000  # one budget, at most 10 M (issue 8)
         assert cfg.ppo == default.ppo and cfg.network == default.network
         assert cfg.env["reward"] == default.env["reward"] and cfg.num_envs == default.num_envs
@@ -71,8 +72,6 @@ def test_experiment_arms_differ_from_the_shipped_config_only_where_they_say():
     assert offsets["pca_d2_s0"] == offsets["pca_d2_s1"] != offsets["vae_d2_s0"]
     for d in (3, 4):  # a second seed: the same action space, so the same offsets
         assert offsets[f"vae_d{d}"] == offsets[f"vae_d{d}_s1"]
-    observed = {a.stem: (load_train_config(a).env.get("observe_object_category", True),
-                         load_train_config(a).env.get("observe_intent_target", True)) for a in arms}
     assert {a for a, seen in observed.items() if seen != (True, True)} == {
         "vae_d2_no_category", "vae_d2_no_target", "vae_d2_no_category_no_target"}
     assert observed["vae_d2_no_category_no_target"] == (False, False)

@@ -563,7 +563,7 @@ def write_results(docs: Path = DOCS_DIR, arms: dict[str, Path] | None = None) ->
                       "demonstrations and DAgger rounds): return and success of the stochastic training "
                       "episodes, mean over seeds, shaded from the lowest to the highest seed.", ""]
     lines += ["## Distance to each target, with and without the object category (and the target point)", ""]
-    for arm in ("vae_d2_s0", "vae_d2_no_category", "vae_d2_no_target", "vae_d2_no_category_no_target"):
+    for arm in [row.arms[0] for table in ("object_category", "intent_target") for row in TABLES[table][1]]:
         fig = docs / "results" / "figures" / f"distance_{arm}.png"
         lines.append(f"![{arm}](results/figures/distance_{arm}.png)" if fig.is_file() else f"- {arm}: not run yet.")
     lines.append("")
