@@ -1,6 +1,6 @@
 """``make bench-graph``: the node graph in realtime mode, measured.
 
-Starts the graph (``ros2 run tog_sim bringup``, sim in ``realtime`` mode) and a grasp policy
+Starts the graph (``ros2 run tog_bringup bringup``, sim in ``realtime`` mode) and a grasp policy
 running episodes back to back, lets it run for ``--seconds`` (default 120), and reads the
 sim's own counters (``/sim/stats``). Prints, as its last line, JSON with the achieved
 control rate, the share of missed control periods (a period whose commands had not both
@@ -47,7 +47,7 @@ def measure(seconds: float, composed: bool, policy_args: list[str]) -> dict:
     import rclpy
 
     rclpy.init()
-    bringup_cmd = ["ros2", "run", "tog_sim", "bringup", "-p", "sim:mode:=realtime"] + (["--composed"] if composed else [])
+    bringup_cmd = ["ros2", "run", "tog_bringup", "bringup", "-p", "sim:mode:=realtime"] + (["--composed"] if composed else [])
     bringup = subprocess.Popen(bringup_cmd, env=env, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
                                start_new_session=True)
     policy = None

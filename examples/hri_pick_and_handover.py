@@ -1,7 +1,7 @@
 """What a larger HRI stack does with tog: pick up the hammer to use it, then the light bulb to hand it over.
 
 Run the graph and a serving policy first:
-    ros2 run tog_sim bringup &
+    ros2 run tog_bringup bringup &
     ros2 run tog_policy grasp --serve --intention use &        # add --scripted until a policy ships
     python examples/hri_pick_and_handover.py
 Prints each result; exit code 0 when both grasps succeeded.

@@ -9,8 +9,8 @@ BAGS="${TOG_DEMO_BAGS:-bags/demo}"
 mkdir -p "$BAGS"
 
 echo "== tog demo (ROS_DOMAIN_ID=$ROS_DOMAIN_ID, DDS on localhost) =="
-echo "-- 1. ros2 run tog_sim bringup: sim (lockstep), osc, synergy decoder, one process each"
-ros2 run tog_sim bringup > "$BAGS/bringup.log" 2>&1 &
+echo "-- 1. ros2 run tog_bringup bringup: sim (lockstep), osc, synergy decoder, one process each"
+ros2 run tog_bringup bringup > "$BAGS/bringup.log" 2>&1 &
 bringup=$!
 cleanup() { kill -INT "$bringup" 2>/dev/null && wait "$bringup" 2>/dev/null || true; }
 trap cleanup EXIT

@@ -38,7 +38,7 @@ def graph():
     domain = fresh_domain_id()
     env = ros_env(domain)
     os.environ.update(ROS_DOMAIN_ID=str(domain), ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST")
-    bringup = Process(["ros2", "run", "tog_sim", "bringup"], env=env)
+    bringup = Process(["ros2", "run", "tog_bringup", "bringup"], env=env)
     probe = Probe()
     probe.subscribe(JointState, "/joint_states")
     probe.subscribe(EpisodeStatus, "/episode_status")

@@ -25,7 +25,7 @@ def graph():
     domain = fresh_domain_id()
     env = ros_env(domain)
     os.environ.update(ROS_DOMAIN_ID=str(domain), ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST")
-    bringup = Process(["ros2", "run", "tog_sim", "bringup", "-p", "camera_hz:=10.0"], env=env)
+    bringup = Process(["ros2", "run", "tog_bringup", "bringup", "-p", "camera_hz:=10.0"], env=env)
     probe = Probe("tog_recording_probe")
     probe.subscribe(JointState, "/joint_states")
     try:

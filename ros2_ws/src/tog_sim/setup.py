@@ -24,7 +24,6 @@ setup(
             "describe = tog_sim.describe:main",
             "sim = tog_sim.nodes.sim:main",
             "osc = tog_sim.nodes.osc:main",
-            "bringup = tog_sim.nodes.bringup:main",
             "replay = tog_sim.replay:main",
             "bag_summary = tog_sim.bag_summary:main",
         ],

@@ -9,7 +9,7 @@
 ``grasp`` raises ``GraspRejected`` when the server refuses the goal (it is busy) and
 ``ValueError`` for an unknown object or intent (checked here, and again by the server, which
 aborts such a goal with a message listing the valid values). Needs a graph
-(``ros2 run tog_sim bringup``) and a serving policy (``ros2 run tog_policy grasp --serve
+(``ros2 run tog_bringup bringup``) and a serving policy (``ros2 run tog_policy grasp --serve
 --intention use``).
 """
 

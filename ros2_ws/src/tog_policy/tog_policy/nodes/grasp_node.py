@@ -229,7 +229,7 @@ class GraspNode(Node):
         missing = need - set(self.graph_config)
         if missing:
             raise SetupError(f"no /tog/graph_config from {', '.join(sorted(missing))} within {timeout_s} s: "
-                             "is the graph up? (ros2 run tog_sim bringup)")
+                             "is the graph up? (ros2 run tog_bringup bringup)")
         expected = self.expected_fingerprint()
         for node, fields in sorted(self.graph_config.items()):
             for key, value in fields.items():
@@ -375,7 +375,7 @@ class GraspNode(Node):
 
     def reset_sim(self, object_name: str, intent: str, seed: int, timeout_s: float = 10.0):
         if not self.reset_client.wait_for_service(timeout_sec=timeout_s):
-            raise SetupError("no /sim/reset service: start the graph first (ros2 run tog_sim bringup)")
+            raise SetupError("no /sim/reset service: start the graph first (ros2 run tog_bringup bringup)")
         future = self.reset_client.call_async(ResetEpisode.Request(
             object_name=object_name, intention=INTENTS.index(intent), seed=seed))
         deadline = time.monotonic() + timeout_s

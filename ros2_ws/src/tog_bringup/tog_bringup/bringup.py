@@ -1,15 +1,21 @@
-"""``ros2 run tog_sim bringup``: start the graph's sim, osc and decoder nodes.
+"""``ros2 run tog_bringup bringup``: start the graph's sim, osc and decoder nodes.
 
 Each node runs as its own process (default; a crash or kill of one leaves the others
 running, and bringup restarts it after ``--respawn-delay`` seconds), or all three composed in
 one process on a multi-threaded executor (``--composed``). Every node gets the parameters
-YAML (``--params-file``, default the package's ``config/graph.yaml``) and ``use_sim_time``.
-Ctrl-C or SIGTERM stops every node (SIGTERM to each) and exits 0 (no traceback).
+YAML (``--params-file``, default this package's ``config/graph.yaml``) and ``use_sim_time``.
+``--serve INTENT`` also starts the grasp policy serving the Grasp action (``ros2 run tog_policy
+grasp --serve --intention INTENT``), restarted like the others. Ctrl-C or SIGTERM stops every
+node (SIGTERM to each) and exits 0 (no traceback).
+
+On a ROS 2 install with launch_ros, ``ros2 launch tog_bringup tog.launch.py`` starts the same
+nodes with the same parameters (``launch/tog.launch.py``).
 """
 
 from __future__ import annotations
 
 import argparse
+import math
 import os
 import signal
 import subprocess
@@ -17,8 +23,18 @@ import sys
 import time
 from pathlib import Path
 
+from tog_sim.constants import INTENTS
+
 NODES = (("tog_sim", "sim"), ("tog_sim", "osc"), ("tog_synergy", "decoder"))
-DEFAULT_PARAMS = Path(__file__).resolve().parents[1] / "config" / "graph.yaml"
+"""(package, executable) of every graph node, in start order."""
+POLICY = ("tog_policy", "grasp")
+
+
+def default_params_file() -> Path:
+    """This package's ``config/graph.yaml``, where colcon installed it (share/tog_bringup/config)."""
+    from ament_index_python.packages import get_package_share_directory
+
+    return Path(get_package_share_directory("tog_bringup")) / "config" / "graph.yaml"
 
 
 def executable(package: str, name: str) -> str:
@@ -35,7 +51,7 @@ def ros_args(params_file: Path, extra: list[str]) -> list[str]:
     return ["--ros-args", "--params-file", str(params_file), "-p", "use_sim_time:=true", *extra]
 
 
-def run_processes(params_file: Path, respawn_delay_s: float, extra: list[str]) -> int:
+def run_processes(params_file: Path, respawn_delay_s: float, extra: list[str], serve: str | None = None) -> int:
     """Start each node as a child process; restart any that dies until we are told to stop."""
     stopping = False
 
@@ -46,6 +62,8 @@ def run_processes(params_file: Path, respawn_delay_s: float, extra: list[str]) -
     signal.signal(signal.SIGINT, stop)
     signal.signal(signal.SIGTERM, stop)
     argv = {name: [executable(pkg, name), *ros_args(params_file, extra)] for pkg, name in NODES}
+    if serve is not None:  # no use_sim_time: the policy copies the stamp of each state it answers
+        argv[POLICY[1]] = [executable(*POLICY), "--serve", "--intention", serve]
     # Children get their own session: a terminal's Ctrl-C reaches only bringup, which stops them
     # with SIGTERM (a child still importing then ends quietly instead of printing a traceback).
     children = {name: subprocess.Popen(cmd, start_new_session=True) for name, cmd in argv.items()}
@@ -105,20 +123,28 @@ def run_composed(params_file: Path, extra: list[str]) -> int:
 
 
 def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(prog="ros2 run tog_sim bringup", description=__doc__.splitlines()[0])
-    parser.add_argument("--params-file", type=Path, default=DEFAULT_PARAMS, help="ROS parameters YAML")
+    parser = argparse.ArgumentParser(prog="ros2 run tog_bringup bringup", description=__doc__.splitlines()[0])
+    parser.add_argument("--params-file", type=Path, default=None,
+                        help="ROS parameters YAML (default: share/tog_bringup/config/graph.yaml)")
     parser.add_argument("--composed", action="store_true", help="one process, multi-threaded executor")
     parser.add_argument("--respawn-delay", type=float, default=1.0,
                         help="seconds before a dead node is restarted (negative: never)")
     parser.add_argument("-p", "--param", action="append", default=[], metavar="NAME:=VALUE",
                         help="extra parameter for every node (NODE:NAME:=VALUE for one node; the params file's node sections win over plain NAME:=VALUE)")
+    parser.add_argument("--serve", choices=INTENTS, default=None, metavar="INTENT",
+                        help="also start the grasp policy serving /grasp with this default intent (use, handoff)")
     args = parser.parse_args(argv)
-    if not args.params_file.is_file():
-        parser.error(f"parameters file {args.params_file} does not exist")
+    params_file = args.params_file or default_params_file()
+    if not params_file.is_file():
+        parser.error(f"parameters file {params_file} does not exist")
+    if not math.isfinite(args.respawn_delay):
+        parser.error("--respawn-delay must be a finite number of seconds")
+    if args.composed and args.serve:
+        parser.error("--serve runs the policy as its own process: leave out --composed")
     extra = [x for p in args.param for x in ("-p", p)]
     if args.composed:
-        return run_composed(args.params_file, extra)
-    return run_processes(args.params_file, args.respawn_delay, extra)
+        return run_composed(params_file, extra)
+    return run_processes(params_file, args.respawn_delay, extra, args.serve)
 
 
 if __name__ == "__main__":

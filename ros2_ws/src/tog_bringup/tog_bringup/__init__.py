@@ -1,0 +1,1 @@
+"""Launching and composing the tog graph: the one package that knows every node."""

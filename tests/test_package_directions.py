@@ -1,0 +1,179 @@
+"""The packages' import directions, read from the source (ast), not by importing anything.
+
+The house's floors, bottom up: tog_sim (the ROS-free core and its nodes), tog_synergy,
+tog_policy, then tog_bringup (which starts them all) and training (the trainer, no ROS). A
+package may import only from the floors below it; the trainer never reaches rclpy, directly
+or through our modules; and no two of our modules import each other, however far round.
+Imports inside functions count as well: they are the same dependency, only later.
+"""
+
+from __future__ import annotations
+
+import ast
+from pathlib import Path
+
+import pytest
+from rosutil import REPO
+
+SRC = REPO / "ros2_ws" / "src"
+FORBIDDEN = {
+    "tog_sim": ("tog_synergy", "tog_policy", "tog_bringup", "training"),
+    "tog_synergy": ("tog_policy", "tog_bringup", "training"),
+    "tog_policy": ("tog_bringup", "training"),
+    "training": ("tog_bringup",),
+}
+"""package -> the packages it must not import."""
+
+
+def _module_files() -> dict[str, Path]:
+    """Every module of ours: dotted name -> file."""
+    roots = [SRC / pkg for pkg in ("tog_sim", "tog_synergy", "tog_policy", "tog_bringup")] + [REPO]
+    out = {}
+    for root in roots:
+        top = "training" if root == REPO else root.name
+        for path in sorted((root / top).rglob("*.py")):
+            parts = list(path.relative_to(root).with_suffix("").parts)
+            if parts[-1] == "__init__":
+                parts = parts[:-1]
+            out[".".join(parts)] = path
+    return out
+
+
+MODULES = _module_files()
+
+
+def _imports(module: str, path: Path) -> set[str]:
+    """Absolute names every import statement of ``module`` names (relative ones resolved)."""
+    package = module if path.name == "__init__.py" else module.rpartition(".")[0]
+    names: set[str] = set()
+    for node in ast.walk(ast.parse(path.read_text(), str(path))):
+        if isinstance(node, ast.Import):
+            names.update(alias.name for alias in node.names)
+        elif isinstance(node, ast.ImportFrom):
+            if node.level:
+                base = package.split(".")[: len(package.split(".")) - node.level + 1]
+                base_name = ".".join(base + ([node.module] if node.module else []))
+            else:
+                base_name = node.module or ""
+            names.add(base_name)
+            # ``from pkg import module`` names a module; ``from module import function`` does not
+            names.update(f"{base_name}.{alias.name}" for alias in node.names
+                         if f"{base_name}.{alias.name}" in MODULES)
+    return names
+
+
+IMPORTS = {module: _imports(module, path) for module, path in MODULES.items()}
+
+
+def _ours(name: str) -> str | None:
+    """The module of ours that an imported name loads (its longest known prefix), if any."""
+    parts = name.split(".")
+    for k in range(len(parts), 0, -1):
+        if ".".join(parts[:k]) in MODULES:
+            return ".".join(parts[:k])
+    return None
+
+
+GRAPH = {m: {o for n in names if (o := _ours(n)) is not None and o != m} for m, names in IMPORTS.items()}
+
+
+def test_the_scan_sees_the_whole_house():
+    """Guards the test itself: it reads every package, and it sees the imports it must."""
+    tops = {m.split(".")[0] for m in MODULES}
+    assert tops == {"tog_sim", "tog_synergy", "tog_policy", "tog_bringup", "training"}
+    assert len(MODULES) > 60, len(MODULES)
+    assert "rclpy" in {n.split(".")[0] for n in IMPORTS["tog_sim.nodes.common"]}
+    assert "tog_sim.nodes.sim" in GRAPH["tog_bringup.bringup"]
+
+
+@pytest.mark.parametrize("package", sorted(FORBIDDEN))
+def test_package_imports_only_from_the_floors_below(package):
+    offences = [f"{m} ({MODULES[m].relative_to(REPO)}) imports {n}"
+                for m, names in sorted(IMPORTS.items()) if m.split(".")[0] == package
+                for n in sorted(names) if n.split(".")[0] in FORBIDDEN[package]]
+    assert not offences, "\n".join(offences)
+
+
+def test_the_trainer_never_reaches_rclpy():
+    """Nothing under training/ imports rclpy, by itself or through any module of ours it imports."""
+    offences = []
+    for start in sorted(m for m in MODULES if m.split(".")[0] == "training"):
+        seen, path_to = {start}, {start: [start]}
+        queue = [start]
+        while queue:
+            m = queue.pop(0)
+            if any(n.split(".")[0] == "rclpy" for n in IMPORTS[m]):
+                offences.append(" -> ".join(path_to[m] + ["rclpy"]))
+                break
+            for o in sorted(GRAPH[m] - seen):
+                seen.add(o)
+                path_to[o] = path_to[m] + [o]
+                queue.append(o)
+    assert not offences, "\n".join(offences)
+
+
+def _cycles() -> list[list[str]]:
+    """Strongly connected components of more than one module (Tarjan), each sorted."""
+    index: dict[str, int] = {}
+    low: dict[str, int] = {}
+    stack: list[str] = []
+    on_stack: set[str] = set()
+    out = []
+
+    def visit(v: str) -> None:
+        index[v] = low[v] = len(index)
+        stack.append(v)
+        on_stack.add(v)
+        for w in sorted(GRAPH[v]):
+            if w not in index:
+                visit(w)
+                low[v] = min(low[v], low[w])
+            elif w in on_stack:
+                low[v] = min(low[v], index[w])
+        if low[v] == index[v]:
+            component = []
+            while True:
+                w = stack.pop()
+                on_stack.discard(w)
+                component.append(w)
+                if w == v:
+                    break
+            if len(component) > 1:
+                out.append(sorted(component))
+
+    for v in sorted(GRAPH):
+        if v not in index:
+            visit(v)
+    return out
+
+
+KNOWN_CYCLES = {
+    ("tog_sim.env", "tog_sim.scripted"): "issue 14 item 1: the env split (the scripted grasp asks the env for "
+                                         "the grasp parts, the env's oracle asks the script)",
+    ("training.evaluate", "training.ppo"): "issue 14 item 2: the config schema moves to training/config.py",
+}
+"""Cycles being removed by issue 14's refactor, each with where it goes. Each one is an xfail
+test below (strict: once it is gone the test XPASSes, fails, and its entry must go)."""
+
+
+def test_no_import_cycles_among_our_modules():
+    cycles = [c for c in _cycles() if tuple(c) not in KNOWN_CYCLES]
+    assert not cycles, "modules that import each other: " + "; ".join(" <-> ".join(c) for c in cycles)
+
+
+@pytest.mark.parametrize("cycle", sorted(KNOWN_CYCLES))
+def test_known_cycle_is_gone(cycle, request):
+    request.applymarker(pytest.mark.xfail(strict=True, reason=KNOWN_CYCLES[cycle]))
+    assert list(cycle) not in _cycles(), f"{' <-> '.join(cycle)} still import each other: {KNOWN_CYCLES[cycle]}"
+
+
+def test_the_cycle_finder_finds_a_cycle():
+    """The cycle check can fail: two modules importing each other are one component."""
+    saved = dict(GRAPH)
+    try:
+        GRAPH["tog_sim.constants"] = GRAPH["tog_sim.constants"] | {"tog_sim.objects"}
+        GRAPH["tog_sim.objects"] = GRAPH["tog_sim.objects"] | {"tog_sim.constants"}
+        assert ["tog_sim.constants", "tog_sim.objects"] in _cycles()
+    finally:
+        GRAPH.clear()
+        GRAPH.update(saved)
