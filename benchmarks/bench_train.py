@@ -23,7 +23,8 @@ sys.path.insert(0, str(REPO))
 import numpy as np  # noqa: E402
 import torch  # noqa: E402
 
-from training.ppo import Trainer, load_train_config  # noqa: E402
+from training.config import load_train_config  # noqa: E402
+from training.ppo import Trainer  # noqa: E402
 
 
 def default_config() -> Path:

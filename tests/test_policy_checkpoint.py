@@ -9,7 +9,8 @@ import torch
 from tog_policy.checkpoint import FingerprintMismatch, check_fingerprint, load_checkpoint, read_meta
 from tog_policy.network import NetworkConfig
 from tog_policy.policy import Policy
-from training.ppo import PPOConfig, TrainConfig, Trainer
+from training.config import PPOConfig, TrainConfig
+from training.ppo import Trainer
 
 torch.set_num_threads(1)
 

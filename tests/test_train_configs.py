@@ -6,7 +6,7 @@ from pathlib import Path
 import pytest
 
 from tog_sim.config import ConfigError, load_config
-from training.ppo import TrainConfig, load_train_config
+from training.config import TrainConfig, load_train_config
 
 CONFIGS = sorted((Path(__file__).resolve().parents[1] / "training" / "configs").rglob("*.yaml"))
 
@@ -53,7 +53,8 @@ def test_base_chain_errors_name_the_file(tmp_path):
 def test_experiment_arms_differ_from_the_shipped_config_only_where_they_say():
     root = Path(__file__).resolve().parents[1] / "training" / "configs"
     default = load_train_config(root / "default.yaml")
-    arms = sorted((root / "experiments").glob("*.yaml"))
+    # (the PPO-only arms of issue 16, ppo_*, have their own PPO, reward and budget by design)
+    arms = sorted(a for a in (root / "experiments").glob("*.yaml") if not a.stem.startswith("ppo_"))
     # the paper's 11 arms, the joint arm's demonstrator-tuning control, second seeds of VAE d3 and
     # d4, and the two arms without the target point in the observation
     assert len(arms) == 16

@@ -1,12 +1,13 @@
-"""Behaviour-cloning warm start (training.demos): deterministic successful demonstrations, BC, decay."""
+"""Behaviour-cloning warm start (training.demos, training.imitation): deterministic successful demonstrations, BC, decay."""
 
 import numpy as np
 import pytest
 import torch
 
 from tog_policy.network import NetworkConfig
+from training.config import PPOConfig, TrainConfig
 from training.demos import DemoConfig, collect_demonstrations
-from training.ppo import PPOConfig, TrainConfig, Trainer
+from training.ppo import Trainer
 from training.seeds import demonstration_seeds, evaluation_seeds, training_seeds, validation_seeds
 
 torch.set_num_threads(1)
@@ -56,8 +57,11 @@ def test_behaviour_cloning_imitates_and_its_weight_decays(demos):
                       ppo=PPOConfig(horizon=8, num_minibatches=2),
                       network=NetworkConfig(rnn_hidden=32, input_mlp=(32,), mlp=(32,)))
     trainer = Trainer(cfg)
-    trainer.demos = demos
-    stats = trainer.pretrain(log=lambda *_: None)
+    imitation = trainer.imitation  # attached because demos.source is not none
+    assert trainer.auxiliary_loss is None and trainer.critic_warmup_iterations == 0  # no data yet: plain PPO
+    imitation.set_demonstrations(demos)
+    assert trainer.auxiliary_loss is imitation and trainer.critic_warmup_iterations == 1
+    stats = imitation.pretrain(log=lambda *_: None)
     assert stats["bc_pretrain_loss_last"] < 0.5 * stats["bc_pretrain_loss_first"], stats
     assert [DEMOS.bc_weight(i) for i in (1, 3, 5, 9)] == [1.0, 0.5, 0.0, 0.0]
     # the critic warm-up fits the value head only: the actor (and the shared trunk) stay as cloned
@@ -68,7 +72,7 @@ def test_behaviour_cloning_imitates_and_its_weight_decays(demos):
     assert all(torch.equal(v, trainer.model.state_dict()[k]) for k, v in actor.items())
     assert not torch.equal(value, trainer.model.value.weight)
     row = trainer.iterate()
-    assert row["bc_weight"] == 1.0 and row["bc_loss"] > 0 and "critic_warmup" not in row
+    assert row["bc_weight"] == 1.0 and row["bc_loss"] > 0 and row["critic_warmup"] == 0.0
     trainer.env.close()
 
 

@@ -5,7 +5,8 @@ import pytest
 import torch
 
 from tog_policy.network import NetworkConfig, RecurrentActorCritic
-from training.ppo import PPOConfig, TrainConfig, Trainer
+from training.config import PPOConfig, TrainConfig
+from training.ppo import Trainer
 
 torch.set_num_threads(1)
 

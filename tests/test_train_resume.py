@@ -6,7 +6,8 @@ import torch
 
 from tog_policy.network import NetworkConfig
 from tog_sim.config import ConfigError
-from training.ppo import PPOConfig, TrainConfig, Trainer, override_config
+from training.config import PPOConfig, TrainConfig, override_config
+from training.ppo import Trainer
 
 torch.set_num_threads(1)
 

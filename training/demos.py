@@ -20,106 +20,11 @@ resume is not bit-identical to an uninterrupted run.
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
-from typing import Literal
+from dataclasses import dataclass
 
 import numpy as np
 
-
-@dataclass(frozen=True)
-class DemoConfig:
-    """Behaviour-cloning warm start from scripted demonstrations (off by default)."""
-
-    source: Literal["none", "scripted"] = "none"
-    """none: plain PPO; scripted: demonstrations of tog_sim.scripted.ScriptedGrasp."""
-    scripted_offsets: dict[str, tuple[float, float, float]] = field(default_factory=dict)
-    """Per "object/intent": the scripted grasp's (offset_along_fingers_m, offset_across_m,
-    height_offset_m) for this env's targets (tog_sim.scripted.PART_GRASPS is tuned for the
-    placeholder targets); chosen with ``python -m training.sweep_scripted``."""
-    episodes: int = 256
-    """Successful demonstration episodes to keep (collection stops there or at max_rounds)."""
-    num_envs: int = 128
-    """Envs of the collection env (one round = one episode of each)."""
-    max_rounds: int = 10
-    """Collection rounds at most."""
-    pretrain_updates: int = 400
-    """Gradient steps of pure behaviour cloning before the first PPO iteration."""
-    pretrain_batch: int = 32
-    """Demonstration episodes per pretraining gradient step."""
-    pretrain_learning_rate: float = 1e-3
-    """Adam learning rate of the pretraining (a fresh optimizer; PPO's is untouched)."""
-    bc_coef: float = 1.0
-    """Weight of the behaviour-cloning loss added to the PPO loss at the first iteration."""
-    bc_decay_iterations: int = 300
-    """The BC weight decays linearly to 0 over this many PPO iterations (then plain PPO)."""
-    bc_batch: int = 8
-    """Demonstration episodes in the BC term of each PPO minibatch."""
-    dagger_rounds: int = 0
-    """DAgger rounds after the BC pretraining (Ross et al. 2011): the cloned policy acts, the
-    scripted grasp labels every state it visits, the labelled episodes join the data set, and
-    BC runs again (``dagger_updates``). Plain BC drifts off the demonstrated states and fails
-    there; DAgger teaches it the expert's correction from the states it reaches itself."""
-    dagger_envs: int = 128
-    """Episodes the cloned policy runs per DAgger round."""
-    dagger_updates: int = 300
-    """BC gradient steps after each DAgger round."""
-    dagger_focus: bool = False
-    """Draw each DAgger round's (object, intent) cells in proportion to the cloned policy's
-    failure rate per cell in the previous round (plus 0.1), instead of uniformly: the data goes
-    where the policy still fails (the first round is uniform)."""
-    dagger_keep_best: bool = False
-    """Keep the cloned policy with the best cell-balanced success (mean over object x intent cells)
-    seen in the DAgger rounds: each round measures the policy the previous one left, and one last
-    round (no data added) measures the final one. Retraining moves the policy a lot between rounds
-    (measured per cell: flashlight/use 0.95, 0.60, 0.01 in three successive rounds)."""
-    critic_warmup_iterations: int = 30
-    """First PPO iterations that fit only the value head (actor and trunk frozen, BC weight
-    schedule paused): advantages from an untrained critic are noise, and PPO steps on noise
-    random-walk the cloned policy away (measured: validation success 0.48 -> 0 in 10
-    iterations, also at lr 2e-5)."""
-    critic_warmup_learning_rate: float = 1e-3
-    """Adam learning rate of the value head during the warm-up."""
-    value_detached: bool = True
-    """The value loss trains the value head only, not the trunk it shares with the actor: value
-    gradients through the shared trunk moved the cloned policy's features (measured: reach and
-    lift rewards both collapsed 20 iterations after the warm-up at lr 1e-5, KL 5e-4 per iteration)."""
-    freeze_normalizer: bool = True
-    """Keep the observation normalizer fitted on the demonstrations (no running updates in PPO):
-    updating it on the first rollouts shifts every input of the cloned policy (measured: the
-    cloned policy's validation success fell from 0.48 to 0 within 25 iterations with updates on)."""
-
-    def __post_init__(self) -> None:
-        if self.episodes <= 0 or self.num_envs <= 0 or self.max_rounds <= 0:
-            raise ValueError("demos: episodes, num_envs and max_rounds must be positive")
-        if self.pretrain_batch <= 0 or self.bc_batch <= 0:
-            raise ValueError("demos: pretrain_batch and bc_batch must be positive")
-
-    def warming_up(self, iteration: int) -> bool:
-        """True while PPO iteration ``iteration`` (0-based) only fits the value head."""
-        return self.source != "none" and iteration < self.critic_warmup_iterations
-
-    def part_grasps(self) -> dict:
-        """PART_GRASPS entries with ``scripted_offsets`` applied, for ScriptedGrasp(part_grasps=...)."""
-        from dataclasses import replace
-
-        from tog_sim.scripted import PART_GRASPS
-
-        out = {}
-        for key, (along, across, height) in self.scripted_offsets.items():
-            cell = tuple(key.split("/"))
-            if cell not in PART_GRASPS:
-                raise ValueError(f"demos.scripted_offsets: unknown cell {key!r}; valid: "
-                                 f"{', '.join('/'.join(c) for c in PART_GRASPS)}")
-            out[cell] = replace(PART_GRASPS[cell], offset_along_fingers_m=along, offset_across_m=across,
-                                height_offset_m=height)
-        return out
-
-    def bc_weight(self, iteration: int) -> float:
-        """BC loss weight at PPO iteration ``iteration`` (0-based; decay starts after the warm-up)."""
-        if self.source == "none" or self.bc_decay_iterations <= 0:
-            return 0.0
-        after = max(0, iteration - self.critic_warmup_iterations)
-        return self.bc_coef * max(0.0, 1.0 - after / self.bc_decay_iterations)
+from training.config import DemoConfig
 
 
 @dataclass

@@ -145,3 +145,18 @@ def human_postures(env_kind: str, objects: tuple[str, ...], intents: tuple[str, 
             if postures.size:
                 out[(o, i)] = postures
     return out
+
+
+def nominal_start(env_kind: str, env_overrides: dict) -> dict:
+    """The env overrides with the start-state curriculum off: validation and evaluation always
+    start every episode from the nominal start. Unchanged for an env config without a
+    ``start_curriculum`` field (the toy env)."""
+    if env_kind != "grasp":
+        return dict(env_overrides)
+    from dataclasses import fields
+
+    from tog_sim.env import EnvConfig
+
+    if "start_curriculum" not in {f.name for f in fields(EnvConfig)}:
+        return dict(env_overrides)
+    return {**env_overrides, "start_curriculum": {"pregrasp_fraction": 0.0}}

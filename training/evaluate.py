@@ -254,8 +254,8 @@ def evaluate_checkpoint(checkpoint: str | Path, trials: int, seed: int, num_envs
 
     from tog_policy.policy import Policy
     from tog_sim.config import load_config
+    from training.config import TrainConfig
     from training.envs import env_fingerprint, human_postures, intent_names, make_env, object_names
-    from training.ppo import TrainConfig
     from training.seeds import evaluation_seeds
 
     torch.set_num_threads(1)

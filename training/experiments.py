@@ -107,7 +107,7 @@ def check_run_config(config: Path, run_dir: Path) -> None:
     """Refuse to resume ``run_dir`` when the arm's config no longer resolves to what trained it
     (``run_dir/train.yaml``): a resumed or reused run would then report numbers of another config."""
     from tog_sim.config import to_dict
-    from training.ppo import load_train_config
+    from training.config import load_train_config
 
     saved = run_dir / "train.yaml"
     if not saved.is_file():
@@ -123,7 +123,8 @@ def check_run_config(config: Path, run_dir: Path) -> None:
 def train_arm(config: Path, run_dir: Path, log=print) -> dict[str, Any]:
     """Train (or resume) one arm up to its budget; returns the run's training figures.
     Raises ``ArmConfigChanged`` when the run directory holds a run of another config."""
-    from training.ppo import Trainer, load_train_config
+    from training.config import load_train_config
+    from training.ppo import Trainer
 
     check_run_config(config, run_dir)
     cfg = load_train_config(config)
@@ -164,7 +165,7 @@ def demonstrator_check(config: Path, run_dir: Path, per_cell: int = DEMONSTRATOR
     """The arm's scripted demonstrator (its action space, its offsets) on fresh seeds: task success
     per cell (``training.sweep_scripted.check``); kept in the run's evaluation/ and reused. None when
     the arm has no scripted demonstrator."""
-    from training.ppo import load_train_config
+    from training.config import load_train_config
 
     cfg = load_train_config(config)
     if cfg.env_kind != "grasp" or cfg.demos.source != "scripted":
@@ -369,7 +370,7 @@ def _cells_table(reports: dict[str, dict]) -> list[str]:
 
 
 def _imitation_table(reports: dict[str, dict]) -> list[str]:
-    from training.ppo import load_train_config
+    from training.config import load_train_config
 
     arms = [a for a in _ordered(reports) if "imitation" in reports[a] or "validation" in reports[a]]
     if not arms:

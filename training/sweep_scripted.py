@@ -82,7 +82,7 @@ def sweep(env_kind: str, env_overrides: dict, cells: list[tuple[str, str]], alon
 def main(argv: list[str] | None = None) -> None:
     from tog_sim.constants import INTENTS
     from tog_sim.objects import OBJECT_NAMES
-    from training.ppo import load_train_config
+    from training.config import load_train_config
 
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     parser.add_argument("--config", default="training/configs/default.yaml")

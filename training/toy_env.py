@@ -14,6 +14,13 @@ use and handoff points (object frame: long axis +y). Closing (closure >= 0.5) wi
 the hand until the hand opens, when it drops back to the table. Success: attached and lifted at
 least ``lift_threshold_m`` at the episode's last step. Episodes end only at the time limit.
 
+Like the grasp env it reports per-step ``info["grasping"]`` (the object is attached) and
+``info["pressing"]`` (the hand within ``grasp_radius_m`` of the object but not holding it), a
+privileged state for a critic (``privileged_dim``, ``privileged_observation()``: the commanded
+target in the world, the attached flag and the lift height) and takes the trainer's
+``set_training_progress(env_steps)`` (recorded in ``training_env_steps``; the toy has no
+schedule that uses it).
+
 Reward terms (each weighted by ``reward_scales``):
 - ``reach``   1 - tanh(10 d), d = hand to the commanded intent's target (m); in [0, 1]
 - ``lift``    clip(lift height / threshold, 0, 1); in [0, 1]
@@ -109,6 +116,9 @@ class ToyGraspEnv:
 
     object_names = TOY_OBJECT_NAMES
     intent_names = INTENTS
+    privileged_layout = [("target_world_m", slice(0, 3)), ("attached", slice(3, 4)), ("lift_height_m", slice(4, 5))]
+    """Privileged state for a critic (never the actor)."""
+    privileged_dim = 5
 
     def __init__(self, config: ToyEnvConfig = ToyEnvConfig(), num_envs: int = 16, decoder=None,
                  num_threads: int = 2):
@@ -134,11 +144,23 @@ class ToyGraspEnv:
         self.t = np.zeros(n, np.int64)
         self.episode_id = np.zeros(n, np.int64)
         self._next_episode_id = 0
+        self.training_env_steps = 0
 
     @property
     def episode_step(self) -> np.ndarray:
         """Control steps into each env's episode (the array itself, as BatchedGraspEnv's)."""
         return self.t
+
+    def set_training_progress(self, env_steps: int) -> None:
+        """The trainer's env steps so far (recorded only: the toy has no schedule)."""
+        self.training_env_steps = int(env_steps)
+
+    def privileged_observation(self) -> np.ndarray:
+        """(N, privileged_dim) float32 of the current state (aligned with the last observation)."""
+        target = self._targets_world()[np.arange(self.num_envs), self.intent_index]
+        lift = self.obj_pos[:, 2] - self.config.object_rest_height_m
+        return np.concatenate([target, self.attached[:, None].astype(np.float64), lift[:, None]],
+                              axis=1).astype(np.float32)
 
     @staticmethod
     def _layout(names: list[tuple[str, int]]) -> list[tuple[str, slice]]:
@@ -258,6 +280,8 @@ class ToyGraspEnv:
         info = {
             "success": lifted & done,
             "lifted": lifted,
+            "grasping": self.attached.copy(),
+            "pressing": ~self.attached & (dist_seg <= c.grasp_radius_m),
             "time_limit": done.copy(),
             "diverged": np.zeros(n, bool),
             "invalid_actions": invalid,

@@ -11,7 +11,8 @@ from __future__ import annotations
 import argparse
 import json
 
-from training.ppo import Trainer, load_train_config
+from training.config import load_train_config
+from training.ppo import Trainer
 
 
 def main(argv: list[str] | None = None) -> None:

@@ -6,7 +6,8 @@ Layout (``FORMAT_VERSION`` 1)::
       meta.json               format version, obs/action dims, observation and action layout
                               ([name, start, stop] per entry), action squash, network config,
                               fingerprint dict, training figures (iteration, env steps, wall time)
-      model.safetensors       network weights (RecurrentActorCritic state dict)
+      model.safetensors       network weights (RecurrentActorCritic state dict; a separate
+                              critic's under ``critic.``, which the policy node does not load)
       normalizer.safetensors  observation normalizer statistics: mean, var, count (float64)
       configs/*.yaml          the resolved configs it was trained with (train, env, network, ppo)
       evaluation.json         written by training.evaluate (optional)
@@ -141,6 +142,7 @@ def save_checkpoint(
         "format_version": FORMAT_VERSION,
         "obs_dim": model.obs_dim,
         "action_dim": model.action_dim,
+        **({"privileged_dim": model.privileged_dim} if model.privileged_dim else {}),
         "observation_layout": layout_to_json(observation_layout),
         "action_layout": layout_to_json(action_layout),
         "action_squash": action_squash,
@@ -170,11 +172,14 @@ def read_meta(path: str | Path) -> dict[str, Any]:
     return meta
 
 
-def load_checkpoint(path: str | Path, expected_fingerprint: dict[str, Any] | None = None) -> Checkpoint:
+def load_checkpoint(path: str | Path, expected_fingerprint: dict[str, Any] | None = None,
+                    with_critic: bool = True) -> Checkpoint:
     """Load a checkpoint directory (weights via safetensors: no pickle).
 
     With ``expected_fingerprint`` the saved fingerprint must match it field by field, else
     :class:`FingerprintMismatch` names the fields. The normalizer comes back frozen.
+    ``with_critic=False`` builds and loads the actor alone (a separate critic's weights, if
+    any, are left on disk): what the policy node needs.
     """
     path = Path(path)
     meta = read_meta(path)
@@ -182,8 +187,15 @@ def load_checkpoint(path: str | Path, expected_fingerprint: dict[str, Any] | Non
         check_fingerprint(meta["fingerprint"], expected_fingerprint)
     network_cfg = meta["network"]
     network_cfg = NetworkConfig(**{k: tuple(v) if isinstance(v, list) else v for k, v in network_cfg.items()})
-    model = RecurrentActorCritic(meta["obs_dim"], meta["action_dim"], network_cfg)
-    model.load_state_dict(load_torch(str(path / MODEL_FILE)))
+    model = RecurrentActorCritic(meta["obs_dim"], meta["action_dim"], network_cfg,
+                                 privileged_dim=meta.get("privileged_dim", 0), with_critic=with_critic)
+    weights = load_torch(str(path / MODEL_FILE))
+    if not with_critic:
+        weights = {k: v for k, v in weights.items() if not k.startswith("critic.")}
+    try:
+        model.load_state_dict(weights)
+    except RuntimeError as exc:
+        raise CheckpointError(f"{path / MODEL_FILE} does not fit the network in {META_FILE}: {exc}") from exc
     model.eval()
     normalizer = ObservationNormalizer(meta["obs_dim"], **meta["normalizer"])
     normalizer.load_state_dict(load_numpy(str(path / NORMALIZER_FILE)))

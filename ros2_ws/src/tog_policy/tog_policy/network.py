@@ -5,14 +5,21 @@ Layout (rl_games' "RNN before MLP", as in the paper's net):
     obs (normalized) -> input MLP (ELU) -> GRU/LSTM -> MLP (ELU) -> action mean  (Gaussian, state-free log std)
                                                                  -> value
 
-Actor and critic share the trunk. The paper's net is an RNN of 768 units then an MLP
+By default actor and critic share the trunk (``critic: shared``). With ``critic: separate`` the
+critic has a trunk of its own (input MLP, RNN, MLP, value head, same sizes as the actor's), so
+value gradients never move the actor's features; with ``critic_inputs: privileged`` it reads the
+observation concatenated with the env's privileged state (``env.privileged_observation()``),
+which the actor never sees (asymmetric actor-critic). The policy node runs the actor alone
+(:meth:`RecurrentActorCritic.act_sequence`, state :meth:`RecurrentActorCritic.initial_actor_state`).
+The paper's net is an RNN of 768 units then an MLP
 768-512-256 with ELU (``NetworkConfig(input_mlp=(), rnn_hidden=768, mlp=(768, 512, 256))``);
 the default here is the small net that learned on 2 CPU cores (``shared/specs/compute_budget.md``:
 Linear 256 -> GRU 128 -> Linear 128, about 10x the update throughput).
 
 The recurrent state is one tensor of shape (rnn_layers, batch, state_size); for an LSTM it is
 h and c concatenated on the last axis, so the trainer and the policy node handle GRU and LSTM
-alike. ``episode_starts`` (batch,) or (time, batch) zero the state before the step where a new
+alike; with a separate critic the critic's state follows the actor's on the last axis (the
+actor's part comes first, so the policy node keeps only that part). ``episode_starts`` (batch,) or (time, batch) zero the state before the step where a new
 episode begins: in the rollout and in the BPTT replay alike.
 """
 
@@ -48,6 +55,13 @@ class NetworkConfig:
     """Lower clamp of the log standard deviation."""
     max_log_std: float = 1.0
     """Upper clamp of the log standard deviation."""
+    critic: Literal["shared", "separate"] = "shared"
+    """shared: the value head sits on the actor's trunk; separate: the critic has its own trunk
+    (input MLP, RNN and MLP of the same sizes as the actor's) and its own recurrent state."""
+    critic_inputs: Literal["observation", "privileged"] = "observation"
+    """What a separate critic reads: the (normalized) observation, or the observation concatenated
+    with the env's (normalized) privileged state (``env.privileged_observation()``). Needs
+    ``critic: separate``."""
 
     def __post_init__(self) -> None:
         if self.rnn_hidden <= 0 or self.rnn_layers <= 0:
@@ -56,6 +70,13 @@ class NetworkConfig:
             raise ValueError("MLP sizes must be positive")
         if self.min_log_std >= self.max_log_std:
             raise ValueError("min_log_std must be below max_log_std")
+        if self.critic not in ("shared", "separate"):
+            raise ValueError(f"network.critic must be 'shared' or 'separate', got {self.critic!r}")
+        if self.critic_inputs not in ("observation", "privileged"):
+            raise ValueError(f"network.critic_inputs must be 'observation' or 'privileged', got {self.critic_inputs!r}")
+        if self.critic_inputs == "privileged" and self.critic != "separate":
+            raise ValueError("network.critic_inputs: privileged needs network.critic: separate "
+                             "(the shared trunk is the actor's, which must not see privileged state)")
 
 
 _ACTIVATIONS = {"elu": nn.ELU, "relu": nn.ReLU, "tanh": nn.Tanh}
@@ -69,84 +90,214 @@ def _mlp(in_dim: int, sizes: tuple[int, ...], activation: str) -> tuple[nn.Modul
     return nn.Sequential(*layers), in_dim
 
 
-class RecurrentActorCritic(nn.Module):
-    """Shared-trunk recurrent actor-critic with a diagonal Gaussian policy."""
+def _rnn_call(rnn: nn.Module, config: NetworkConfig, x: torch.Tensor,
+              state: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+    """One or more RNN steps on x (T, B, F) from ``state``; returns outputs and the new state."""
+    if config.rnn_type == "gru":
+        return rnn(x, state.contiguous())
+    h, c = state.split(config.rnn_hidden, dim=-1)
+    out, (h, c) = rnn(x, (h.contiguous(), c.contiguous()))
+    return out, torch.cat([h, c], dim=-1)
 
-    def __init__(self, obs_dim: int, action_dim: int, config: NetworkConfig = NetworkConfig()):
+
+def _masked_rnn(rnn: nn.Module, config: NetworkConfig, x: torch.Tensor, episode_starts: torch.Tensor,
+                state: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+    """The RNN over a sequence x (T, B, F), zeroing each env's state before its episode starts."""
+    keep = (~episode_starts).to(x.dtype)
+    # Cut the sequence only at steps where some env starts an episode; between cuts one
+    # fused RNN call (envs stepped in lockstep start together, so there are few cuts).
+    cuts = [0] + [int(t) for t in torch.nonzero(episode_starts[1:].any(dim=1)).flatten() + 1]
+    outs = []
+    for start, stop in zip(cuts, cuts[1:] + [x.shape[0]]):
+        o, state = _rnn_call(rnn, config, x[start:stop], state * keep[start].view(1, -1, 1))
+        outs.append(o)
+    return (outs[0] if len(outs) == 1 else torch.cat(outs, dim=0)), state
+
+
+def _init_hidden(modules) -> None:
+    for module in modules:
+        if isinstance(module, nn.Linear):
+            nn.init.orthogonal_(module.weight, gain=2**0.5)
+            nn.init.zeros_(module.bias)
+
+
+class _Trunk(nn.Module):
+    """input MLP -> GRU/LSTM -> MLP, with episode-start masking of the recurrent state."""
+
+    def __init__(self, in_dim: int, config: NetworkConfig):
+        super().__init__()
+        self.config = config
+        self.input_mlp, rnn_in = _mlp(in_dim, config.input_mlp, config.activation)
+        rnn_cls = nn.GRU if config.rnn_type == "gru" else nn.LSTM
+        self.rnn = rnn_cls(rnn_in, config.rnn_hidden, num_layers=config.rnn_layers)
+        self.mlp, self.out_dim = _mlp(config.rnn_hidden, config.mlp, config.activation)
+
+    def forward(self, x: torch.Tensor, episode_starts: torch.Tensor,
+                state: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        """Features (T, B, out_dim) and the final state for inputs x (T, B, in_dim)."""
+        out, state = _masked_rnn(self.rnn, self.config, self.input_mlp(x), episode_starts, state)
+        return self.mlp(out), state
+
+
+class Critic(nn.Module):
+    """A separate critic: its own trunk and value head over the observation (+ privileged state)."""
+
+    def __init__(self, in_dim: int, config: NetworkConfig):
+        super().__init__()
+        self.in_dim = in_dim
+        self.trunk = _Trunk(in_dim, config)
+        self.value = nn.Linear(self.trunk.out_dim, 1)
+        _init_hidden(list(self.trunk.input_mlp) + list(self.trunk.mlp))
+        nn.init.orthogonal_(self.value.weight, gain=1.0)
+        nn.init.zeros_(self.value.bias)
+
+    def forward(self, x: torch.Tensor, episode_starts: torch.Tensor,
+                state: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        """Value (T, B) and the final critic state."""
+        features, state = self.trunk(x, episode_starts, state)
+        return self.value(features).squeeze(-1), state
+
+
+class RecurrentActorCritic(nn.Module):
+    """Recurrent actor-critic with a diagonal Gaussian policy; shared trunk or a separate critic.
+
+    ``privileged_dim`` is the width of the privileged input of a ``critic_inputs: privileged``
+    critic (0 otherwise). ``with_critic=False`` builds the actor alone (the policy node): a
+    separate critic's weights are then neither built nor loaded.
+    """
+
+    def __init__(self, obs_dim: int, action_dim: int, config: NetworkConfig = NetworkConfig(),
+                 privileged_dim: int = 0, with_critic: bool = True):
         super().__init__()
         self.config = config
         self.obs_dim = obs_dim
         self.action_dim = action_dim
+        self.privileged_dim = int(privileged_dim)
+        if config.critic_inputs == "privileged" and self.privileged_dim <= 0:
+            raise ValueError("network.critic_inputs: privileged needs privileged_dim > 0 (the env's privileged_dim)")
+        if config.critic_inputs != "privileged" and self.privileged_dim:
+            raise ValueError(f"privileged_dim {privileged_dim} given, but network.critic_inputs is "
+                             f"{config.critic_inputs!r}")
         self.input_mlp, rnn_in = _mlp(obs_dim, config.input_mlp, config.activation)
         rnn_cls = nn.GRU if config.rnn_type == "gru" else nn.LSTM
         self.rnn = rnn_cls(rnn_in, config.rnn_hidden, num_layers=config.rnn_layers)
         self.mlp, head_in = _mlp(config.rnn_hidden, config.mlp, config.activation)
         self.action_mean = nn.Linear(head_in, action_dim)
-        self.value = nn.Linear(head_in, 1)
+        if config.critic == "shared":
+            self.value = nn.Linear(head_in, 1)
         self.log_std = nn.Parameter(torch.full((action_dim,), float(config.init_log_std)))
-        for module in list(self.input_mlp) + list(self.mlp):
-            if isinstance(module, nn.Linear):
-                nn.init.orthogonal_(module.weight, gain=2**0.5)
-                nn.init.zeros_(module.bias)
+        _init_hidden(list(self.input_mlp) + list(self.mlp))
         nn.init.orthogonal_(self.action_mean.weight, gain=0.01)
         nn.init.zeros_(self.action_mean.bias)
-        nn.init.orthogonal_(self.value.weight, gain=1.0)
-        nn.init.zeros_(self.value.bias)
+        if config.critic == "shared":
+            nn.init.orthogonal_(self.value.weight, gain=1.0)
+            nn.init.zeros_(self.value.bias)
+        # Built after the actor, so a shared-critic net draws its initial weights exactly as before.
+        self.critic: Critic | None = None
+        if config.critic == "separate" and with_critic:
+            self.critic = Critic(obs_dim + self.privileged_dim, config)
+
+    @property
+    def separate_critic(self) -> bool:
+        """Whether the critic has a trunk of its own."""
+        return self.config.critic == "separate"
+
+    @property
+    def actor_state_size(self) -> int:
+        """Last-axis size of the actor's recurrent state (2 x hidden for an LSTM)."""
+        return self.config.rnn_hidden * (2 if self.config.rnn_type == "lstm" else 1)
 
     @property
     def state_size(self) -> int:
-        """Last-axis size of the recurrent state tensor (2 x hidden for an LSTM)."""
-        return self.config.rnn_hidden * (2 if self.config.rnn_type == "lstm" else 1)
+        """Last-axis size of the whole recurrent state (actor, then a separate critic's)."""
+        return self.actor_state_size * (2 if self.separate_critic else 1)
 
     def initial_state(self, batch_size: int) -> torch.Tensor:
         """Zero recurrent state for ``batch_size`` envs: (rnn_layers, batch, state_size)."""
         return torch.zeros(self.config.rnn_layers, batch_size, self.state_size)
 
-    def _rnn_step(self, x: torch.Tensor, state: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
-        """One or more RNN steps on x (T, B, F) from ``state``; returns outputs and the new state."""
-        if self.config.rnn_type == "gru":
-            return self.rnn(x, state.contiguous())
-        h, c = state.split(self.config.rnn_hidden, dim=-1)
-        out, (h, c) = self.rnn(x, (h.contiguous(), c.contiguous()))
-        return out, torch.cat([h, c], dim=-1)
+    def initial_actor_state(self, batch_size: int) -> torch.Tensor:
+        """Zero recurrent state of the actor alone (what the policy node carries)."""
+        return torch.zeros(self.config.rnn_layers, batch_size, self.actor_state_size)
+
+    def actor_state_dict(self) -> dict[str, torch.Tensor]:
+        """The weights the actor needs (everything but a separate critic's)."""
+        return {k: v for k, v in self.state_dict().items() if not k.startswith("critic.")}
+
+    def critic_parameters(self) -> list[nn.Parameter]:
+        """The parameters the value loss alone should train: the value head, or the separate critic."""
+        return list(self.critic.parameters() if self.separate_critic else self.value.parameters())
 
     def features_sequence(self, obs: torch.Tensor, episode_starts: torch.Tensor, state: torch.Tensor) -> torch.Tensor:
-        """The trunk's output (T, B, features) over a sequence, the input of both heads."""
-        return self._trunk(obs, episode_starts, state)[0]
+        """The actor trunk's output (T, B, features) over a sequence (``state``: the actor's part or all)."""
+        return self._trunk(obs, episode_starts, state[..., : self.actor_state_size])[0]
+
+    def act_sequence(self, obs: torch.Tensor, episode_starts: torch.Tensor,
+                     actor_state: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        """The actor alone over a sequence: action mean (T, B, A) and the final actor state."""
+        features, actor_state = self._trunk(obs, episode_starts, actor_state)
+        return self.action_mean(features), actor_state
+
+    def _critic_input(self, obs: torch.Tensor, privileged: torch.Tensor | None) -> torch.Tensor:
+        if self.config.critic_inputs != "privileged":
+            return obs
+        if privileged is None:
+            raise ValueError("this critic reads privileged inputs (critic_inputs: privileged); pass privileged=")
+        return torch.cat([obs, privileged], dim=-1)
 
     def forward_sequence(
-        self, obs: torch.Tensor, episode_starts: torch.Tensor, state: torch.Tensor
+        self, obs: torch.Tensor, episode_starts: torch.Tensor, state: torch.Tensor,
+        privileged: torch.Tensor | None = None, detach_value_features: bool = False,
     ) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
         """Run the net over a sequence.
 
         obs (T, B, obs_dim) normalized; episode_starts (T, B) bool, True where a new episode
         begins at that step (the state is zeroed before it); state (layers, B, state_size) at
-        the step before the sequence. Returns action mean (T, B, A), value (T, B) and the
-        final state.
+        the step before the sequence; privileged (T, B, privileged_dim) normalized, for a
+        privileged critic. ``detach_value_features``: a shared value head gets the trunk's
+        features detached (value gradients train the head only). Returns action mean (T, B, A),
+        value (T, B) and the final state.
         """
-        features, state = self._trunk(obs, episode_starts, state)
-        return self.action_mean(features), self.value(features).squeeze(-1), state
+        if not self.separate_critic:
+            features, state = self._trunk(obs, episode_starts, state)
+            value_in = features.detach() if detach_value_features else features
+            return self.action_mean(features), self.value(value_in).squeeze(-1), state
+        if self.critic is None:
+            raise ValueError("this net was built without its critic (with_critic=False): use act_sequence")
+        actor_state, critic_state = state.split(self.actor_state_size, dim=-1)
+        mean, actor_state = self.act_sequence(obs, episode_starts, actor_state)
+        value, critic_state = self.critic(self._critic_input(obs, privileged), episode_starts, critic_state)
+        return mean, value, torch.cat([actor_state, critic_state], dim=-1)
+
+    def value_sequence(self, obs: torch.Tensor, episode_starts: torch.Tensor, state: torch.Tensor,
+                       privileged: torch.Tensor | None = None) -> torch.Tensor:
+        """Values (T, B) with gradients into :meth:`critic_parameters` only (the critic warm-up)."""
+        if not self.separate_critic:
+            with torch.no_grad():
+                features = self.features_sequence(obs, episode_starts, state)
+            return self.value(features).squeeze(-1)
+        critic_state = state[..., self.actor_state_size:]
+        return self.critic(self._critic_input(obs, privileged), episode_starts, critic_state)[0]
 
     def _trunk(self, obs: torch.Tensor, episode_starts: torch.Tensor,
                state: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
-        x = self.input_mlp(obs)
-        keep = (~episode_starts).to(x.dtype)
-        # Cut the sequence only at steps where some env starts an episode; between cuts one
-        # fused RNN call (envs stepped in lockstep start together, so there are few cuts).
-        cuts = [0] + [int(t) for t in torch.nonzero(episode_starts[1:].any(dim=1)).flatten() + 1]
-        outs = []
-        for start, stop in zip(cuts, cuts[1:] + [x.shape[0]]):
-            o, state = self._rnn_step(x[start:stop], state * keep[start].view(1, -1, 1))
-            outs.append(o)
-        out = outs[0] if len(outs) == 1 else torch.cat(outs, dim=0)
+        out, state = _masked_rnn(self.rnn, self.config, self.input_mlp(obs), episode_starts, state)
         return self.mlp(out), state
 
     def forward(
-        self, obs: torch.Tensor, episode_starts: torch.Tensor, state: torch.Tensor
+        self, obs: torch.Tensor, episode_starts: torch.Tensor, state: torch.Tensor,
+        privileged: torch.Tensor | None = None,
     ) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
         """One step for a batch: obs (B, obs_dim), episode_starts (B,) -> mean (B, A), value (B,), state."""
-        mean, value, state = self.forward_sequence(obs[None], episode_starts[None], state)
+        priv = None if privileged is None else privileged[None]
+        mean, value, state = self.forward_sequence(obs[None], episode_starts[None], state, priv)
         return mean[0], value[0], state
+
+    def act(self, obs: torch.Tensor, episode_starts: torch.Tensor,
+            actor_state: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        """One actor step for a batch: obs (B, obs_dim) -> action mean (B, A) and the new actor state."""
+        mean, actor_state = self.act_sequence(obs[None], episode_starts[None], actor_state)
+        return mean[0], actor_state
 
     def action_std(self) -> torch.Tensor:
         """Standard deviation of the Gaussian (pre-squash units), shape (A,)."""

@@ -30,14 +30,14 @@ class Policy:
         self.normalizer.training = False
         self.batch_size = int(batch_size)
         self._generator = torch.Generator().manual_seed(int(seed))
-        self._state = self.model.initial_state(self.batch_size)
+        self._state = self.model.initial_actor_state(self.batch_size)  # the actor's only: no critic runs here
         self._starts = torch.ones(self.batch_size, dtype=torch.bool)
 
     @classmethod
     def load(cls, path: str | Path, batch_size: int = 1, expected_fingerprint: dict[str, Any] | None = None,
              seed: int = 0) -> Policy:
-        """Load a checkpoint directory; refuses a fingerprint mismatch (naming the field) when one is given."""
-        return cls(load_checkpoint(path, expected_fingerprint), batch_size=batch_size, seed=seed)
+        """Load a checkpoint directory's actor; refuses a fingerprint mismatch (naming the field) when one is given."""
+        return cls(load_checkpoint(path, expected_fingerprint, with_critic=False), batch_size=batch_size, seed=seed)
 
     @property
     def obs_dim(self) -> int:
@@ -87,7 +87,7 @@ class Policy:
         if not np.all(np.isfinite(batch)):
             raise ValueError("observation contains NaN or inf; refusing to act on it")
         x = torch.from_numpy(self.normalizer(batch))
-        mean, _, self._state = self.model(x, self._starts, self._state)
+        mean, self._state = self.model.act(x, self._starts, self._state)
         self._starts[:] = False
         if deterministic:
             raw = mean

@@ -1,0 +1,270 @@
+"""The training config schema: one YAML file is one TrainConfig (env, network, PPO, imitation, run).
+
+``TrainConfig`` holds the run; ``PPOConfig`` the PPO hyperparameters; ``DemoConfig`` the optional
+imitation warm start (``training.imitation``); the network's ``NetworkConfig`` lives with the
+network (``tog_policy.network``), which the policy node loads without the trainer. Unknown keys
+are rejected with the valid ones listed (``tog_sim.config.load_config``); a file may start from
+another one (``base:``, see :func:`load_train_config`).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field, replace
+from pathlib import Path
+from typing import Any, Literal
+
+import yaml
+
+from tog_policy.network import NetworkConfig
+from tog_sim.config import ConfigError, load_config
+
+
+@dataclass(frozen=True)
+class PPOConfig:
+    """PPO hyperparameters."""
+
+    horizon: int = 32
+    """Env steps collected per env per iteration (rollout length)."""
+    bptt_length: int = 0
+    """Length of the BPTT sequences the rollout is cut into (0: the whole horizon); must divide horizon."""
+    update_epochs: int = 4
+    """Passes over the rollout per iteration."""
+    num_minibatches: int = 4
+    """Minibatches per epoch; the rollout is split by env, so num_envs must be divisible by it."""
+    gamma: float = 0.99
+    """Discount factor per control step."""
+    gae_lambda: float = 0.95
+    """GAE lambda."""
+    clip_coef: float = 0.2
+    """Surrogate clipping range."""
+    clip_value_loss: bool = False
+    """Clip the value update to +-value_clip_coef around the rollout's value (PPO2-style)."""
+    value_clip_coef: float = 0.2
+    """Clipping range of the value update when clip_value_loss is on."""
+    value_coef: float = 0.5
+    """Weight of the value loss."""
+    entropy_coef: float = 1e-3
+    """Weight of the entropy bonus."""
+    max_grad_norm: float = 1.0
+    """Global gradient-norm clip."""
+    learning_rate: float = 3e-4
+    """Adam learning rate (the start value for the linear and adaptive schedules)."""
+    lr_schedule: Literal["constant", "linear", "adaptive"] = "adaptive"
+    """constant; linear decay to 0 over total_env_steps; adaptive (rsl_rl's rule, per minibatch):
+    x1/1.5 when KL > 2 desired_kl, x1.5 below half. Measured on the toy env: adaptive reached
+    0.96 / 0.76 success in 200k steps (2 seeds), constant and linear 3e-4 and a once-per-iteration
+    adaptive rule 0.00; on the grasp env it drove the rate to 1e-5 within 5 iterations, hence the
+    min_learning_rate floor of 1e-4."""
+    desired_kl: float = 0.01
+    """Target KL(old || new) per minibatch for the adaptive schedule."""
+    min_learning_rate: float = 1e-4
+    """Lower bound of the adaptive learning rate."""
+    max_learning_rate: float = 3e-3
+    """Upper bound of the adaptive learning rate."""
+    normalize_advantages: bool = True
+    """Standardize advantages per minibatch."""
+    normalize_observations: bool = True
+    """Running mean/var observation normalization (saved with the checkpoint, frozen at eval)."""
+    observation_clip: float = 5.0
+    """Clip of normalized observations."""
+    scale_returns: bool = True
+    """Divide rewards by the running std of the discounted return."""
+    bootstrap_time_limits: bool = True
+    """Treat time-limit ends as truncations (bootstrap with the value) rather than terminal states."""
+    action_squash: Literal["clip", "tanh"] = "clip"
+    """How the Gaussian sample maps into [-1, 1]: clip (CleanRL) or tanh."""
+
+    def __post_init__(self) -> None:
+        if self.horizon <= 0 or self.update_epochs <= 0 or self.num_minibatches <= 0:
+            raise ValueError("horizon, update_epochs and num_minibatches must be positive")
+        if self.bptt_length and self.horizon % self.bptt_length:
+            raise ValueError(f"bptt_length {self.bptt_length} must divide horizon {self.horizon}")
+
+
+@dataclass(frozen=True)
+class DemoConfig:
+    """Behaviour-cloning warm start from scripted demonstrations (off by default)."""
+
+    source: Literal["none", "scripted"] = "none"
+    """none: plain PPO; scripted: demonstrations of tog_sim.scripted.ScriptedGrasp."""
+    scripted_offsets: dict[str, tuple[float, float, float]] = field(default_factory=dict)
+    """Per "object/intent": the scripted grasp's (offset_along_fingers_m, offset_across_m,
+    height_offset_m) for this env's targets (tog_sim.scripted.PART_GRASPS is tuned for the
+    placeholder targets); chosen with ``python -m training.sweep_scripted``."""
+    episodes: int = 256
+    """Successful demonstration episodes to keep (collection stops there or at max_rounds)."""
+    num_envs: int = 128
+    """Envs of the collection env (one round = one episode of each)."""
+    max_rounds: int = 10
+    """Collection rounds at most."""
+    pretrain_updates: int = 400
+    """Gradient steps of pure behaviour cloning before the first PPO iteration."""
+    pretrain_batch: int = 32
+    """Demonstration episodes per pretraining gradient step."""
+    pretrain_learning_rate: float = 1e-3
+    """Adam learning rate of the pretraining (a fresh optimizer; PPO's is untouched)."""
+    bc_coef: float = 1.0
+    """Weight of the behaviour-cloning loss added to the PPO loss at the first iteration."""
+    bc_decay_iterations: int = 300
+    """The BC weight decays linearly to 0 over this many PPO iterations (then plain PPO)."""
+    bc_batch: int = 8
+    """Demonstration episodes in the BC term of each PPO minibatch."""
+    dagger_rounds: int = 0
+    """DAgger rounds after the BC pretraining (Ross et al. 2011): the cloned policy acts, the
+    scripted grasp labels every state it visits, the labelled episodes join the data set, and
+    BC runs again (``dagger_updates``). Plain BC drifts off the demonstrated states and fails
+    there; DAgger teaches it the expert's correction from the states it reaches itself."""
+    dagger_envs: int = 128
+    """Episodes the cloned policy runs per DAgger round."""
+    dagger_updates: int = 300
+    """BC gradient steps after each DAgger round."""
+    dagger_focus: bool = False
+    """Draw each DAgger round's (object, intent) cells in proportion to the cloned policy's
+    failure rate per cell in the previous round (plus 0.1), instead of uniformly: the data goes
+    where the policy still fails (the first round is uniform)."""
+    dagger_keep_best: bool = False
+    """Keep the cloned policy with the best cell-balanced success (mean over object x intent cells)
+    seen in the DAgger rounds: each round measures the policy the previous one left, and one last
+    round (no data added) measures the final one. Retraining moves the policy a lot between rounds
+    (measured per cell: flashlight/use 0.95, 0.60, 0.01 in three successive rounds)."""
+    critic_warmup_iterations: int = 30
+    """First PPO iterations that fit only the value head (actor and trunk frozen, BC weight
+    schedule paused): advantages from an untrained critic are noise, and PPO steps on noise
+    random-walk the cloned policy away (measured: validation success 0.48 -> 0 in 10
+    iterations, also at lr 2e-5)."""
+    critic_warmup_learning_rate: float = 1e-3
+    """Adam learning rate of the value head during the warm-up."""
+    value_detached: bool = True
+    """The value loss trains the value head only, not the trunk it shares with the actor: value
+    gradients through the shared trunk moved the cloned policy's features (measured: reach and
+    lift rewards both collapsed 20 iterations after the warm-up at lr 1e-5, KL 5e-4 per iteration)."""
+    freeze_normalizer: bool = True
+    """Keep the observation normalizer fitted on the demonstrations (no running updates in PPO):
+    updating it on the first rollouts shifts every input of the cloned policy (measured: the
+    cloned policy's validation success fell from 0.48 to 0 within 25 iterations with updates on)."""
+
+    def __post_init__(self) -> None:
+        if self.episodes <= 0 or self.num_envs <= 0 or self.max_rounds <= 0:
+            raise ValueError("demos: episodes, num_envs and max_rounds must be positive")
+        if self.pretrain_batch <= 0 or self.bc_batch <= 0:
+            raise ValueError("demos: pretrain_batch and bc_batch must be positive")
+
+    def warming_up(self, iteration: int) -> bool:
+        """True while PPO iteration ``iteration`` (0-based) only fits the value head."""
+        return self.source != "none" and iteration < self.critic_warmup_iterations
+
+    def part_grasps(self) -> dict:
+        """PART_GRASPS entries with ``scripted_offsets`` applied, for ScriptedGrasp(part_grasps=...)."""
+        from tog_sim.scripted import PART_GRASPS
+
+        out = {}
+        for key, (along, across, height) in self.scripted_offsets.items():
+            cell = tuple(key.split("/"))
+            if cell not in PART_GRASPS:
+                raise ValueError(f"demos.scripted_offsets: unknown cell {key!r}; valid: "
+                                 f"{', '.join('/'.join(c) for c in PART_GRASPS)}")
+            out[cell] = replace(PART_GRASPS[cell], offset_along_fingers_m=along, offset_across_m=across,
+                                height_offset_m=height)
+        return out
+
+    def bc_weight(self, iteration: int) -> float:
+        """BC loss weight at PPO iteration ``iteration`` (0-based; decay starts after the warm-up)."""
+        if self.source == "none" or self.bc_decay_iterations <= 0:
+            return 0.0
+        after = max(0, iteration - self.critic_warmup_iterations)
+        return self.bc_coef * max(0.0, 1.0 - after / self.bc_decay_iterations)
+
+
+@dataclass(frozen=True)
+class TrainConfig:
+    """A training run: env, network, PPO, seeds, length and checkpointing (one YAML file)."""
+
+    env_kind: Literal["grasp", "toy"] = "grasp"
+    """grasp: the MuJoCo env (tog_sim.env.BatchedGraspEnv); toy: the point-mass TEST ENV."""
+    env: dict[str, Any] = field(default_factory=dict)
+    """Overrides of the env's config dataclass (EnvConfig or ToyEnvConfig); unknown keys are rejected."""
+    synergy_path: str | None = None
+    """Synergy artifact for pca/vae hand actions (None: the default artifact for the env's mode and dim)."""
+    seed: int = 0
+    """Run seed: network init, action sampling, minibatch order and the training env seeds."""
+    num_envs: int = 256
+    """Parallel envs."""
+    physics_threads: int = 2
+    """Threads the env steps physics on."""
+    torch_threads: int = 1
+    """torch intra-op threads (1: physics gets the other core)."""
+    total_env_steps: int = 30_000_000
+    """Stop after this many env (control) steps."""
+    max_wall_time_s: float = 0.0
+    """Stop after this much training wall time, summed over resumes (0: no limit)."""
+    checkpoint_every: int = 50
+    """Save a checkpoint every this many iterations (and at the end)."""
+    keep_checkpoints: int = 3
+    """Periodic checkpoints kept (older ones deleted; the best validation checkpoint is kept apart)."""
+    validation_every: int = 0
+    """Validate every this many iterations on validation seeds (0: never); the best is copied to best/."""
+    validation_trials: int = 60
+    """Trials per validation (spread evenly over object x intent cells)."""
+    validation_envs: int = 60
+    """Envs of the separate validation env."""
+    log_every: int = 1
+    """Print a progress line every this many iterations (the CSV gets every iteration)."""
+    stagger_episode_starts: bool = False
+    """Start each env's first episode at a random step of its time limit, so that the envs'
+    episodes are out of phase and every rollout holds every phase of the task (IsaacGymEnvs
+    randomizes its progress buffer the same way); only the first episode of each env is shorter."""
+    ppo: PPOConfig = PPOConfig()
+    """PPO hyperparameters."""
+    demos: DemoConfig = DemoConfig()
+    """Imitation warm start from scripted demonstrations (training.imitation; off by default)."""
+    network: NetworkConfig = NetworkConfig()
+    """Actor-critic network."""
+
+    def __post_init__(self) -> None:
+        if self.num_envs % self.ppo.num_minibatches:
+            raise ValueError(f"num_envs {self.num_envs} must be divisible by "
+                             f"ppo.num_minibatches {self.ppo.num_minibatches}")
+
+
+def load_train_config(path: str | Path | dict | None) -> TrainConfig:
+    """Load a TrainConfig from YAML (unknown keys rejected, listing the valid ones).
+
+    A file may start from another: ``base: ../default.yaml`` (relative to the file) loads that
+    one first and applies this file's keys over it, mappings merged key by key. So an
+    experiment arm states only how it differs from the shipped policy's config.
+    """
+    if isinstance(path, (str, Path)):
+        return load_config(TrainConfig, resolve_config_file(Path(path)))
+    return load_config(TrainConfig, path)
+
+
+def resolve_config_file(path: Path, _seen: tuple[Path, ...] = ()) -> dict:
+    """The dict of a training YAML with its ``base`` chain applied (see ``load_train_config``)."""
+    path = path.resolve()
+    if path in _seen:
+        raise ConfigError(f"{path}: 'base' chain loops: {' -> '.join(map(str, _seen + (path,)))}")
+    if not path.is_file():
+        where = f" (the base of {_seen[-1]})" if _seen else ""
+        raise ConfigError(f"training config {path}{where} does not exist; the committed ones are in "
+                          f"training/configs/")
+    data = yaml.safe_load(path.read_text()) or {}
+    if not isinstance(data, dict):
+        raise ConfigError(f"{path}: expected a mapping at the top level, got {type(data).__name__}")
+    base = data.pop("base", None)
+    if base is None:
+        return data
+    if not isinstance(base, str):
+        raise ConfigError(f"{path}: 'base' must be a file path, got {base!r}")
+    return _merge(resolve_config_file(path.parent / base, _seen + (path,)), data)
+
+
+def _merge(base: dict, over: dict) -> dict:
+    out = dict(base)
+    for key, value in over.items():
+        out[key] = _merge(out[key], value) if isinstance(value, dict) and isinstance(out.get(key), dict) else value
+    return out
+
+
+def override_config(config: TrainConfig, **changes: Any) -> TrainConfig:
+    """A copy of ``config`` with top-level fields replaced (tests, benchmarks)."""
+    return replace(config, **changes)
