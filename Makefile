@@ -23,7 +23,7 @@ help:
 	@echo "make render  PNG of the scene (docs/scene.png; installs Debian's libosmesa6 if missing)"
 	@echo "make synergy the human-grasp pipeline: synthetic grasps, retargeting, targets, VAE/PCA artifacts"
 	@echo "make train   train the shipped policy's config (CONFIG=..., RUN=runs/<name>; resumes)"
-	@echo "make eval    evaluate a checkpoint (CHECKPOINT=DIR TRIALS=6000 SEED=0)"
+	@echo "make eval    evaluate a checkpoint (CHECKPOINT=DIR TRIALS=6000 SEED=0; OUT=DIR, default runs/eval/<name>-<seed>-<trials>)"
 	@echo "make ship    evaluate RUN's validation-chosen best/ (TRIALS) and install it as the shipped policy"
 	@echo "make experiments  the paper's experiments: train missing arms (resumable), evaluate, docs/results.md (ARMS=...)"
 	@echo "make bench-sim / bench-train / bench-decode / bench-graph / bench-discovery   benchmarks (print JSON last)"
@@ -94,7 +94,7 @@ train: setup
 	$(ENV) && python -m training.train --config $(CONFIG) --run-dir $(RUN) $$( [ -d $(RUN) ] && echo --resume )
 
 eval: setup
-	$(ENV) && python -m training.evaluate --checkpoint $(CHECKPOINT) --trials $(TRIALS) --seed $(SEED)
+	$(ENV) && python -m training.evaluate --checkpoint $(CHECKPOINT) --trials $(TRIALS) --seed $(SEED) $(if $(OUT),--out-dir $(OUT),)
 
 ship: setup
 	$(ENV) && python -m training.export --checkpoint $(RUN)/best --out $(CHECKPOINT) --evaluate $(TRIALS) --seed $(SEED)

@@ -38,16 +38,27 @@ def test_tiny_training_improves_and_evaluates(tmp_path, capsys):
     first, last = reward[:3].mean(), reward[-5:].mean()
     assert last > 3 * first and last > 0.15, (first, last)
 
+    from tensorboard.backend.event_processing.event_accumulator import EventAccumulator
+
+    events = EventAccumulator(str(run / "tensorboard"))  # what `tensorboard --logdir runs/` shows
+    events.Reload()
+    np.testing.assert_allclose([e.value for e in events.Scalars("step_reward")], reward, rtol=1e-6)
+
     assert (run / "best" / "meta.json").is_file()  # selected on validation seeds
     with (run / "metrics.csv").open() as f:
         validated = [r for r in csv.DictReader(f) if r["val_success_rate"]]
     assert [int(r["iteration"]) for r in validated] == [20, 40]
     checkpoint = run / "checkpoints" / "iter_000040"
-    evaluate.main(["--checkpoint", str(checkpoint), "--trials", "12", "--num-envs", "6"])
-    report = json.loads(capsys.readouterr().out.strip().splitlines()[-1])
+    out = tmp_path / "eval"
+    evaluate.main(["--checkpoint", str(checkpoint), "--trials", "12", "--num-envs", "6", "--out-dir", str(out)])
+    captured = capsys.readouterr()
+    report = json.loads(captured.out.strip().splitlines()[-1])
+    assert "eval [####################] 100.0% 12/12 trials" in captured.err  # plain progress lines off a TTY
     for key in ("trials", "success_rate", "intent_accuracy", "task_success_rate", "posture_distance_to_human",
                 "cells", "mean_final_distance_m", "success_rate_ci95"):
         assert key in report
     assert report["trials"] == 12 and len(report["cells"]) == 6
-    assert (checkpoint / "evaluation" / "distance_to_targets.png").stat().st_size > 0
-    assert (checkpoint / "evaluation" / "training_curves.png").stat().st_size > 0
+    assert (out / "distance_to_targets.png").stat().st_size > 0
+    assert (out / "training_curves.png").stat().st_size > 0
+    assert json.loads((out / "evaluation.json").read_text())["trials"] == 12
+    assert not (checkpoint / "evaluation").exists()  # the checkpoint is left as it was

@@ -72,3 +72,28 @@ def test_scripted_policy_gives_known_numbers():
     assert cells["flashlight/handoff"]["posture_distance_to_human"] == pytest.approx(0.20 * rms)
     assert report["posture_distance_to_human"] == pytest.approx((0.35 + 0.30 + 0.25 + 0.20) / 4 * rms)
     assert cells["light_bulb/use"]["posture_distance_to_human"] is None
+
+
+def test_default_eval_dir_names_the_checkpoint_seed_and_trials(tmp_path):
+    from training.evaluate import EVAL_RUNS, default_eval_dir
+
+    assert default_eval_dir(tmp_path / "policies" / "default", 0, 6000) == EVAL_RUNS / "default-0-6000"
+    assert default_eval_dir(tmp_path / "runs" / "x" / "best", 3, 60) == EVAL_RUNS / "x-best-3-60"
+    assert default_eval_dir(tmp_path / "x" / "checkpoints" / "iter_000040", 0, 12) == EVAL_RUNS / "x-iter_000040-0-12"
+
+
+def test_eval_refuses_to_write_into_the_shipped_policy_or_an_installed_package(tmp_path, capsys):
+    from tog_policy.shipped import SHIPPED_POLICY_DIR
+    from training.evaluate import check_output_dir, main
+
+    shipped = SHIPPED_POLICY_DIR / "evaluation"
+    before = sorted(p.name for p in shipped.iterdir()) if shipped.is_dir() else []
+    with pytest.raises(SystemExit) as exit_:
+        main(["--checkpoint", str(SHIPPED_POLICY_DIR), "--trials", "6", "--out-dir", str(shipped)])
+    assert exit_.value.code == 2
+    err = capsys.readouterr().err
+    assert "refusing to write an evaluation into" in err and "make ship" in err and "--out-dir" in err
+    assert (sorted(p.name for p in shipped.iterdir()) if shipped.is_dir() else []) == before
+    with pytest.raises(ValueError, match="installed package"):
+        check_output_dir(tmp_path / "lib" / "python3.11" / "site-packages" / "tog_policy" / "x")
+    assert check_output_dir(tmp_path / "eval") == tmp_path / "eval"

@@ -1,6 +1,12 @@
 """Evaluation harness: N trials of a checkpoint on evaluation seeds; the JSON report is the LAST line.
 
-    python -m training.evaluate --checkpoint runs/x/best --trials 6000 --seed 0
+    python -m training.evaluate --checkpoint runs/x/best --trials 6000 --seed 0 [--out-dir DIR]
+
+The report, plots and per-trial arrays go to ``--out-dir``, by default
+``runs/eval/<checkpoint name>-<seed>-<trials>/`` (``default_eval_dir``); never into an installed
+package or the shipped policy's directory (``make ship`` writes the shipped evaluation: it
+evaluates the run's checkpoint into ``<checkpoint>/evaluation/`` and exports that).
+Every trial starts from the nominal start (a training start-state curriculum is switched off).
 
 Trials are spread evenly over the object x intent cells (6000 = 1000 per cell), each on its
 own seed from the evaluation range (``training.seeds``: disjoint from training and
@@ -28,11 +34,15 @@ from __future__ import annotations
 import argparse
 import json
 import math
+import sys
 import time
 from pathlib import Path
 from typing import Any
 
 import numpy as np
+
+REPO = Path(__file__).resolve().parents[1]
+EVAL_RUNS = REPO / "runs" / "eval"
 
 RECORD_KEYS = ("success", "lifted", "object_index", "intent_index", "grasp_point_obj", "dist_to_targets",
                "lift_height_m", "finger_qpos", "diverged")
@@ -55,10 +65,11 @@ def trial_cells(num_trials: int, num_objects: int, num_intents: int) -> tuple[np
     return cell // num_intents, cell % num_intents
 
 
-def run_trials(policy, env, seeds: np.ndarray, max_steps: int = 100_000) -> dict[str, np.ndarray]:
+def run_trials(policy, env, seeds: np.ndarray, max_steps: int = 100_000, progress=None) -> dict[str, np.ndarray]:
     """Run one episode per seed (cells assigned by :func:`trial_cells`); returns per-trial arrays.
 
-    ``policy`` has ``reset(mask)`` and ``act(obs, deterministic=True)`` over ``env.num_envs`` envs.
+    ``policy`` has ``reset(mask)`` and ``act(obs, deterministic=True)`` over ``env.num_envs`` envs;
+    ``progress`` (a ``training.progress.ProgressBar`` over the trials) is updated per batch.
     """
     from training.envs import intent_names, object_names
 
@@ -93,6 +104,9 @@ def run_trials(policy, env, seeds: np.ndarray, max_steps: int = 100_000) -> dict
             raise RuntimeError(f"episodes did not end within {max_steps} steps")
         for key in RECORD_KEYS + ("episode_return",):
             out[key].append(record[key][: stop - start])
+        if progress is not None:
+            done_so_far = np.concatenate(out["success"]).astype(bool)
+            progress.update(stop, detail=f"success {done_so_far.mean():.3f}")
     records = {k: np.concatenate(v) for k, v in out.items()}
     if not (np.array_equal(records["object_index"], obj_idx) and np.array_equal(records["intent_index"], intent_idx)):
         raise RuntimeError("env reported object/intent indices other than the ones requested at reset")
@@ -247,28 +261,72 @@ def _json_safe(value: Any) -> Any:
     return value
 
 
+def default_eval_dir(checkpoint: str | Path, seed: int, trials: int) -> Path:
+    """``runs/eval/<checkpoint name>-<seed>-<trials>``; a run's ``best`` or ``iter_N`` checkpoint is
+    named after its run too (``runs/x/best`` -> ``x-best``)."""
+    checkpoint = Path(checkpoint).resolve()
+    name = checkpoint.name
+    if name == "best":
+        name = f"{checkpoint.parent.name}-{name}"
+    elif name.startswith("iter_") and checkpoint.parent.name == "checkpoints":
+        name = f"{checkpoint.parent.parent.name}-{name}"
+    return EVAL_RUNS / f"{name}-{seed}-{trials}"
+
+
+def check_output_dir(out: str | Path) -> Path:
+    """``out``, unless it lies inside an installed package or the ROS workspace (where the shipped
+    policy lives): then a ValueError that says what to do instead."""
+    out = Path(out)
+    resolved = out.resolve()
+    workspace = (REPO / "ros2_ws").resolve()
+    installed = any(part in ("site-packages", "dist-packages") for part in resolved.parts)
+    if installed or resolved.is_relative_to(workspace):
+        where = "an installed package" if installed else f"the ROS workspace {workspace} (the shipped policy's home)"
+        raise ValueError(f"refusing to write an evaluation into {out}: it is inside {where}. The shipped "
+                         f"policy's evaluation is written by `make ship` only; pass --out-dir elsewhere "
+                         f"(default: {EVAL_RUNS}/<checkpoint name>-<seed>-<trials>)")
+    return out
+
+
 def evaluate_checkpoint(checkpoint: str | Path, trials: int, seed: int, num_envs: int,
-                        out_dir: str | Path | None = None) -> dict[str, Any]:
-    """Build the env the checkpoint was trained for, run the trials, write plots + evaluation.json; the report."""
+                        out_dir: str | Path | None = None, progress: bool = False) -> dict[str, Any]:
+    """Build the env the checkpoint was trained for (nominal start), run the trials, write plots +
+    evaluation.json into ``out_dir`` (default ``<checkpoint>/evaluation``, for ``make ship`` and the
+    experiments; refused inside an installed package, :func:`check_output_dir`); the report.
+    ``progress``: a progress bar with ETA on stderr."""
     import torch
 
     from tog_policy.policy import Policy
     from tog_sim.config import load_config
     from training.config import TrainConfig
-    from training.envs import env_fingerprint, human_postures, intent_names, make_env, object_names
+    from training.envs import (
+        env_fingerprint,
+        human_postures,
+        intent_names,
+        make_env,
+        nominal_start,
+        object_names,
+    )
+    from training.progress import ProgressBar
     from training.seeds import evaluation_seeds
 
     torch.set_num_threads(1)
     checkpoint = Path(checkpoint)
+    out = check_output_dir(out_dir if out_dir is not None else checkpoint / "evaluation")
     train_cfg = load_config(TrainConfig, checkpoint / "configs" / "train.yaml")
     num_envs = min(num_envs, trials)
-    env, env_cfg, decoder = make_env(train_cfg.env_kind, train_cfg.env, num_envs, train_cfg.physics_threads,
-                                     train_cfg.synergy_path)
+    env, env_cfg, decoder = make_env(train_cfg.env_kind, nominal_start(train_cfg.env_kind, train_cfg.env), num_envs,
+                                     train_cfg.physics_threads, train_cfg.synergy_path)
     fingerprint = env_fingerprint(env, env_cfg, decoder)
     fingerprint["env_kind"] = train_cfg.env_kind
     policy = Policy.load(checkpoint, batch_size=num_envs, expected_fingerprint=fingerprint)
+    bar = ProgressBar(trials, "eval", stream=sys.stderr, unit="trials") if progress else None
     t0 = time.perf_counter()
-    records = run_trials(policy, env, evaluation_seeds(seed, trials))
+    try:
+        records = run_trials(policy, env, evaluation_seeds(seed, trials), progress=bar)
+    finally:
+        if bar is not None:
+            bar.close()
     wall = time.perf_counter() - t0
     objects, intents = object_names(env), intent_names(env)
     report = summarize(records, human_postures(train_cfg.env_kind, objects, intents), objects, intents)
@@ -278,7 +336,6 @@ def evaluate_checkpoint(checkpoint: str | Path, trials: int, seed: int, num_envs
               "training": meta.get("training", {})}
     if train_cfg.env_kind == "toy":
         report["note"] = "TEST ENV (training.toy_env), not the grasping simulation"
-    out = Path(out_dir) if out_dir is not None else checkpoint / "evaluation"
     out.mkdir(parents=True, exist_ok=True)
     np.savez(out / "trials.npz", **records)  # per-trial arrays, for later analysis (np.load, no pickle)
     plot_distances(records, objects, intents, out / "distance_to_targets.png")
@@ -297,9 +354,16 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument("--trials", type=int, default=6000, help="trials, spread evenly over object x intent")
     parser.add_argument("--seed", type=int, default=0, help="evaluation seed (seeds disjoint from training)")
     parser.add_argument("--num-envs", type=int, default=200, help="envs stepped in parallel")
-    parser.add_argument("--out-dir", default=None, help="plots and evaluation.json (default CHECKPOINT/evaluation)")
+    parser.add_argument("--out-dir", default=None,
+                        help="plots and evaluation.json (default runs/eval/<checkpoint name>-<seed>-<trials>)")
     args = parser.parse_args(argv)
-    report = evaluate_checkpoint(args.checkpoint, args.trials, args.seed, args.num_envs, args.out_dir)
+    out = args.out_dir if args.out_dir is not None else default_eval_dir(args.checkpoint, args.seed, args.trials)
+    try:
+        check_output_dir(out)
+    except ValueError as exc:
+        parser.exit(2, f"error: {exc}\n")
+    report = evaluate_checkpoint(args.checkpoint, args.trials, args.seed, args.num_envs, out, progress=True)
+    print(f"evaluation written to {out}", file=sys.stderr)
     print(json.dumps(report))
 
 

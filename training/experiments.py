@@ -28,6 +28,7 @@ import argparse
 import csv
 import json
 import shutil
+import sys
 import time
 from dataclasses import dataclass
 from pathlib import Path
@@ -152,7 +153,7 @@ def evaluate_arm(run_dir: Path, trials: int, seed: int, num_envs: int, log=print
         report = json.loads(report_path.read_text())
         if report.get("trials") == trials and report.get("seed") == seed:
             return report
-    report = evaluate_checkpoint(best, trials, seed, num_envs, out)
+    report = evaluate_checkpoint(best, trials, seed, num_envs, out, progress=True)
     log(f"{run_dir.name}: success {report['success_rate']:.3f}, intent accuracy {report['intent_accuracy']}, "
         f"{report['trials']} trials in {report['eval_wall_time_s']:.0f} s")
     return report
@@ -612,8 +613,12 @@ def main(argv: list[str] | None = None) -> None:
     if unknown:
         raise SystemExit(f"unknown arm(s) {', '.join(unknown)}; committed arms: {', '.join(arms)}")
     refused = {}
-    if not args.report_only:
-        for name in chosen:
+    if not args.report_only and chosen:
+        from training.progress import ProgressBar
+
+        bar = ProgressBar(len(chosen), "experiments", stream=sys.stderr, unit="arms")
+        for done, name in enumerate(chosen):
+            bar.update(done, detail=f"arm {name}")
             run_dir = args.runs / name
             try:
                 if args.no_train:
@@ -626,6 +631,8 @@ def main(argv: list[str] | None = None) -> None:
                 continue
             if evaluate_arm(run_dir, args.trials, args.seed, args.num_envs) is not None:
                 publish_arm(name, run_dir, args.docs, demonstrator_check(arms[name], run_dir))
+        bar.update(len(chosen), detail="reports")
+        bar.close()
     path = write_results(args.docs, arms)
     reports = _load_reports(args.docs)
     print(json.dumps({"results": str(path), "arms_reported": sorted(reports),

@@ -56,7 +56,7 @@ def main(argv: list[str] | None = None) -> None:
         if not done:
             from training.evaluate import evaluate_checkpoint
 
-            evaluate_checkpoint(args.checkpoint, args.evaluate, args.seed, 200)
+            evaluate_checkpoint(args.checkpoint, args.evaluate, args.seed, 200, progress=True)
     out = export_policy(args.checkpoint, args.out)
     meta = read_meta(out)
     print(json.dumps({"policy": str(out), "training": meta.get("training", {}),

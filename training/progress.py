@@ -19,6 +19,7 @@ from __future__ import annotations
 import shutil
 import sys
 import time
+from collections.abc import Callable
 from typing import TextIO
 
 
@@ -37,10 +38,10 @@ def format_duration(seconds: float) -> str:
 
 
 class ProgressBar:
-    """Progress of ``total`` units of work, written to ``stream`` (default stderr)."""
+    """Progress of ``total`` units of work, written to ``stream`` (default stderr); ``clock``: seconds."""
 
     def __init__(self, total: float, label: str, stream: TextIO | None = None, unit: str = "",
-                 time_limit_s: float | None = None, width: int = 20):
+                 time_limit_s: float | None = None, width: int = 20, clock: Callable[[], float] = time.perf_counter):
         if total <= 0:
             raise ValueError(f"ProgressBar total must be positive, got {total}")
         self.total = float(total)
@@ -50,19 +51,20 @@ class ProgressBar:
         self.time_limit_s = time_limit_s
         self.width = width
         self.tty = bool(getattr(self.stream, "isatty", lambda: False)())
-        self._t0 = time.perf_counter()
+        self.clock = clock
+        self._t0 = clock()
         self._done0 = 0.0
         self._elapsed0 = 0.0
         self._drawn = False
 
     def start(self, done: float = 0.0, elapsed_s: float = 0.0) -> None:
         """Begin timing from ``done`` units, ``elapsed_s`` of the time limit already used (a resume)."""
-        self._t0 = time.perf_counter()
+        self._t0 = self.clock()
         self._done0, self._elapsed0 = float(done), float(elapsed_s)
 
     def eta_s(self, done: float, elapsed_s: float | None = None) -> float:
         """Seconds left: the rate since start() extrapolated, capped by the time limit's rest."""
-        spent = time.perf_counter() - self._t0
+        spent = self.clock() - self._t0
         rate = (done - self._done0) / spent if spent > 0 else 0.0
         eta = (self.total - done) / rate if rate > 0 else float("nan")
         if self.time_limit_s:

@@ -5,6 +5,10 @@
 
 ``--install`` copies the artifacts into tog_synergy/artifacts/ (the defaults the project
 loads) and the figures and report into docs/synergy/.
+
+Progress: each pipeline stage's message advances a bar with ETA on stderr (``training.progress``;
+plain lines when stderr is not a terminal). The stages are counted from the config (data, one per
+fitted model, install, done); they are unequal in length (a VAE fit dominates), so the ETA is rough.
 """
 
 from __future__ import annotations
@@ -58,7 +62,22 @@ def main(argv: list[str] | None = None) -> int:
     except ConfigError as exc:
         print(f"config error: {exc}", file=sys.stderr)
         return 2
-    run_pipeline(cfg, args.out, install=args.install)
+    from training.progress import ProgressBar
+
+    stages = (1 if cfg.data_source == "synthetic" else 0) + 1 + 2 * len(cfg.latent_dims) \
+        + len(cfg.conditional_latent_dims) + (1 if args.install else 0) + 1
+    bar = ProgressBar(stages, "synergy", stream=sys.stderr, unit="stages")
+    done = 0
+
+    def log(message: str) -> None:
+        nonlocal done
+        done = min(stages, done + 1)
+        bar.update(done, detail=message)
+
+    try:
+        run_pipeline(cfg, args.out, install=args.install, log=log)
+    finally:
+        bar.close()
     return 0
 
 

@@ -150,13 +150,14 @@ class SimNode(Node):
             self.publish_static_frames()
         self.sim.reset("hammer", "use", 0)
         self.publish_state()
+        self.step_period_s = self.period_ns * 1e-9 / self.rtf
+        self._stop_loop = threading.Event()
+        self._loop: threading.Thread | None = None
         if self.mode == "lockstep":
             steady_timer(self, self.republish_s, self.on_republish_timer)
         else:
-            self.step_period_s = self.period_ns * 1e-9 / self.rtf
             # A thread of its own sleeps to each control period's deadline (no executor timer
             # jitter, no polling); command callbacks and services share self.lock with it.
-            self._stop_loop = threading.Event()
             self._loop = threading.Thread(target=self._realtime_loop, name="sim_realtime", daemon=True)
             self._loop.start()
         self.get_logger().info(f"{self.mode} at {1e9 / self.period_ns:g} Hz control, physics dt "
@@ -367,8 +368,8 @@ class SimNode(Node):
                 next_step_at = time.monotonic() + self.step_period_s
 
     def destroy_node(self):
-        if getattr(self, "_stop_loop", None) is not None:
-            self._stop_loop.set()
+        self._stop_loop.set()
+        if self._loop is not None:
             self._loop.join(2.0)
         return super().destroy_node()
 
@@ -391,6 +392,7 @@ class SimNode(Node):
         self.episode_counts_start = dict(self.counts.counts)
         self.episode_started = True
         response.success = True
+        response.episode_id = int(self.sim.episode_id)
         response.message = f"episode {self.sim.episode_id}: {request.object_name}, {intent}, seed {request.seed}"
         p = response.initial_object_pose
         p.position.x, p.position.y, p.position.z = (float(x) for x in pos)
