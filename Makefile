@@ -29,7 +29,7 @@ help:
 	@echo "make bench-sim / bench-train / bench-decode / bench-graph / bench-discovery   benchmarks (print JSON last)"
 	@echo "make clean   remove the venv and the workspace build"
 
-setup: $(VENV)/.tog-installed $(VENV)/.tog-cmake-fixed $(VENV)/bin/ros2 $(WS)/install/.tog-built $(VENV)/.tog-osmesa
+setup: $(VENV)/.tog-installed $(VENV)/.tog-cmake-fixed $(VENV)/bin/ros2 $(WS)/install/.tog-built $(VENV)/.tog-osmesa $(VENV)/.tog-xvfb
 
 # The sim's camera renders offscreen with Debian's libosmesa6 (tog_sim.offscreen): installed here
 # where apt can (root); without it the sim runs with its camera off and says so.
@@ -38,6 +38,14 @@ $(VENV)/.tog-osmesa: $(VENV)/.tog-installed
 		apt-get update -qq && apt-get install -y -qq libosmesa6 >/dev/null; } || \
 		echo "tog: libosmesa6 is missing and could not be installed: the sim's camera stays off (apt-get install libosmesa6)"
 	@dpkg -s libosmesa6 >/dev/null 2>&1 && touch $@ || true
+
+# The viewer test (tests/test_viewer.py) runs MuJoCo's viewer on Debian's Xvfb: installed here where
+# apt can (root); without it that test fails and says how to install it.
+$(VENV)/.tog-xvfb: $(VENV)/.tog-installed
+	@command -v Xvfb >/dev/null || { [ "$$(id -u)" = 0 ] && command -v apt-get >/dev/null && \
+		apt-get update -qq && apt-get install -y -qq xvfb >/dev/null; } || \
+		echo "tog: Xvfb is missing and could not be installed: the viewer test will fail (apt-get install xvfb)"
+	@command -v Xvfb >/dev/null && touch $@ || true
 
 $(VENV)/.tog-installed: requirements.txt
 	@command -v $(PYTHON) >/dev/null || { echo "tog needs $(PYTHON) (the ROS 2 Jazzy wheels are built for CPython 3.11)"; exit 1; }

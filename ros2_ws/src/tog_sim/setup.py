@@ -24,6 +24,7 @@ setup(
             "describe = tog_sim.describe:main",
             "sim = tog_sim.nodes.sim:main",
             "osc = tog_sim.nodes.osc:main",
+            "foxglove = tog_sim.nodes.foxglove:main",
             "replay = tog_sim.replay:main",
             "bag_summary = tog_sim.bag_summary:main",
         ],

@@ -5,8 +5,9 @@ running, and bringup restarts it after ``--respawn-delay`` seconds), or all thre
 one process on a multi-threaded executor (``--composed``). Every node gets the parameters
 YAML (``--params-file``, default this package's ``config/graph.yaml``) and ``use_sim_time``.
 ``--serve INTENT`` also starts the grasp policy serving the Grasp action (``ros2 run tog_policy
-grasp --serve --intention INTENT``), restarted like the others. Ctrl-C or SIGTERM stops every
-node (SIGTERM to each) and exits 0 (no traceback).
+grasp --serve --intention INTENT``), restarted like the others; ``--foxglove`` the Foxglove
+WebSocket server (``tog_sim foxglove``); ``--viewer`` opens MuJoCo's viewer on the sim.
+Ctrl-C or SIGTERM stops every node (SIGTERM to each) and exits 0 (no traceback).
 
 On a ROS 2 install with launch_ros, ``ros2 launch tog_bringup tog.launch.py`` starts the same
 nodes with the same parameters (``launch/tog.launch.py``).
@@ -28,6 +29,8 @@ from tog_sim.constants import INTENTS
 NODES = (("tog_sim", "sim"), ("tog_sim", "osc"), ("tog_synergy", "decoder"))
 """(package, executable) of every graph node, in start order."""
 POLICY = ("tog_policy", "grasp")
+FOXGLOVE = ("tog_sim", "foxglove")
+"""The optional Foxglove WebSocket server (``--foxglove``)."""
 
 
 def default_params_file() -> Path:
@@ -51,7 +54,8 @@ def ros_args(params_file: Path, extra: list[str]) -> list[str]:
     return ["--ros-args", "--params-file", str(params_file), "-p", "use_sim_time:=true", *extra]
 
 
-def run_processes(params_file: Path, respawn_delay_s: float, extra: list[str], serve: str | None = None) -> int:
+def run_processes(params_file: Path, respawn_delay_s: float, extra: list[str], serve: str | None = None,
+                  foxglove: bool = False) -> int:
     """Start each node as a child process; restart any that dies until we are told to stop."""
     stopping = False
 
@@ -64,6 +68,8 @@ def run_processes(params_file: Path, respawn_delay_s: float, extra: list[str], s
     argv = {name: [executable(pkg, name), *ros_args(params_file, extra)] for pkg, name in NODES}
     if serve is not None:  # no use_sim_time: the policy copies the stamp of each state it answers
         argv[POLICY[1]] = [executable(*POLICY), "--serve", "--intention", serve]
+    if foxglove:
+        argv[FOXGLOVE[1]] = [executable(*FOXGLOVE), *ros_args(params_file, extra)]
     # Children get their own session: a terminal's Ctrl-C reaches only bringup, which stops them
     # with SIGTERM (a child still importing then ends quietly instead of printing a traceback).
     children = {name: subprocess.Popen(cmd, start_new_session=True) for name, cmd in argv.items()}
@@ -95,7 +101,7 @@ def run_processes(params_file: Path, respawn_delay_s: float, extra: list[str], s
     return 0
 
 
-def run_composed(params_file: Path, extra: list[str]) -> int:
+def run_composed(params_file: Path, extra: list[str], foxglove: bool = False) -> int:
     """All nodes in this process on one multi-threaded executor."""
     import rclpy
     from rclpy.executors import ExternalShutdownException, MultiThreadedExecutor
@@ -108,6 +114,10 @@ def run_composed(params_file: Path, extra: list[str]) -> int:
     nodes = []
     try:
         nodes = [SimNode(), OSCNode(), SynergyDecoderNode()]
+        if foxglove:
+            from tog_sim.nodes.foxglove import FoxgloveNode
+
+            nodes.append(FoxgloveNode())
         executor = MultiThreadedExecutor(num_threads=4)
         for node in nodes:
             executor.add_node(node)
@@ -133,6 +143,10 @@ def main(argv: list[str] | None = None) -> int:
                         help="extra parameter for every node (NODE:NAME:=VALUE for one node; the params file's node sections win over plain NAME:=VALUE)")
     parser.add_argument("--serve", choices=INTENTS, default=None, metavar="INTENT",
                         help="also start the grasp policy serving /grasp with this default intent (use, handoff)")
+    parser.add_argument("--viewer", action="store_true",
+                        help="open MuJoCo's passive viewer on the sim (sim:viewer:=true; needs a display)")
+    parser.add_argument("--foxglove", action="store_true",
+                        help="also start the Foxglove WebSocket server (ros2 run tog_sim foxglove; ws://localhost:8765)")
     args = parser.parse_args(argv)
     params_file = args.params_file or default_params_file()
     if not params_file.is_file():
@@ -141,10 +155,10 @@ def main(argv: list[str] | None = None) -> int:
         parser.error("--respawn-delay must be a finite number of seconds")
     if args.composed and args.serve:
         parser.error("--serve runs the policy as its own process: leave out --composed")
-    extra = [x for p in args.param for x in ("-p", p)]
+    extra = [x for p in args.param for x in ("-p", p)] + (["-p", "sim:viewer:=true"] if args.viewer else [])
     if args.composed:
-        return run_composed(params_file, extra)
-    return run_processes(params_file, args.respawn_delay, extra, args.serve)
+        return run_composed(params_file, extra, args.foxglove)
+    return run_processes(params_file, args.respawn_delay, extra, args.serve, args.foxglove)
 
 
 if __name__ == "__main__":

@@ -20,6 +20,7 @@ TF = "/tf"
 TF_STATIC = "/tf_static"
 CAMERA_IMAGE = "/camera/image/compressed"
 GRAPH_CONFIG = "/tog/graph_config"
+ROBOT_DESCRIPTION = "/robot_description"
 
 TOPIC_TYPES: dict[str, str] = {
     CLOCK: "rosgraph_msgs/msg/Clock",
@@ -35,6 +36,7 @@ TOPIC_TYPES: dict[str, str] = {
     TF_STATIC: "tf2_msgs/msg/TFMessage",
     CAMERA_IMAGE: "sensor_msgs/msg/CompressedImage",
     GRAPH_CONFIG: "std_msgs/msg/String",
+    ROBOT_DESCRIPTION: "std_msgs/msg/String",
 }
 
 RECORDED_TOPICS: tuple[str, ...] = (

@@ -2,7 +2,8 @@
 
 Publishes ``/clock``, ``/joint_states`` (all 26 joints by model name: positions, velocities,
 actuator efforts), ``/objects`` (the three object frames in the robot base frame),
-``/episode_status``, ``/tf`` and the latched ``/tog/graph_config``. Subscribes
+``/episode_status``, ``/tf``, the latched ``/tog/graph_config`` and the latched
+``/robot_description`` (URDF of the simulated robot, ``tog_sim.urdf``). Subscribes
 ``/arm/effort_cmd`` (efforts of the 7 arm joints, by name) and ``/hand/joint_targets``
 (positions of the 16 finger joints, by name). Services: ``/sim/reset``
 (tog_msgs/ResetEpisode), ``/sim/pause`` (std_srvs/SetBool), ``/sim/step`` (std_srvs/Trigger,
@@ -19,6 +20,9 @@ Modes (parameter ``mode``):
   commands. A missing or stale arm command falls back to a gravity-compensated hold of the
   arm's configuration (never the last torque); missing finger targets keep the last ones.
   Both are counted in ``/sim/stats``.
+``-p viewer:=true`` opens MuJoCo's passive viewer on the sim (``tog_sim.viewer``: a mirror
+refreshed at ``viewer_hz``, so the physics is untouched); without a display it says so in one
+line and the sim runs on.
 An invalid command (missing joint names, NaN) is refused with a throttled error and treated
 like a missing one. The node never dies on bad input.
 """
@@ -43,6 +47,7 @@ from rcl_interfaces.msg import ParameterDescriptor
 from rclpy.node import Node
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
+from std_msgs.msg import String
 from std_srvs.srv import SetBool, Trigger
 from tog_msgs.msg import EpisodeStatus, ObjectStates
 from tog_msgs.srv import ResetEpisode
@@ -71,9 +76,11 @@ from tog_sim.topics import (
     HAND_JOINT_TARGETS,
     JOINT_STATES,
     OBJECTS,
+    ROBOT_DESCRIPTION,
     TF,
     TF_STATIC,
 )
+from tog_sim.urdf import IntermediateFrames, robot_urdf
 
 BASE_FRAME = "base_link"
 
@@ -106,6 +113,10 @@ class SimNode(Node):
             description="publish the workspace camera (sensor_msgs/CompressedImage, JPEG) at this sim-time rate; "
                         "0 = off")).value)
         camera_size = p("camera_size", [320, 240], ParameterDescriptor(description="camera image width, height")).value
+        viewer = bool(p("viewer", False, ParameterDescriptor(
+            description="open MuJoCo's passive viewer on the sim (needs a display; the physics is untouched)")).value)
+        viewer_hz = float(p("viewer_hz", 30.0, ParameterDescriptor(description="viewer refresh rate (Hz)",
+                                                                dynamic_typing=True)).value)
         try:
             config = load_config(EnvConfig, config_path or None)
         except ConfigError as exc:
@@ -134,7 +145,11 @@ class SimNode(Node):
             self.tf_static = self.create_publisher(TFMessage, TF_STATIC, LATCHED)
         except ImportError:
             self.get_logger().warning("tf2_msgs not found: /tf is not published")
+        self.between_joints = IntermediateFrames(self.sim.model)  # URDF links between a body's joints
+        self.pub_description = self.create_publisher(String, ROBOT_DESCRIPTION, LATCHED)
+        self.pub_description.publish(String(data=robot_urdf(self.sim.model)))
         self.lock = threading.RLock()
+        self.viewer = self._open_viewer(viewer_hz) if viewer else None
         self.paused = False
         self.episode_counts_start: dict[str, int] = {}
         self.episode_started = False
@@ -251,7 +266,7 @@ class SimNode(Node):
     def tf_message(self, stamp):
         """tf2_msgs/TFMessage: every body, the palm frame and the objects as children of base_link."""
         msg = self.tf[0]()
-        for name, pos, quat in self.sim.frames():
+        for name, pos, quat in self.sim.frames() + self.between_joints.frames(self.sim.data):
             t = TransformStamped()
             t.header.stamp = stamp
             t.header.frame_id = BASE_FRAME
@@ -367,7 +382,21 @@ class SimNode(Node):
                 self.stats["overruns"] += 1
                 next_step_at = time.monotonic() + self.step_period_s
 
+    def _open_viewer(self, rate_hz: float):
+        """tog_sim.viewer.SimViewer on the sim, or None with one line saying why (the sim runs on)."""
+        from tog_sim.viewer import SimViewer
+
+        try:
+            viewer = SimViewer(self.sim.model, self.sim.data, self.lock, rate_hz)
+        except (RuntimeError, ValueError) as exc:
+            self.get_logger().warning(f"viewer off: {exc}")
+            return None
+        self.get_logger().info(f"viewer open at {rate_hz:g} Hz")
+        return viewer
+
     def destroy_node(self):
+        if self.viewer is not None:
+            self.viewer.close()
         self._stop_loop.set()
         if self._loop is not None:
             self._loop.join(2.0)
