@@ -149,10 +149,6 @@ class DemoConfig:
         if self.pretrain_batch <= 0 or self.bc_batch <= 0:
             raise ValueError("demos: pretrain_batch and bc_batch must be positive")
 
-    def warming_up(self, iteration: int) -> bool:
-        """True while PPO iteration ``iteration`` (0-based) only fits the value head."""
-        return self.source != "none" and iteration < self.critic_warmup_iterations
-
     def part_grasps(self) -> dict:
         """PART_GRASPS entries with ``scripted_offsets`` applied, for ScriptedGrasp(part_grasps=...)."""
         from tog_sim.scripted import PART_GRASPS

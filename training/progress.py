@@ -65,7 +65,7 @@ class ProgressBar:
     def eta_s(self, done: float, elapsed_s: float | None = None) -> float:
         """Seconds left: the rate since start() extrapolated, capped by the time limit's rest."""
         spent = self.clock() - self._t0
-        rate = (done - self._done0) / spent if spent > 0 else 0.0
+        rate = (done - self._done0) / spent if spent >= 0.5 else 0.0  # (no rate from the first instant)
         eta = (self.total - done) / rate if rate > 0 else float("nan")
         if self.time_limit_s:
             used = elapsed_s if elapsed_s is not None else self._elapsed0 + spent
