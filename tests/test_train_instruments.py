@@ -127,3 +127,14 @@ def test_validation_and_evaluation_start_nominal():
     assert load_config(EnvConfig, train_env).start_curriculum.pregrasp_fraction == 0.6  # input untouched
     assert nominal["hand_action_mode"] == "vae"
     assert nominal_start("toy", {"episode_steps": 5}) == {"episode_steps": 5}  # no curriculum field there
+
+
+def test_a_resume_keeps_the_csv_header(tmp_path):
+    first = Trainer(CFG, tmp_path)
+    first.train(max_iterations=3)  # checkpoints at 2 and 3
+    header, _ = _read_csv(tmp_path / "metrics.csv")
+    again = Trainer(CFG, tmp_path)
+    again.train(resume=True)
+    after, lines = _read_csv(tmp_path / "metrics.csv")
+    assert after == header and [int(r["iteration"]) for r in lines] == [1, 2, 3, 4]
+    assert lines[3]["share_grasped"] != "" and lines[3]["val_success_rate"] != ""
