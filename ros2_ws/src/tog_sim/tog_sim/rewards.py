@@ -13,6 +13,7 @@ the current state (no memory), returns an (N,) array, and has the documented ran
 | object_height | clip(lift height above rest, 0, height_cap_m) in metres (0 while not touching the hand if height_requires_touch) | [0, height_cap_m] |
 | lifted | 1 if lifted by lift_threshold_m while touching the hand, else 0 | {0, 1} |
 | palm_down | cos(angle between the palm normal and world -z) | [-1, 1] |
+| grasp | 1 while the thumb and at least one other finger touch the target object, else 0 | {0, 1} |
 
 The target point is the intent's grasp target on the object, moving with the object.
 ``reward_terms`` in the env's step are the weighted terms; their sum is the reward.
@@ -44,15 +45,23 @@ class RewardScales:
     height_requires_touch: bool = False
     """Pay object_height only while the object touches the hand (a knocked or tipped object
     earns nothing). The authors pay it always; the training configs switch this on."""
+    height_requires_grasp: bool = False
+    """Pay object_height only while the hand grasps the object (thumb and at least one other
+    finger in contact): stricter than height_requires_touch, so pressing or tipping the object
+    with the palm earns no height reward (issue 16's grasp gate)."""
+    grasp: float = 0.0
+    """Weight of the grasp indicator (thumb and at least one other finger touch the target
+    object); 0 (default) leaves the paper's reward unchanged."""
 
 
-TERM_NAMES: tuple[str, ...] = ("fingertips_to_target", "palm_to_target", "object_height", "lifted", "palm_down")
+TERM_NAMES: tuple[str, ...] = ("fingertips_to_target", "palm_to_target", "object_height", "lifted", "palm_down", "grasp")
 TERM_RANGES: dict[str, tuple[float, float]] = {
     "fingertips_to_target": (0.0, 1.0),
     "palm_to_target": (0.0, 1.0),
     "object_height": (0.0, RewardScales.height_cap_m),
     "lifted": (0.0, 1.0),
     "palm_down": (-1.0, 1.0),
+    "grasp": (0.0, 1.0),
 }
 """Unweighted range of every term (object_height's upper end is the configured height_cap_m)."""
 
@@ -83,6 +92,18 @@ def palm_down(palm_normal_world: np.ndarray) -> np.ndarray:
     return -palm_normal_world[:, 2]
 
 
+def grasp(grasping: np.ndarray) -> np.ndarray:
+    """1.0 where the hand grasps the target object (see ``is_grasping``), else 0.0."""
+    return np.asarray(grasping, dtype=float)
+
+
+def is_grasping(finger_contacts: np.ndarray) -> np.ndarray:
+    """(N,) bool: the thumb and at least one other finger touch the object; ``finger_contacts``
+    (N, 5) bool in constants.FINGERS order (thumb first)."""
+    contacts = np.asarray(finger_contacts, dtype=bool)
+    return contacts[:, 0] & contacts[:, 1:].any(axis=1)
+
+
 def is_lifted(lift_height_m: np.ndarray, touching_hand: np.ndarray, lift_threshold_m: float) -> np.ndarray:
     """The lift (and success) criterion: raised by lift_threshold_m and touching the hand."""
     return (lift_height_m >= lift_threshold_m) & touching_hand
@@ -97,22 +118,29 @@ def compute_reward(
     lift_height_m: np.ndarray,
     lifted_now: np.ndarray,
     touching_hand: np.ndarray | None = None,
+    grasping: np.ndarray | None = None,
 ) -> tuple[np.ndarray, dict[str, np.ndarray]]:
     """Total reward (N,) and the weighted terms (name -> (N,)) whose sum it is.
 
-    ``touching_hand`` (N,) bool is needed when ``scales.height_requires_touch`` is set.
+    ``touching_hand`` (N,) bool is needed when ``scales.height_requires_touch`` is set;
+    ``grasping`` (N,) bool when ``scales.height_requires_grasp`` is set or ``scales.grasp`` != 0.
     """
     height = object_height(lift_height_m, scales.height_cap_m)
     if scales.height_requires_touch:
         if touching_hand is None:
             raise ValueError("height_requires_touch needs touching_hand")
         height = np.where(touching_hand, height, 0.0)
+    if (scales.height_requires_grasp or scales.grasp) and grasping is None:
+        raise ValueError("height_requires_grasp and the grasp term need grasping")
+    if scales.height_requires_grasp:
+        height = np.where(grasping, height, 0.0)
     terms = {
         "fingertips_to_target": scales.fingertips_to_target * fingertips_to_target(fingertip_pos, target_pos),
         "palm_to_target": scales.palm_to_target * palm_to_target(palm_pos, target_pos),
         "object_height": scales.object_height * height,
         "lifted": scales.lifted * lifted(lifted_now),
         "palm_down": scales.palm_down * palm_down(palm_normal_world),
+        "grasp": scales.grasp * (grasp(grasping) if grasping is not None else np.zeros_like(height)),
     }
     total = np.sum(np.stack(list(terms.values())), axis=0)
     return total, terms
