@@ -1,11 +1,11 @@
 """The policy side of the graph, ROS-free: messages' arrays in, commands out.
 
 ``PolicyRunner`` turns the state a ROS node decoded from ``/joint_states`` and ``/objects``
-into the trainer's observation (through ``BatchedGraspEnv.load_state`` + ``observe``, the env's
-own code path), runs the policy (a checkpoint, or the scripted grasp until one exists), and
-maps the action to the graph's commands exactly as the trainer's env maps it internally:
-the arm displacement as a twist (``tog_sim.commands``), the hand as a float32 synergy latent
-(or finger joint targets in joint mode).
+into the trainer's observation through the robot interface (``tog_sim.robot.Observer``:
+forward kinematics and the observation builder the env itself uses), runs the policy (a
+checkpoint, or the scripted grasp), and maps the action to the graph's commands through the
+trainer's ``tog_sim.action_map.ActionMap`` (one clip, the twist for the arm, the float32
+synergy latent or the finger joint targets for the hand). No env, no physics, no noise.
 """
 
 from __future__ import annotations
@@ -15,10 +15,11 @@ from pathlib import Path
 
 import numpy as np
 
-from tog_sim import commands
-from tog_sim.constants import ALL_JOINT_NAMES, INTENTS
-from tog_sim.env import BatchedGraspEnv, EnvConfig
+from tog_sim.action_map import ActionMap
+from tog_sim.constants import INTENTS
+from tog_sim.env import EnvConfig
 from tog_sim.objects import OBJECT_NAMES
+from tog_sim.robot import Observer
 
 
 @dataclass
@@ -30,27 +31,29 @@ class Commands:
     finger_targets: np.ndarray | None  # (16,) rad, joint mode
 
 
-class _EpisodeView:
-    """The env attributes ScriptedGrasp reads, fed from /episode_status instead of an env."""
+class ScriptInputs:
+    """What the scripted grasp reads besides the observation (``tog_sim.scripted.ScriptedGrasp``'s
+    env interface), fed from /episode_status and the robot interface instead of an env."""
 
-    def __init__(self, env: BatchedGraspEnv):
-        self._env = env
-        self.config = env.config
+    def __init__(self, config: EnvConfig, action_map: ActionMap, targets: np.ndarray, observation_layout):
+        self.config = config
         self.num_envs = 1
-        self.action_dim = env.action_dim
-        self.observation_layout = env.observation_layout
+        self.action_dim = action_map.action_dim
+        self.observation_layout = observation_layout
         self.episode_step = np.zeros(1, dtype=int)
         self.episode_id = np.full(1, -1)
         self.object_index = np.zeros(1, dtype=int)
         self.intent_index = np.zeros(1, dtype=int)
+        self._action_map = action_map
+        self._targets = targets
 
     def hand_targets(self, hand_actions: np.ndarray) -> np.ndarray:
-        """The env's action -> finger target mapping (the script decodes latents with it)."""
-        return self._env.hand_targets(hand_actions)
+        """The action map's hand action -> finger target mapping (the script decodes latents with it)."""
+        return self._action_map.hand_targets(hand_actions)
 
     def intent_target_in_object(self) -> np.ndarray:
-        """The commanded intent's grasp target in the object frame (the env's targets table)."""
-        return self._env.intent_target_in_object(self.object_index, self.intent_index)
+        """The commanded intent's grasp target in the object frame (the targets table)."""
+        return self._targets[self.object_index, self.intent_index]
 
 
 class PolicyRunner:
@@ -58,27 +61,30 @@ class PolicyRunner:
 
     def __init__(self, env_config: EnvConfig, checkpoint: str | Path | None = None, decoder=None,
                  expected_fingerprint: dict | None = None):
-        self.env = BatchedGraspEnv(env_config, 1, decoder=decoder, num_threads=1, auto_reset=False)
         self.config = env_config
         self.period_s = 1.0 / env_config.control_hz
-        self._view = _EpisodeView(self.env)
+        self.observer = Observer(env_config)
+        self.action_map = ActionMap.from_config(env_config, decoder)
+        self.observation_layout = self.observer.observation_layout
+        self.action_layout = self.action_map.layout
+        self._inputs = ScriptInputs(env_config, self.action_map, self.observer.targets, self.observation_layout)
+        self._scripted = None
+        self.policy = None
         if checkpoint is None:
             from tog_sim.scripted import ScriptedGrasp
 
             self.kind = "scripted"
-            self._scripted = ScriptedGrasp(self._view)
-            self.policy = None
+            self._scripted = ScriptedGrasp(self._inputs)
         else:
             from tog_policy.policy import Policy
 
             self.kind = "checkpoint"
             self.policy = Policy.load(checkpoint, batch_size=1, expected_fingerprint=expected_fingerprint)
-            self.policy.check_layout(self.env.observation_layout, self.env.action_layout)
-        self._qpos_index = {n: k for k, n in enumerate(ALL_JOINT_NAMES)}
+            self.policy.check_layout(self.observation_layout, self.action_layout)
 
     def new_episode(self, episode_id: int, object_name: str, intent: str) -> None:
         """Reset the recurrent state (checkpoint) or the script's phase (scripted)."""
-        v = self._view
+        v = self._inputs
         v.episode_id[0] = episode_id
         v.object_index[0] = OBJECT_NAMES.index(object_name)
         v.intent_index[0] = INTENTS.index(intent)
@@ -90,10 +96,10 @@ class PolicyRunner:
 
         ``object_poses``: per object in OBJECT_NAMES order, (position (3,), quaternion w-x-y-z).
         """
-        v = self._view
+        v = self._inputs
         v.episode_step[0] = episode_step
-        return self.env.load_state(0, dict(zip(joint_names, positions)), dict(zip(joint_names, velocities)),
-                                   object_poses, int(v.object_index[0]), int(v.intent_index[0]))
+        return self.observer.observe(dict(zip(joint_names, positions)), dict(zip(joint_names, velocities)),
+                                     object_poses, int(v.object_index[0]), int(v.intent_index[0]))
 
     def act(self, obs: np.ndarray) -> np.ndarray:
         """Action (action_dim,) in [-1, 1], deterministic."""
@@ -102,9 +108,10 @@ class PolicyRunner:
         return self._scripted.act(obs[None])[0]
 
     def commands(self, action: np.ndarray) -> Commands:
-        """The graph's commands for an action, as the env maps it (see tog_sim.env.action_commands)."""
-        displacement, hand = self.env.action_commands(np.asarray(action, dtype=float)[None])
-        twist = commands.displacement_to_twist(displacement[0], self.period_s)
+        """The graph's commands for an action, mapped exactly as the trainer's env maps it."""
+        clean = self.action_map.sanitize(np.asarray(action, dtype=float)[None])
+        cmd = self.action_map.commands(clean.actions)
+        twist = self.action_map.twist(cmd.displacement[0])
         if self.config.hand_action_mode == "joint":
-            return Commands(twist, None, hand[0])
-        return Commands(twist, hand[0].astype(np.float32), None)
+            return Commands(twist, None, cmd.hand[0])
+        return Commands(twist, self.action_map.wire_latent(cmd.hand[0]), None)

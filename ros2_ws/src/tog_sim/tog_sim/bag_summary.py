@@ -19,26 +19,28 @@ import numpy as np
 from tog_sim import constants as C
 from tog_sim.bags import BagError, read_mcap
 from tog_sim.objects import OBJECT_NAMES
-from tog_sim.topics import stamp_to_ns
+from tog_sim.topics import join_by_stamp
 
 
-def grasp_point(env, joint_state, objects, object_name: str, intent: str) -> np.ndarray:
-    """Final grasp point (object frame, m) from a recorded state, through the env's own measure."""
+def grasp_point(observer, joint_state, objects, object_name: str, intent: str) -> np.ndarray:
+    """Final grasp point (object frame, m) from a recorded state, through the robot interface's
+    own measurements (``tog_sim.robot.Observer``, the policy node's path)."""
     poses = {n: p for n, p in zip(objects.names, objects.poses)}
     object_poses = [(np.array([poses[o].position.x, poses[o].position.y, poses[o].position.z]),
                      np.array([poses[o].orientation.w, poses[o].orientation.x, poses[o].orientation.y,
                                poses[o].orientation.z])) for o in OBJECT_NAMES]
     names = list(joint_state.name)
-    env.load_state(0, dict(zip(names, joint_state.position)), dict(zip(names, joint_state.velocity)),
-                   object_poses, OBJECT_NAMES.index(object_name), C.INTENTS.index(intent))
-    return env.measure()["grasp_point_obj"][0]
+    observer.load(dict(zip(names, joint_state.position)), dict(zip(names, joint_state.velocity)), object_poses)
+    m = observer.measurements(OBJECT_NAMES.index(object_name), C.INTENTS.index(intent))
+    return m.grasp_point_in_object()[0]
 
 
 def summarize(folder: Path) -> list[dict]:
     """One row per bag directory under ``folder`` (sorted by name)."""
-    from tog_sim.env import BatchedGraspEnv, EnvConfig
+    from tog_sim.env import EnvConfig
+    from tog_sim.robot import Observer
 
-    env = None
+    observer = None
     rows = []
     for bag in sorted(p for p in Path(folder).iterdir() if p.is_dir() and any(p.glob("*.mcap"))):
         try:
@@ -56,13 +58,12 @@ def summarize(folder: Path) -> list[dict]:
                "distance_to_intent_target_m": last.distance_to_target_m if last else float("nan"),
                "distance_to_other_target_m": last.distance_to_other_target_m if last else float("nan"),
                "steps": last.step if last else 0}
-        states = {stamp_to_ns(m.header.stamp): m for _, m in got.messages.get("/joint_states", [])}
-        objects = {stamp_to_ns(m.header.stamp): m for _, m in got.messages.get("/objects", [])}
-        common = sorted(set(states) & set(objects))
-        if common and row["object"] in OBJECT_NAMES and row["intent"] in C.INTENTS:
-            if env is None:
-                env = BatchedGraspEnv(EnvConfig(), 1, num_threads=1, auto_reset=False)
-            row["grasp_point_obj"] = grasp_point(env, states[common[-1]], objects[common[-1]],
+        steps = join_by_stamp({t: [m for _, m in got.messages.get(t, [])] for t in ("/joint_states", "/objects")})
+        if steps and row["object"] in OBJECT_NAMES and row["intent"] in C.INTENTS:
+            if observer is None:
+                observer = Observer(EnvConfig())
+            final_step = steps[max(steps)]
+            row["grasp_point_obj"] = grasp_point(observer, final_step["/joint_states"], final_step["/objects"],
                                                  row["object"], row["intent"]).tolist()
         rows.append(row)
     return rows
@@ -91,8 +92,8 @@ def plot(rows: list[dict], targets_path: str, out: Path) -> None:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    from tog_sim.env import load_targets
     from tog_sim.objects import get_object
+    from tog_sim.robot import load_targets
 
     targets = load_targets(targets_path)
     fig, axes = plt.subplots(1, len(OBJECT_NAMES), figsize=(4 * len(OBJECT_NAMES), 4))

@@ -32,32 +32,45 @@ exactly like a single env reset with the same seed.
 
 from __future__ import annotations
 
-import json
+import copy
 import math
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, field
-from typing import Literal
+from typing import Literal, NamedTuple
 
 import mujoco
 import numpy as np
-import yaml
 
-from . import commands
 from . import constants as C
-from .config import resolve_resource
-from .decoders import (
-    FINGER_LOWER_RAD,
-    FINGER_UPPER_RAD,
-    OPEN_HAND_RAD,
-    LinearStandInDecoder,
-    check_decoder,
-    finger_targets_from_latent,
-)
-from .objects import OBJECT_NAMES, OBJECTS, get_object
-from .observation import build_observation, observation_layout, quat_to_matrix_batch, target_world
+from .action_map import ActionMap
+from .curriculum import StartCurriculumConfig
+from .decoders import OPEN_HAND_RAD, LinearStandInDecoder
+from .ik import solve_palm_pose
+from .objects import OBJECT_NAMES, get_object
+from .observation import observation_layout, quat_to_matrix_batch, target_world
 from .osc import OperationalSpaceController, OSCBuffers, OSCConfig
-from .rewards import RewardScales, compute_reward, is_lifted
-from .scene import OBJECT_SLOTS_XY_M, PhysicsConfig, build_model, object_spawn_height_m
+from .randomization import (
+    ModelRandomizer,
+    RandomizationConfig,
+    draw_physics,
+    footprint_radius_m,
+    spawn_offset_limit_m,
+)
+from .rewards import RewardScales, is_grasping
+from .robot import (
+    HAND_PARTS,
+    Measurements,
+    RobotIndices,
+    distances_to_targets,
+    hand_contacts,
+    load_targets,
+    measure,
+    observation_from_measurements,
+)
+from .scene import OBJECT_SLOTS_XY_M, TABLE_CENTER_XY_M, TABLE_HALF_SIZE_M, PhysicsConfig, build_model
+from .task import GraspTask
+
+__all__ = ["BatchedGraspEnv", "EnvConfig", "GraspEnv", "StepResult", "load_targets", "OBJECT_NOMINAL_YAW_RAD"]
 
 _INSTABILITY_WARNINGS = np.array(
     [int(mujoco.mjtWarning.mjWARN_BADQPOS), int(mujoco.mjtWarning.mjWARN_BADQVEL), int(mujoco.mjtWarning.mjWARN_BADQACC)]
@@ -97,10 +110,6 @@ class EnvConfig:
     """Std of the Gaussian noise added to the target object's spawn x and y (m)."""
     object_yaw_noise_rad: float = 0.3
     """Std of the Gaussian noise added to the target object's spawn yaw (rad)."""
-    observation_noise_std: float = 0.0
-    """Std of Gaussian noise added to every observation entry (0 = off)."""
-    action_noise_std: float = 0.0
-    """Std of Gaussian noise added to the (clipped) actions (0 = off)."""
     observe_object_category: bool = True
     """Include the object one-hot in the observation (the paper's ablation removes it)."""
     observe_intent_target: bool = True
@@ -120,6 +129,13 @@ class EnvConfig:
     """A contact deeper than this marks the env diverged (m)."""
     divergence_qvel: float = 100.0
     """A joint speed above this marks the env diverged (rad/s or m/s)."""
+    randomization: RandomizationConfig = field(default_factory=RandomizationConfig)
+    """Per-env domain randomization drawn at every reset (training and robustness evaluation
+    only; off by default; ``tog_sim.randomization``). Not in a checkpoint's fingerprint: a policy
+    trained with it runs in the nominal graph."""
+    start_curriculum: StartCurriculumConfig = field(default_factory=StartCurriculumConfig)
+    """Start-state curriculum (training only; off by default): a share of episodes starts with the
+    open hand above the target (``tog_sim.curriculum``). Evaluation always starts nominal."""
 
     def __post_init__(self) -> None:
         if not 0.0 < self.control_hz <= 60.0:
@@ -146,33 +162,44 @@ class EnvConfig:
         return int(round(self.episode_s * self.control_hz))
 
 
-def load_targets(path: str) -> np.ndarray:
-    """Grasp targets (num_objects, num_intents, 3) in object frames (m); "" = placeholders.
+class StepResult(NamedTuple):
+    """One control step of N envs (unpacks as ``obs, reward, reward_terms, done, info``)."""
 
-    Accepts the synergy pipeline's targets artifact (``{"objects": {object: {"use": [x, y, z],
-    "handoff": [...], ...}}, ...}``, other keys ignored) or a plain ``{object: {intent: [x, y, z]}}``,
-    as JSON or YAML. Objects or intents the file omits keep their placeholder targets.
-    """
-    targets = np.array([[OBJECTS[o].placeholder_targets[i] for i in C.INTENTS] for o in OBJECT_NAMES], dtype=float)
-    if not path:
-        return targets
-    file = resolve_resource(path)
-    if not file.is_file():
-        raise FileNotFoundError(f"targets file {file} does not exist (targets_path='' uses the placeholders)")
-    data = json.loads(file.read_text()) if file.suffix == ".json" else yaml.safe_load(file.read_text())
-    per_object = data.get("objects", data) if isinstance(data, dict) else None
-    if not isinstance(per_object, dict):
-        raise ValueError(f"{file}: expected a mapping of objects to intent targets")
-    for obj, per_intent in per_object.items():
-        o = OBJECT_NAMES.index(get_object(obj).name)
-        for intent in C.INTENTS:
-            if intent in per_intent:
-                targets[o, C.intent_index(intent)] = np.asarray(per_intent[intent], dtype=float).reshape(3)
-    return targets
+    obs: np.ndarray
+    """(N, obs_dim) float32: the next observation (the first of a new episode where one ended)."""
+    reward: np.ndarray
+    """(N,) the step's reward."""
+    reward_terms: dict[str, np.ndarray]
+    """Weighted reward terms (name -> (N,)), summing to the reward."""
+    done: np.ndarray
+    """(N,) bool: the episode ended at this step."""
+    info: dict[str, np.ndarray]
+    """Per-env arrays describing the step (of the finished episode where one ended)."""
 
 
 class BatchedGraspEnv:
-    """N grasp envs on ``num_threads`` worker threads (see the module docstring)."""
+    """N grasp envs on ``num_threads`` worker threads (see the module docstring).
+
+    Layers: ``tog_sim.robot`` (indices, measurements, observation), ``tog_sim.action_map``
+    (actions -> commands), ``tog_sim.task`` (reward, success, divergence), ``tog_sim.osc``
+    (torques); the env owns the physics, the resets (randomization, curriculum) and the threads.
+    """
+
+    privileged_layout: list[tuple[str, slice]] = [
+        ("object_linear_velocity", slice(0, 3)),
+        ("object_angular_velocity", slice(3, 6)),
+        ("hand_part_contacts", slice(6, 12)),
+        ("grasping", slice(12, 13)),
+        ("lift_height_m", slice(13, 14)),
+        ("fingertip_distances_to_target_m", slice(14, 17)),
+        ("palm_distance_to_target_m", slice(17, 18)),
+        ("physics_factors", slice(18, 23)),
+    ]
+    """Privileged state for a critic (never the actor): object twist (m/s, rad/s, world frame),
+    contacts of thumb, index, middle, ring, little and palm with the target object, the grasp flag,
+    the lift height (m), the grasp fingertips' and the palm site's distances to the intent's target
+    (m), and the episode's drawn physics factors (``randomization.PhysicsDraw``; 1 = nominal)."""
+    privileged_dim: int = 23
 
     def __init__(self, config: EnvConfig, num_envs: int, decoder=None, num_threads: int = 2,
                  auto_reset: bool = True):
@@ -181,75 +208,63 @@ class BatchedGraspEnv:
         if num_threads < 1:
             raise ValueError(f"num_threads must be >= 1, got {num_threads}")
         self.config = config
-        self.num_envs = num_envs
+        self.num_envs = n = num_envs
         self.auto_reset = auto_reset
         """Reset done envs inside step (training); False leaves them at their final state (the graph)."""
-        self.model = build_model(config.physics)
-        m = self.model
-        self.datas = [mujoco.MjData(m) for _ in range(num_envs)]
-        self._targets = load_targets(config.targets_path)
-
-        if config.hand_action_mode == "joint":
-            self.decoder = None
-            hand_dim, hand_name = len(C.FINGER_JOINT_NAMES), "finger_joint_targets"
+        self.model = m = build_model(config.physics)
+        """The nominal model (shared by every env unless physics is randomized)."""
+        if config.randomization.physics_randomized:
+            self._randomizer: ModelRandomizer | None = ModelRandomizer(m)
+            self.models = [copy.deepcopy(m) for _ in range(n)]
         else:
-            self.decoder = decoder if decoder is not None else LinearStandInDecoder(config.stand_in_latent_dim)
-            check_decoder(self.decoder)
-            hand_dim, hand_name = int(self.decoder.latent_dim), "synergy_latent"
-        self.action_layout = [
-            ("palm_displacement_position", slice(0, 3)),
-            ("palm_displacement_rotation", slice(3, 6)),
-            (hand_name, slice(6, 6 + hand_dim)),
-        ]
-        self.action_dim = 6 + hand_dim
+            self._randomizer = None
+            self.models = [m] * n
+        """Env i's model: its own copy when physics is randomized (per-env masses, frictions, gains)."""
+        self.datas = [mujoco.MjData(m) for _ in range(n)]
+        self.indices = RobotIndices.from_model(m)
+        self.targets = load_targets(config.targets_path)
+        """Grasp targets (objects, intents, 3) in object frames (m)."""
+        if config.hand_action_mode != "joint" and decoder is None:
+            decoder = LinearStandInDecoder(config.stand_in_latent_dim)
+        self.decoder = decoder if config.hand_action_mode != "joint" else None
+        self.action_map = ActionMap.from_config(config, self.decoder)
+        self.action_layout = self.action_map.layout
+        self.action_dim = self.action_map.action_dim
         self.observation_layout = observation_layout(config.observe_object_category, config.observe_intent_target)
         self.obs_dim = self.observation_layout[-1][1].stop
-
-        # Indices, looked up by name.
-        jid = {n: m.joint(n).id for n in C.ALL_JOINT_NAMES}
-        self._arm_q = np.array([m.jnt_qposadr[jid[n]] for n in C.ARM_JOINT_NAMES])
-        self._arm_v = np.array([m.jnt_dofadr[jid[n]] for n in C.ARM_JOINT_NAMES])
-        self._finger_q = np.array([m.jnt_qposadr[jid[n]] for n in C.FINGER_JOINT_NAMES])
-        self._wrist_q = np.array([m.jnt_qposadr[jid[n]] for n in C.WRIST_JOINT_NAMES])
-        self._obj_q = np.array([m.jnt_qposadr[m.joint(f"{o}_free").id] for o in OBJECT_NAMES])
-        self._obj_v = np.array([m.jnt_dofadr[m.joint(f"{o}_free").id] for o in OBJECT_NAMES])
-        self._arm_act = np.array([m.actuator(n).id for n in C.ARM_ACTUATOR_NAMES])
-        self._wrist_act = np.array([m.actuator(n).id for n in C.WRIST_ACTUATOR_NAMES])
-        self._finger_act = np.array([m.actuator(n).id for n in C.FINGER_ACTUATOR_NAMES])
-        self._palm_pos_s = self._sensor_slice(C.PALM_POS_SENSOR)
-        self._palm_quat_s = self._sensor_slice(C.PALM_QUAT_SENSOR)
-        grasp_tips = [C.FINGERS.index(f) for f in C.GRASP_POINT_FINGERS]
-        self._tip_adr = np.array(
-            [m.sensor(C.FINGERTIP_POS_SENSORS[k]).adr[0] + np.arange(3) for k in grasp_tips]
-        )  # (3 fingertips, 3)
-        self._touch_adr = np.array(
-            [m.sensor(f"{o}{C.OBJECT_TOUCH_SENSOR_SUFFIX}").adr[0] for o in OBJECT_NAMES]
-        )
-        self._deepest_adr = int(m.sensor(C.DEEPEST_CONTACT_SENSOR).adr[0])
-        self._rest_z = np.array([object_spawn_height_m(OBJECTS[o]) for o in OBJECT_NAMES])
+        self.task = GraspTask(config)
+        self._spawn_limits = np.array([
+            spawn_offset_limit_m(o, OBJECT_SLOTS_XY_M[0], TABLE_CENTER_XY_M, TABLE_HALF_SIZE_M) for o in OBJECT_NAMES])
+        """(objects, 2): largest x/y offsets from the centre slot that keep each object on the table (m)."""
+        self._footprint_m = np.array([footprint_radius_m(o) for o in OBJECT_NAMES])
 
         self._osc = OperationalSpaceController(m, config.osc)
-        self._osc_buf = OSCBuffers(num_envs)
+        self._osc_buf = OSCBuffers(n)
         self._substeps = config.substeps
-        self._hold_steps = max(1, int(math.ceil(config.success_hold_s * config.control_hz - 1e-9)))
 
-        n = num_envs
         self._qpos = np.zeros((n, m.nq))
         self._qvel = np.zeros((n, m.nv))
         self._sens = np.zeros((n, m.nsensordata))
         self._physics_warning = np.zeros(n, dtype=bool)
+        self._hand_contacts = np.zeros((n, len(HAND_PARTS), len(OBJECT_NAMES)), dtype=bool)
+        """(env, hand part, object): that hand part touches that object now."""
         self._ctrl = np.zeros((n, m.nu))
+        self._training_env_steps = 0
         self.object_index = np.zeros(n, dtype=int)
         self.intent_index = np.zeros(n, dtype=int)
         self.episode_step = np.zeros(n, dtype=int)
         self.episode_id = np.zeros(n, dtype=int)
+        self.pregrasp_start = np.zeros(n, dtype=bool)
+        """Env i's episode started at the curriculum's pre-grasp pose."""
+        self.physics_factors = np.ones((n, 5))
+        """Env i's drawn physics factors this episode (``randomization.PhysicsDraw`` field order)."""
         self._lift_streak = np.zeros(n, dtype=int)
-        self._fixed_object = [None] * n
-        self._fixed_intent = [None] * n
+        self._fixed_object: list[int | None] = [None] * n
+        self._fixed_intent: list[int | None] = [None] * n
         self._rngs = [np.random.default_rng(0) for _ in range(n)]
         self._episode_seed = np.zeros(n, dtype=np.int64)
 
-        self._num_threads = min(num_threads, num_envs)
+        self._num_threads = min(num_threads, n)
         # More chunks than threads, handed out as threads free up: envs that are grasping cost
         # more than envs in free motion, so equal static halves would leave a core idle.
         num_chunks = 1 if self._num_threads == 1 else min(n, self._num_threads * _CHUNKS_PER_THREAD)
@@ -286,51 +301,26 @@ class BatchedGraspEnv:
         self._has_reset = True
         return self._observe()
 
-    def step(self, actions: np.ndarray):
-        """Advance every env by one control step; see the module docstring.
-
-        Returns obs (N, obs_dim) float32, reward (N,), reward_terms {name: (N,)} (weighted,
-        summing to reward), done (N,) bool, info {name: (N, ...)}.
-        """
+    def step(self, actions: np.ndarray) -> StepResult:
+        """Advance every env by one control step under policy actions (N, action_dim); see the
+        module docstring. Returns a StepResult (obs, reward, reward_terms, done, info)."""
         if not self._has_reset:
             raise RuntimeError("call reset(seeds) before step()")
-        actions, invalid, clipped = self._sanitize(actions)
-        displacement, hand = self.action_commands(actions)
+        if np.shape(actions) != (self.num_envs, self.action_dim):
+            raise ValueError(f"actions must have shape ({self.num_envs}, {self.action_dim}), got {np.shape(actions)}")
+        clean = self.action_map.sanitize(actions)
+        a = clean.actions
+        std = self.config.randomization.action_noise_std
+        if std > 0:  # training-only action noise, after the one clip, clipped back into the box
+            a = np.clip(a + np.stack([r.normal(0.0, std, self.action_dim) for r in self._rngs]), -1.0, 1.0)
+        cmd = self.action_map.commands(a)
         # The displacement and latent go through the graph's wire format (twist, float32), so the
         # ROS graph, which carries them as messages, applies bit-identical commands.
-        wire = commands.wire_displacement(displacement, 1.0 / self.config.control_hz)
-        torques = self._osc.torques(self._osc_buf, wire)
-        return self.step_commands(torques, self.finger_targets_from_hand(hand), invalid, clipped)
-
-    def action_commands(self, actions: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """Split clipped actions (N, action_dim) into the commands the graph carries.
-
-        Returns the palm displacement (N, 6) [m, axis-angle rad] and the hand command: the
-        synergy latent (N, latent_dim) in pca/vae mode, finger joint targets (N, 16) in joint mode.
-        """
-        cfg = self.config
-        a = np.clip(np.asarray(actions, dtype=float), -1.0, 1.0)
-        displacement = np.concatenate(
-            [a[:, 0:3] * cfg.action_position_scale_m, a[:, 3:6] * cfg.action_rotation_scale_rad], axis=1
-        )
-        unit = (a[:, 6:] + 1.0) / 2.0
-        if self.decoder is None:
-            return displacement, FINGER_LOWER_RAD + unit * (FINGER_UPPER_RAD - FINGER_LOWER_RAD)
-        low, high = np.asarray(self.decoder.latent_low), np.asarray(self.decoder.latent_high)
-        return displacement, low + unit * (high - low)
-
-    def finger_targets_from_hand(self, hand: np.ndarray) -> np.ndarray:
-        """Finger joint targets (N, 16) rad from ``action_commands``' hand command.
-
-        Synergy modes round the latent to float32 (the SynergyCommand wire type) and decode with
-        ``decoders.finger_targets_from_latent``, the function the decoder node uses.
-        """
-        if self.decoder is None:
-            return np.clip(np.asarray(hand, dtype=float), FINGER_LOWER_RAD, FINGER_UPPER_RAD)
-        return finger_targets_from_latent(self.decoder, np.asarray(hand).astype(np.float32))
+        torques = self._osc.torques(self._osc_buf, self.action_map.wire_displacement(cmd.displacement))
+        return self.step_commands(torques, self.action_map.finger_targets(cmd.hand), clean.invalid, clean.clipped)
 
     def step_commands(self, arm_torques: np.ndarray, finger_targets: np.ndarray,
-                      invalid: np.ndarray | None = None, clipped: np.ndarray | None = None):
+                      invalid: np.ndarray | None = None, clipped: np.ndarray | None = None) -> StepResult:
         """Advance every env by one control step under explicit commands: arm torques (N, 7) N m
         (held over the substeps) and finger joint targets (N, 16) rad. Returns as ``step``.
 
@@ -339,46 +329,30 @@ class BatchedGraspEnv:
         """
         if not self._has_reset:
             raise RuntimeError("call reset(seeds) before step_commands()")
-        cfg = self.config
+        ix = self.indices
         zeros = np.zeros(self.num_envs, dtype=int)
         invalid = zeros if invalid is None else invalid
         clipped = zeros if clipped is None else clipped
-        self._ctrl[:, self._arm_act] = arm_torques
-        self._ctrl[:, self._wrist_act] = 0.0
-        self._ctrl[:, self._finger_act] = finger_targets
+        self._ctrl[:, ix.arm_act] = arm_torques
+        self._ctrl[:, ix.wrist_act] = 0.0
+        self._ctrl[:, ix.finger_act] = finger_targets
         self._parallel(self._advance_chunk)
         self.episode_step += 1
+        self._training_env_steps += self.num_envs
 
-        s = self._derive()
-        self._touching = self._sens[np.arange(self.num_envs), self._touch_adr[self.object_index]] > 0
-        self._penetration = np.maximum(0.0, -self._sens[:, self._deepest_adr])
-        diverged = (
-            self._physics_warning
-            | ~np.isfinite(self._qpos).all(axis=1)
-            | ~np.isfinite(self._qvel).all(axis=1)
-            | (self._penetration > cfg.divergence_penetration_m)
-            | (np.abs(np.nan_to_num(self._qvel, nan=np.inf)).max(axis=1) > cfg.divergence_qvel)
-        )
-        lifted_now = is_lifted(s["lift_height_m"], self._touching, cfg.lift_threshold_m) & ~diverged
-        self._lift_streak = np.where(lifted_now, self._lift_streak + 1, 0)
-        reward, terms = compute_reward(
-            cfg.reward, s["tips"], s["palm_pos"], s["palm_normal"], s["target"], s["lift_height_m"], lifted_now,
-            self._touching,
-        )
-        reward = np.where(diverged, 0.0, np.nan_to_num(reward))
-        terms = {k: np.where(diverged, 0.0, np.nan_to_num(v)) for k, v in terms.items()}
-        time_limit = (self.episode_step >= cfg.episode_steps) & ~diverged
-        done = time_limit | diverged
-        success = time_limit & (self._lift_streak >= self._hold_steps)
-
-        grasp_point = s["tips"].mean(axis=1)
-        rot = quat_to_matrix_batch(np.nan_to_num(s["object_quat"], nan=1.0))
-        grasp_obj = np.einsum("nji,nj->ni", rot, grasp_point - s["object_pos"])
-        dist_to_targets = np.linalg.norm(grasp_obj[:, None, :] - self._targets[self.object_index], axis=-1)
+        meas = self._measure()
+        touching = self._sens[np.arange(self.num_envs), ix.touch[self.object_index]] > 0
+        penetration = np.maximum(0.0, -self._sens[:, ix.deepest_contact])
+        grasping = self._grasping()
+        diverged = self.task.diverged(self._physics_warning, self._qpos, self._qvel, penetration)
+        out = self.task.step(meas, touching, grasping, diverged, self._lift_streak, self.episode_step)
+        self._lift_streak = out.lift_streak
+        grasp_obj = meas.grasp_point_in_object()
+        dist_to_targets = distances_to_targets(grasp_obj, self.targets, self.object_index)
         info = {
-            "success": success,
-            "lifted": lifted_now,
-            "time_limit": time_limit,
+            "success": out.success,
+            "lifted": out.lifted,
+            "time_limit": out.time_limit,
             "diverged": diverged,
             "episode_id": self.episode_id.copy(),
             "episode_seed": self._episode_seed.copy(),
@@ -387,17 +361,47 @@ class BatchedGraspEnv:
             "intent_index": self.intent_index.copy(),
             "grasp_point_obj": np.nan_to_num(grasp_obj),
             "dist_to_targets": np.nan_to_num(dist_to_targets, nan=np.inf),
-            "lift_height_m": np.nan_to_num(s["lift_height_m"]),
-            "touching": self._touching.copy(),
-            "penetration_m": np.nan_to_num(self._penetration, nan=np.inf),
-            "finger_qpos": np.nan_to_num(self._qpos[:, self._finger_q]),
+            "lift_height_m": np.nan_to_num(meas.lift_height_m),
+            "touching": touching,
+            "grasping": grasping,
+            "pressing": touching & ~grasping,
+            "pregrasp_start": self.pregrasp_start.copy(),
+            "penetration_m": np.nan_to_num(penetration, nan=np.inf),
+            "finger_qpos": np.nan_to_num(self._qpos[:, ix.finger_q]),
             "invalid_actions": invalid,
             "clipped_actions": clipped,
         }
         if self.auto_reset:
-            for i in np.flatnonzero(done):
+            for i in np.flatnonzero(out.done):
                 self._reset_env(int(i))
-        return self._observe(), reward, terms, done, info
+        return StepResult(self._observe(), out.reward, out.terms, out.done, info)
+
+    def set_training_progress(self, env_steps: int) -> None:
+        """Tell the env how many training env steps have run (the trainer calls this before each
+        rollout, and after a resume): the start-state curriculum's share decays with it."""
+        self._training_env_steps = int(env_steps)
+
+    @property
+    def pregrasp_fraction(self) -> float:
+        """The start-state curriculum's share of pre-grasp starts now."""
+        return self.config.start_curriculum.fraction_at(self._training_env_steps)
+
+    def privileged_observation(self) -> np.ndarray:
+        """(N, privileged_dim) float32 of the current state (aligned with the last observation)."""
+        rows = np.arange(self.num_envs)
+        meas = self._measure()
+        v_adr = self.indices.object_v[self.object_index]
+        twist = self._qvel[rows[:, None], v_adr[:, None] + np.arange(6)]
+        contacts = self._hand_contacts[rows, :, self.object_index]
+        tips = np.linalg.norm(meas.grasp_tips - meas.target[:, None, :], axis=-1)
+        palm = np.linalg.norm(meas.palm_pos - meas.target, axis=-1)
+        out = np.concatenate([twist, contacts, self._grasping()[:, None], meas.lift_height_m[:, None], tips,
+                              palm[:, None], self.physics_factors], axis=1)
+        return np.nan_to_num(out, nan=0.0, posinf=0.0, neginf=0.0).astype(np.float32)
+
+    def measurements(self) -> Measurements:
+        """Named task quantities of every env now (``tog_sim.robot.Measurements``)."""
+        return self._measure()
 
     def intent_target_in_object(self, object_index: np.ndarray | None = None,
                                 intent_index: np.ndarray | None = None) -> np.ndarray:
@@ -406,54 +410,15 @@ class BatchedGraspEnv:
         policy does not observe the target."""
         objects = self.object_index if object_index is None else np.asarray(object_index)
         intents = self.intent_index if intent_index is None else np.asarray(intent_index)
-        return self._targets[objects, intents]
+        return self.targets[objects, intents]
 
     def hand_targets(self, hand_actions: np.ndarray) -> np.ndarray:
         """Finger joint targets (N, 16) in rad for hand actions in [-1, 1] (per the hand mode)."""
-        n = np.asarray(hand_actions).shape[0]
-        actions = np.concatenate([np.zeros((n, 6)), np.asarray(hand_actions, dtype=float)], axis=1)
-        return self.finger_targets_from_hand(self.action_commands(actions)[1])
+        return self.action_map.hand_targets(hand_actions)
 
     def current_finger_targets(self, i: int) -> np.ndarray:
         """The finger joint targets (16,) rad env i's servos hold now."""
-        return self._ctrl[i, self._finger_act].copy()
-
-    def measure(self) -> dict[str, np.ndarray]:
-        """Lift height (N,) m and grasp-point distances to the (use, handoff) targets (N, 2) m, now."""
-        s = self._derive()
-        rot = quat_to_matrix_batch(np.nan_to_num(s["object_quat"], nan=1.0))
-        grasp_obj = np.einsum("nji,nj->ni", rot, s["tips"].mean(axis=1) - s["object_pos"])
-        dist = np.linalg.norm(grasp_obj[:, None, :] - self._targets[self.object_index], axis=-1)
-        return {"lift_height_m": s["lift_height_m"], "dist_to_targets": dist, "grasp_point_obj": grasp_obj}
-
-    def load_state(self, i: int, joint_positions: dict, joint_velocities: dict, object_poses,
-                   object_index: int, intent_index: int) -> np.ndarray:
-        """Put env i into a state decoded from messages and return its observation (obs_dim,).
-
-        ``joint_positions`` / ``joint_velocities``: joint name -> value (rad, rad/s) for the robot's
-        joints; ``object_poses``: per object in OBJECT_NAMES order, (position (3,) m, quaternion
-        w-x-y-z). The observation then comes out of the env's own code path (forward kinematics,
-        sensors, ``build_observation``), so a ROS node sees exactly what the trainer sees.
-        Missing joints raise KeyError naming them.
-        """
-        m, d = self.model, self.datas[i]
-        missing = [n for n in C.ALL_JOINT_NAMES if n not in joint_positions or n not in joint_velocities]
-        if missing:
-            raise KeyError(f"joint state lacks {', '.join(missing[:4])}{'...' if len(missing) > 4 else ''}")
-        for name in C.ALL_JOINT_NAMES:
-            j = m.joint(name).id
-            d.qpos[m.jnt_qposadr[j]] = joint_positions[name]
-            d.qvel[m.jnt_dofadr[j]] = joint_velocities[name]
-        for k, (pos, quat) in enumerate(object_poses):
-            a = self._obj_q[k]
-            d.qpos[a:a + 3] = pos
-            d.qpos[a + 3:a + 7] = quat
-            d.qvel[self._obj_v[k]:self._obj_v[k] + 6] = 0.0
-        mujoco.mj_forward(m, d)
-        self.object_index[i] = object_index
-        self.intent_index[i] = intent_index
-        self._read_state(i, d, self._osc)
-        return self._observe()[i]
+        return self._ctrl[i, self.indices.finger_act].copy()
 
     def close(self) -> None:
         """Stop the worker threads."""
@@ -462,25 +427,6 @@ class BatchedGraspEnv:
             self._pool = None
 
     # ------------------------------------------------------------------ internals
-
-    def _sensor_slice(self, name: str) -> slice:
-        s = self.model.sensor(name)
-        return slice(int(s.adr[0]), int(s.adr[0] + s.dim[0]))
-
-    def _sanitize(self, actions: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """Clip actions to [-1, 1]; non-finite entries become 0. Returns (actions, #invalid, #clipped)."""
-        a = np.asarray(actions, dtype=float)
-        if a.shape != (self.num_envs, self.action_dim):
-            raise ValueError(f"actions must have shape ({self.num_envs}, {self.action_dim}), got {a.shape}")
-        finite = np.isfinite(a)
-        invalid = (~finite).sum(axis=1)
-        a = np.where(finite, a, 0.0)
-        clipped = (np.abs(a) > 1.0).sum(axis=1)
-        a = np.clip(a, -1.0, 1.0)
-        if self.config.action_noise_std > 0:
-            noise = np.stack([r.normal(0.0, self.config.action_noise_std, self.action_dim) for r in self._rngs])
-            a = np.clip(a + noise, -1.0, 1.0)
-        return a, invalid, clipped
 
     def _parallel(self, fn) -> None:
         if self._pool is None:
@@ -493,9 +439,9 @@ class BatchedGraspEnv:
     def _advance_chunk(self, rows: np.ndarray, ctl: OperationalSpaceController) -> None:
         """Physics for some envs: mj_step2 + (substeps-1) mj_step + mj_step1 (= substeps mj_step,
         leaving positions and velocities forwarded for the observation and the next OSC)."""
-        m, sub = self.model, self._substeps
+        sub = self._substeps
         for i in rows:
-            d = self.datas[i]
+            m, d = self.models[i], self.datas[i]
             d.ctrl[:] = self._ctrl[i]
             mujoco.mj_step2(m, d)
             if sub > 1:
@@ -509,32 +455,51 @@ class BatchedGraspEnv:
         self._sens[i] = d.sensordata
         # MuJoCo resets a data whose state blew up and counts a warning (zeroed by mj_resetData).
         self._physics_warning[i] = d.warning.number[_INSTABILITY_WARNINGS].any()
+        hand_contacts(self.indices, d, self._hand_contacts[i])
         ctl.gather(d, i, self._osc_buf)
+
+    def _grasping(self) -> np.ndarray:
+        """(N,) bool: thumb and at least one other finger touch each env's target object."""
+        rows = np.arange(self.num_envs)
+        return is_grasping(self._hand_contacts[rows, : len(C.FINGERS), self.object_index])
 
     def _reset_env(self, i: int) -> None:
         """Start a new episode in env i with a seed drawn from its own stream."""
-        cfg = self.config
+        cfg, ix = self.config, self.indices
         self._episode_seed[i] = self._rngs[i].integers(0, 2**62)
         rng = np.random.default_rng(int(self._episode_seed[i]))
         obj = self._fixed_object[i] if self._fixed_object[i] is not None else int(rng.integers(len(OBJECT_NAMES)))
         intent = self._fixed_intent[i] if self._fixed_intent[i] is not None else int(rng.integers(len(C.INTENTS)))
-        m, d = self.model, self.datas[i]
+        m, d = self.models[i], self.datas[i]
+        rand = cfg.randomization
+        # Randomization draws from its own stream of the episode seed, always the same number of
+        # draws in the same order, so profile off leaves every other draw as it was.
+        rand_rng = np.random.default_rng([int(self._episode_seed[i]), 2]) if rand.enabled else None
+        if self._randomizer is not None:
+            draw = draw_physics(rand, rand_rng)
+            self._randomizer.apply(m, draw)
+            mujoco.mj_setConst(m, d)  # derived constants (invweight0, subtree masses) of the new masses
+            self.physics_factors[i] = draw.as_array()
         mujoco.mj_resetData(m, d)
-        d.qpos[self._arm_q] = C.ARM_HOME_QPOS_RAD
-        d.qpos[self._wrist_q] = 0.0
-        d.qpos[self._finger_q] = OPEN_HAND_RAD
-        others = [k for k in range(len(OBJECT_NAMES)) if k != obj]
-        for slot, k in enumerate([obj] + others):
-            x, y = OBJECT_SLOTS_XY_M[slot]
-            yaw = OBJECT_NOMINAL_YAW_RAD[OBJECT_NAMES[k]]
-            if slot == 0:
-                x, y = (x, y) + rng.normal(0.0, cfg.object_position_noise_m, 2)
-                yaw += rng.normal(0.0, cfg.object_yaw_noise_rad)
-            a = self._obj_q[k]
-            d.qpos[a : a + 3] = (x, y, self._rest_z[k] + 0.001)
-            d.qpos[a + 3 : a + 7] = (math.cos(yaw / 2), 0.0, 0.0, math.sin(yaw / 2))
+        d.qpos[ix.arm_q] = C.ARM_HOME_QPOS_RAD
+        if rand_rng is not None:
+            d.qpos[ix.arm_q] += rand_rng.uniform(0.0, 1.0, len(ix.arm_q)) * rand.arm_start_noise_rad
+        d.qpos[ix.wrist_q] = 0.0
+        d.qpos[ix.finger_q] = OPEN_HAND_RAD
+        spawn = np.zeros(3)  # the target object's uniform x, y (m) and yaw (rad) offsets
+        if rand_rng is not None:
+            spawn = rand_rng.uniform(-1.0, 1.0, 3) * [rand.spawn_xy_range_m, rand.spawn_xy_range_m,
+                                                       rand.spawn_yaw_range_rad]
+        self._place_objects(d, obj, rng, spawn, rand.spawn_xy_range_m > 0 or rand.spawn_yaw_range_rad > 0)
+        self.pregrasp_start[i] = False
+        fraction = self.pregrasp_fraction
+        if fraction > 0.0:
+            # A separate stream of the episode seed: curriculum-off episodes draw exactly as before.
+            start_rng = np.random.default_rng([int(self._episode_seed[i]), 1])
+            if start_rng.random() < fraction:
+                self.pregrasp_start[i] = self._place_at_pregrasp(i, obj, intent, start_rng)
         d.ctrl[:] = 0.0
-        d.ctrl[self._finger_act] = OPEN_HAND_RAD
+        d.ctrl[ix.finger_act] = OPEN_HAND_RAD
         self._ctrl[i] = d.ctrl
         mujoco.mj_forward(m, d)
         self.object_index[i] = obj
@@ -544,48 +509,71 @@ class BatchedGraspEnv:
         self._lift_streak[i] = 0
         self._read_state(i, d, self._osc)
 
-    def _derive(self) -> dict[str, np.ndarray]:
-        """Task quantities of every env from the state buffers."""
-        rows = np.arange(self.num_envs)
-        q_adr = self._obj_q[self.object_index]
-        object_pos = self._qpos[rows[:, None], q_adr[:, None] + np.arange(3)]
-        object_quat = self._qpos[rows[:, None], q_adr[:, None] + 3 + np.arange(4)]
-        palm_quat = self._sens[:, self._palm_quat_s]
-        palm_rot = quat_to_matrix_batch(np.nan_to_num(palm_quat, nan=1.0))
-        target = target_world(
-            object_pos, np.nan_to_num(object_quat, nan=1.0), self._targets[self.object_index, self.intent_index]
-        )
-        return {
-            "object_pos": object_pos,
-            "object_quat": object_quat,
-            "palm_pos": self._sens[:, self._palm_pos_s],
-            "palm_quat": palm_quat,
-            "palm_normal": palm_rot[:, :, 2],
-            "tips": self._sens[:, self._tip_adr],
-            "target": target,
-            "lift_height_m": object_pos[:, 2] - self._rest_z[self.object_index],
-        }
+    def _place_objects(self, d: mujoco.MjData, obj: int, rng: np.random.Generator, spawn: np.ndarray,
+                       randomized_spawn: bool) -> None:
+        """The target object in the centre slot (Gaussian spread, plus the randomization's uniform
+        offsets, kept on the table), the others in the side slots, moved outwards where the target
+        object reaches towards them."""
+        cfg, ix = self.config, self.indices
+        centre = OBJECT_SLOTS_XY_M[0]
+        others = [k for k in range(len(OBJECT_NAMES)) if k != obj]
+        shift_y = 0.0
+        for slot, k in enumerate([obj] + others):
+            x, y = OBJECT_SLOTS_XY_M[slot]
+            yaw = OBJECT_NOMINAL_YAW_RAD[OBJECT_NAMES[k]]
+            if slot == 0:
+                x, y = (x, y) + rng.normal(0.0, cfg.object_position_noise_m, 2)
+                yaw += rng.normal(0.0, cfg.object_yaw_noise_rad)
+                if randomized_spawn:
+                    limit = self._spawn_limits[k]
+                    x = centre[0] + np.clip(x - centre[0] + spawn[0], -limit[0], limit[0])
+                    y = centre[1] + np.clip(y - centre[1] + spawn[1], -limit[1], limit[1])
+                    yaw += spawn[2]
+                    shift_y = y - centre[1]
+            elif shift_y * y > 0:  # the target object moved towards this side slot: move it aside
+                y_max = TABLE_CENTER_XY_M[1] + TABLE_HALF_SIZE_M[1] - self._footprint_m[k]
+                y = float(np.sign(y) * max(abs(y), min(abs(y) + abs(shift_y), y_max)))
+            a = ix.object_q[k]
+            d.qpos[a : a + 3] = (x, y, ix.rest_z[k] + 0.001)
+            d.qpos[a + 3 : a + 7] = (math.cos(yaw / 2), 0.0, 0.0, math.sin(yaw / 2))
+
+    def _place_at_pregrasp(self, i: int, obj: int, intent: int, rng: np.random.Generator) -> bool:
+        """Put env i's arm at a pre-grasp pose above the intent's target by IK (objects placed,
+        hand open). Returns False (arm back at home) if IK does not converge or the hand would
+        start in contact with anything."""
+        from .scripted import PART_GRASPS, palm_down_rotation
+
+        cur, ix = self.config.start_curriculum, self.indices
+        m, d = self.models[i], self.datas[i]
+        a = ix.object_q[obj]
+        obj_pos, obj_quat = d.qpos[a:a + 3].copy(), d.qpos[a + 3:a + 7].copy()
+        target = target_world(obj_pos[None], obj_quat[None], self.targets[obj, intent][None])[0]
+        axis = np.asarray(PART_GRASPS[(OBJECT_NAMES[obj], C.INTENTS[intent])].part_axis_obj, dtype=float)
+        goal_rot = palm_down_rotation(quat_to_matrix_batch(obj_quat[None]), axis[None])[0]
+        yaw = rng.normal(0.0, cur.yaw_noise_rad)
+        c, s = math.cos(yaw), math.sin(yaw)
+        goal_rot = np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]]) @ goal_rot
+        goal = target + np.array([*rng.normal(0.0, cur.position_noise_m, 2), rng.uniform(*cur.height_range_m)])
+        home = d.qpos[ix.arm_q].copy()
+        result = solve_palm_pose(m, d, ix.arm_q, ix.arm_v, goal, goal_rot)
+        mujoco.mj_forward(m, d)
+        geoms = d.contact.geom[: d.ncon]
+        if result.converged and not (ix.geom_hand_part[geoms] >= 0).any():
+            return True
+        d.qpos[ix.arm_q] = home
+        return False
+
+    def _measure(self) -> Measurements:
+        return measure(self.indices, self._qpos, self._qvel, self._sens, self.object_index, self.intent_index,
+                       self.targets)
 
     def _observe(self) -> np.ndarray:
-        s = self._derive()
-        obs = build_observation(
-            self._qpos[:, self._arm_q],
-            self._qvel[:, self._arm_v],
-            self._qpos[:, self._finger_q],
-            s["palm_pos"],
-            s["palm_quat"],
-            s["object_pos"],
-            s["object_quat"],
-            self._targets[self.object_index, self.intent_index],
-            self.object_index,
-            self.intent_index,
-            self.config.observe_object_category,
-            self.config.observe_intent_target,
-        )
-        if self.config.observation_noise_std > 0:
-            obs = obs + np.stack(
-                [r.normal(0.0, self.config.observation_noise_std, self.obs_dim) for r in self._rngs]
-            ).astype(np.float32)
+        cfg = self.config
+        obs = observation_from_measurements(self._measure(), self.object_index, self.intent_index,
+                                            cfg.observe_object_category, cfg.observe_intent_target)
+        std = cfg.randomization.observation_noise_std
+        if std > 0:  # training-only observation noise (the graph's observer never adds it)
+            obs = obs + np.stack([r.normal(0.0, std, self.obs_dim) for r in self._rngs]).astype(np.float32)
         return obs
 
     def __del__(self) -> None:
@@ -612,11 +600,11 @@ class GraspEnv:
 
     def step(self, action: np.ndarray):
         """One control step: obs (obs_dim,), reward float, terms {name: float}, done bool, info."""
-        obs, reward, terms, done, info = self.batched.step(np.asarray(action, dtype=float).reshape(1, -1))
+        out = self.batched.step(np.asarray(action, dtype=float).reshape(1, -1))
         return (
-            obs[0],
-            float(reward[0]),
-            {k: float(v[0]) for k, v in terms.items()},
-            bool(done[0]),
-            {k: v[0] for k, v in info.items()},
+            out.obs[0],
+            float(out.reward[0]),
+            {k: float(v[0]) for k, v in out.reward_terms.items()},
+            bool(out.done[0]),
+            {k: v[0] for k, v in out.info.items()},
         )

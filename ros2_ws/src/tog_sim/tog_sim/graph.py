@@ -19,6 +19,7 @@ from . import constants as C
 from .config import resolve_resource
 from .env import BatchedGraspEnv, EnvConfig
 from .objects import OBJECT_NAMES, get_object
+from .robot import distances_to_targets
 from .scene import scene_xml
 
 
@@ -117,9 +118,8 @@ class GraphSimulation:
         out = self.env.step_commands(np.asarray(arm_torques, dtype=float)[None], self.finger_targets[None])
         self._last = out
         self.time_ns += self.control_period_ns
-        info = out[4]
-        self.done = bool(out[3][0])
-        self.diverged = bool(info["diverged"][0])
+        self.done = bool(out.done[0])
+        self.diverged = bool(out.info["diverged"][0])
 
     def hold_torques(self) -> np.ndarray:
         """Gravity-compensated hold of the arm configuration at the start of the hold (N m)."""
@@ -161,16 +161,17 @@ class GraphSimulation:
         env = self.env
         obj, intent = int(env.object_index[0]), int(env.intent_index[0])
         if self._last is None:
-            m = env.measure()
+            m = env.measurements()
+            lift = m.lift_height_m
+            dist = distances_to_targets(m.grasp_point_in_object(), env.targets, env.object_index)[0]
             lifted, success = False, False
         else:
-            info = self._last[4]
-            m = {k: info[k] for k in ("lift_height_m", "dist_to_targets")}
+            info = self._last.info
+            lift, dist = info["lift_height_m"], info["dist_to_targets"][0]
             lifted, success = bool(info["lifted"][0]), bool(info["success"][0])
-        dist = np.asarray(m["dist_to_targets"])[0]
         return EpisodeState(
             episode_id=max(self.episode_id, 0), step=int(env.episode_step[0]), object_name=OBJECT_NAMES[obj],
-            intent_index=intent, lift_height_m=float(np.asarray(m["lift_height_m"])[0]),
+            intent_index=intent, lift_height_m=float(np.asarray(lift)[0]),
             distance_to_target_m=float(dist[intent]), distance_to_other_target_m=float(dist[1 - intent]),
             lifted=lifted, done=self.done, success=success,
         )

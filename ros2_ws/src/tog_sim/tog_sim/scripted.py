@@ -84,6 +84,21 @@ class ScriptTiming:
     lift_m: float = 0.32
 
 
+def palm_down_rotation(object_rot: np.ndarray, part_axis_obj: np.ndarray) -> np.ndarray:
+    """Palm-site orientations (N, 3, 3) for grasping a part from above: palm normal (+z) along
+    world -z, the palm's y axis along the part's long axis (``part_axis_obj`` (N, 3), object
+    frame) projected on the table, and the fingers (+x) pointing away from the robot.
+    ``object_rot`` (N, 3, 3): object orientations. Pure geometry (the scripted grasp and the
+    start-state curriculum share it)."""
+    axis = np.einsum("nij,nj->ni", object_rot, part_axis_obj)
+    axis[:, 2] = 0.0
+    axis /= np.linalg.norm(axis, axis=1, keepdims=True) + 1e-12
+    axis = np.where(axis[:, 1:2] > 0, -axis, axis)  # fingers (y x z) then point away (+x)
+    down = np.tile([0.0, 0.0, -1.0], (axis.shape[0], 1))
+    fingers = np.cross(axis, down)
+    return np.stack([fingers, axis, down], axis=2)
+
+
 class ScriptedGrasp:
     """Scripted grasp policy for a BatchedGraspEnv: ``actions = policy.act(obs)`` each step."""
 
@@ -124,13 +139,8 @@ class ScriptedGrasp:
         grasps = self.grasps or [
             self.part_grasps[(OBJECT_NAMES[o], INTENTS[i])] for o, i in zip(env.object_index, env.intent_index)
         ]
-        axis = np.einsum("nij,nj->ni", obj_rot, np.array([g.part_axis_obj for g in grasps]))
-        axis[:, 2] = 0.0
-        axis /= np.linalg.norm(axis, axis=1, keepdims=True) + 1e-12
-        axis = np.where(axis[:, 1:2] > 0, -axis, axis)  # fingers (y x z) then point away (+x)
-        down = np.tile([0.0, 0.0, -1.0], (n, 1))
-        fingers = np.cross(axis, down)
-        desired_rot = np.stack([fingers, axis, down], axis=2)
+        desired_rot = palm_down_rotation(obj_rot, np.array([g.part_axis_obj for g in grasps]))
+        fingers, axis = desired_rot[:, :, 0], desired_rot[:, :, 1]
         offset = np.array([[g.offset_along_fingers_m, g.offset_across_m] for g in grasps])
         base = self._start_target - fingers * offset[:, :1] - axis * offset[:, 1:2]
         height = np.array([g.height_offset_m for g in grasps])

@@ -1,0 +1,52 @@
+"""Start-state curriculum: some training episodes begin with the open hand above the target.
+
+PPO without demonstrations rarely reaches the closing-then-lifting sequence from the nominal
+start (the hand learns to press onto the target first, ``docs/training.md``). A start-state
+curriculum computed from geometry (no action labels, no demonstrator) lets a share of the
+training episodes begin at a pre-grasp pose: the palm site ``height`` above the intent's target,
+palm down, the palm's y axis along the grasped part (``scripted.palm_down_rotation``), the arm
+placed there by inverse kinematics (``tog_sim.ik``). The share decays linearly to 0 over
+``anneal_env_steps`` training env steps, so the last part of training starts every episode
+from the nominal start; evaluation and validation always start from the nominal start
+(``pregrasp_fraction: 0``).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+
+@dataclass(frozen=True)
+class StartCurriculumConfig:
+    """Share of training episodes that start at a geometric pre-grasp pose, and its schedule."""
+
+    pregrasp_fraction: float = 0.0
+    """Share of episodes that start at the pre-grasp pose at training step 0 (0 = off: every
+    episode starts from the nominal arm pose)."""
+    anneal_env_steps: int = 0
+    """The share decays linearly to 0 over this many training env steps (0 = constant)."""
+    height_range_m: tuple[float, float] = (0.04, 0.10)
+    """Palm-site height above the target at the start, drawn uniformly (m)."""
+    position_noise_m: float = 0.01
+    """Std of the horizontal offset of the start pose from above the target (m)."""
+    yaw_noise_rad: float = 0.15
+    """Std of the yaw offset of the start pose from the part's axis (rad)."""
+
+    def __post_init__(self) -> None:
+        if not 0.0 <= self.pregrasp_fraction <= 1.0:
+            raise ValueError(f"pregrasp_fraction must be in [0, 1], got {self.pregrasp_fraction}")
+        if self.anneal_env_steps < 0:
+            raise ValueError(f"anneal_env_steps must be >= 0, got {self.anneal_env_steps}")
+        low, high = self.height_range_m
+        if not 0.0 < low <= high:
+            raise ValueError(f"height_range_m must satisfy 0 < low <= high, got {self.height_range_m}")
+        if self.position_noise_m < 0 or self.yaw_noise_rad < 0:
+            raise ValueError("position_noise_m and yaw_noise_rad must be >= 0")
+
+    def fraction_at(self, env_steps: int) -> float:
+        """The pre-grasp share after ``env_steps`` training env steps."""
+        if self.pregrasp_fraction == 0.0:
+            return 0.0
+        if self.anneal_env_steps == 0:
+            return self.pregrasp_fraction
+        return self.pregrasp_fraction * max(0.0, 1.0 - env_steps / self.anneal_env_steps)
