@@ -10,6 +10,8 @@ import rclpy
 from rclpy.executors import MultiThreadedExecutor
 from rosutil import wait_until
 
+from tog_sim.nodes.common import SpinThread
+
 
 class Probe:
     """rclpy in the test process (one per test module), on the domain set in os.environ."""
@@ -19,10 +21,9 @@ class Probe:
         self.node = rclpy.create_node(name)
         self.messages: dict[str, list] = defaultdict(list)
         self.lock = threading.Lock()
-        self.executor = MultiThreadedExecutor(num_threads=2)
-        self.executor.add_node(self.node)
-        self.thread = threading.Thread(target=self.executor.spin, daemon=True)
-        self.thread.start()
+        executor = MultiThreadedExecutor(num_threads=2)
+        executor.add_node(self.node)
+        self.spinner = SpinThread(executor, "tog_test_probe_spin")
 
     def subscribe(self, msg_type, topic: str, qos=None):
         from tog_sim.nodes.common import RELIABLE
@@ -59,7 +60,7 @@ class Probe:
             self.node.destroy_client(client)
 
     def close(self) -> None:
-        self.executor.shutdown()
+        self.spinner.stop()
         self.node.destroy_node()
         rclpy.try_shutdown()
 

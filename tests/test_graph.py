@@ -71,15 +71,11 @@ def last_json(proc) -> dict:
 
 def episode_joint_states(probe, episode_id: int) -> dict[int, np.ndarray]:
     """step -> joint positions of one episode, joined with /episode_status by stamp."""
-    from tog_sim.nodes.common import stamp_to_ns
+    from tog_sim.topics import join_by_stamp
 
-    status = {stamp_to_ns(s.header.stamp): s for s in probe.got("/episode_status")}
-    out = {}
-    for js in probe.got("/joint_states"):
-        s = status.get(stamp_to_ns(js.header.stamp))
-        if s is not None and s.episode_id == episode_id:
-            out[s.step] = np.array(js.position)
-    return out
+    steps = join_by_stamp({"/joint_states": probe.got("/joint_states"), "/episode_status": probe.got("/episode_status")})
+    return {m["/episode_status"].step: np.array(m["/joint_states"].position)
+            for m in steps.values() if m["/episode_status"].episode_id == episode_id}
 
 
 def env_joint_states(object_name: str, intent: str, seed: int,
@@ -144,8 +140,14 @@ def test_reset_and_bad_reset_requests(graph):
     ok = probe.call(ResetEpisode, "/sim/reset", ResetEpisode.Request(object_name="light_bulb", intention=1, seed=5))
     assert ok.success, ok.message
     assert 0.5 < ok.initial_object_pose.position.x < 0.9
+    # the episode id is a field of the answer, and the episode's status messages carry it
+    wait_until(lambda: any(m.episode_id == ok.episode_id and m.object_name == "light_bulb"
+                           for m in probe.got("/episode_status")), 10.0, what="the new episode's status")
+    again = probe.call(ResetEpisode, "/sim/reset", ResetEpisode.Request(object_name="hammer", intention=0, seed=5))
+    assert again.episode_id == ok.episode_id + 1
     bad = probe.call(ResetEpisode, "/sim/reset", ResetEpisode.Request(object_name="anvil", intention=0, seed=1))
     assert not bad.success and "valid objects: hammer, flashlight, light_bulb" in bad.message
+    assert bad.episode_id == 0
     bad = probe.call(ResetEpisode, "/sim/reset", ResetEpisode.Request(object_name="hammer", intention=9, seed=1))
     assert not bad.success and "0 (use), 1 (handoff)" in bad.message
 
@@ -373,3 +375,61 @@ def test_decoder_refuses_an_artifact_with_another_sha256(graph):
                                 env=graph["env"])
         assert result.returncode == 1 and message in result.stderr, result.stderr
         assert "Traceback" not in result.stderr
+
+
+def test_grasp_cli_starts_and_stops_cleanly_back_to_back(graph):
+    """The grasp CLI run to the end and stopped by Ctrl-C at several points of its life, back to
+    back: never an abort (exit 134 / -6, "terminate called"), never a traceback. The spin threads
+    are stopped and joined before the nodes are destroyed (scripts/grasp_start_stop.py --runs 20
+    is the long form)."""
+    import importlib.util
+    import sys
+
+    from rosutil import REPO
+
+    spec = importlib.util.spec_from_file_location("grasp_start_stop", REPO / "scripts" / "grasp_start_stop.py")
+    start_stop = importlib.util.module_from_spec(spec)
+    sys.modules[spec.name] = start_stop  # its dataclass looks its module up there
+    spec.loader.exec_module(start_stop)
+    runs = [("finish", 0.0), ("sigint", 0.5), ("sigint", 2.5), ("finish", 0.0), ("sigint", 4.0)]
+    outcomes = [start_stop.run_once(kind, graph["env"], delay) for kind, delay in runs]
+    assert all(o.ok for o in outcomes), [o for o in outcomes if not o.ok]
+    assert [o.returncode for o in outcomes] == [0, 130, 130, 0, 130]
+
+
+def test_decoder_node_decodes_by_the_trainers_step(graph):
+    """The decoder node's targets equal ``finger_targets_from_latent`` on the same float32 latent
+    (decode, NaN -> open hand, clip to the joint limits), bit for bit, across the latent box."""
+    from sensor_msgs.msg import JointState
+    from tog_msgs.msg import SynergyCommand
+
+    from tog_sim.config import load_config
+    from tog_sim.decoders import FINGER_LOWER_RAD, FINGER_UPPER_RAD, finger_targets_from_latent
+    from tog_sim.env import EnvConfig
+    from tog_sim.nodes.common import RELIABLE
+    from tog_synergy.artifacts import default_path
+    from tog_synergy.models import load_synergy
+
+    cfg = load_config(EnvConfig, GRAPH_ENV)
+    model = load_synergy(default_path(cfg.hand_action_mode, cfg.stand_in_latent_dim))
+    low, high = np.asarray(model.latent_low), np.asarray(model.latent_high)
+    latents = np.array([low, high, (low + high) / 2, low + 0.1 * (high - low), [low[0], high[1]]], dtype=np.float32)
+    probe = graph["probe"]
+    probe.subscribe(JointState, "/hand/joint_targets")
+    pub = probe.node.create_publisher(SynergyCommand, "/hand/synergy_cmd", RELIABLE)
+    try:
+        wait_until(lambda: pub.get_subscription_count() >= 1, 10.0, what="the decoder subscribing")
+        for k, z in enumerate(latents):
+            cmd = SynergyCommand(latent=[float(x) for x in z], step=k)
+            cmd.header.stamp.sec, cmd.header.frame_id = 900_000 + k, "decoder_test"
+            pub.publish(cmd)
+        got = {}
+        wait_until(lambda: len(got.update({m.header.stamp.sec - 900_000: m for m in probe.got("/hand/joint_targets")
+                                           if m.header.frame_id == "decoder_test"}) or got) == len(latents),
+                   10.0, what="the decoder's answers")
+    finally:
+        probe.node.destroy_publisher(pub)
+    for k in range(len(latents)):  # one latent a time, as the env at batch size 1 (float32 sums depend on the batch)
+        expected = finger_targets_from_latent(model, latents[k:k + 1])[0]
+        assert np.array_equal(np.array(got[k].position), expected), k
+        assert np.all(expected >= FINGER_LOWER_RAD) and np.all(expected <= FINGER_UPPER_RAD)

@@ -4,7 +4,8 @@ The house's floors, bottom up: tog_sim (the ROS-free core and its nodes), tog_sy
 tog_policy, then tog_bringup (which starts them all) and training (the trainer, no ROS). A
 package may import only from the floors below it; the trainer never reaches rclpy, directly
 or through our modules; and no two of our modules import each other, however far round.
-Imports inside functions count as well: they are the same dependency, only later.
+Imports inside functions count as well: they are the same dependency, only later; imports
+under ``if TYPE_CHECKING:`` do not (they never run).
 """
 
 from __future__ import annotations
@@ -46,7 +47,11 @@ def _imports(module: str, path: Path) -> set[str]:
     """Absolute names every import statement of ``module`` names (relative ones resolved)."""
     package = module if path.name == "__init__.py" else module.rpartition(".")[0]
     names: set[str] = set()
-    for node in ast.walk(ast.parse(path.read_text(), str(path))):
+    tree = ast.parse(path.read_text(), str(path))
+    for block in ast.walk(tree):  # imports for type checkers only are no dependency at run time
+        if isinstance(block, ast.If) and ast.unparse(block.test) in ("TYPE_CHECKING", "typing.TYPE_CHECKING"):
+            block.body = []
+    for node in ast.walk(tree):
         if isinstance(node, ast.Import):
             names.update(alias.name for alias in node.names)
         elif isinstance(node, ast.ImportFrom):
@@ -150,7 +155,6 @@ def _cycles() -> list[list[str]]:
 KNOWN_CYCLES = {
     ("tog_sim.env", "tog_sim.scripted"): "issue 14 item 1: the env split (the scripted grasp asks the env for "
                                          "the grasp parts, the env's oracle asks the script)",
-    ("training.evaluate", "training.ppo"): "issue 14 item 2: the config schema moves to training/config.py",
 }
 """Cycles being removed by issue 14's refactor, each with where it goes. Each one is an xfail
 test below (strict: once it is gone the test XPASSes, fails, and its entry must go)."""
@@ -177,3 +181,45 @@ def test_the_cycle_finder_finds_a_cycle():
     finally:
         GRAPH.clear()
         GRAPH.update(saved)
+
+
+# ---------------------------------------------------------------- node classes
+NODE_FILES = sorted([*SRC.glob("*/*/nodes/*.py"), SRC / "tog_policy" / "tog_policy" / "client.py",
+                     *SRC.glob("tog_bringup/tog_bringup/*.py")])
+
+
+def _attributes_outside_init(path: Path) -> list[str]:
+    """``Class.attr (method)`` for every ``self.attr = ...`` in a method that ``__init__`` never assigns."""
+    out = []
+    for cls in (n for n in ast.walk(ast.parse(path.read_text())) if isinstance(n, ast.ClassDef)):
+        in_init, elsewhere = set(), {}
+        for fn in (n for n in cls.body if isinstance(n, ast.FunctionDef)):
+            for node in ast.walk(fn):
+                targets = (node.targets if isinstance(node, ast.Assign)
+                           else [node.target] if isinstance(node, ast.AnnAssign | ast.AugAssign) else [])
+                for target in targets:
+                    for e in ast.walk(target):
+                        if isinstance(e, ast.Attribute) and isinstance(e.value, ast.Name) and e.value.id == "self":
+                            if fn.name == "__init__":
+                                in_init.add(e.attr)
+                            else:
+                                elsewhere.setdefault(e.attr, fn.name)
+        out += [f"{cls.name}.{a} ({m})" for a, m in sorted(elsewhere.items()) if a not in in_init]
+    return out
+
+
+def test_node_attributes_are_created_in_init():
+    """Every attribute of a node (and of the action client) exists from ``__init__`` on: none
+    appears later in a method, none is probed for with getattr."""
+    assert len(NODE_FILES) >= 8, NODE_FILES
+    offences = [f"{p.relative_to(REPO)}: {a}" for p in NODE_FILES for a in _attributes_outside_init(p)]
+    offences += [f"{p.relative_to(REPO)}:{k + 1}: getattr(self, ...)" for p in NODE_FILES
+                 for k, line in enumerate(p.read_text().splitlines()) if "getattr(self," in line]
+    assert not offences, "\n".join(offences)
+
+
+def test_the_attribute_check_finds_a_late_attribute(tmp_path):
+    path = tmp_path / "late_attribute.py"
+    path.write_text("class Node:\n    def __init__(self):\n        self.a = 1\n\n"
+                    "    def later(self):\n        self.a = 2\n        self.b = 3\n")
+    assert _attributes_outside_init(path) == ["Node.b (later)"]

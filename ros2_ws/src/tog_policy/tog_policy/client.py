@@ -15,7 +15,6 @@ aborts such a goal with a message listing the valid values). Needs a graph
 
 from __future__ import annotations
 
-import threading
 import time
 from collections.abc import Callable
 
@@ -36,15 +35,17 @@ class GraspClient:
         from rclpy.executors import MultiThreadedExecutor
         from tog_msgs.action import Grasp
 
+        from tog_sim.nodes.common import SpinThread
+
         self._own = node is None
+        self._spinner: SpinThread | None = None
         if self._own:
             if not rclpy.ok():
                 rclpy.init()
             node = rclpy.create_node("tog_grasp_client")
-            self._executor = MultiThreadedExecutor(num_threads=2)
-            self._executor.add_node(node)
-            self._thread = threading.Thread(target=self._executor.spin, daemon=True)
-            self._thread.start()
+            executor = MultiThreadedExecutor(num_threads=2)
+            executor.add_node(node)
+            self._spinner = SpinThread(executor, "tog_grasp_client_spin")
         self.node = node
         self._goal_type = Grasp.Goal
         self._client = ActionClient(node, Grasp, "/grasp")
@@ -81,12 +82,9 @@ class GraspClient:
             _wait(self._handle.cancel_goal_async(), 10.0, "cancel acknowledgement")
 
     def close(self) -> None:
-        if self._own:
-            # Stop the spin thread before destroying what it waits on: a thread still inside
-            # rclpy's wait when the interpreter exits aborts the process ("terminate called
-            # without an active exception", seen once in CI as exit code -6).
-            self._executor.shutdown(timeout_sec=5.0)
-            self._thread.join(timeout=5.0)
+        """Stop and join the spin thread (before destroying what it waits on), then the client and node."""
+        if self._spinner is not None:
+            self._spinner.stop()
         self._client.destroy()
         if self._own:
             import rclpy

@@ -30,8 +30,6 @@ signal.signal(signal.SIGINT, lambda *_: sys.exit(130))
 
 import argparse  # noqa: E402
 import json  # noqa: E402
-import threading  # noqa: E402
-import time  # noqa: E402
 
 import numpy as np  # noqa: E402
 
@@ -81,31 +79,18 @@ def parse_args(argv: list[str] | None):
     return args, ros_args
 
 
-def _spin(executor) -> None:
-    """Spin until shutdown; the shutdown itself is not an error."""
-    import rclpy
-    from rclpy.executors import ExternalShutdownException
-
-    try:
-        executor.spin()
-    except ExternalShutdownException:
-        pass
-    except Exception:
-        if rclpy.ok():
-            raise
-        # Ctrl-C: a callback raced the context's shutdown (e.g. "publisher's context is invalid")
-
-
 def main(argv: list[str] | None = None) -> int:
     args, ros_args = parse_args(sys.argv[1:] if argv is None else argv)
     import rclpy
     from rclpy.executors import ExternalShutdownException, MultiThreadedExecutor, SingleThreadedExecutor
 
     from tog_policy.nodes.grasp_node import GraspNode, SetupError
+    from tog_sim.nodes.common import SpinThread
 
     signal.signal(signal.SIGINT, signal.default_int_handler)  # rclpy chains to it: KeyboardInterrupt
     rclpy.init(args=[sys.argv[0], *ros_args])
     node = None
+    spinners: list[SpinThread] = []
     code = 1
     try:
         try:
@@ -120,8 +105,7 @@ def main(argv: list[str] | None = None) -> int:
         executor.add_node(node)
         action_executor = MultiThreadedExecutor(num_threads=2)
         action_executor.add_node(node.action_node)
-        for ex in (executor, action_executor):
-            threading.Thread(target=_spin, args=(ex,), daemon=True).start()
+        spinners = [SpinThread(executor, "grasp_spin"), SpinThread(action_executor, "grasp_action_spin")]
         if args.serve:
             try:
                 node.serve()
@@ -152,11 +136,17 @@ def main(argv: list[str] | None = None) -> int:
     except (KeyboardInterrupt, ExternalShutdownException):
         code = 0 if args.serve else 130  # serving ends on Ctrl-C; interrupted episodes report 130
     finally:
+        # Order matters: end the episode a Grasp goal may be running, stop and join the spin
+        # threads, and only then destroy the nodes (a thread still in rclpy's wait aborts the
+        # process at exit: "terminate called without an active exception", exit code 134).
+        if node is not None:
+            node.stop()
+        for spinner in spinners:
+            spinner.stop()
         if node is not None:
             node.shutdown_recording()
             node.destroy_node()
         rclpy.try_shutdown()
-        time.sleep(0.05)
     return code
 
 

@@ -13,6 +13,7 @@ import rclpy
 from geometry_msgs.msg import TwistStamped
 from rclpy.action import ActionServer, CancelResponse, GoalResponse
 from rclpy.callback_groups import MutuallyExclusiveCallbackGroup, ReentrantCallbackGroup
+from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from sensor_msgs.msg import JointState
 from std_msgs.msg import String
@@ -42,6 +43,7 @@ from tog_sim.topics import (
     INTENTION,
     JOINT_STATES,
     OBJECTS,
+    StampJoin,
 )
 
 IN_FORCE_FRAME = "tog_policy_in_force"
@@ -145,10 +147,10 @@ class GraspNode(Node):
         self._created_at = time.monotonic()
         self.goal_intent: str | None = None
         self.intent = args.intention
-        self._states: dict[int, JointState] = {}
-        self._objects: dict[int, ObjectStates] = {}
-        self._status: dict[int, EpisodeStatus] = {}
+        # state, objects and status of one step share its stamp; a step is answered once all three are in
+        self._join = StampJoin((JOINT_STATES, OBJECTS, EPISODE_STATUS), keep=16)
         self._episode: int | None = None  # sim episode id we command
+        self._current_object = args.object
         self._answered: tuple[int, tuple] | None = None  # (stamp, published messages) for republishing
         self._final: EpisodeStatus | None = None
         self._done = threading.Event()
@@ -161,6 +163,7 @@ class GraspNode(Node):
         self._last_status: EpisodeStatus | None = None
         self._running = threading.Lock()
         self._seed_counter = 0
+        self._stopping = threading.Event()  # set by stop(): a running episode ends, serve() returns
         # The Grasp action lives on a node of its own with a multi-threaded executor: a goal's
         # execute callback blocks for the whole episode while this node keeps answering states.
         self.action_node = rclpy.create_node(f"{self.get_name()}_action")
@@ -207,8 +210,9 @@ class GraspNode(Node):
     def publish_intent(self) -> None:
         msg = GraspIntention(intention=INTENTS.index(self.intent), object_name=self._object)
         msg.header.frame_id = IN_FORCE_FRAME
-        if self._states:  # sim time: the latest state's stamp
-            msg.header.stamp = self._states[max(self._states)].header.stamp
+        latest = self._join.latest(JOINT_STATES)
+        if latest is not None:  # sim time: the latest state's stamp
+            msg.header.stamp = latest.header.stamp
         self.counts.publish(self.pub_intention, msg)
 
     # ---------------------------------------------------------------- graph config
@@ -225,6 +229,7 @@ class GraspNode(Node):
         deadline = time.monotonic() + timeout_s
         need = {"sim"} | ({"synergy_decoder"} if self.decoder is not None else set())
         while not need <= set(self.graph_config) and time.monotonic() < deadline:
+            self._check_running()
             time.sleep(0.05)
         missing = need - set(self.graph_config)
         if missing:
@@ -245,6 +250,7 @@ class GraspNode(Node):
         such publisher; then, for a publisher already discovered whose message has not arrived
         yet, up to ``timeout_s`` more."""
         while time.monotonic() - self._created_at < self.args.intention_wait and not self.intention_heard:
+            self._check_running()
             time.sleep(0.02)
         deadline = time.monotonic() + timeout_s
         while (self.count_publishers(INTENTION) > 1 and not self.intention_heard
@@ -267,10 +273,10 @@ class GraspNode(Node):
 
     def on_joint_state(self, msg: JointState) -> None:
         self.last_state_time = time.monotonic()
-        self._remember(self._states, msg)
+        self._remember(JOINT_STATES, msg)
 
     def on_objects(self, msg: ObjectStates) -> None:
-        self._remember(self._objects, msg)
+        self._remember(OBJECTS, msg)
 
     def on_status(self, msg: EpisodeStatus) -> None:
         feedback = self._feedback
@@ -283,29 +289,30 @@ class GraspNode(Node):
                     self._final = msg
                     self._done.set()
                 return
-        self._remember(self._status, msg)
+        self._remember(EPISODE_STATUS, msg)
 
-    def _remember(self, store: dict, msg) -> None:
-        stamp = stamp_to_ns(msg.header.stamp)
+    def _remember(self, topic: str, msg) -> None:
         with self.lock:
-            store[stamp] = msg
-            while len(store) > 16:
-                del store[min(store)]
-        self._try_answer(stamp)
+            stamp = self._join.add(topic, msg)
+        self._try_answer(stamp, republish=topic == JOINT_STATES)
 
-    def _try_answer(self, stamp: int) -> None:
+    def _try_answer(self, stamp: int, republish: bool = False) -> None:
+        """Answer the step at ``stamp`` once its state, objects and status are all in. A state the
+        sim republishes (it waits for a command) gets the same answer again, once per state."""
         with self.lock:
             if self._episode is None or self.watchdog_tripped:
                 return
             if self._answered is not None and self._answered[0] == stamp:
-                for pub, msg in self._answered[1]:  # a republished state: same answer again
-                    self.counts.publish(pub, msg)
+                if republish:
+                    for pub, msg in self._answered[1]:
+                        self.counts.publish(pub, msg)
                 return
             if self._answered is not None and stamp < self._answered[0]:
                 return  # older than what we answered (stamped before the reset or reordered)
-            state, objects, status = self._states.get(stamp), self._objects.get(stamp), self._status.get(stamp)
-            if state is None or objects is None or status is None or status.episode_id != self._episode:
+            step = self._join.complete(stamp)
+            if step is None or step[EPISODE_STATUS].episode_id != self._episode:
                 return
+            state, objects, status = step[JOINT_STATES], step[OBJECTS], step[EPISODE_STATUS]
             try:
                 out = self._compute(state, objects, status)
             except (ValueError, IndexError, KeyError) as exc:
@@ -371,7 +378,18 @@ class GraspNode(Node):
 
     @property
     def _object(self) -> str:
-        return getattr(self, "_current_object", self.args.object)
+        return self._current_object
+
+    def stop(self, timeout_s: float = 5.0) -> None:
+        """End a running episode (it reports "interrupted") and wait up to ``timeout_s`` for it."""
+        self._stopping.set()
+        if self._running.acquire(timeout=timeout_s):
+            self._running.release()
+
+    def _check_running(self) -> None:
+        """Raise ExternalShutdownException once the context is shut down (SIGTERM) or stop() was called."""
+        if self._stopping.is_set() or not self.context.ok():
+            raise ExternalShutdownException()
 
     def reset_sim(self, object_name: str, intent: str, seed: int, timeout_s: float = 10.0):
         if not self.reset_client.wait_for_service(timeout_sec=timeout_s):
@@ -409,9 +427,7 @@ class GraspNode(Node):
             self._answered = None
             self._final = None
             self._done.clear()
-            self._states.clear()
-            self._objects.clear()
-            self._status.clear()
+            self._join.clear()
         bag = None
         self._holding = 0
         self._feedback = on_feedback
@@ -427,18 +443,21 @@ class GraspNode(Node):
         response = self.reset_sim(object_name, self.intent, seed)
         if bag is not None:
             self.recorder.begin_episode(stamp_to_ns(response.start_stamp))
-        episode_id = int(response.message.split(":")[0].split()[-1])
+        episode_id = int(response.episode_id)
         self.runner.new_episode(episode_id, object_name, self.intent)
         self.publish_intent()
         with self.lock:
             self._episode = episode_id
         self.last_state_time = time.monotonic()
         # the state of the reset may have arrived before we knew the episode id
-        for stamp in sorted(self._status):
+        with self.lock:
+            waiting = self._join.complete_stamps()
+        for stamp in waiting:
             self._try_answer(stamp)
         deadline = time.monotonic() + timeout_s
         finished = cancelled = False
-        while not finished and time.monotonic() < deadline:
+        while (not finished and time.monotonic() < deadline and not self._stopping.is_set()
+               and self.context.ok()):
             finished = self._done.wait(0.02)
             if not cancelled and should_cancel is not None and should_cancel():
                 cancelled = True
@@ -457,7 +476,8 @@ class GraspNode(Node):
                                    status.step if status else 0, "canceled: the arm holds, episode stopped")
             result.canceled = True
         elif not finished or final is None:
-            why = self.watchdog_tripped or f"no end of episode within {timeout_s} s"
+            why = ("interrupted: the node is shutting down" if self._stopping.is_set() or not self.context.ok()
+                   else self.watchdog_tripped or f"no end of episode within {timeout_s} s")
             result = EpisodeResult(episode_id, object_name, self.intent, seed, False, False, float("nan"),
                                    float("nan"), float("nan"), 0, why)
         else:
@@ -522,8 +542,8 @@ class GraspNode(Node):
         """Serve Grasp goals until shutdown (``--serve``)."""
         self.check_graph()
         self.get_logger().info("serving the Grasp action on /grasp")
-        while rclpy.ok():
-            time.sleep(0.1)
+        while self.context.ok() and not self._stopping.wait(0.1):
+            pass
 
     def close_bag(self, result: EpisodeResult) -> str:
         """Close the episode's bag once its last messages are in; returns the bag directory."""
@@ -550,6 +570,7 @@ class GraspNode(Node):
         for _ in range(self.args.episodes):
             with self._running:
                 results.append(self.run_episode(self.args.object, self._next_seed(), self.args.timeout))
+            self._check_running()
         return results
 
     def destroy_node(self):

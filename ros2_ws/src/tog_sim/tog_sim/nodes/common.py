@@ -10,7 +10,9 @@ from __future__ import annotations
 import dataclasses
 import json
 import sys
+import threading
 import typing
+import weakref
 from collections import Counter
 from collections.abc import Callable
 
@@ -175,6 +177,43 @@ def run_node(make_node: Callable[[], Node], threads: int = 1) -> int:
     return 0
 
 
+class SpinThread:
+    """An executor spinning in a thread of its own, stopped and joined before its nodes go.
+
+    A thread still inside rclpy's wait when its nodes are destroyed or the interpreter exits
+    aborts the process ("terminate called without an active exception", exit code -6 / 134):
+    call ``stop()`` (or leave the ``with`` block) before destroying the executor's nodes. The
+    spin ends quietly on a context shutdown (Ctrl-C), and so does a callback that races it.
+    """
+
+    def __init__(self, executor, name: str = "tog_spin"):
+        self.executor = executor
+        self.thread = threading.Thread(target=self._spin, name=name, daemon=True)
+        self.thread.start()
+
+    def _spin(self) -> None:
+        try:
+            self.executor.spin()
+        except ExternalShutdownException:
+            pass
+        except Exception:
+            if self.executor.context.ok():
+                raise
+            # the context was shut down while a callback was publishing: that is the shutdown
+
+    def stop(self, timeout_s: float = 5.0) -> bool:
+        """Shut the executor down and join the thread; False if it is still running after ``timeout_s``."""
+        self.executor.shutdown(timeout_sec=timeout_s)
+        self.thread.join(timeout_s)
+        return not self.thread.is_alive()
+
+    def __enter__(self) -> SpinThread:
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.stop()
+
+
 def steady_timer(node: Node, period_s: float, callback):
     """A timer on the steady clock: with use_sim_time the ROS clock stands still while the sim
     waits, so watchdogs and republishing must not run on it."""
@@ -193,8 +232,12 @@ def publish_graph_config(node: Node, fields: dict) -> None:
 
     from tog_sim.topics import GRAPH_CONFIG
 
-    publisher = getattr(node, "_tog_graph_config_pub", None)
+    publisher = _GRAPH_CONFIG_PUBLISHERS.get(node)
     if publisher is None:
         publisher = node.create_publisher(String, GRAPH_CONFIG, LATCHED)
-        node._tog_graph_config_pub = publisher
+        _GRAPH_CONFIG_PUBLISHERS[node] = publisher
     publisher.publish(String(data=json.dumps({"node": node.get_name(), "fields": fields}, sort_keys=True)))
+
+
+_GRAPH_CONFIG_PUBLISHERS: weakref.WeakKeyDictionary = weakref.WeakKeyDictionary()
+"""node -> its /tog/graph_config publisher (kept here, not as an attribute the node never declared)."""

@@ -17,7 +17,6 @@ from __future__ import annotations
 
 import math
 import sys
-from collections import OrderedDict
 from dataclasses import asdict
 
 import mujoco
@@ -37,11 +36,10 @@ from tog_sim.nodes.common import (
     PublishCounts,
     publish_graph_config,
     run_node,
-    stamp_to_ns,
 )
 from tog_sim.osc import OperationalSpaceController, OSCConfig
 from tog_sim.scene import build_model
-from tog_sim.topics import ARM_EFFORT_CMD, ARM_TWIST_CMD, JOINT_STATES
+from tog_sim.topics import ARM_EFFORT_CMD, ARM_TWIST_CMD, JOINT_STATES, StampJoin
 
 _PENDING = 8  # joint states / twists kept while waiting for their partner
 
@@ -70,8 +68,7 @@ class OSCNode(Node):
         self.controller = OperationalSpaceController(self.model, self.gains.config)
         self.joint_qpos = {n: self.model.jnt_qposadr[self.model.joint(n).id] for n in _robot_joints(self.model)}
         self.joint_dof = {n: self.model.jnt_dofadr[self.model.joint(n).id] for n in _robot_joints(self.model)}
-        self.states: OrderedDict[int, JointState] = OrderedDict()
-        self.twists: OrderedDict[int, TwistStamped] = OrderedDict()
+        self.join = StampJoin((JOINT_STATES, ARM_TWIST_CMD), keep=_PENDING)  # a state and its twist share a stamp
         self.counts = PublishCounts(self)
         self.rejected = 0
         self.publisher = self.create_publisher(JointState, ARM_EFFORT_CMD, RELIABLE)
@@ -89,17 +86,16 @@ class OSCNode(Node):
         publish_graph_config(self, fields)
 
     def on_joint_state(self, msg: JointState) -> None:
-        stamp = stamp_to_ns(msg.header.stamp)
-        _remember(self.states, stamp, msg)
-        if stamp in self.twists:
-            self.answer(msg, self.twists.pop(stamp))
+        self._answer_when_joined(self.join.add(JOINT_STATES, msg))
 
     def on_twist(self, msg: TwistStamped) -> None:
-        stamp = stamp_to_ns(msg.header.stamp)
-        if stamp in self.states:
-            self.answer(self.states.pop(stamp), msg)
-        else:
-            _remember(self.twists, stamp, msg)
+        self._answer_when_joined(self.join.add(ARM_TWIST_CMD, msg))
+
+    def _answer_when_joined(self, stamp: int) -> None:
+        pair = self.join.complete(stamp)
+        if pair is not None:
+            self.join.pop(stamp)
+            self.answer(pair[JOINT_STATES], pair[ARM_TWIST_CMD])
 
     def displacement(self, msg: TwistStamped) -> np.ndarray:
         """The commanded displacement for one control period, or zeros (hold) for a bad twist."""
@@ -133,12 +129,6 @@ class OSCNode(Node):
 def _robot_joints(model: mujoco.MjModel) -> list[str]:
     """Hinge joints of the robot (everything but the objects' free joints)."""
     return [model.joint(j).name for j in range(model.njnt) if model.jnt_type[j] == mujoco.mjtJoint.mjJNT_HINGE]
-
-
-def _remember(store: OrderedDict, key: int, value) -> None:
-    store[key] = value
-    while len(store) > _PENDING:
-        store.popitem(last=False)
 
 
 def main() -> int:

@@ -2,8 +2,9 @@
 
 Subscribes ``/hand/synergy_cmd`` (tog_msgs/SynergyCommand) and publishes
 ``/hand/joint_targets`` (sensor_msgs/JointState, the 16 finger joints by name, positions in
-rad, stamp copied from the command). The decoding is the synergy model's own
-``decode_numpy``, the same function the trainer's env calls. A latent of the wrong length,
+rad, stamp copied from the command). The decoding is ``tog_sim.decoders.finger_targets_from_latent``
+(the synergy model's ``decode_numpy``, a non-finite output replaced by the open hand, clipped
+to the finger joint limits), the very step the trainer's env takes. A latent of the wrong length,
 a wrong-length condition, or a non-finite value is rejected with a throttled error, and the
 last good target is published again under the new stamp (so a lockstep sim never stalls).
 
@@ -23,6 +24,7 @@ from sensor_msgs.msg import JointState
 from tog_msgs.msg import SynergyCommand
 
 from tog_sim.constants import FINGER_JOINT_NAMES
+from tog_sim.decoders import finger_targets_from_latent
 from tog_sim.nodes.common import RELIABLE, PublishCounts, publish_graph_config, run_node
 from tog_sim.topics import HAND_JOINT_TARGETS, HAND_SYNERGY_CMD
 
@@ -54,7 +56,7 @@ class SynergyDecoderNode(Node):
         self.condition_dim = int(getattr(self.model, "condition_dim", 0) or 0)
         self.counts = PublishCounts(self)
         self.rejected = 0
-        self.last_good = np.asarray(self.model.decode_numpy(np.zeros((1, latent_dim)))[0], dtype=float)
+        self.last_good = self.decode_latent(np.zeros(latent_dim), np.zeros(self.condition_dim))
         self.publisher = self.create_publisher(JointState, HAND_JOINT_TARGETS, RELIABLE)
         self.create_subscription(SynergyCommand, HAND_SYNERGY_CMD, self.on_command, RELIABLE)
         publish_graph_config(self, {"synergy_sha256": self.model.sha256, "synergy_kind": self.model.kind,
@@ -75,11 +77,13 @@ class SynergyDecoderNode(Node):
             return "condition holds NaN or inf"
         return ""
 
+    def decode_latent(self, latent: np.ndarray, condition: np.ndarray) -> np.ndarray:
+        """16 finger joint targets (rad) for one latent, by the trainer's decode step."""
+        decoder = self.model if not self.condition_dim else _Conditioned(self.model, np.asarray(condition)[None])
+        return finger_targets_from_latent(decoder, np.asarray(latent, dtype=float)[None])[0]
+
     def decode(self, msg: SynergyCommand) -> np.ndarray:
-        latent = np.asarray(msg.latent, dtype=float)[None]
-        if self.condition_dim:
-            return self.model.decode_numpy(latent, np.asarray(msg.condition, dtype=float)[None])[0]
-        return self.model.decode_numpy(latent)[0]
+        return self.decode_latent(np.asarray(msg.latent, dtype=float), np.asarray(msg.condition, dtype=float))
 
     def on_command(self, msg: SynergyCommand) -> None:
         reason = self.validate(msg)
@@ -95,6 +99,17 @@ class SynergyDecoderNode(Node):
         out.header.stamp = msg.header.stamp
         out.header.frame_id = msg.header.frame_id
         self.counts.publish(self.publisher, out)
+
+
+class _Conditioned:
+    """A conditional synergy model with its condition fixed: the one-argument ``decode_numpy``
+    that ``finger_targets_from_latent`` calls."""
+
+    def __init__(self, model, condition: np.ndarray):
+        self.model, self.condition = model, condition
+
+    def decode_numpy(self, z: np.ndarray) -> np.ndarray:
+        return self.model.decode_numpy(z, self.condition)
 
 
 def main() -> int:
