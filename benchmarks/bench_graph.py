@@ -7,7 +7,9 @@ control rate, the share of missed control periods (a period whose commands had n
 arrived when the sim stepped: it then held the arm), the latency from the sim publishing a
 state to its receipt of both commands answering it (median, p99), and the real-time factor.
 ``--composed`` runs sim, osc and decoder in one process instead (the default is one process
-each); ``--both`` measures both, one after the other, in the same run.
+each); ``--both`` measures both, one after the other, in the same run. ``--foxglove`` adds the
+Foxglove WebSocket server (``bringup --foxglove``) with one client subscribed to every channel;
+``--foxglove-ab`` measures without it, then with it, in the same run.
 """
 
 from __future__ import annotations
@@ -19,6 +21,7 @@ import random
 import signal
 import subprocess
 import sys
+import threading
 import time
 
 
@@ -41,18 +44,58 @@ def stats() -> dict:
         node.destroy_node()
 
 
-def measure(seconds: float, composed: bool, policy_args: list[str]) -> dict:
+def foxglove_client(port: int, stop: threading.Event, counts: dict) -> None:
+    """Subscribe to every channel of the Foxglove server on ``port`` and read until ``stop``."""
+    from websockets.exceptions import ConnectionClosed
+    from websockets.sync.client import connect
+
+    while not stop.is_set():
+        try:
+            ws_cm = connect(f"ws://127.0.0.1:{port}", subprotocols=["foxglove.sdk.v1", "foxglove.websocket.v1"],
+                            max_size=None)
+            break
+        except OSError:
+            time.sleep(0.5)
+    else:
+        return
+    with ws_cm as ws:
+        subscribed: set[int] = set()
+        while not stop.is_set():
+            try:
+                frame = ws.recv(timeout=0.5)
+            except TimeoutError:
+                continue
+            except ConnectionClosed:  # the graph is stopping
+                return
+            if isinstance(frame, str):
+                op = json.loads(frame)
+                if op["op"] == "advertise":
+                    new = [c["id"] for c in op["channels"] if c["id"] not in subscribed]
+                    ws.send(json.dumps({"op": "subscribe", "subscriptions": [
+                        {"id": 1000 + cid, "channelId": cid} for cid in new]}))
+                    subscribed.update(new)
+            else:
+                counts["messages"] = counts.get("messages", 0) + 1
+
+
+def measure(seconds: float, composed: bool, policy_args: list[str], foxglove: bool = False) -> dict:
     env = dict(os.environ, ROS_DOMAIN_ID=str(random.randint(101, 200)))
     os.environ["ROS_DOMAIN_ID"] = env["ROS_DOMAIN_ID"]
     import rclpy
 
     rclpy.init()
     bringup_cmd = ["ros2", "run", "tog_bringup", "bringup", "-p", "sim:mode:=realtime"] + (["--composed"] if composed else [])
+    port = random.randint(20000, 40000)
+    if foxglove:
+        bringup_cmd += ["--foxglove", "-p", f"foxglove:port:={port}"]
+    stop_client, client_counts = threading.Event(), {}
     bringup = subprocess.Popen(bringup_cmd, env=env, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
                                start_new_session=True)
     policy = None
     try:
         stats()  # the graph is up
+        if foxglove:
+            threading.Thread(target=foxglove_client, args=(port, stop_client, client_counts), daemon=True).start()
         policy = subprocess.Popen(["ros2", "run", "tog_policy", "grasp", "--episodes", "100000", *policy_args],
                                   env=env, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
                                   start_new_session=True)
@@ -61,6 +104,7 @@ def measure(seconds: float, composed: bool, policy_args: list[str]) -> dict:
         time.sleep(seconds)
         last, t1 = stats(), time.monotonic()
     finally:
+        stop_client.set()
         for proc in (policy, bringup):
             if proc is not None and proc.poll() is None:
                 proc.send_signal(signal.SIGINT)
@@ -82,6 +126,7 @@ def measure(seconds: float, composed: bool, policy_args: list[str]) -> dict:
         "latency_ms_median": last["latency_ms_median"], "latency_ms_p99": last["latency_ms_p99"],
         "real_time_factor": sim_s / wall,
         "held_arm_steps": last["held_arm"] - first["held_arm"],
+        "foxglove": foxglove, "foxglove_messages_received": client_counts.get("messages", 0),
     }
 
 
@@ -90,14 +135,20 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--seconds", type=float, default=120.0)
     parser.add_argument("--composed", action="store_true")
     parser.add_argument("--both", action="store_true", help="measure processes, then composed")
+    parser.add_argument("--foxglove", action="store_true", help="with the Foxglove server and one client")
+    parser.add_argument("--foxglove-ab", action="store_true", help="measure without, then with the Foxglove server")
     parser.add_argument("--policy", nargs=argparse.REMAINDER,
                         default=["--intention", "handoff", "--object", "hammer", "--scripted"],
                         help="arguments for ros2 run tog_policy grasp (default: the scripted grasp)")
     args = parser.parse_args(argv)
-    modes = [False, True] if args.both else [args.composed]
-    results = [measure(args.seconds, composed, args.policy) for composed in modes]
+    if args.foxglove_ab:
+        runs = [(args.composed, False), (args.composed, True)]
+    else:
+        runs = [(composed, args.foxglove) for composed in ([False, True] if args.both else [args.composed])]
+    results = [measure(args.seconds, composed, args.policy, fox) for composed, fox in runs]
     for r in results:
-        print(f"{'composed' if r['composed'] else 'processes'}: {r['achieved_control_hz']:.2f} Hz, missed "
+        print(f"{'composed' if r['composed'] else 'processes'}{' + foxglove' if r['foxglove'] else ''}: "
+              f"{r['achieved_control_hz']:.2f} Hz, missed "
               f"{100 * r['missed_period_share']:.2f}%, latency median {r['latency_ms_median']:.2f} ms, "
               f"p99 {r['latency_ms_p99']:.2f} ms, RTF {r['real_time_factor']:.3f}", flush=True)
     out = dict(results[0])
@@ -106,6 +157,9 @@ def main(argv: list[str] | None = None) -> int:
     out["target_control_hz"] = EnvConfig().control_hz
     if args.both:
         out["composed_run"] = results[1]
+    if args.foxglove_ab:
+        out["foxglove_run"] = results[1]
+        out["foxglove_added_latency_ms_median"] = results[1]["latency_ms_median"] - results[0]["latency_ms_median"]
     out["policy"] = " ".join(args.policy)
     print(json.dumps(out))
     return 0

@@ -126,7 +126,7 @@ def test_the_viewer_shows_the_robot_and_leaves_the_physics_alone(xvfb):
         from PIL import Image
 
         Path(os.environ[SCREENSHOT_ENV]).parent.mkdir(parents=True, exist_ok=True)
-        Image.fromarray(window_crop(lifted)).save(os.environ[SCREENSHOT_ENV], optimize=True)
+        Image.fromarray(window_crop(lifted)).quantize(colors=128).save(os.environ[SCREENSHOT_ENV], optimize=True)
 
 
 def test_without_a_display_the_sim_says_so_and_runs_on():
