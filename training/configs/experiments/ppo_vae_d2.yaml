@@ -1,9 +1,11 @@
-# Issue 16: PPO without demonstrations (the paper's method) in the VAE d2 synergy space.
-# No scripted actions in any loss or buffer (demos.source: none). What helps PPO here, each switched
-# by config: a grasp gate on the height reward and a small grasp term, reach terms small against
-# the lift, and a start-state curriculum computed from geometry (a share of training episodes starts
-# with the open hand above the target, by IK), annealed to 0 before the end of training.
-# Evaluation and validation always start from the nominal start.
+# Issues 15 and 16: PPO without demonstrations (the paper's method) in the VAE d2 synergy space,
+# trained under the `robust` domain randomization (tog_sim/randomization.py), which covers every
+# make eval-robust condition. No scripted actions in any loss or buffer (demos.source: none).
+# What helps PPO here, each switched by config: a grasp gate on the height reward and a small grasp
+# term, reach terms small against the lift, a start-state curriculum computed from geometry (a share
+# of training episodes starts with the open hand above the target, by IK) annealed to 0 after 10 M
+# steps, and a separate critic reading privileged state (contacts, object twist, lift, physics factors).
+# Evaluation and validation always start from the nominal start (validation under the same randomization).
 # python -m training.train --config training/configs/experiments/ppo_vae_d2.yaml --run-dir runs/experiments/ppo_vae_d2
 base: ../default.yaml
 seed: 0
@@ -23,7 +25,9 @@ env:
     palm_down: 0.5
   start_curriculum:
     pregrasp_fraction: 0.6
-    anneal_env_steps: 12000000    # nominal starts only for the last 18 M steps
+    anneal_env_steps: 10000000    # nominal starts only for the last 20 M steps
+  randomization:
+    profile: robust
 ppo:
   horizon: 32
   update_epochs: 4
@@ -37,3 +41,5 @@ ppo:
   gae_lambda: 0.95
 network:
   init_log_std: -0.7              # std 0.5 at the start
+  critic: separate                # the critic's own trunk: value gradients never move the actor's features
+  critic_inputs: privileged       # asymmetric actor-critic: the critic also reads env.privileged_observation()
