@@ -1,0 +1,85 @@
+"""Learning curves of several runs side by side, from their metrics.csv (a PNG for docs/training.md).
+
+    python -m training.plot_runs --runs runs/experiments/ppo_vae_d2 runs/experiments/ppo1_curriculum \
+        --labels "PPO, robust randomization" "PPO, nominal probe" --out docs/training/ppo_from_scratch.png
+
+Panels against env steps: validation success (deterministic, nominal start), the share of training
+the grasp reward per step, the training episodes that lifted (stochastic), the mean object-height
+reward per step, explained variance and the mean policy std. A column a run lacks is left out.
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+from pathlib import Path
+
+import numpy as np
+
+PANELS = (
+    ("val_success_rate", "validation success (nominal start)"),
+    ("term_grasp", "grasp reward per step (its weight = grasping every step)"),
+    ("lifted_rate", "training episodes lifted (rolling window)"),
+    ("term_object_height", "object-height reward per step"),
+    ("explained_variance", "explained variance"),
+    ("action_std", "mean policy std"),
+)
+
+
+def read_metrics(path: Path) -> dict[str, np.ndarray]:
+    """Columns of a metrics.csv as float arrays (empty cells -> NaN)."""
+    with path.open() as f:
+        rows = list(csv.DictReader(f))
+    if not rows:
+        raise ValueError(f"{path} has no rows")
+    keys = rows[0].keys()
+    return {k: np.array([float(r[k]) if r.get(k) not in (None, "") else np.nan for r in rows]) for k in keys}
+
+
+def plot(runs: list[Path], labels: list[str], out: Path) -> None:
+    """Write the figure (see the module docstring)."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, axes = plt.subplots(2, 3, figsize=(13, 6.5))
+    for run, label in zip(runs, labels):
+        cols = read_metrics(run / "metrics.csv")
+        steps = cols["env_steps"] / 1e6
+        for ax, (key, title) in zip(axes.flat, PANELS):
+            y = cols.get(key)
+            if y is None or np.all(np.isnan(y)):
+                continue
+            ok = ~np.isnan(y)
+            ax.plot(steps[ok], y[ok], "o-" if key.startswith("val_") else "-", label=label, ms=3)
+            ax.set_title(title, fontsize=9)
+    for ax in axes.flat:
+        ax.set_xlabel("M env steps", fontsize=8)
+        ax.grid(alpha=0.3)
+    axes.flat[0].legend(fontsize=7)
+    fig.tight_layout()
+    out.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(out, dpi=100)
+    plt.close(fig)
+
+
+def main(argv: list[str] | None = None) -> None:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    parser.add_argument("--runs", nargs="+", required=True, help="run directories (each with metrics.csv)")
+    parser.add_argument("--labels", nargs="*", default=None, help="one legend label per run (default: names)")
+    parser.add_argument("--out", required=True, help="PNG to write")
+    args = parser.parse_args(argv)
+    runs = [Path(r) for r in args.runs]
+    labels = args.labels or [r.name for r in runs]
+    if len(labels) != len(runs):
+        parser.error(f"{len(labels)} labels for {len(runs)} runs")
+    missing = [str(r) for r in runs if not (r / "metrics.csv").is_file()]
+    if missing:
+        parser.error(f"no metrics.csv in {', '.join(missing)}")
+    plot(runs, labels, Path(args.out))
+    print(f"wrote {args.out}")
+
+
+if __name__ == "__main__":
+    main()
