@@ -244,9 +244,7 @@ class FoxgloveNode(Node):
                 self._send_latched(topic)
 
     def destroy_node(self):
-        server = getattr(self, "server", None)
-        if server is not None:
-            server.stop()
+        self.server.stop()
         return super().destroy_node()
 
 
