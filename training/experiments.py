@@ -61,6 +61,11 @@ TABLES: dict[str, tuple[str, tuple[Row, ...]]] = {
         Row("PCA synergy", ("pca_d2_s0", "pca_d2_s1"), 0.71),
         Row("VAE synergy", ("vae_d2_s0", "vae_d2_s1"), 0.83),
     )),
+    "action_space_rl": ("Action space, PPO without demonstrations (the paper's method; robust randomization)", (
+        Row("joint (16 finger joints)", ("ppo_joint",), 0.66),
+        Row("PCA synergy", ("ppo_pca_d2",), 0.71),
+        Row("VAE synergy", ("ppo_vae_d2",), 0.83),
+    )),
     "latent_dims": ("VAE latent dimension", (
         Row("1", ("vae_d1",), 0.59),
         Row("2", ("vae_d2_s0", "vae_d2_s1"), 0.83),

@@ -1,0 +1,7 @@
+# Issue 16, the paper's action-space table by RL: the ppo_vae_d2 recipe (PPO without demonstrations,
+# robust randomization, grasp gate, start-state curriculum, privileged critic) with the hand acting
+# in the PCA synergy (latent dim 2); same budget as ppo_vae_d2.
+# python -m training.train --config training/configs/experiments/ppo_pca_d2.yaml --run-dir runs/experiments/ppo_pca_d2
+base: ppo_vae_d2.yaml
+env:
+  hand_action_mode: pca
