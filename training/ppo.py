@@ -51,7 +51,7 @@ import time
 from collections import deque
 from collections.abc import Callable
 from pathlib import Path
-from typing import Protocol
+from typing import Any, Protocol
 
 import numpy as np
 import torch
@@ -526,6 +526,12 @@ class Trainer:
                 "action_layout": [[n, s.start, s.stop] for n, s in self.env.action_layout]}
         return Checkpoint(model=model, normalizer=normalizer, meta=meta, path=Path("."))
 
+    def _trained_randomization(self) -> dict[str, Any] | None:
+        """The domain randomization this policy trained under (profile and resolved ranges), or None
+        for an env without one (the toy env)."""
+        rand = getattr(self.env_config, "randomization", None)
+        return None if rand is None else {**to_dict(rand), "enabled": rand.enabled}
+
     def save(self, path: str | Path) -> Path:
         """Write a full checkpoint directory (policy + training state) atomically; returns its path."""
         path = Path(path)
@@ -541,7 +547,9 @@ class Trainer:
                      "network": to_dict(self.config.network), "ppo": to_dict(self.config.ppo)},
             extra_meta={"training": {"env_kind": self.config.env_kind, "iteration": self.iteration,
                                      "env_steps": self.env_steps, "wall_time_s": self.wall_time_s,
-                                     "seed": self.config.seed}},
+                                     "seed": self.config.seed,
+                                     # randomization is not in the fingerprint (the nominal graph runs it)
+                                     "randomization": self._trained_randomization()}},
         )
         ts = tmp / "training_state"
         ts.mkdir()

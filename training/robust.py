@@ -26,6 +26,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import sys
 import time
 from pathlib import Path
 from typing import Any
@@ -82,10 +83,12 @@ class ScriptedPolicy:
 
 
 def evaluate_conditions(train_cfg, trials: int, seed: int, num_envs: int, checkpoint: Path | None,
-                        conditions: tuple[str, ...], log=print) -> dict[str, Any]:
-    """Run ``trials`` per condition; the report {condition: summary} plus run facts."""
+                        conditions: tuple[str, ...], log=print, progress_stream=None) -> dict[str, Any]:
+    """Run ``trials`` per condition; the report {condition: summary} plus run facts. With
+    ``progress_stream`` (e.g. stderr), a progress bar with ETA per condition goes there."""
     from training.envs import env_fingerprint, intent_names, make_env, object_names
     from training.evaluate import run_trials, summarize
+    from training.progress import ProgressBar
     from training.seeds import evaluation_seeds
 
     report: dict[str, Any] = {}
@@ -103,7 +106,13 @@ def evaluate_conditions(train_cfg, trials: int, seed: int, num_envs: int, checkp
                 policy = Policy.load(checkpoint, batch_size=env.num_envs, expected_fingerprint=fingerprint)
             else:
                 policy = ScriptedPolicy(env, train_cfg.demos.part_grasps())
-            records = run_trials(policy, env, seeds)
+            bar = None if progress_stream is None else ProgressBar(trials, f"robust {name}", stream=progress_stream,
+                                                                    unit="trials")
+            if bar is not None:
+                bar.start()
+            records = run_trials(policy, env, seeds, progress=bar)
+            if bar is not None:
+                bar.close()
         finally:
             env.close()
         summary = summarize(records, None, object_names(env), intent_names(env))
@@ -199,7 +208,8 @@ def main(argv: list[str] | None = None) -> None:
     torch.set_num_threads(1)
     t0 = time.perf_counter()
     report = evaluate_conditions(train_cfg, args.trials, args.seed, args.num_envs, checkpoint,
-                                 tuple(args.conditions), log=lambda s: print(s, flush=True))
+                                 tuple(args.conditions), log=lambda s: print(s, flush=True),
+                                 progress_stream=sys.stderr)
     result = {
         "policy": str(checkpoint) if checkpoint is not None else f"scripted grasp ({args.config})",
         "trials_per_condition": args.trials, "seed": args.seed,

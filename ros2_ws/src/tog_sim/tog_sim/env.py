@@ -272,6 +272,10 @@ class BatchedGraspEnv:
         self._chunks = [(c, self._osc.copy_for_thread()) for c in chunks if len(c)]
         self._pool = ThreadPoolExecutor(self._num_threads) if self._num_threads > 1 else None
         self._has_reset = False
+        self.keep_final_observation = False
+        """Keep each finished episode's last observation for :meth:`final_observation` (the Gymnasium
+        adapter sets it; off, step does no extra work)."""
+        self._final_obs = np.zeros((n, self.obs_dim), dtype=np.float32)
 
     # ------------------------------------------------------------------ public API
 
@@ -371,6 +375,10 @@ class BatchedGraspEnv:
             "invalid_actions": invalid,
             "clipped_actions": clipped,
         }
+        if self.keep_final_observation and out.done.any():
+            self._final_obs[out.done] = observation_from_measurements(
+                meas, self.object_index, self.intent_index, self.config.observe_object_category,
+                self.config.observe_intent_target)[out.done]
         if self.auto_reset:
             for i in np.flatnonzero(out.done):
                 self._reset_env(int(i))
@@ -399,6 +407,15 @@ class BatchedGraspEnv:
                               palm[:, None], self.physics_factors], axis=1)
         return np.nan_to_num(out, nan=0.0, posinf=0.0, neginf=0.0).astype(np.float32)
 
+    def final_observation(self) -> np.ndarray:
+        """(N, obs_dim) float32: row i is env i's observation at the last step of its most recently
+        finished episode, before the auto-reset (needs ``keep_final_observation``; rows of envs that
+        have not finished an episode since are stale). Without the training observation noise:
+        drawing it here would shift the env's random streams."""
+        if not self.keep_final_observation:
+            raise RuntimeError("set env.keep_final_observation = True before stepping to get final observations")
+        return self._final_obs.copy()
+
     def measurements(self) -> Measurements:
         """Named task quantities of every env now (``tog_sim.robot.Measurements``)."""
         return self._measure()
@@ -425,6 +442,117 @@ class BatchedGraspEnv:
         if self._pool is not None:
             self._pool.shutdown(wait=True)
             self._pool = None
+
+    # ------------------------------------------------------------------ exact resume
+    # Everything a later step reads, as numpy arrays (the trainer saves them with safetensors; no
+    # pickle): per env the MuJoCo integration state (mj_getState: time, qpos, qvel, act, warm start,
+    # ctrl, applied forces, ...), MuJoCo's sleep arrays (island sleeping is not in mj_getState) and
+    # warning counters, the RNG streams, the episode bookkeeping and the state buffers. Per-env
+    # model parameters are re-derived from the stored physics factors (the randomizer's draw
+    # re-applied, then mj_setConst), which reproduces them bit for bit.
+
+    _STATE_SIGNATURE = mujoco.mjtState.mjSTATE_INTEGRATION
+    _SLEEP_ARRAYS = ("tree_asleep", "tree_awake", "body_awake", "body_awake_ind", "parent_awake_ind",
+                     "dof_awake_ind")
+    _SLEEP_COUNTS = ("ntree_awake", "nbody_awake", "nparent_awake", "nv_awake")
+    _STATE_FIELDS = ("object_index", "intent_index", "episode_step", "episode_id", "pregrasp_start",
+                     "physics_factors", "_lift_streak", "_episode_seed", "_qpos", "_qvel", "_sens",
+                     "_physics_warning", "_hand_contacts", "_ctrl")
+
+    @staticmethod
+    def _generator_to_array(rng: np.random.Generator) -> np.ndarray:
+        """(6,) uint64 of a PCG64 generator's state (128-bit state and increment split in halves)."""
+        st = rng.bit_generator.state
+        if st["bit_generator"] != "PCG64":
+            raise TypeError(f"env RNG streams are PCG64, got {st['bit_generator']}")
+        s, inc, low = st["state"]["state"], st["state"]["inc"], (1 << 64) - 1
+        return np.array([s >> 64, s & low, inc >> 64, inc & low, st["has_uint32"], st["uinteger"]], dtype=np.uint64)
+
+    @staticmethod
+    def _generator_from_array(a: np.ndarray) -> np.random.Generator:
+        """The generator of :meth:`_generator_to_array`."""
+        a = [int(x) for x in a]
+        rng = np.random.Generator(np.random.PCG64())
+        rng.bit_generator.state = {"bit_generator": "PCG64", "state": {"state": (a[0] << 64) | a[1],
+                                   "inc": (a[2] << 64) | a[3]}, "has_uint32": a[4], "uinteger": a[5]}
+        return rng
+
+    def _resume_config_sha256(self) -> np.ndarray:
+        """sha256 of the randomization and curriculum configs (not in the checkpoint fingerprint)."""
+        import hashlib
+        import json
+
+        from .config import to_dict
+
+        text = json.dumps([to_dict(self.config.randomization), to_dict(self.config.start_curriculum)],
+                          sort_keys=True)
+        return np.frombuffer(hashlib.sha256(text.encode()).digest(), dtype=np.uint8).copy()
+
+    def state_dict(self) -> dict[str, np.ndarray]:
+        """The full env state as numpy arrays (no pickle), for exact resume with :meth:`load_state_dict`."""
+        if not self._has_reset:
+            raise RuntimeError("call reset(seeds) before state_dict()")
+        m, sig = self.model, self._STATE_SIGNATURE
+        mj_state = np.zeros((self.num_envs, mujoco.mj_stateSize(m, sig)))
+        for i, d in enumerate(self.datas):
+            mujoco.mj_getState(self.models[i], d, mj_state[i], sig)
+        state = {f"env.{k}": np.array(getattr(self, k)) for k in self._STATE_FIELDS}
+        state.update({
+            "mj.state": mj_state,
+            "mj.warning_number": np.stack([d.warning.number.copy() for d in self.datas]),
+            "mj.sleep_counts": np.array([[getattr(d, k) for k in self._SLEEP_COUNTS] for d in self.datas],
+                                        dtype=np.int64),
+            "rng.pcg64": np.stack([self._generator_to_array(r) for r in self._rngs]),
+            "env.fixed_object": np.array([-1 if k is None else k for k in self._fixed_object], dtype=np.int64),
+            "env.fixed_intent": np.array([-1 if k is None else k for k in self._fixed_intent], dtype=np.int64),
+            "env.training_env_steps": np.array([self._training_env_steps], dtype=np.int64),
+            "env.resume_config_sha256": self._resume_config_sha256(),
+        })
+        state.update({f"mj.{k}": np.stack([getattr(d, k).copy() for d in self.datas]) for k in self._SLEEP_ARRAYS})
+        return state
+
+    def load_state_dict(self, state: dict[str, np.ndarray]) -> None:
+        """Restore :meth:`state_dict` (this env must have the same size, model and randomization and
+        curriculum configs); the next ``step`` then continues bit-identically."""
+        m, sig = self.model, self._STATE_SIGNATURE
+        expected = {"mj.state": (self.num_envs, mujoco.mj_stateSize(m, sig)), "env._qpos": (self.num_envs, m.nq),
+                    "env._sens": (self.num_envs, m.nsensordata), "env.episode_id": (self.num_envs,)}
+        for key, shape in expected.items():
+            if key not in state:
+                raise ValueError(f"env state lacks {key!r}: not a BatchedGraspEnv.state_dict()")
+            if tuple(np.shape(state[key])) != shape:
+                raise ValueError(f"env state {key!r} has shape {np.shape(state[key])}, this env needs {shape} "
+                                 f"(num_envs {self.num_envs}, the same scene): resume with the run's own config")
+        if not np.array_equal(state["env.resume_config_sha256"], self._resume_config_sha256()):
+            raise ValueError("env state was saved under other randomization / start_curriculum settings: resume "
+                             "with the checkpoint's configs/env.yaml, or start a new run")
+        for k in self._STATE_FIELDS:
+            getattr(self, k)[...] = state[f"env.{k}"]
+        self._rngs = [self._generator_from_array(a) for a in state["rng.pcg64"]]
+        self._fixed_object = [None if k < 0 else int(k) for k in state["env.fixed_object"]]
+        self._fixed_intent = [None if k < 0 else int(k) for k in state["env.fixed_intent"]]
+        self._training_env_steps = int(state["env.training_env_steps"][0])
+        for i, d in enumerate(self.datas):
+            mi = self.models[i]
+            if self._randomizer is not None:
+                from .randomization import PhysicsDraw
+
+                self._randomizer.apply(mi, PhysicsDraw(*(float(x) for x in self.physics_factors[i])))
+                mujoco.mj_setConst(mi, d)
+            mujoco.mj_setState(mi, d, np.asarray(state["mj.state"][i], dtype=np.float64), sig)
+            # Derived quantities of every body (sleeping ones are not recomputed by mj_step1), then
+            # the sleep arrays, then exactly what the env's last mj_step1 left behind.
+            mujoco.mj_forward(mi, d)
+            mujoco.mj_setState(mi, d, np.asarray(state["mj.state"][i], dtype=np.float64), sig)
+            for k in self._SLEEP_ARRAYS:
+                getattr(d, k)[:] = state[f"mj.{k}"][i]
+            for k, v in zip(self._SLEEP_COUNTS, state["mj.sleep_counts"][i]):
+                setattr(d, k, int(v))
+            mujoco.mj_step1(mi, d)
+            d.warning.number[:] = state["mj.warning_number"][i]
+            d.sensordata[:] = self._sens[i]
+            self._osc.gather(d, i, self._osc_buf)
+        self._has_reset = True
 
     # ------------------------------------------------------------------ internals
 
