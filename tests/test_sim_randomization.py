@@ -1,0 +1,299 @@
+"""Per-env domain randomization and the start-state curriculum of the grasp env (issue 15).
+
+Profile ``off`` is bit-identical to the env before randomization existed (a frozen rollout
+hash); a seed gives one randomized physics and one trajectory; every range is respected and
+covered over many resets; profiles fill their fields; the curriculum's pre-grasp starts are where
+they should be, at the scheduled share. Exact resume of the randomized env (``state_dict``) is in
+tests/test_train_grasp_resume.py, with the randomized checkpoint that loads in the nominal graph.
+"""
+
+import hashlib
+import math
+
+import numpy as np
+import pytest
+
+from tog_sim import constants as C
+from tog_sim.config import ConfigError, load_config, override
+from tog_sim.env import OBJECT_NOMINAL_YAW_RAD, BatchedGraspEnv, EnvConfig
+from tog_sim.objects import OBJECT_NAMES
+from tog_sim.randomization import PROFILES, RandomizationConfig, footprint_radius_m
+from tog_sim.robot import observation_from_measurements
+from tog_sim.scene import OBJECT_SLOTS_XY_M, TABLE_CENTER_XY_M, TABLE_HALF_SIZE_M, build_model
+
+OFF_ROLLOUT_SHA256 = "adf7bcb03a9d795995f17f97ebf0f62121311e69584244fd56f6367dcd35c407"
+"""sha256 of ``_rollout_sha256(EnvConfig(episode_s=1.0))``, computed with the env of commit 02784b1
+(before the robot-interface split and randomization) and unchanged since. If you change the nominal
+env on purpose (physics, observation, reward), recompute it and say so in the commit."""
+
+SCALE_FIELDS = ("object_mass_scale", "friction_scale", "finger_kp_scale", "finger_damping_scale", "arm_damping_scale")
+
+
+def _rollout_sha256(cfg: EnvConfig, n: int = 4, steps: int = 100) -> str:
+    """sha256 over the obs and rewards of a seeded random-action rollout (4 auto-resets per env)."""
+    env = BatchedGraspEnv(cfg, n, num_threads=2)
+    digest = hashlib.sha256()
+    digest.update(env.reset(np.arange(n) + 7).tobytes())
+    rng = np.random.default_rng(3)
+    for _ in range(steps):
+        out = env.step(rng.uniform(-1.0, 1.0, (n, env.action_dim)))
+        digest.update(out.obs.tobytes())
+        digest.update(np.asarray(out.reward).tobytes())
+    env.close()
+    return digest.hexdigest()
+
+
+def _robust(**changes) -> EnvConfig:
+    return override(EnvConfig(episode_s=0.4), {"randomization": {"profile": "robust", **changes}})
+
+
+def test_profile_off_is_bit_identical_to_the_env_before_randomization_and_shares_one_model():
+    plain = EnvConfig(episode_s=1.0)
+    off = load_config(EnvConfig, {"episode_s": 1.0, "randomization": {"profile": "off"}})
+    assert off == plain and not off.randomization.enabled
+    assert _rollout_sha256(plain) == OFF_ROLLOUT_SHA256
+    assert _rollout_sha256(off) == OFF_ROLLOUT_SHA256
+    env = BatchedGraspEnv(off, 3, num_threads=1)
+    assert all(m is env.model for m in env.models)  # one shared model: no copies without physics changes
+    noise_only = BatchedGraspEnv(override(off, {"randomization": {"profile": "custom", "observation_noise_std": 0.01}}),
+                                 2, num_threads=1)
+    assert all(m is noise_only.model for m in noise_only.models)
+    robust = BatchedGraspEnv(_robust(), 3, num_threads=1)
+    assert len({id(m) for m in robust.models}) == 3 and all(m is not robust.model for m in robust.models)
+
+
+def _physics_params(env: BatchedGraspEnv) -> dict[str, np.ndarray]:
+    return {name: np.stack([getattr(m, name).copy() for m in env.models]) for name in
+            ("body_mass", "body_inertia", "geom_friction", "actuator_gainprm", "actuator_biasprm", "dof_damping",
+             "body_subtreemass", "dof_invweight0")}
+
+
+def _randomized_run(seeds):
+    env = BatchedGraspEnv(_robust(), len(seeds), num_threads=2)
+    obs = [env.reset(np.asarray(seeds))]
+    factors, params = [env.physics_factors.copy()], [_physics_params(env)]
+    rng = np.random.default_rng(11)
+    for _ in range(14):  # across the auto-reset at step 10: a second draw
+        out = env.step(rng.uniform(-1.0, 1.0, (len(seeds), env.action_dim)))
+        obs.append(out.obs)
+        obs.append(out.reward[:, None].astype(np.float32))
+    factors.append(env.physics_factors.copy())
+    params.append(_physics_params(env))
+    env.close()
+    return np.concatenate(obs, axis=1), factors, params
+
+
+def test_the_same_seed_gives_the_same_randomized_physics_and_trajectory_another_seed_others():
+    obs_a, factors_a, params_a = _randomized_run([5, 6, 7])
+    obs_b, factors_b, params_b = _randomized_run([5, 6, 7])
+    np.testing.assert_array_equal(obs_a, obs_b)
+    for fa, fb, pa, pb in zip(factors_a, factors_b, params_a, params_b):
+        np.testing.assert_array_equal(fa, fb)
+        for name in pa:
+            np.testing.assert_array_equal(pa[name], pb[name], err_msg=name)
+    assert not np.array_equal(factors_a[0], factors_a[1])  # a new draw at the reset
+    obs_c, factors_c, params_c = _randomized_run([8, 6, 7])
+    assert not np.any(factors_c[0][0] == factors_a[0][0])  # env 0: every factor drawn anew
+    np.testing.assert_array_equal(factors_c[0][1:], factors_a[0][1:])  # envs 1, 2: their own streams
+    assert not np.array_equal(params_c[0]["body_mass"][0], params_a[0]["body_mass"][0])
+    assert not np.array_equal(obs_c[0], obs_a[0])
+
+
+def _yaw(quat: np.ndarray) -> np.ndarray:
+    return 2.0 * np.arctan2(quat[:, 3], quat[:, 0])
+
+
+def _wrap(angle: np.ndarray) -> np.ndarray:
+    return (angle + math.pi) % (2 * math.pi) - math.pi
+
+
+def _on_table(env: BatchedGraspEnv) -> None:
+    """Every object's footprint disc lies on the table top."""
+    for d in env.datas:
+        for k, name in enumerate(OBJECT_NAMES):
+            a = env.indices.object_q[k]
+            r = footprint_radius_m(name)
+            for axis in range(2):
+                lo = TABLE_CENTER_XY_M[axis] - TABLE_HALF_SIZE_M[axis] + r
+                hi = TABLE_CENTER_XY_M[axis] + TABLE_HALF_SIZE_M[axis] - r
+                assert lo - 1e-9 <= d.qpos[a + axis] <= hi + 1e-9, (name, axis, d.qpos[a + axis])
+
+
+def _object_object_contacts(env: BatchedGraspEnv) -> int:
+    ix, count = env.indices, 0
+    for d in env.datas:
+        g = d.contact.geom[: d.ncon]
+        count += int(((ix.geom_object[g[:, 0]] >= 0) & (ix.geom_object[g[:, 1]] >= 0)).any())
+    return count
+
+
+def test_every_range_is_respected_and_covered_over_200_episodes():
+    # Gaussian spawn noise off, so the target object's offsets are the uniform draws alone.
+    cfg = override(_robust(), {"object_position_noise_m": 0.0, "object_yaw_noise_rad": 0.0})
+    rand = cfg.randomization
+    env = BatchedGraspEnv(cfg, 8, num_threads=1)
+    nominal = build_model(cfg.physics)
+    ix = env.indices
+    obj_bodies = [nominal.body(o).id for o in OBJECT_NAMES]
+    obj_geoms = np.flatnonzero(ix.geom_object >= 0)
+    finger_act = [nominal.actuator(n).id for n in C.FINGER_ACTUATOR_NAMES]
+    finger_dof = [nominal.jnt_dofadr[nominal.joint(n).id] for n in C.FINGER_JOINT_NAMES]
+    arm_dof = [nominal.jnt_dofadr[nominal.joint(n).id] for n in C.ARM_JOINT_NAMES]
+    factors, offsets, yaws, arm_noise = [], [], [], []
+    for batch in range(25):
+        env.reset(np.arange(8) + 1000 * batch)
+        factors.append(env.physics_factors.copy())
+        for i, m in enumerate(env.models):
+            mass, friction, kp, kv, arm = env.physics_factors[i]
+            np.testing.assert_array_equal(m.body_mass[obj_bodies], nominal.body_mass[obj_bodies] * mass)
+            np.testing.assert_array_equal(m.body_inertia[obj_bodies], nominal.body_inertia[obj_bodies] * mass)
+            np.testing.assert_array_equal(m.geom_friction[obj_geoms, 0], nominal.geom_friction[obj_geoms, 0] * friction)
+            np.testing.assert_array_equal(m.actuator_gainprm[finger_act, 0], nominal.actuator_gainprm[finger_act, 0] * kp)
+            np.testing.assert_array_equal(m.actuator_biasprm[finger_act, 2], nominal.actuator_biasprm[finger_act, 2] * kv)
+            np.testing.assert_array_equal(m.dof_damping[finger_dof], nominal.dof_damping[finger_dof] * kv)
+            np.testing.assert_array_equal(m.dof_damping[arm_dof], nominal.dof_damping[arm_dof] * arm)
+        meas = env.measurements()
+        offsets.append(meas.object_pos[:, :2] - np.asarray(OBJECT_SLOTS_XY_M[0]))
+        nominal_yaw = np.array([OBJECT_NOMINAL_YAW_RAD[OBJECT_NAMES[k]] for k in env.object_index])
+        yaws.append(_wrap(_yaw(meas.object_quat) - nominal_yaw))
+        arm_noise.append(meas.arm_qpos - np.asarray(C.ARM_HOME_QPOS_RAD))
+        _on_table(env)
+        assert _object_object_contacts(env) == 0
+    factors = np.concatenate(factors)
+    assert factors.shape == (200, 5)
+    for k, name in enumerate(SCALE_FIELDS):
+        low, high = getattr(rand, name)
+        assert low <= factors[:, k].min() and factors[:, k].max() <= high, name
+        unit = (np.log(factors[:, k]) - math.log(low)) / (math.log(high) - math.log(low))  # log-uniform in [0, 1]
+        assert unit.min() < 0.05 and unit.max() > 0.95, (name, unit.min(), unit.max())
+    offsets, yaws, arm_noise = np.concatenate(offsets), np.concatenate(yaws), np.concatenate(arm_noise)
+    assert np.abs(offsets).max() <= rand.spawn_xy_range_m + 1e-9
+    assert (np.abs(offsets).max(axis=0) > 0.9 * rand.spawn_xy_range_m).all()
+    assert (offsets.min(axis=0) < -0.9 * rand.spawn_xy_range_m).all()
+    assert np.abs(yaws).max() <= rand.spawn_yaw_range_rad + 1e-9
+    assert yaws.min() < -0.9 * rand.spawn_yaw_range_rad and yaws.max() > 0.9 * rand.spawn_yaw_range_rad
+    assert arm_noise.min() >= -1e-12 and arm_noise.max() <= rand.arm_start_noise_rad + 1e-12
+    assert arm_noise.min() < 0.05 * rand.arm_start_noise_rad and arm_noise.max() > 0.95 * rand.arm_start_noise_rad
+
+
+def test_wide_spawn_ranges_stay_on_the_table_and_move_side_objects_aside():
+    wide = BatchedGraspEnv(_robust(spawn_xy_range_m=0.3), 8, num_threads=1)  # beyond the table: clipped
+    limits = wide._spawn_limits
+    reached = np.zeros((len(OBJECT_NAMES), 2))
+    for batch in range(12):
+        wide.reset(np.arange(8) + 500 * batch)
+        _on_table(wide)
+        offset = np.abs(wide.measurements().object_pos[:, :2] - np.asarray(OBJECT_SLOTS_XY_M[0]))
+        for k, o in zip(wide.object_index, offset):
+            assert (o <= limits[k] + 1e-9).all()
+            reached[k] = np.maximum(reached[k], o)
+    assert (reached >= 0.9 * np.minimum(limits, 0.3)).all(), reached  # the clip limits are reached
+    # Up to 0.2 m (wider than either profile), the side objects make room: no object starts touching another.
+    aside = BatchedGraspEnv(override(_robust(spawn_xy_range_m=0.2), {"object_position_noise_m": 0.0}), 8, num_threads=1)
+    moved = 0.0
+    for batch in range(12):
+        aside.reset(np.arange(8) + 700 * batch)
+        assert _object_object_contacts(aside) == 0
+        for i, d in enumerate(aside.datas):
+            for k in range(len(OBJECT_NAMES)):
+                if k != aside.object_index[i]:
+                    moved = max(moved, abs(d.qpos[aside.indices.object_q[k] + 1]) - 0.30)
+    assert moved > 0.05  # side objects were really moved outwards (by up to the target's shift)
+
+
+def test_observation_noise_has_its_std_and_never_reaches_the_measurements():
+    env = BatchedGraspEnv(_robust(), 8, num_threads=1)
+    obs = env.reset(np.arange(8))
+    cfg = env.config
+    clean = observation_from_measurements(env.measurements(), env.object_index, env.intent_index,
+                                          cfg.observe_object_category, cfg.observe_intent_target)
+    noise = (obs.astype(np.float64) - clean).reshape(-1)
+    assert abs(noise.std() - 0.002) < 0.0002 and abs(noise.mean()) < 0.0003
+    plain = BatchedGraspEnv(EnvConfig(episode_s=0.4), 8, num_threads=1)
+    obs = plain.reset(np.arange(8))
+    clean = observation_from_measurements(plain.measurements(), plain.object_index, plain.intent_index, True, True)
+    np.testing.assert_array_equal(obs, clean)
+
+
+def test_profiles_fill_their_fields_explicit_fields_win_and_bad_ranges_name_the_field():
+    for profile in ("paper", "robust"):
+        rand = load_config(EnvConfig, {"randomization": {"profile": profile}}).randomization
+        for name, value in PROFILES[profile].items():
+            assert getattr(rand, name) == value, (profile, name)
+        assert rand.enabled and rand.physics_randomized
+    mixed = load_config(EnvConfig, {"randomization": {"profile": "robust", "friction_scale": [0.8, 1.1],
+                                                      "spawn_xy_range_m": 0.05}}).randomization
+    assert mixed.friction_scale == (0.8, 1.1) and mixed.spawn_xy_range_m == 0.05
+    assert mixed.object_mass_scale == PROFILES["robust"]["object_mass_scale"]
+    custom = RandomizationConfig(profile="custom", observation_noise_std=0.01)
+    assert custom.enabled and not custom.physics_randomized and custom.object_mass_scale == (1.0, 1.0)
+    for field, value in (("object_mass_scale", [1.5, 1.0]), ("friction_scale", [0.0, 1.0]),
+                         ("arm_damping_scale", [-1.0, 2.0]), ("spawn_xy_range_m", -0.01),
+                         ("action_noise_std", -0.1)):
+        with pytest.raises(ConfigError, match=field):
+            load_config(EnvConfig, {"randomization": {"profile": "custom", field: value}})
+    with pytest.raises(ConfigError, match="randomization.profile: 'wild' is not one of 'off', 'paper', 'robust'"):
+        load_config(EnvConfig, {"randomization": {"profile": "wild"}})
+    with pytest.raises(ConfigError, match="unknown key"):
+        load_config(EnvConfig, {"randomization": {"mass_scale": [0.5, 2.0]}})
+
+
+def _curriculum(fraction: float, anneal: int = 0) -> EnvConfig:
+    return override(EnvConfig(episode_s=0.4), {"start_curriculum": {"pregrasp_fraction": fraction,
+                                                                     "anneal_env_steps": anneal}})
+
+
+def _replayed_goal(env: BatchedGraspEnv, i: int, target: np.ndarray) -> np.ndarray:
+    """The IK goal of env i's pre-grasp start, from the curriculum's documented stream of the episode seed."""
+    cur = env.config.start_curriculum
+    rng = np.random.default_rng([int(env._episode_seed[i]), 1])
+    rng.random()  # the share draw
+    rng.normal(0.0, cur.yaw_noise_rad)
+    return target + np.array([*rng.normal(0.0, cur.position_noise_m, 2), rng.uniform(*cur.height_range_m)])
+
+
+def test_curriculum_fraction_one_starts_at_the_pregrasp_pose_fraction_zero_never():
+    env = BatchedGraspEnv(_curriculum(1.0), 8, num_threads=1)
+    assert env.pregrasp_fraction == 1.0
+    starts = 0
+    for batch in range(5):
+        env.reset(np.arange(8) + 100 * batch)
+        meas = env.measurements()
+        for i, d in enumerate(env.datas):
+            hand_contact = (env.indices.geom_hand_part[d.contact.geom[: d.ncon]] >= 0).any()
+            assert not hand_contact
+            if env.pregrasp_start[i]:
+                starts += 1
+                goal = _replayed_goal(env, i, meas.target[i])
+                assert np.linalg.norm(meas.palm_pos[i] - goal) < 0.015
+                assert meas.palm_normal[i, 2] < -0.99  # palm down
+            else:  # IK failed or the hand would touch something: the nominal start
+                np.testing.assert_allclose(meas.arm_qpos[i], C.ARM_HOME_QPOS_RAD, atol=1e-12)
+    assert starts >= 36, starts  # 40 episodes; IK rarely fails (measured 39 of 40)
+    never = BatchedGraspEnv(_curriculum(0.0), 8, num_threads=1)
+    for batch in range(3):
+        never.reset(np.arange(8) + 100 * batch)
+        assert not never.pregrasp_start.any()
+        np.testing.assert_allclose(never.measurements().arm_qpos, np.tile(C.ARM_HOME_QPOS_RAD, (8, 1)), atol=1e-12)
+
+
+def test_the_annealed_share_follows_fraction_at_and_training_progress():
+    env = BatchedGraspEnv(_curriculum(0.8, anneal=1000), 8, num_threads=1)
+    cur = env.config.start_curriculum
+    env.set_training_progress(500)
+    assert env.pregrasp_fraction == cur.fraction_at(500) == pytest.approx(0.4)
+    started = []
+    for batch in range(25):
+        env.reset(np.arange(8) + 10_000 + 100 * batch)
+        started.append(env.pregrasp_start.copy())
+    share = np.mean(started)
+    assert abs(share - 0.4) < 0.1, share  # 200 episodes: binomial std 0.035, minus rare IK failures
+    env.step(np.zeros((8, env.action_dim)))  # every env step counts towards the schedule
+    assert env.pregrasp_fraction == pytest.approx(cur.fraction_at(508))
+    env.set_training_progress(1000)
+    assert env.pregrasp_fraction == 0.0
+    for batch in range(3):
+        env.reset(np.arange(8) + 100 * batch)
+        assert not env.pregrasp_start.any()
+    constant = _curriculum(0.3).start_curriculum
+    assert constant.fraction_at(0) == constant.fraction_at(10**9) == 0.3
