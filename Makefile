@@ -13,7 +13,7 @@ ENV := source $(CURDIR)/scripts/env.sh
 WS_INPUTS := $(shell find $(WS)/src $(CURDIR)/compat -name package.xml -o -name setup.py -o -name setup.cfg \
 	-o -name CMakeLists.txt -o -name '*.msg' -o -name '*.srv' -o -name '*.action' | sort)
 
-.PHONY: help setup venv build test lint demo clean render synergy train eval ship experiments bench-sim bench-train bench-decode bench-graph bench-discovery
+.PHONY: help setup venv build test lint demo clean render synergy train eval eval-robust ship experiments bench-sim bench-train bench-decode bench-graph bench-discovery
 
 help:
 	@echo "make setup   venv (pinned requirements.txt), wheel CMake fix, ros2 shim, colcon build"
@@ -24,9 +24,10 @@ help:
 	@echo "make synergy the human-grasp pipeline: synthetic grasps, retargeting, targets, VAE/PCA artifacts"
 	@echo "make train   train the shipped policy's config (CONFIG=..., RUN=runs/<name>; resumes)"
 	@echo "make eval    evaluate a checkpoint (CHECKPOINT=DIR TRIALS=6000 SEED=0; OUT=DIR, default runs/eval/<name>-<seed>-<trials>)"
+	@echo "make eval-robust  a checkpoint under the named robustness conditions (CHECKPOINT=DIR TRIALS=600 SEED=0: trials per condition; OUT=DIR)"
 	@echo "make ship    evaluate RUN's validation-chosen best/ (TRIALS) and install it as the shipped policy"
 	@echo "make experiments  the paper's experiments: train missing arms (resumable), evaluate, docs/results.md (ARMS=...)"
-	@echo "make bench-sim / bench-train / bench-decode / bench-graph / bench-discovery   benchmarks (print JSON last)"
+	@echo "make bench-sim / bench-train / bench-decode / bench-graph / bench-discovery   benchmarks (print JSON last; bench-sim RANDOMIZATION=robust)"
 	@echo "make clean   remove the venv and the workspace build"
 
 setup: $(VENV)/.tog-installed $(VENV)/.tog-cmake-fixed $(VENV)/bin/ros2 $(WS)/install/.tog-built $(VENV)/.tog-osmesa $(VENV)/.tog-xvfb
@@ -104,6 +105,10 @@ train: setup
 eval: setup
 	$(ENV) && python -m training.evaluate --checkpoint $(CHECKPOINT) --trials $(TRIALS) --seed $(SEED) $(if $(OUT),--out-dir $(OUT),)
 
+eval-robust: TRIALS = 600
+eval-robust: setup
+	$(ENV) && python -m training.robust --checkpoint $(CHECKPOINT) --trials $(TRIALS) --seed $(SEED) $(if $(OUT),--out-dir $(OUT),)
+
 ship: setup
 	$(ENV) && python -m training.export --checkpoint $(RUN)/best --out $(CHECKPOINT) --evaluate $(TRIALS) --seed $(SEED)
 
@@ -111,7 +116,7 @@ experiments: setup
 	$(ENV) && python -m training.experiments $(if $(ARMS),--arms $(ARMS),)
 
 bench-sim: setup
-	$(ENV) && python benchmarks/bench_sim.py
+	$(ENV) && python benchmarks/bench_sim.py $(if $(RANDOMIZATION),--randomization $(RANDOMIZATION),)
 
 bench-train: setup
 	$(ENV) && python benchmarks/bench_train.py

@@ -1,12 +1,14 @@
 """Simulation throughput of the batched grasp env against plain mj_step on the same model.
 
     python benchmarks/bench_sim.py [--num-envs 256] [--threads 2] [--steps 25] [--repeats 5] [--compare]
+                                   [--randomization off|paper|robust]
 
 Measures, in one run and on the same model and envs:
 - env: BatchedGraspEnv.step (OSC, hand decoding, physics substeps, observation, reward,
   auto-reset) driven by the scripted grasp, so hand-object contacts are exercised; the
   policy's own time is not counted;
-- bound: plain ``mj_step(nstep=substeps)`` on the same 256 MjData, split over the same number
+- bound: plain ``mj_step(nstep=substeps)`` on the same 256 MjData, each with its env's own model
+  (one shared model, or per-env copies when physics is randomized), split over the same number
   of threads (mj_step releases the GIL), from the same states;
 - cpu_share_*: process CPU seconds / (wall seconds x threads) during each measurement; well
   below 1 means the cores were busy with other work and the wall-clock figures are low;
@@ -16,6 +18,11 @@ and runs the scripted-grasp acceptance check at exactly the same physics setting
 faster but unstable setting cannot pass. ratio_to_bound is the median of the per-repeat
 ratios (env and bound timed back to back), which is robust to load that changes between repeats. Prints human-readable lines, then one JSON object
 as the last line. Figures are medians over ``--repeats``.
+
+``--randomization PROFILE`` (default off) runs the env with that domain-randomization profile
+(``tog_sim.randomization``: per-env model copies, physics redrawn and ``mj_setConst`` at every
+auto-reset, observation and action noise), so its cost shows in the env rate; the scripted-grasp
+check then runs under the same profile. The JSON names the profile (``randomization``).
 """
 
 from __future__ import annotations
@@ -37,6 +44,7 @@ sys.path.insert(0, str(REPO / "ros2_ws" / "src" / "tog_sim"))
 from tog_sim.config import override  # noqa: E402
 from tog_sim.env import BatchedGraspEnv, EnvConfig  # noqa: E402
 from tog_sim.objects import OBJECT_NAMES  # noqa: E402
+from tog_sim.randomization import PROFILES  # noqa: E402
 from tog_sim.scripted import ScriptedGrasp, acceptance_check  # noqa: E402
 
 
@@ -52,14 +60,14 @@ def measure_env(env: BatchedGraspEnv, policy: ScriptedGrasp, obs: np.ndarray, st
     return spent, cpu, obs
 
 
-def measure_bound(model: mujoco.MjModel, datas: list, substeps: int, steps: int, threads: int) -> float:
-    """Wall seconds of plain mj_step(nstep=substeps) on every data, ``steps`` times, on threads."""
+def measure_bound(models: list, datas: list, substeps: int, steps: int, threads: int) -> float:
+    """Wall seconds of plain mj_step(nstep=substeps) on every data (with models[i]), ``steps`` times, on threads."""
     chunks = np.array_split(np.arange(len(datas)), threads)
 
     def run(rows):
         for _ in range(steps):
             for i in rows:
-                mujoco.mj_step(model, datas[i], nstep=substeps)
+                mujoco.mj_step(models[i], datas[i], nstep=substeps)
 
     start, start_cpu = time.perf_counter(), time.process_time()
     with ThreadPoolExecutor(threads) as pool:
@@ -85,7 +93,7 @@ def measure(cfg: EnvConfig, num_envs: int, threads: int, steps: int, repeats: in
             c = mujoco.MjData(env.model)
             mujoco.mj_copyData(c, env.model, d)
             copies.append(c)
-        bound_s, bound_cpu = measure_bound(env.model, copies, cfg.substeps, steps, threads)
+        bound_s, bound_cpu = measure_bound(env.models, copies, cfg.substeps, steps, threads)
         bound_rates.append(num_envs * steps * control_dt / bound_s)
         bound_util.append(bound_cpu / (bound_s * threads))
         bound_cpu_rates.append(num_envs * steps * control_dt / bound_cpu)
@@ -94,6 +102,7 @@ def measure(cfg: EnvConfig, num_envs: int, threads: int, steps: int, repeats: in
     stability = acceptance_check(cfg)
     p = cfg.physics
     return {
+        "randomization": cfg.randomization.profile,
         "num_envs": num_envs,
         "threads": threads,
         "control_hz": cfg.control_hz,
@@ -151,11 +160,14 @@ def main(argv: list[str] | None = None) -> dict:
     parser.add_argument("--repeats", type=int, default=5, help="env and bound are timed alternately, medians reported")
     parser.add_argument("--warmup-steps", type=int, default=50, help="steps before timing (reach the grasp)")
     parser.add_argument("--compare", action="store_true", help="first compare the physics settings in COMPARE_SETTINGS")
+    parser.add_argument("--randomization", default="off", choices=list(PROFILES),
+                        help="domain-randomization profile of the env (tog_sim.randomization; default off)")
     args = parser.parse_args(argv)
+    base = override(EnvConfig(), {"randomization": {"profile": args.randomization}})
 
     if args.compare:
         for name, changes in COMPARE_SETTINGS.items():
-            cfg = override(EnvConfig(), {"control_hz": 25.0, **changes})
+            cfg = override(base, {"control_hz": 25.0, **changes})
             r = measure(cfg, args.num_envs, args.threads, args.steps, args.repeats, args.warmup_steps)
             print(
                 f"compare {name:>18s}: env {r['sim_seconds_per_wall_second']:6.1f} sim-s/s, bound "
@@ -164,9 +176,9 @@ def main(argv: list[str] | None = None) -> dict:
                 f"{sum(r['scripted_grasp'].values())}/6, max penetration {r['scripted_grasp_max_penetration_mm']:.2f} mm",
                 flush=True,
             )
-    result = measure(EnvConfig(), args.num_envs, args.threads, args.steps, args.repeats, args.warmup_steps)
+    result = measure(base, args.num_envs, args.threads, args.steps, args.repeats, args.warmup_steps)
     print(
-        f"env {result['sim_seconds_per_wall_second']} sim-s/s ({result['env_steps_per_s']} env-steps/s), bound "
+        f"randomization {result['randomization']}: env {result['sim_seconds_per_wall_second']} sim-s/s ({result['env_steps_per_s']} env-steps/s), bound "
         f"{result['bound_sim_seconds_per_wall_second']} sim-s/s, ratio {result['ratio_to_bound']}"
     )
     for key, ok in result["scripted_grasp"].items():
