@@ -13,6 +13,7 @@ import contextlib
 import json
 import re
 import struct
+import subprocess
 import time
 
 import numpy as np
@@ -266,3 +267,13 @@ def test_a_late_client_gets_the_latched_topics_and_the_scene(served):
                    what="the scene and the latched topics on a late subscription")
     finally:
         client.close()
+
+
+def test_bad_parameters_are_refused_with_the_reason():
+    env = ros_env(fresh_domain_id())
+    for args, message in ((["-p", "topics:=['/nope']"], "unknown topics /nope; valid: /clock"),
+                          (["-p", "port:=70000"], "port must be in 0..65535")):
+        result = subprocess.run(["ros2", "run", "tog_sim", "foxglove", "--ros-args", *args], capture_output=True,
+                                text=True, timeout=60, env=env)
+        assert result.returncode == 1 and message in result.stderr, result.stderr
+        assert "Traceback" not in result.stderr
