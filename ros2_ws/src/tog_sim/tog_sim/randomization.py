@@ -24,7 +24,11 @@ objects are moved outwards where the target object would reach into their slot.
 Profiles: ``profile: off`` (default: nothing randomized, the env is bit-identical to an env
 without this config), ``paper`` (the paper authors' ranges, ``cfg/task/TaskGraspMulti.yaml``
 in el-cangrejo/IsaacGymEnvs) and ``robust`` (covers every condition of ``make eval-robust``).
-A profile fills every field left at its nominal value; fields set explicitly win.
+A profile fills every field left at its nominal value; fields set explicitly to another value win.
+So a field cannot be turned back to nominal under a profile (``profile: robust,
+observation_noise_std: 0`` still gets the profile's 0.002): list the fields you want under
+``profile: custom`` instead. (Merging configs with ``tog_sim.config.override`` relies on this:
+a resolved config's nominal fields must not block a new profile.)
 """
 
 from __future__ import annotations
