@@ -1,11 +1,24 @@
 """Test setup shared by the whole suite.
 
-The ROS-free core is importable straight from the source tree, so core tests run with or
-without a colcon build; ROS tests need the sourced workspace (see scripts/env.sh).
+The ROS-free core is importable straight from the source tree; ROS tests need the sourced
+workspace (see scripts/env.sh).
+
+A skip is a failure: a test that cannot run here (a broken ``tog_msgs`` build, a missing tool)
+must not let the suite pass. The only skips allowed are the ones in ``ALLOWED_SKIPS`` below,
+each with its reason, and the run lists them by name at the end. ``TOG_ALLOW_SKIPS=1`` turns
+the policy off for a quick local run without the workspace (never set by ``make test``).
+
+After the run, no ``MUJOCO_LOG.TXT`` may have appeared in the checkout: MuJoCo's warnings go
+through Python logging (tog_sim.mujoco_log), and a file there means a process bypassed it.
 """
 
+from __future__ import annotations
+
+import os
 import sys
 from pathlib import Path
+
+import pytest
 
 REPO = Path(__file__).resolve().parents[1]
 for src in ("tog_sim", "tog_synergy", "tog_policy"):
@@ -14,3 +27,74 @@ for src in ("tog_sim", "tog_synergy", "tog_policy"):
         sys.path.insert(0, path)
 if str(REPO) not in sys.path:
     sys.path.insert(0, str(REPO))
+
+# node id ("tests/test_x.py::test_name") -> why skipping it here is right. Keep it short.
+ALLOWED_SKIPS: dict[str, str] = {}
+
+SKIPS_ALLOWED_EVERYWHERE = os.environ.get("TOG_ALLOW_SKIPS") == "1"
+MUJOCO_LOG = "MUJOCO_LOG.TXT"
+
+
+def _node_id(nodeid: str) -> str:
+    """The node id without parametrization brackets, as written in ALLOWED_SKIPS."""
+    return nodeid.split("[", 1)[0]
+
+
+def _skip_reason(longrepr) -> str:
+    if isinstance(longrepr, tuple) and len(longrepr) == 3:
+        return str(longrepr[2])
+    return str(longrepr)
+
+
+def _fail_skip(report, where: str) -> None:
+    reason = _skip_reason(report.longrepr)
+    report.outcome = "failed"
+    report.longrepr = (f"{where} skipped ({reason}), and a skip fails this suite: fix the cause, or put "
+                       f"{_node_id(report.nodeid)!r} in ALLOWED_SKIPS (tests/conftest.py) with the reason")
+
+
+@pytest.hookimpl(hookwrapper=True)
+def pytest_runtest_makereport(item, call):
+    """Turn a skip of a test that is not on the allow-list into a failure (xfail stays xfail)."""
+    outcome = yield
+    report = outcome.get_result()
+    if (report.skipped and not hasattr(report, "wasxfail") and not SKIPS_ALLOWED_EVERYWHERE
+            and _node_id(report.nodeid) not in ALLOWED_SKIPS):
+        _fail_skip(report, "test")
+
+
+@pytest.hookimpl(hookwrapper=True)
+def pytest_make_collect_report(collector):
+    """A whole module skipped at import (importorskip, allow_module_level) fails the same way."""
+    outcome = yield
+    report = outcome.get_result()
+    if report.skipped and not SKIPS_ALLOWED_EVERYWHERE and _node_id(report.nodeid) not in ALLOWED_SKIPS:
+        _fail_skip(report, "module")
+
+
+def _mujoco_log_size() -> int:
+    log = REPO / MUJOCO_LOG
+    return log.stat().st_size if log.exists() else -1
+
+
+def pytest_sessionstart(session):
+    session.config._tog_mujoco_log_size = _mujoco_log_size()
+
+
+def pytest_terminal_summary(terminalreporter, exitstatus, config):
+    """Name the allow-listed skips that happened; fail the run if a MUJOCO_LOG.TXT appeared."""
+    skipped = [r for r in terminalreporter.stats.get("skipped", []) if not hasattr(r, "wasxfail")]
+    allowed = sorted({_node_id(r.nodeid) for r in skipped if _node_id(r.nodeid) in ALLOWED_SKIPS})
+    terminalreporter.write_line(f"tog: {len(allowed)} allow-listed skip(s)"
+                                + "".join(f"\n  {n}: {ALLOWED_SKIPS[n]}" for n in allowed))
+    if SKIPS_ALLOWED_EVERYWHERE:
+        terminalreporter.write_line("tog: TOG_ALLOW_SKIPS=1: skips were not counted as failures")
+
+
+def pytest_sessionfinish(session, exitstatus):
+    """A MUJOCO_LOG.TXT in the checkout that appeared (or grew) during the run fails the run."""
+    if _mujoco_log_size() > getattr(session.config, "_tog_mujoco_log_size", -1):
+        session.config.get_terminal_writer().line(
+            f"tog: {REPO / MUJOCO_LOG} appeared or grew during the run: a process wrote MuJoCo's warnings to a "
+            "file instead of logging them (tog_sim.mujoco_log); the run fails", red=True)
+        session.exitstatus = pytest.ExitCode.TESTS_FAILED

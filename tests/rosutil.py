@@ -1,14 +1,14 @@
 """Helpers for tests that run real ROS 2 processes over Fast DDS on localhost.
 
-One deadline helper (``wait_until``) instead of copied wait loops, a fresh ``ROS_DOMAIN_ID``
-per use so concurrent test runs cannot hear each other, and ``Process``: a child process
+One deadline helper (``wait_until``) instead of copied wait loops, a ``ROS_DOMAIN_ID`` per use
+that no concurrent test run holds (a lock file per id), and ``Process``: a child process
 started with the test's ROS environment that is always stopped (SIGINT, then SIGKILL).
 """
 
 from __future__ import annotations
 
+import fcntl
 import os
-import random
 import signal
 import subprocess
 import sys
@@ -21,18 +21,51 @@ REPO = Path(__file__).resolve().parents[1]
 
 
 def ros_available() -> bool:
-    """True when the sourced workspace provides rclpy and tog_msgs (``make test`` does this)."""
+    """True when the sourced workspace provides rclpy and tog_msgs (``make test`` does this).
+
+    A failed import is an error, not a reason to skip: it raises ImportError with the cause, so
+    a broken ``tog_msgs`` build fails the suite. Only with ``TOG_ALLOW_SKIPS=1`` (a quick local
+    run without the workspace, see tests/conftest.py) does it return False instead.
+    """
     try:
         import rclpy  # noqa: F401
         import tog_msgs.msg  # noqa: F401
-    except ImportError:
-        return False
+    except ImportError as exc:
+        if os.environ.get("TOG_ALLOW_SKIPS") == "1":
+            return False
+        raise ImportError(f"the ROS tests need rclpy and tog_msgs from the sourced workspace "
+                          f"(source scripts/env.sh; make setup rebuilds it): {exc!r}") from exc
     return True
 
 
+DOMAIN_IDS = range(1, 101)  # 0 is ROS's default (other software); above ~101 Fast DDS ports clash
+DOMAIN_LOCK_DIR = Path("/tmp/tog_ros_domain_locks")
+_held_domains: dict[int, int] = {}  # domain id -> open lock file descriptor, held until exit
+_next_domain = [0]
+
+
 def fresh_domain_id() -> int:
-    """A ROS_DOMAIN_ID in 1..100 unlikely to collide with another concurrent test run."""
-    return random.SystemRandom().randint(1, 100)
+    """A ROS_DOMAIN_ID in 1..100 that no other process holds, locked by this process until it exits.
+
+    Each id has a lock file under /tmp; ``flock`` on it is released by the kernel when the holder
+    dies, so a crashed run frees its ids. Ids go round-robin, so this process reuses one of its
+    own ids (an earlier test's, whose processes are stopped) only after it has gone through all.
+    """
+    DOMAIN_LOCK_DIR.mkdir(mode=0o777, exist_ok=True)
+    for offset in range(len(DOMAIN_IDS)):
+        domain = DOMAIN_IDS[(_next_domain[0] + offset) % len(DOMAIN_IDS)]
+        if domain not in _held_domains:
+            fd = os.open(DOMAIN_LOCK_DIR / f"{domain}.lock", os.O_CREAT | os.O_RDWR, 0o666)
+            try:
+                fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+            except BlockingIOError:
+                os.close(fd)
+                continue
+            _held_domains[domain] = fd
+        _next_domain[0] = (DOMAIN_IDS.index(domain) + 1) % len(DOMAIN_IDS)
+        return domain
+    raise RuntimeError(f"every ROS domain id in {DOMAIN_IDS.start}..{DOMAIN_IDS.stop - 1} is held by another "
+                       f"test run (lock files in {DOMAIN_LOCK_DIR}); wait for them to finish")
 
 
 def ros_env(domain_id: int, **extra: str) -> dict[str, str]:

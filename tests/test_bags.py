@@ -79,11 +79,17 @@ def test_unwritable_and_full_directories_are_refused(tmp_path):
     target = tmp_path / "ro"
     target.mkdir()
     target.chmod(0o500)
+    mounted = False
     try:
-        if os.geteuid() != 0:  # root writes anywhere; the free-space check still applies
-            with pytest.raises(bags.BagError, match="not writable"):
-                bags.check_writable(target)
+        if os.geteuid() == 0:  # root writes through mode bits, not through a read-only mount
+            subprocess.run(["mount", "--bind", str(target), str(target)], check=True, timeout=30)
+            mounted = True
+            subprocess.run(["mount", "-o", "remount,ro,bind", str(target)], check=True, timeout=30)
+        with pytest.raises(bags.BagError, match="not writable"):
+            bags.check_writable(target)
     finally:
+        if mounted:
+            subprocess.run(["umount", str(target)], check=True, timeout=30)
         target.chmod(0o700)
     with pytest.raises(bags.BagError, match="MiB free"):
         bags.check_writable(tmp_path, min_free_bytes=2**62)
@@ -107,7 +113,7 @@ def test_writer_killed_before_close_leaves_an_incomplete_but_readable_bag(store,
             w.write("/joint_states", i, store.serialize_cdr(msg, "sensor_msgs/msg/JointState"))
         os.kill(os.getpid(), signal.SIGKILL)
     """)
-    proc = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True)
+    proc = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True, timeout=120)
     assert proc.returncode == -signal.SIGKILL, proc.stderr
     got = bags.read_mcap(tmp_path / "killed")
     assert not got.complete and got.error
