@@ -83,7 +83,7 @@ def test_shim_is_not_installed_where_ros2cli_exists(tmp_path: Path):
     (venv / "bin" / "python").symlink_to(sys.executable)
     env = dict(os.environ, PYTHONPATH=str(tmp_path / "site"))
     out = subprocess.run(["bash", str(REPO / "scripts" / "install_ros2_shim.sh"), str(venv)],
-                         capture_output=True, text=True, env=env, check=True)
+                         capture_output=True, text=True, env=env, check=True, timeout=60)
     assert "ros2cli is importable" in out.stdout
     assert not (venv / "bin" / "ros2").exists()
 
@@ -98,6 +98,6 @@ def test_shim_is_not_installed_over_another_ros2_on_path(tmp_path: Path):
     (venv / "bin" / "python").symlink_to(sys.executable)
     env = dict(os.environ, PATH=f"{other.parent}:{os.environ['PATH']}")
     out = subprocess.run(["bash", str(REPO / "scripts" / "install_ros2_shim.sh"), str(venv)],
-                         capture_output=True, text=True, env=env, check=True)
+                         capture_output=True, text=True, env=env, check=True, timeout=60)
     assert f"a ros2 command exists at {other}" in out.stdout
     assert not (venv / "bin" / "ros2").exists()

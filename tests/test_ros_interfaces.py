@@ -2,8 +2,6 @@
 
 from __future__ import annotations
 
-import os
-
 import pytest
 from rosutil import REPO, fresh_domain_id, python_process, ros_available, ros_env, wait_until
 
@@ -17,16 +15,18 @@ def ros():
 
     domain = fresh_domain_id()
     env = ros_env(domain)
-    os.environ["ROS_DOMAIN_ID"] = str(domain)
-    os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
-    peer = python_process(REPO / "tests" / "ros_echo_peer.py", env=env)
-    peer.wait_for_line("READY")
-    rclpy.init()
-    node = rclpy.create_node("tog_interface_test")
-    yield node
-    node.destroy_node()
-    rclpy.try_shutdown()
-    assert peer.stop() == 0, peer.output
+    with pytest.MonkeyPatch.context() as patch, python_process(REPO / "tests" / "ros_echo_peer.py", env=env) as peer:
+        patch.setenv("ROS_DOMAIN_ID", str(domain))
+        patch.setenv("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
+        peer.wait_for_line("READY")
+        rclpy.init()
+        node = rclpy.create_node("tog_interface_test")
+        try:
+            yield node
+        finally:
+            node.destroy_node()
+            rclpy.try_shutdown()
+        assert peer.stop() == 0, peer.output
 
 
 def spin(node):

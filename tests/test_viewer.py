@@ -75,7 +75,7 @@ def xvfb():
     display.close()
 
 
-def test_the_viewer_shows_the_robot_and_leaves_the_physics_alone(xvfb):
+def test_the_viewer_shows_the_robot_and_leaves_the_physics_alone(xvfb, monkeypatch):
     """bringup --viewer: screenshots at the episode start (twice) and after two scripted grasps;
     the graph's joint states in those episodes equal the trainer's env's (viewer or not)."""
     from graphutil import Probe, start_episode
@@ -85,7 +85,8 @@ def test_the_viewer_shows_the_robot_and_leaves_the_physics_alone(xvfb):
 
     domain = fresh_domain_id()
     env = ros_env(domain, DISPLAY=xvfb.display)
-    os.environ.update(ROS_DOMAIN_ID=str(domain), ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST")
+    monkeypatch.setenv("ROS_DOMAIN_ID", str(domain))
+    monkeypatch.setenv("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
     bringup = Process(["ros2", "run", "tog_bringup", "bringup", "--viewer", "-p", "sim:viewer_hz:=10.0"], env=env)
     probe = Probe()
     try:

@@ -59,7 +59,7 @@ def test_core_imports_without_rclpy():
 
     code = ("import sys; import tog_sim.config, tog_sim.constants, tog_sim.objects; "
             "assert 'rclpy' not in sys.modules, 'rclpy imported by the core'")
-    subprocess.run([sys.executable, "-c", code], check=True)
+    subprocess.run([sys.executable, "-c", code], check=True, timeout=60)
 
 
 def test_bringup_declares_every_package_it_starts():
