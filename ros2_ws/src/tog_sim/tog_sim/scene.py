@@ -31,6 +31,7 @@ import mujoco
 import numpy as np
 
 from . import constants as C
+from . import mujoco_log  # noqa: F401  (installs the handler: MuJoCo's warnings to logging, not a file)
 from .objects import OBJECT_NAMES, OBJECTS, ObjectModel
 
 MODEL_DIR = Path(__file__).resolve().parent / "model"
