@@ -152,23 +152,9 @@ def _cycles() -> list[list[str]]:
     return out
 
 
-KNOWN_CYCLES = {
-    ("tog_sim.env", "tog_sim.scripted"): "issue 14 item 1: the env split (the scripted grasp asks the env for "
-                                         "the grasp parts, the env's oracle asks the script)",
-}
-"""Cycles being removed by issue 14's refactor, each with where it goes. Each one is an xfail
-test below (strict: once it is gone the test XPASSes, fails, and its entry must go)."""
-
-
 def test_no_import_cycles_among_our_modules():
-    cycles = [c for c in _cycles() if tuple(c) not in KNOWN_CYCLES]
+    cycles = _cycles()
     assert not cycles, "modules that import each other: " + "; ".join(" <-> ".join(c) for c in cycles)
-
-
-@pytest.mark.parametrize("cycle", sorted(KNOWN_CYCLES))
-def test_known_cycle_is_gone(cycle, request):
-    request.applymarker(pytest.mark.xfail(strict=True, reason=KNOWN_CYCLES[cycle]))
-    assert list(cycle) not in _cycles(), f"{' <-> '.join(cycle)} still import each other: {KNOWN_CYCLES[cycle]}"
 
 
 def test_the_cycle_finder_finds_a_cycle():

@@ -45,6 +45,7 @@ from . import constants as C
 from .action_map import ActionMap
 from .curriculum import StartCurriculumConfig
 from .decoders import OPEN_HAND_RAD, LinearStandInDecoder
+from .grasp_geometry import INTENT_PART_AXIS_OBJ, palm_down_rotation
 from .ik import solve_palm_pose
 from .objects import OBJECT_NAMES, get_object
 from .observation import observation_layout, quat_to_matrix_batch, target_world
@@ -669,14 +670,12 @@ class BatchedGraspEnv:
         """Put env i's arm at a pre-grasp pose above the intent's target by IK (objects placed,
         hand open). Returns False (arm back at home) if IK does not converge or the hand would
         start in contact with anything."""
-        from .scripted import PART_GRASPS, palm_down_rotation
-
         cur, ix = self.config.start_curriculum, self.indices
         m, d = self.models[i], self.datas[i]
         a = ix.object_q[obj]
         obj_pos, obj_quat = d.qpos[a:a + 3].copy(), d.qpos[a + 3:a + 7].copy()
         target = target_world(obj_pos[None], obj_quat[None], self.targets[obj, intent][None])[0]
-        axis = np.asarray(PART_GRASPS[(OBJECT_NAMES[obj], C.INTENTS[intent])].part_axis_obj, dtype=float)
+        axis = np.asarray(INTENT_PART_AXIS_OBJ[(OBJECT_NAMES[obj], C.INTENTS[intent])], dtype=float)
         goal_rot = palm_down_rotation(quat_to_matrix_batch(obj_quat[None]), axis[None])[0]
         yaw = rng.normal(0.0, cur.yaw_noise_rad)
         c, s = math.cos(yaw), math.sin(yaw)

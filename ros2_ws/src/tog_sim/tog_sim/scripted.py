@@ -22,6 +22,7 @@ import numpy as np
 
 from .constants import INTENTS
 from .decoders import FINGER_LOWER_RAD, FINGER_UPPER_RAD, OPEN_HAND_RAD
+from .grasp_geometry import INTENT_PART_AXIS_OBJ, palm_down_rotation
 from .objects import OBJECT_NAMES
 from .observation import quat_to_matrix_batch, target_world
 from .osc import rotation_error_axis_angle
@@ -57,12 +58,16 @@ _HOOK_FLAT = _posture((0.785, 0.0, 0.0, 0.0), (0.0, 1.57, 0.3))
 _HOOKED_FLAT = _posture((0.785, 0.0, 1.0, 0.4), (1.2, 1.57, 0.6))
 
 PART_GRASPS: dict[tuple[str, str], PartGrasp] = {
-    ("hammer", "use"): PartGrasp((0.0, 1.0, 0.0), 0.0, 0.0, -0.008, _HOOK, _HOOKED),
-    ("hammer", "handoff"): PartGrasp((1.0, 0.0, 0.0), 0.0, -0.02, -0.008, _POWER_SOFT, _POWER_SOFT),
-    ("flashlight", "use"): PartGrasp((0.0, 1.0, 0.0), 0.0, -0.01, -0.008, _POWER, _POWER),
-    ("flashlight", "handoff"): PartGrasp((0.0, 1.0, 0.0), 0.0, -0.01, -0.008, _POWER, _POWER),
-    ("light_bulb", "use"): PartGrasp((0.0, 1.0, 0.0), 0.0, -0.02, -0.008, _POWER_SOFT, _POWER_SOFT),
-    ("light_bulb", "handoff"): PartGrasp((0.0, 1.0, 0.0), 0.0, 0.0, -0.012, _POWER, _POWER),
+    ("hammer", "use"): PartGrasp(INTENT_PART_AXIS_OBJ[("hammer", "use")], 0.0, 0.0, -0.008, _HOOK, _HOOKED),
+    ("hammer", "handoff"): PartGrasp(INTENT_PART_AXIS_OBJ[("hammer", "handoff")], 0.0, -0.02, -0.008,
+                                     _POWER_SOFT, _POWER_SOFT),
+    ("flashlight", "use"): PartGrasp(INTENT_PART_AXIS_OBJ[("flashlight", "use")], 0.0, -0.01, -0.008, _POWER, _POWER),
+    ("flashlight", "handoff"): PartGrasp(INTENT_PART_AXIS_OBJ[("flashlight", "handoff")], 0.0, -0.01, -0.008,
+                                         _POWER, _POWER),
+    ("light_bulb", "use"): PartGrasp(INTENT_PART_AXIS_OBJ[("light_bulb", "use")], 0.0, -0.02, -0.008,
+                                     _POWER_SOFT, _POWER_SOFT),
+    ("light_bulb", "handoff"): PartGrasp(INTENT_PART_AXIS_OBJ[("light_bulb", "handoff")], 0.0, 0.0, -0.012,
+                                         _POWER, _POWER),
 }
 """Per (object, intent) grasp parameters, chosen by a sweep in this env (offsets along the
 fingers -0.01..0.01 m, across -0.02..0.02 m, height -0.012..-0.004 m, four postures): each
@@ -82,21 +87,6 @@ class ScriptTiming:
     close_until_s: float = 2.4
     approach_height_m: float = 0.08
     lift_m: float = 0.32
-
-
-def palm_down_rotation(object_rot: np.ndarray, part_axis_obj: np.ndarray) -> np.ndarray:
-    """Palm-site orientations (N, 3, 3) for grasping a part from above: palm normal (+z) along
-    world -z, the palm's y axis along the part's long axis (``part_axis_obj`` (N, 3), object
-    frame) projected on the table, and the fingers (+x) pointing away from the robot.
-    ``object_rot`` (N, 3, 3): object orientations. Pure geometry (the scripted grasp and the
-    start-state curriculum share it)."""
-    axis = np.einsum("nij,nj->ni", object_rot, part_axis_obj)
-    axis[:, 2] = 0.0
-    axis /= np.linalg.norm(axis, axis=1, keepdims=True) + 1e-12
-    axis = np.where(axis[:, 1:2] > 0, -axis, axis)  # fingers (y x z) then point away (+x)
-    down = np.tile([0.0, 0.0, -1.0], (axis.shape[0], 1))
-    fingers = np.cross(axis, down)
-    return np.stack([fingers, axis, down], axis=2)
 
 
 class ScriptedGrasp:
