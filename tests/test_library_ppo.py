@@ -4,6 +4,7 @@ import csv
 import json
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 from tog_sim.config import ConfigError
@@ -57,6 +58,15 @@ def test_tiny_run_logs_our_columns_checkpoints_and_resumes_exactly(tmp_path, cap
     assert info["env_steps"] == 256 and info["demonstrations"] == 0 and info["library"] == "rl-games"
     for name in ("model.safetensors", "central_value.safetensors", "env.safetensors", "rollout.safetensors"):
         assert (ckpt / name).is_file(), name
+
+
+def test_first_episodes_staggered_as_our_trainer_staggers_them(tmp_path):
+    cfg = load_train_config(_tiny_config(tmp_path))
+    assert cfg.stagger_episode_starts  # inherited by the arm from default.yaml
+    trainer = LibraryTrainer(cfg, tmp_path / "run")
+    expected = np.random.default_rng(cfg.seed).integers(0, 10, cfg.num_envs)  # ours: Trainer.__init__
+    np.testing.assert_array_equal(trainer.vec_env.env.env.episode_step, expected)
+    assert len(set(expected.tolist())) > 1
 
 
 def test_resume_refuses_another_config_and_demonstration_configs(tmp_path):

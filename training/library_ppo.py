@@ -20,7 +20,8 @@ nominal start, and checkpoints in safetensors (the optimizer as torch.save, load
 
 Settings (:func:`rl_games_params`): our arm's wherever rl_games has the knob (num_envs, horizon,
 epochs, minibatches, lr, adaptive KL target and the lr floor and ceiling, entropy, gamma, lambda,
-clip, grad norm, initial log-std, GRU size, a separate critic reading the privileged state); the
+clip, grad norm, initial log-std, GRU size, a separate critic reading the privileged state, the
+staggered first episodes); the
 authors' ``TaskGraspPPO_LSTM`` values where ours has none (value normalization in place of our
 return scaling, bounds loss 1e-4, value bootstrap). Where the library cannot follow: the model is
 MLP -> GRU -> heads (ours: input MLP -> GRU -> MLP; rl_games puts the MLP either before or after
@@ -66,14 +67,17 @@ class RlGamesVecEnv:
     privileged state, else plain arrays; ``infos["time_outs"]`` marks truncations (rl_games
     bootstraps them). Per iteration it sums the reward terms and the step reward; over the last
     ``num_envs`` finished episodes it keeps success, lifted, return and whether the episode ever
-    pressed / grasped / lifted (the columns of ``training.ppo``).
+    pressed / grasped / lifted (the columns of ``training.ppo``). ``stagger_episode_steps`` > 0
+    starts each env's first episode at a random step of its time limit, drawn as our trainer draws
+    it for ``stagger_episode_starts`` (the first draw of ``default_rng(seed)``).
     """
 
-    def __init__(self, env: GraspVectorEnv, seed: int, privileged_states: bool):
+    def __init__(self, env: GraspVectorEnv, seed: int, privileged_states: bool, stagger_episode_steps: int = 0):
         self.env = env
         self.num_envs = env.num_envs
         self.seed = seed
         self.privileged_states = privileged_states
+        self.stagger_episode_steps = stagger_episode_steps
         self.episode_return = np.zeros(self.num_envs)
         self.episode_flags = np.zeros((self.num_envs, len(EPISODE_FLAGS)), dtype=bool)
         self.recent_episodes: deque = deque(maxlen=self.num_envs)
@@ -105,6 +109,9 @@ class RlGamesVecEnv:
     def reset(self):
         """Reset every env with the training seeds our trainer uses for this run seed."""
         obs, _ = self.env.reset(seed=int(training_seeds(self.seed, self.num_envs)[0]))
+        if self.stagger_episode_steps:
+            self.env.env.episode_step[:] = np.random.default_rng(self.seed).integers(
+                0, self.stagger_episode_steps, self.num_envs)
         self.episode_return[:] = 0.0
         self.episode_flags[:] = False
         return self._observation(obs)
@@ -283,10 +290,11 @@ class LibraryTrainer:
         self.run_dir.mkdir(parents=True, exist_ok=True)
         torch.set_num_threads(config.torch_threads)
         torch.manual_seed(config.seed)
-        env, _, _ = make_env(config.env_kind, config.env, config.num_envs, config.physics_threads,
-                             config.synergy_path)
+        env, env_cfg, _ = make_env(config.env_kind, config.env, config.num_envs, config.physics_threads,
+                                   config.synergy_path)
         privileged = config.network.critic == "separate" and config.network.critic_inputs == "privileged"
-        self.vec_env = RlGamesVecEnv(GraspVectorEnv(env), config.seed, privileged)
+        stagger = env_cfg.episode_steps if config.stagger_episode_starts else 0
+        self.vec_env = RlGamesVecEnv(GraspVectorEnv(env), config.seed, privileged, stagger)
         self.agent = A2CAgent("run", rl_games_params(config, self.vec_env, self.run_dir))
         if self.agent.is_adaptive_lr:  # our arm's lr floor and ceiling (rl_games': 1e-6 and 1e-2)
             self.agent.scheduler.min_lr = config.ppo.min_learning_rate
