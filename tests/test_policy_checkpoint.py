@@ -1,4 +1,6 @@
-"""Checkpoint directory: round trip gives identical actions, no pickle, fingerprint refusal names the field."""
+"""Checkpoint directory: round trip gives identical actions, the policy loads without pickle (the
+one pickle-format file, training_state/optimizer.pt, only through torch's restricted unpickler),
+fingerprint refusal names the field."""
 
 import json
 
@@ -27,6 +29,10 @@ def trained(tmp_path_factory):
     return trainer, path
 
 
+class _NotATensor:
+    """An arbitrary class: unpickling it would import and build code, which weights_only refuses."""
+
+
 def _rollout(policy_like, obs_seq, starts):
     out = []
     for obs, start in zip(obs_seq, starts):
@@ -35,10 +41,32 @@ def _rollout(policy_like, obs_seq, starts):
     return np.stack(out)
 
 
-def test_directory_layout_has_no_pickle(trained):
+def test_directory_layout_and_what_is_pickle(trained):
+    """The policy (weights, normalizer) and the training state are safetensors, JSON and YAML; the one
+    pickle-format file is the optimizer state (torch.save), and it loads under weights_only=True,
+    torch's restricted unpickler (tensors and plain containers, no code), as Trainer.load reads it."""
+    import pickle
+    import zipfile
+
+    from safetensors import safe_open
+
     _, path = trained
     names = {p.name for p in path.iterdir()}
     assert {"meta.json", "model.safetensors", "normalizer.safetensors", "configs", "training_state"} <= names
+    for file in path.rglob("*.safetensors"):
+        with safe_open(str(file), "np") as opened:  # a real safetensors file, not a renamed pickle
+            assert list(opened.keys()), file
+    others = {p.relative_to(path).as_posix() for p in path.rglob("*")
+              if p.is_file() and p.suffix not in (".safetensors", ".json", ".yaml")}
+    assert others == {"training_state/optimizer.pt"}
+    optimizer = path / "training_state" / "optimizer.pt"
+    assert zipfile.is_zipfile(optimizer)  # torch.save's zip of a pickle and tensor blobs
+    assert set(torch.load(optimizer, weights_only=True)) == {"state", "param_groups"}
+    # the restricted unpickler refuses what a plain pickle of an object would run
+    hostile = path.parent / "hostile.pt"
+    torch.save({"x": _NotATensor()}, hostile)
+    with pytest.raises(pickle.UnpicklingError, match="weights_only"):
+        torch.load(hostile, weights_only=True)
     meta = read_meta(path)
     assert meta["observation_layout"][0] == ["hand_pos", 0, 3]
     assert meta["fingerprint"]["env_kind"] == "toy"

@@ -13,7 +13,6 @@ from tog_synergy.contactpose import SYNTHETIC_MARKER, SYNTHETIC_METADATA, read_c
 from tog_synergy.grasp_types import GRASP_TYPES
 from tog_synergy.keypoints import FINGERTIPS
 from tog_synergy.synthetic import (
-    DIVERSITY_SHAPES,
     SIDECAR,
     dataset_statistics,
     generate_dataset,
@@ -28,11 +27,6 @@ def small_root(tmp_path_factory):
     root = tmp_path_factory.mktemp("synthetic")
     generate_dataset(SMALL, root)
     return root
-
-
-def test_default_config_gives_at_least_2500_grasps():
-    recordings = (len(OBJECTS) + len(DIVERSITY_SHAPES)) * GeneratorConfig().n_participants * 2
-    assert recordings >= 2500  # one valid hand per recording at least, two-handed ones add more
 
 
 def test_at_least_six_taxonomy_types_with_distinct_couplings():

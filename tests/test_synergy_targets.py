@@ -42,10 +42,18 @@ def test_kmeans_separates_the_intents_on_the_synthetic_set(synthetic_records):
     assert OBJECTS["hammer"].part_surface_distance("handle", np.array(hammer["use"])) < 0.05
     # purity is reported, not a bound; with all use grasps on the handle it stays well above chance
     assert hammer["purity"]["use"] >= 0.6 and hammer["purity"]["handoff"] >= 0.6
+    # flashlight and light bulb: 65 % of the use grasps on one part, 65 % of the handoff ones on the
+    # other (GeneratorConfig.placement); each cluster's majority is its own intent (no fallback), and
+    # the use target lies nearer the use part than the handoff target does, and vice versa
+    placement = GeneratorConfig().placement
     for name in ("flashlight", "light_bulb"):
         entry = targets["objects"][name]
-        assert sum(entry["cluster_sizes"].values()) == entry["n_grasps"]
-        assert 0.5 <= min(entry["purity"].values()) <= 1.0
+        assert entry["n_grasps"] == sum(r.object_name == name for r in synthetic_records)
+        assert "majority_conflict" not in entry, entry
+        for intent, other in (("use", "handoff"), ("handoff", "use")):
+            part = max(placement[name][intent], key=placement[name][intent].get)
+            distance = OBJECTS[name].part_surface_distance
+            assert distance(part, np.array(entry[intent])) < distance(part, np.array(entry[other])), (name, intent)
 
 
 def test_single_intent_object_warns_and_gives_one_target():

@@ -111,29 +111,41 @@ def test_sweep_reports_a_choice_per_cell():
 
     out = sweep("grasp", ENV, [("flashlight", "use")], [0.0], [0.0], [-0.008], seeds=1, threads=1)
     assert set(out) == {"flashlight/use"} and out["flashlight/use"]["offsets"] == [0.0, 0.0, -0.008]
-    assert 0.0 <= out["flashlight/use"]["task_success"] <= 1.0
+    assert out["flashlight/use"]["task_success"] == 1.0  # the shipped offset grasps (deterministic seed)
+    high = sweep("grasp", ENV, [("flashlight", "use")], [0.0], [0.0], [0.06], seeds=1, threads=1)
+    assert high["flashlight/use"]["task_success"] == 0.0  # closing 6 cm above the object grasps air
 
 
-def test_sweep_refines_weak_cells_on_the_wide_grid_and_keeps_the_better(tmp_path, capsys):
+def _sweep_main(tmp_path, capsys, height: str, refine_below: str) -> tuple[dict, str]:
     import json
 
     import yaml
 
-    from training.sweep_scripted import WIDE_ALONG_ACROSS, WIDE_HEIGHT, main, sweep
+    from training.sweep_scripted import main
 
-    narrow = sweep("grasp", ENV, [("flashlight", "use")], [0.0], [0.0], [-0.008], seeds=1, threads=1)
     config = tmp_path / "arm.yaml"
     config.write_text(yaml.safe_dump({"env_kind": "grasp", "env": ENV, "physics_threads": 1}))
     main(["--config", str(config), "--cells", "flashlight/use", "--along", "0", "--across", "0",
-          "--height", "-0.008", "--seeds", "1", "--refine-below", "1.01"])  # every score is below 1.01
+          "--height", height, "--seeds", "1", "--refine-below", refine_below])
     captured = capsys.readouterr()
-    row = json.loads(captured.out)["flashlight/use"]
-    assert row["task_success"] >= narrow["flashlight/use"]["task_success"]
-    if row.get("grid") == "wide":
-        assert row["offsets"][0] in WIDE_ALONG_ACROSS and row["offsets"][2] in WIDE_HEIGHT
-    else:
-        assert row["offsets"] == [0.0, 0.0, -0.008]
     assert "scripted_offsets:" in captured.err and "flashlight/use: " in captured.err
+    return json.loads(captured.out)["flashlight/use"], captured.err
+
+
+def test_sweep_refines_a_failing_cell_on_the_wide_grid_and_keeps_the_better(tmp_path, capsys):
+    """Offsets 6 cm too high score 0 (test above): the wide grid is swept and its better row kept."""
+    from training.sweep_scripted import WIDE_ALONG_ACROSS, WIDE_HEIGHT
+
+    row, err = _sweep_main(tmp_path, capsys, "0.06", "0.5")
+    assert row["grid"] == "wide" and row["task_success"] > 0.0, row
+    assert row["offsets"][0] in WIDE_ALONG_ACROSS and row["offsets"][1] in WIDE_ALONG_ACROSS
+    assert row["offsets"][2] in WIDE_HEIGHT and "(wide grid)" in err
+
+
+def test_sweep_leaves_a_cell_at_or_above_the_score_alone(tmp_path, capsys):
+    row, err = _sweep_main(tmp_path, capsys, "-0.008", "0.5")  # scores 1.0: no wide sweep
+    assert "grid" not in row and row["offsets"] == [0.0, 0.0, -0.008] and row["task_success"] == 1.0
+    assert "(wide grid)" not in err
 
 
 def test_train_counts_the_demonstration_and_dagger_episodes_as_env_steps(tmp_path):

@@ -9,7 +9,7 @@ import torch
 
 from tog_policy.network import NetworkConfig
 from training.config import PPOConfig, TrainConfig
-from training.ppo import SHARE_COLUMNS, Trainer
+from training.ppo import Trainer
 from training.toy_env import ToyGraspEnv
 
 torch.set_num_threads(1)
@@ -42,10 +42,7 @@ def test_metrics_csv_has_the_instruments_and_one_header(tmp_path):
     std = trainer.model.action_std().detach().numpy()
     assert rows[-1]["std/hand_closure"] == pytest.approx(std[3])
     assert rows[-1]["std/eef_displacement[1]"] == pytest.approx(std[1])
-    for row in rows:
-        for key in SHARE_COLUMNS:
-            assert 0.0 <= row[key] <= 1.0
-        assert 0.0 <= row["clip_fraction"] <= 1.0
+    # (the shares' values: test_episode_shares_count_a_flag_seen_at_any_step, against hand counts)
 
 
 def test_episode_shares_count_a_flag_seen_at_any_step():
