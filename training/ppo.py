@@ -1,13 +1,14 @@
 """Recurrent PPO for tog, CleanRL-style: GAE, rollout storage, rollout, update, trainer, in that order.
 
-Why our own PPO and not rl_games or skrl: tog trains in one process on 2 CPU cores, with a
-recurrent policy over a numpy-batched MuJoCo env. rl_games and skrl are built around GPU
-vector envs and are not installed here (the project does not add them); a compact PPO we can
-read top to bottom (like CleanRL's ``ppo_continuous_action.py`` + ``ppo_atari_lstm.py``) keeps
-the hot path to the env step, one small GRU forward and one update, and lets us save the full
-training state for an exact resume. No throughput comparison against rl_games/skrl was made
-for that reason; the probe in ``shared/specs/compute_budget.md`` (GRU 128, horizon 32, 4 epochs
-x 4 minibatches split by env, lr 3e-4, observation normalization, return scaling) is the
+Why our own PPO beside a library's: tog trains in one process on 2 CPU cores, with a recurrent
+policy over a numpy-batched MuJoCo env; a compact PPO we can read top to bottom (like CleanRL's
+``ppo_continuous_action.py`` + ``ppo_atari_lstm.py``) keeps the hot path to the env step, one small
+GRU forward and one update, lets the policy node load its checkpoints, and saves the full training
+state for an exact resume. The paper authors' library, rl_games, runs on the same env through
+``training.gym_adapter`` (``training.library_ppo``; measured about the same env-steps/s per step,
+``docs/training.md``), so the two can be compared at one budget. The probe in
+``shared/specs/compute_budget.md`` (GRU 128, horizon 32, 4 epochs x 4 minibatches split by env, lr
+3e-4, observation normalization, return scaling) is the
 setting this trainer's defaults follow. The config schema is ``training.config``.
 
 Algorithm, per iteration:
