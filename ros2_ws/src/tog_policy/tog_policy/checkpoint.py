@@ -159,6 +159,11 @@ def save_checkpoint(
     return path
 
 
+REQUIRED_META_KEYS = ("obs_dim", "action_dim", "observation_layout", "action_layout", "action_squash",
+                      "network", "normalizer", "fingerprint")
+"""The meta.json fields a checkpoint is loaded and checked by."""
+
+
 def read_meta(path: str | Path) -> dict[str, Any]:
     """meta.json of a checkpoint directory, with a message that says what is wrong if it is not one."""
     path = Path(path)
@@ -169,6 +174,10 @@ def read_meta(path: str | Path) -> dict[str, Any]:
     if meta.get("format_version") != FORMAT_VERSION:
         raise CheckpointError(f"{path}: format_version {meta.get('format_version')!r}, "
                               f"this code reads {FORMAT_VERSION}")
+    missing = [key for key in REQUIRED_META_KEYS if key not in meta]
+    if missing:
+        raise CheckpointError(f"{path / META_FILE} lacks {', '.join(missing)} (a checkpoint written by "
+                              "training.train has them all); restore the checkpoint")
     return meta
 
 
