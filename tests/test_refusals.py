@@ -42,17 +42,11 @@ def _copy_checkpoint(run: Path, tmp_path: Path) -> Path:
 
 # --- malformed meta.json ---------------------------------------------------------------------
 
-@pytest.mark.parametrize("text, message", [
-    ("[1, 2]", "holds no JSON object"),
-    ('{"format_version": 1, "obs_dim": ', "is unreadable"),
-    (b"\xff\xfe{}", "is unreadable"),
-    ('{"format_version": 2}', "format_version 2, this code reads 1"),
-])
-def test_an_unparseable_meta_json_is_refused_naming_the_file(run, tmp_path, text, message):
+# (a truncated or undecodable meta.json: tests/test_checkpoint_integrity.py)
+def test_a_meta_json_of_another_format_version_is_refused_naming_the_checkpoint(run, tmp_path):
     checkpoint = _copy_checkpoint(run, tmp_path)
-    meta = checkpoint / "meta.json"
-    meta.write_bytes(text if isinstance(text, bytes) else text.encode())
-    with pytest.raises(CheckpointError, match=message) as info:
+    (checkpoint / "meta.json").write_text('{"format_version": 2}')
+    with pytest.raises(CheckpointError, match="format_version 2, this code reads 1") as info:
         load_checkpoint(checkpoint)
     assert str(checkpoint) in str(info.value)
 
