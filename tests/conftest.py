@@ -9,13 +9,17 @@ each with its reason, and the run lists them by name at the end. ``TOG_ALLOW_SKI
 the policy off for a quick local run without the workspace (never set by ``make test``).
 
 After the run, no ``MUJOCO_LOG.TXT`` may have appeared in the checkout: MuJoCo's warnings go
-through Python logging (tog_sim.mujoco_log), and a file there means a process bypassed it.
+through Python logging (tog_sim.mujoco_log), and a file there means a process bypassed it. And no
+process the run started may outlive it: any process still running with one of the run's ROS domain
+ids (rosutil.fresh_domain_id) in its environment is named, killed, and fails the run.
 """
 
 from __future__ import annotations
 
 import os
+import signal
 import sys
+import time
 from pathlib import Path
 
 import pytest
@@ -79,6 +83,27 @@ def _mujoco_log_size() -> int:
 
 def pytest_sessionstart(session):
     session.config._tog_mujoco_log_size = _mujoco_log_size()
+    session.config._tog_started = time.time()
+
+
+def _processes_on_our_domains(since: float) -> list:
+    """Processes (not this one) started since ``since`` whose ROS_DOMAIN_ID is one this run holds."""
+    import psutil
+    import rosutil
+
+    domains = {str(d) for d in rosutil._held_domains}
+    found = []
+    if not domains:
+        return found
+    for proc in psutil.process_iter(["pid", "create_time", "cmdline"]):
+        if proc.pid == os.getpid() or proc.info["create_time"] < since - 1.0:
+            continue
+        try:
+            if proc.environ().get("ROS_DOMAIN_ID") in domains:
+                found.append(proc)
+        except psutil.Error:  # gone meanwhile, or not ours to read
+            continue
+    return found
 
 
 def pytest_terminal_summary(terminalreporter, exitstatus, config):
@@ -92,7 +117,24 @@ def pytest_terminal_summary(terminalreporter, exitstatus, config):
 
 
 def pytest_sessionfinish(session, exitstatus):
-    """A MUJOCO_LOG.TXT in the checkout that appeared (or grew) during the run fails the run."""
+    """Fail the run on a process it left running, or a MUJOCO_LOG.TXT that appeared (or grew)."""
+    started = getattr(session.config, "_tog_started", None)
+    leaked = []
+    if started is not None and "rosutil" in sys.modules:
+        deadline = time.monotonic() + 10.0  # a process told to stop may take a moment to go
+        while (leaked := _processes_on_our_domains(started)) and time.monotonic() < deadline:
+            time.sleep(0.5)
+    if leaked:
+        names = "\n".join(f"  pid {p.pid}: {' '.join(p.info['cmdline'] or [])[:160]}" for p in leaked)
+        session.config.get_terminal_writer().line(
+            f"\ntog: {len(leaked)} process(es) started by this run still running (killed now); a test must "
+            f"stop what it starts (rosutil.Process as a context manager):\n{names}", red=True)
+        for proc in leaked:
+            try:
+                os.kill(proc.pid, signal.SIGKILL)
+            except ProcessLookupError:
+                pass
+        session.exitstatus = pytest.ExitCode.TESTS_FAILED
     if _mujoco_log_size() > getattr(session.config, "_tog_mujoco_log_size", -1):
         session.config.get_terminal_writer().line(
             f"tog: {REPO / MUJOCO_LOG} appeared or grew during the run: a process wrote MuJoCo's warnings to a "
