@@ -5,7 +5,8 @@ Layout (``FORMAT_VERSION`` 1)::
     <dir>/
       meta.json               format version, obs/action dims, observation and action layout
                               ([name, start, stop] per entry), action squash, network config,
-                              fingerprint dict, training figures (iteration, env steps, wall time)
+                              fingerprint dict, training figures (iteration, env steps, wall time),
+                              ``sha256`` of the weights and normalizer files (checked on load)
       model.safetensors       network weights (RecurrentActorCritic state dict; a separate
                               critic's under ``critic.``, which the policy node does not load)
       normalizer.safetensors  observation normalizer statistics: mean, var, count (float64)
@@ -21,6 +22,7 @@ names every differing field.
 
 from __future__ import annotations
 
+import hashlib
 import json
 from dataclasses import asdict, dataclass
 from pathlib import Path
@@ -151,6 +153,7 @@ def save_checkpoint(
         "fingerprint": _plain(fingerprint),
         **_plain(extra_meta or {}),
     }
+    meta["sha256"] = {name: file_sha256(path / name) for name in (MODEL_FILE, NORMALIZER_FILE)}
     (path / META_FILE).write_text(json.dumps(meta, indent=2))
     if configs:
         (path / "configs").mkdir(exist_ok=True)
@@ -170,7 +173,12 @@ def read_meta(path: str | Path) -> dict[str, Any]:
     if not (path / META_FILE).is_file():
         raise CheckpointError(f"{path} is not a checkpoint directory (no {META_FILE}); "
                               "pass a directory written by training.train")
-    meta = json.loads((path / META_FILE).read_text())
+    try:
+        meta = json.loads((path / META_FILE).read_text())
+    except (OSError, UnicodeDecodeError, ValueError) as exc:
+        raise CheckpointError(f"{path / META_FILE} is unreadable ({exc}); restore the checkpoint") from exc
+    if not isinstance(meta, dict):
+        raise CheckpointError(f"{path / META_FILE} holds no JSON object; restore the checkpoint")
     if meta.get("format_version") != FORMAT_VERSION:
         raise CheckpointError(f"{path}: format_version {meta.get('format_version')!r}, "
                               f"this code reads {FORMAT_VERSION}")
@@ -192,13 +200,14 @@ def load_checkpoint(path: str | Path, expected_fingerprint: dict[str, Any] | Non
     """
     path = Path(path)
     meta = read_meta(path)
+    verify_files(path, meta)
     if expected_fingerprint is not None:
         check_fingerprint(meta["fingerprint"], expected_fingerprint)
     network_cfg = meta["network"]
     network_cfg = NetworkConfig(**{k: tuple(v) if isinstance(v, list) else v for k, v in network_cfg.items()})
     model = RecurrentActorCritic(meta["obs_dim"], meta["action_dim"], network_cfg,
                                  privileged_dim=meta.get("privileged_dim", 0), with_critic=with_critic)
-    weights = load_torch(str(path / MODEL_FILE))
+    weights = _read_tensors(load_torch, path / MODEL_FILE)
     if not with_critic:
         weights = {k: v for k, v in weights.items() if not k.startswith("critic.")}
     try:
@@ -207,9 +216,40 @@ def load_checkpoint(path: str | Path, expected_fingerprint: dict[str, Any] | Non
         raise CheckpointError(f"{path / MODEL_FILE} does not fit the network in {META_FILE}: {exc}") from exc
     model.eval()
     normalizer = ObservationNormalizer(meta["obs_dim"], **meta["normalizer"])
-    normalizer.load_state_dict(load_numpy(str(path / NORMALIZER_FILE)))
+    normalizer.load_state_dict(_read_tensors(load_numpy, path / NORMALIZER_FILE))
     normalizer.training = False
     return Checkpoint(model=model, normalizer=normalizer, meta=meta, path=path)
+
+
+def file_sha256(path: Path) -> str:
+    """Hex sha256 of a file's bytes."""
+    digest = hashlib.sha256()
+    with open(path, "rb") as f:
+        for block in iter(lambda: f.read(1 << 20), b""):
+            digest.update(block)
+    return digest.hexdigest()
+
+
+def verify_files(path: Path, meta: dict[str, Any]) -> None:
+    """Refuse weights whose sha256 differs from the one ``meta.json`` recorded at save time.
+
+    Checkpoints written before the hashes were recorded carry none and are not checked."""
+    for name, expected in dict(meta.get("sha256") or {}).items():
+        file = path / name
+        if not file.is_file():
+            raise CheckpointError(f"{file} is missing; restore the checkpoint")
+        actual = file_sha256(file)
+        if actual != expected:
+            raise CheckpointError(f"{file} has sha256 {actual[:16]}..., meta.json recorded {str(expected)[:16]}...: "
+                                  "the file is damaged or from another checkpoint; restore it")
+
+
+def _read_tensors(load, file: Path):
+    """safetensors ``load(file)``; any failure (missing, truncated, garbled header) as one CheckpointError."""
+    try:
+        return load(str(file))
+    except Exception as exc:  # noqa: BLE001 - safetensors raises its own SafetensorError (no public base)
+        raise CheckpointError(f"{file} cannot be read as safetensors ({exc}); restore the checkpoint") from exc
 
 
 def save_tensors(path: str | Path, tensors: dict[str, torch.Tensor]) -> None:
