@@ -98,6 +98,10 @@ class StampJoin:
         """The stamps every stream has a message at, oldest first."""
         return sorted(s for s, entry in self._by_stamp.items() if len(entry) == len(self.streams))
 
+    def get(self, stream: str, stamp: int):
+        """``stream``'s message at ``stamp``, or None."""
+        return self._by_stamp.get(stamp, {}).get(stream)
+
     def latest(self, stream: str):
         """The newest message of ``stream`` kept, or None."""
         stamps = [s for s, entry in self._by_stamp.items() if stream in entry]

@@ -147,6 +147,87 @@ class PublishCounts:
         return response
 
 
+class Rejections:
+    """Commands a node refused, counted by reason and logged (throttled) with what to fix.
+
+    ``reject(reason, message)`` counts ``reason`` (a short key: ``non_finite_effort``,
+    ``latent_outside_box``, ...) and logs ``message``, which names the field and the limit.
+    The counts are served as JSON by ``~/rejections`` (std_srvs/Trigger).
+    """
+
+    LOG_PERIOD_S = 1.0
+    """Each reason is logged at most this often (a flood of one kind hides no other kind)."""
+
+    def __init__(self, node: Node):
+        self._node = node
+        self.counts: Counter[str] = Counter()
+        self._logged_at: dict[str, float] = {}
+        node.create_service(Trigger, "~/rejections", self._serve)
+
+    def reject(self, reason: str, message: str) -> None:
+        import time
+
+        self.counts[reason] += 1
+        now = time.monotonic()
+        if now - self._logged_at.get(reason, -self.LOG_PERIOD_S) >= self.LOG_PERIOD_S:
+            self._logged_at[reason] = now
+            self._node.get_logger().error(f"{message} ({self.counts[reason]} rejected for {reason} so far)")
+
+    def _serve(self, _request, response):
+        response.success = True
+        response.message = json.dumps(dict(self.counts))
+        return response
+
+
+class DeferredFallbacks:
+    """Stamps whose command was rejected, waiting ``after_s`` for a valid command of the same stamp.
+
+    A rejected command must not take the stamp's slot: another publisher's valid command for
+    that stamp (the policy's) still wins. Only when none has come ``after_s`` after the
+    rejection does the node fall back (the OSC holds the arm, the decoder repeats its last good
+    target), so the lockstep sim is never left waiting. Entries older than ``expire_s`` go.
+    """
+
+    def __init__(self, after_s: float, expire_s: float = 10.0, keep: int = 64):
+        self.after_s, self.expire_s, self.keep = after_s, expire_s, keep
+        self._since: dict[int, float] = {}
+
+    def defer(self, stamp: int, now: float) -> None:
+        self._since.setdefault(stamp, now)
+        while len(self._since) > self.keep:
+            del self._since[min(self._since)]
+
+    def settle(self, stamp: int) -> None:
+        """A valid command answered ``stamp``: no fallback for it."""
+        self._since.pop(stamp, None)
+
+    def due(self, now: float) -> list[int]:
+        """Stamps whose fallback is due (oldest first); expired ones are dropped."""
+        for stamp in [s for s, t in self._since.items() if now - t > self.expire_s]:
+            del self._since[stamp]
+        return sorted(s for s, t in self._since.items() if now - t >= self.after_s)
+
+
+def warn_on_extra_publishers(node: Node, topics: tuple[str, ...], period_s: float = 1.0):
+    """Warn once when a command topic has more than one publisher (and again after it had one).
+
+    Commands of two sources for the same stamp race each other; the warning names them."""
+    warned: dict[str, bool] = dict.fromkeys(topics, False)
+
+    def check() -> None:
+        for topic in topics:
+            infos = node.get_publishers_info_by_topic(topic)
+            if len(infos) > 1 and not warned[topic]:
+                names = ", ".join(sorted(f"{i.node_namespace.rstrip('/')}/{i.node_name}" for i in infos))
+                node.get_logger().warning(f"{len(infos)} publishers on {topic} ({names}): their commands race "
+                                          "for the same stamps; stop all but one")
+                warned[topic] = True
+            elif len(infos) <= 1:
+                warned[topic] = False
+
+    return steady_timer(node, period_s, check)
+
+
 def run_node(make_node: Callable[[], Node], threads: int = 1) -> int:
     """rclpy.init, build the node, spin until Ctrl-C / SIGTERM / shutdown; exit without a traceback.
 

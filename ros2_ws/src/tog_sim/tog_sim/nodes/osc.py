@@ -8,15 +8,19 @@ of the joint state it answers. The torques come from ``tog_sim.osc``, the same c
 the trainer's env runs, on this node's own copy of the model set to the received joint state.
 
 A NaN, inf or over-limit twist (faster than ``twist_limit_factor`` times the fastest the
-policy's action scaling can command) is rejected (throttled error) and the arm holds its pose: the
-OSC runs with a zero displacement. Gains are ROS parameters generated from ``OSCConfig`` and
-validated by it on every change.
+policy's action scaling can command) is rejected (throttled error naming the limit, counted by
+reason in ``~/rejections``) and takes no stamp slot: a valid twist of the same stamp from
+another publisher is still executed. Only if none comes within ``reject_hold_after_s`` does the
+arm hold its pose for that stamp (the OSC runs with a zero displacement), so a lockstep sim is
+never left waiting. More than one publisher on ``/arm/twist_cmd`` is warned about once. Gains
+are ROS parameters generated from ``OSCConfig`` and validated by it on every change.
 """
 
 from __future__ import annotations
 
 import math
 import sys
+import time
 from dataclasses import asdict
 
 import mujoco
@@ -33,9 +37,14 @@ from tog_sim.env import EnvConfig
 from tog_sim.nodes.common import (
     RELIABLE,
     ConfigParameters,
+    DeferredFallbacks,
     PublishCounts,
+    Rejections,
     publish_graph_config,
     run_node,
+    stamp_to_ns,
+    steady_timer,
+    warn_on_extra_publishers,
 )
 from tog_sim.osc import OperationalSpaceController, OSCConfig
 from tog_sim.scene import build_model
@@ -70,7 +79,13 @@ class OSCNode(Node):
         self.joint_dof = {n: self.model.jnt_dofadr[self.model.joint(n).id] for n in _robot_joints(self.model)}
         self.join = StampJoin((JOINT_STATES, ARM_TWIST_CMD), keep=_PENDING)  # a state and its twist share a stamp
         self.counts = PublishCounts(self)
-        self.rejected = 0
+        hold_after_s = float(self.declare_parameter("reject_hold_after_s", 0.5, ParameterDescriptor(
+            description="after a rejected twist, wait this long (s) for a valid one of the same stamp before "
+                        "holding the arm")).value)
+        self.rejections = Rejections(self)
+        self.fallbacks = DeferredFallbacks(hold_after_s)
+        steady_timer(self, max(0.01, hold_after_s / 4), self.on_fallback_timer)
+        warn_on_extra_publishers(self, (ARM_TWIST_CMD,))
         self.publisher = self.create_publisher(JointState, ARM_EFFORT_CMD, RELIABLE)
         self.create_subscription(JointState, JOINT_STATES, self.on_joint_state, RELIABLE)
         self.create_subscription(TwistStamped, ARM_TWIST_CMD, self.on_twist, RELIABLE)
@@ -89,26 +104,34 @@ class OSCNode(Node):
         self._answer_when_joined(self.join.add(JOINT_STATES, msg))
 
     def on_twist(self, msg: TwistStamped) -> None:
+        twist = commands.twist_array(msg.twist)
+        reason = commands.twist_rejection(twist, self.max_linear, self.max_angular)
+        if reason:
+            self.rejections.reject("non_finite_twist" if not np.all(np.isfinite(twist)) else "twist_over_limit",
+                                   f"rejected twist: {reason}; the arm holds unless a valid twist of this stamp follows")
+            self.fallbacks.defer(stamp_to_ns(msg.header.stamp), time.monotonic())
+            return
         self._answer_when_joined(self.join.add(ARM_TWIST_CMD, msg))
 
     def _answer_when_joined(self, stamp: int) -> None:
         pair = self.join.complete(stamp)
         if pair is not None:
             self.join.pop(stamp)
-            self.answer(pair[JOINT_STATES], pair[ARM_TWIST_CMD])
+            self.fallbacks.settle(stamp)
+            twist = commands.twist_array(pair[ARM_TWIST_CMD].twist)
+            self.answer(pair[JOINT_STATES], commands.twist_to_displacement(twist, self.control_period_s))
 
-    def displacement(self, msg: TwistStamped) -> np.ndarray:
-        """The commanded displacement for one control period, or zeros (hold) for a bad twist."""
-        twist = commands.twist_array(msg.twist)
-        reason = commands.twist_rejection(twist, self.max_linear, self.max_angular)
-        if reason:
-            self.rejected += 1
-            self.get_logger().error(f"rejected twist: {reason}; holding the arm ({self.rejected} rejected so far)",
-                                    throttle_duration_sec=1.0)
-            return np.zeros(6)
-        return commands.twist_to_displacement(twist, self.control_period_s)
+    def on_fallback_timer(self) -> None:
+        """Hold the arm for each stamp whose twist was rejected and no valid one followed."""
+        for stamp in self.fallbacks.due(time.monotonic()):
+            state = self.join.get(JOINT_STATES, stamp)
+            if state is not None:  # else keep waiting for the state (until the entry expires)
+                self.join.pop(stamp)
+                self.fallbacks.settle(stamp)
+                self.answer(state, np.zeros(6))
 
-    def answer(self, state: JointState, twist: TwistStamped) -> None:
+    def answer(self, state: JointState, displacement: np.ndarray) -> None:
+        """Torques for ``displacement`` (one control period; zeros: hold) from ``state``, stamped like it."""
         try:
             for name, q, v in zip(state.name, state.position, state.velocity):
                 if name in self.joint_qpos:
@@ -119,7 +142,7 @@ class OSCNode(Node):
                                     throttle_duration_sec=1.0)
             return
         mujoco.mj_forward(self.model, self.data)
-        torques = self.controller.torques_for_data(self.data, self.displacement(twist))
+        torques = self.controller.torques_for_data(self.data, displacement)
         out = JointState(name=list(ARM_JOINT_NAMES), effort=[float(t) for t in torques])
         out.header.stamp = state.header.stamp
         out.header.frame_id = state.header.frame_id

@@ -23,8 +23,12 @@ Modes (parameter ``mode``):
 ``-p viewer:=true`` opens MuJoCo's passive viewer on the sim (``tog_sim.viewer``: a mirror
 refreshed at ``viewer_hz``, so the physics is untouched); without a display it says so in one
 line and the sim runs on.
-An invalid command (missing joint names, NaN) is refused with a throttled error and treated
-like a missing one. The node never dies on bad input.
+An invalid command (missing joint names, NaN, an effort beyond the Gen3 joint's torque limit,
+a finger target outside its joint limits by more than ``TARGET_TOLERANCE_RAD``) is refused with
+a throttled error naming the field and the limit, counted by reason in ``/sim/stats``
+(``rejected``), and treated like a missing one. ``/sim/reset`` takes object names exactly as
+listed (no control characters) and echoes at most ``ECHO_CHARS`` of bad input. The node never
+dies on bad input.
 """
 
 from __future__ import annotations
@@ -33,9 +37,11 @@ from tog_sim.offscreen import INSTALL_HINT, default_offscreen_gl
 
 default_offscreen_gl()  # before mujoco is imported: osmesa for the camera where libOSMesa is installed
 
+import collections
 import functools
 import io
 import json
+import os
 import sys
 import threading
 import time
@@ -66,6 +72,7 @@ from tog_sim.nodes.common import (
     run_node,
     stamp_to_ns,
     steady_timer,
+    warn_on_extra_publishers,
 )
 from tog_sim.objects import OBJECT_NAMES
 from tog_sim.topics import (
@@ -83,6 +90,16 @@ from tog_sim.topics import (
 from tog_sim.urdf import IntermediateFrames, robot_urdf
 
 BASE_FRAME = "base_link"
+TARGET_TOLERANCE_RAD = 0.05
+"""Finger targets may pass a joint limit by this much (a hold command copies measured positions,
+which a contact can push slightly past the limit) before they are rejected."""
+ECHO_CHARS = 40
+"""At most this many characters of a bad request are echoed in the answer."""
+LATENCY_SAMPLES = 10_000
+"""Command latencies kept for /sim/stats' median and p99 (the most recent; memory stays bounded)."""
+_ARM_EFFORT_LIMIT_NM = np.array([j.effort_limit_nm for j in C.ARM_JOINTS], dtype=float)
+_FINGER_LOWER_RAD = np.array([j.lower_rad for j in C.FINGER_JOINTS], dtype=float)
+_FINGER_UPPER_RAD = np.array([j.upper_rad for j in C.FINGER_JOINTS], dtype=float)
 
 
 def _locked(method):
@@ -159,8 +176,11 @@ class SimNode(Node):
         self.finger_cmd: tuple[int, np.ndarray] | None = None
         self.published_at = time.monotonic()
         self.stats = {"steps": 0, "held_arm": 0, "held_fingers": 0, "rejected_commands": 0, "republished": 0,
-                      "command_latency_ms": [], "missed_periods": 0, "overruns": 0}
-        publish_graph_config(self, graph_fingerprint(config))
+                      "command_latency_ms": collections.deque(maxlen=LATENCY_SAMPLES), "missed_periods": 0,
+                      "overruns": 0}
+        self.rejected: collections.Counter[str] = collections.Counter()  # rejected commands by reason
+        # sim_instance tells a restarted sim from the one before it (the policy ends its episode)
+        publish_graph_config(self, {**graph_fingerprint(config), "sim_instance": f"{os.getpid()}-{time.time_ns()}"})
         if self.tf is not None:
             self.publish_static_frames()
         self.sim.reset("hammer", "use", 0)
@@ -168,6 +188,8 @@ class SimNode(Node):
         self.step_period_s = self.period_ns * 1e-9 / self.rtf
         self._stop_loop = threading.Event()
         self._loop: threading.Thread | None = None
+        # /hand/joint_targets has two publishers by design (the decoder; the policy's hold after a cancel)
+        warn_on_extra_publishers(self, (ARM_EFFORT_CMD,))
         if self.mode == "lockstep":
             steady_timer(self, self.republish_s, self.on_republish_timer)
         else:
@@ -283,19 +305,23 @@ class SimNode(Node):
         values = getattr(msg, field)
         index = {n: k for k, n in enumerate(msg.name)}
         missing = [n for n in names if n not in index]
-        reason = ""
         if missing:
-            reason = f"missing joints {', '.join(missing[:3])}{'...' if len(missing) > 3 else ''}"
+            key = "missing_joints"
+            reason = (f"missing joints {', '.join(missing[:3])}{'...' if len(missing) > 3 else ''} "
+                      f"(use joint names {names[0]}..)")
         elif len(values) != len(msg.name):
-            reason = f"{len(msg.name)} names but {len(values)} {field} values"
+            key, reason = "length_mismatch", f"{len(msg.name)} names but {len(values)} {field} values"
         else:
             out = np.array([values[index[n]] for n in names], dtype=float)
-            if np.all(np.isfinite(out)):
+            key, reason = _range_rejection(names, field, out)
+            if not key:
                 return out
-            reason = f"non-finite {field}"
         self.stats["rejected_commands"] += 1
-        self.get_logger().error(f"rejected command: {reason} (use joint names {names[0]}..)",
-                                throttle_duration_sec=1.0)
+        self.rejected[key] += 1
+        if field == "effort":  # two call sites: each has its own throttle
+            self.get_logger().error(f"rejected arm command: {reason}", throttle_duration_sec=1.0)
+        else:
+            self.get_logger().error(f"rejected hand command: {reason}", throttle_duration_sec=1.0)
         return None
 
     @_locked
@@ -406,6 +432,13 @@ class SimNode(Node):
 
     @_locked
     def on_reset(self, request, response):
+        name = request.object_name
+        if name not in OBJECT_NAMES:  # exact names only; a bad one is echoed short and printable
+            shown = repr(name[:ECHO_CHARS]) + (f" (+{len(name) - ECHO_CHARS} characters)" if len(name) > ECHO_CHARS
+                                               else "")
+            response.success = False
+            response.message = f"unknown object {shown}; valid objects: {', '.join(OBJECT_NAMES)}"
+            return response
         try:
             intent = C.INTENTS[request.intention]
         except IndexError:
@@ -455,13 +488,35 @@ class SimNode(Node):
         lat = np.array(self.stats["command_latency_ms"]) if self.stats["command_latency_ms"] else np.zeros(1)
         out = {k: v for k, v in self.stats.items() if k != "command_latency_ms"}
         out.update(latency_ms_median=float(np.median(lat)), latency_ms_p99=float(np.percentile(lat, 99)),
-                   latency_samples=len(self.stats["command_latency_ms"]), sim_time_s=self.sim.time_ns * 1e-9,
+                   latency_samples=len(self.stats["command_latency_ms"]), rejected=dict(self.rejected),
+                   sim_time_s=self.sim.time_ns * 1e-9,
                    wall_time_s=time.monotonic() - self._wall_start,
                    publish_counts=dict(self.counts.counts),
                    episode_publish_counts={t: n - self.episode_counts_start.get(t, 0)
                                            for t, n in self.counts.counts.items()})
         response.success, response.message = True, json.dumps(out)
         return response
+
+
+def _range_rejection(names: tuple[str, ...], field: str, values: np.ndarray) -> tuple[str, str]:
+    """(reason key, message naming the joint, the value and the limit), or ('', '') for a good command."""
+    bad = np.flatnonzero(~np.isfinite(values))
+    if bad.size:
+        return f"non_finite_{field}", f"non-finite {field} for {names[bad[0]]}"
+    if field == "effort":
+        over = np.flatnonzero(np.abs(values) > _ARM_EFFORT_LIMIT_NM)
+        if over.size:
+            k = int(over[0])
+            return "effort_over_limit", (f"effort {values[k]:.6g} N m for {names[k]} exceeds its torque limit "
+                                         f"{_ARM_EFFORT_LIMIT_NM[k]:g} N m")
+    else:
+        out = np.flatnonzero((values < _FINGER_LOWER_RAD - TARGET_TOLERANCE_RAD)
+                             | (values > _FINGER_UPPER_RAD + TARGET_TOLERANCE_RAD))
+        if out.size:
+            k = int(out[0])
+            return "target_out_of_range", (f"position target {values[k]:.6g} rad for {names[k]} is outside its "
+                                           f"joint limits [{_FINGER_LOWER_RAD[k]:g}, {_FINGER_UPPER_RAD[k]:g}] rad")
+    return "", ""
 
 
 def main() -> int:

@@ -4,9 +4,13 @@ Subscribes ``/hand/synergy_cmd`` (tog_msgs/SynergyCommand) and publishes
 ``/hand/joint_targets`` (sensor_msgs/JointState, the 16 finger joints by name, positions in
 rad, stamp copied from the command). The decoding is ``tog_sim.decoders.finger_targets_from_latent``
 (the synergy model's ``decode_numpy``, a non-finite output replaced by the open hand, clipped
-to the finger joint limits), the very step the trainer's env takes. A latent of the wrong length,
-a wrong-length condition, or a non-finite value is rejected with a throttled error, and the
-last good target is published again under the new stamp (so a lockstep sim never stalls).
+to the finger joint limits), the very step the trainer's env takes. A latent of the wrong length, outside the synergy's latent box
+(``latent_low``..``latent_high``, the box the policy acts in), a wrong-length condition, or a
+non-finite value is rejected with a throttled error naming the field and the limit, counted by
+reason in ``~/rejections``, and takes no stamp slot: a valid command of the same stamp from
+another publisher is still decoded. Only if none comes within ``reject_hold_after_s`` is the
+last good target published again under that stamp (so a lockstep sim never stalls). More than
+one publisher on ``/hand/synergy_cmd`` is warned about once.
 
 Parameters: ``artifact`` (a path; empty = the default artifact of ``kind`` and
 ``latent_dim``), ``kind`` (vae|pca), ``latent_dim``, ``expected_sha256`` (empty = no check;
@@ -16,6 +20,7 @@ on a mismatch the node refuses to start).
 from __future__ import annotations
 
 import sys
+import time
 
 import numpy as np
 from rcl_interfaces.msg import ParameterDescriptor
@@ -25,7 +30,17 @@ from tog_msgs.msg import SynergyCommand
 
 from tog_sim.constants import FINGER_JOINT_NAMES
 from tog_sim.decoders import finger_targets_from_latent
-from tog_sim.nodes.common import RELIABLE, PublishCounts, publish_graph_config, run_node
+from tog_sim.nodes.common import (
+    RELIABLE,
+    DeferredFallbacks,
+    PublishCounts,
+    Rejections,
+    publish_graph_config,
+    run_node,
+    stamp_to_ns,
+    steady_timer,
+    warn_on_extra_publishers,
+)
 from tog_sim.topics import HAND_JOINT_TARGETS, HAND_SYNERGY_CMD
 
 
@@ -55,7 +70,19 @@ class SynergyDecoderNode(Node):
             raise ValueError(f"synergy artifact sha256 {self.model.sha256} differs from expected_sha256 {expected}")
         self.condition_dim = int(getattr(self.model, "condition_dim", 0) or 0)
         self.counts = PublishCounts(self)
-        self.rejected = 0
+        hold_after_s = float(declare("reject_hold_after_s", 0.5, ParameterDescriptor(
+            description="after a rejected command, wait this long (s) for a valid one of the same stamp before "
+                        "repeating the last good target")).value)
+        self.latent_low = np.asarray(self.model.latent_low, dtype=float)
+        self.latent_high = np.asarray(self.model.latent_high, dtype=float)
+        # float32 wire rounding of a latent at the box's edge: a few ulps, far inside this margin
+        self.box_tolerance = 1e-5 * np.maximum(self.latent_high - self.latent_low, 1.0)
+        self.rejections = Rejections(self)
+        self.fallbacks = DeferredFallbacks(hold_after_s)
+        self._answered: dict[int, None] = {}  # stamps answered by a decoded command (insertion order)
+        self._fallback_frames: dict[int, str] = {}
+        steady_timer(self, max(0.01, hold_after_s / 4), self.on_fallback_timer)
+        warn_on_extra_publishers(self, (HAND_SYNERGY_CMD,))
         self.last_good = self.decode_latent(np.zeros(latent_dim), np.zeros(self.condition_dim))
         self.publisher = self.create_publisher(JointState, HAND_JOINT_TARGETS, RELIABLE)
         self.create_subscription(SynergyCommand, HAND_SYNERGY_CMD, self.on_command, RELIABLE)
@@ -63,19 +90,26 @@ class SynergyDecoderNode(Node):
                                     "latent_dim": self.model.latent_dim})
         self.get_logger().info(f"decoding {self.model.kind} latent dim {latent_dim} (sha256 {self.model.sha256[:12]})")
 
-    def validate(self, msg: SynergyCommand) -> str:
-        """Why a command is rejected, or '' when it is good."""
+    def validate(self, msg: SynergyCommand) -> tuple[str, str]:
+        """(reason key, message naming the field and the limit) for a rejected command; ('', '') if good."""
         latent = np.asarray(msg.latent, dtype=float)
         if latent.shape != (self.model.latent_dim,):
-            return f"latent has {latent.size} values, the synergy model takes {self.model.latent_dim}"
+            return "latent_wrong_length", f"latent has {latent.size} values, the synergy model takes {self.model.latent_dim}"
         if not np.all(np.isfinite(latent)):
-            return "latent holds NaN or inf"
+            return "non_finite_latent", "latent holds NaN or inf"
+        outside = np.flatnonzero((latent < self.latent_low - self.box_tolerance)
+                                 | (latent > self.latent_high + self.box_tolerance))
+        if outside.size:
+            k = int(outside[0])
+            return "latent_outside_box", (f"latent[{k}] = {latent[k]:.6g} is outside the synergy's latent box "
+                                          f"[{self.latent_low[k]:.6g}, {self.latent_high[k]:.6g}]")
         condition = np.asarray(msg.condition, dtype=float)
         if condition.size != self.condition_dim:
-            return f"condition has {condition.size} values, the synergy model takes {self.condition_dim}"
+            return ("condition_wrong_length",
+                    f"condition has {condition.size} values, the synergy model takes {self.condition_dim}")
         if not np.all(np.isfinite(condition)):
-            return "condition holds NaN or inf"
-        return ""
+            return "non_finite_condition", "condition holds NaN or inf"
+        return "", ""
 
     def decode_latent(self, latent: np.ndarray, condition: np.ndarray) -> np.ndarray:
         """16 finger joint targets (rad) for one latent, by the trainer's decode step."""
@@ -86,18 +120,38 @@ class SynergyDecoderNode(Node):
         return self.decode_latent(np.asarray(msg.latent, dtype=float), np.asarray(msg.condition, dtype=float))
 
     def on_command(self, msg: SynergyCommand) -> None:
-        reason = self.validate(msg)
-        if reason:
-            self.rejected += 1
-            self.get_logger().error(f"rejected synergy command (step {msg.step}): {reason}; holding the last "
-                                    f"good target ({self.rejected} rejected so far)", throttle_duration_sec=1.0)
-            targets = self.last_good
-        else:
-            targets = self.decode(msg)
-            self.last_good = targets
+        stamp = stamp_to_ns(msg.header.stamp)
+        key, reason = self.validate(msg)
+        if key:
+            self.rejections.reject(key, f"rejected synergy command (step {msg.step}): {reason}; the last good "
+                                        "target holds unless a valid command of this stamp follows")
+            if stamp not in self._answered:
+                self.fallbacks.defer(stamp, time.monotonic())
+                self._fallback_frames[stamp] = msg.header.frame_id
+                while len(self._fallback_frames) > 64:
+                    del self._fallback_frames[next(iter(self._fallback_frames))]
+            return
+        self.fallbacks.settle(stamp)
+        self._fallback_frames.pop(stamp, None)
+        self.last_good = self.decode(msg)
+        self._publish(msg.header.stamp, msg.header.frame_id, self.last_good)
+        self._answered[stamp] = None
+        while len(self._answered) > 64:
+            del self._answered[next(iter(self._answered))]
+
+    def on_fallback_timer(self) -> None:
+        """Repeat the last good target for each stamp whose command was rejected and no valid one followed."""
+        from builtin_interfaces.msg import Time
+
+        for stamp in self.fallbacks.due(time.monotonic()):
+            self.fallbacks.settle(stamp)
+            sec, nanosec = divmod(stamp, 1_000_000_000)
+            self._publish(Time(sec=sec, nanosec=nanosec), self._fallback_frames.pop(stamp, ""), self.last_good)
+
+    def _publish(self, stamp, frame_id: str, targets: np.ndarray) -> None:
         out = JointState(name=list(FINGER_JOINT_NAMES), position=[float(x) for x in targets])
-        out.header.stamp = msg.header.stamp
-        out.header.frame_id = msg.header.frame_id
+        out.header.stamp = stamp
+        out.header.frame_id = frame_id
         self.counts.publish(self.publisher, out)
 
 
