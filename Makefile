@@ -13,7 +13,7 @@ ENV := source $(CURDIR)/scripts/env.sh
 WS_INPUTS := $(shell find $(WS)/src $(CURDIR)/compat -name package.xml -o -name setup.py -o -name setup.cfg \
 	-o -name CMakeLists.txt -o -name '*.msg' -o -name '*.srv' -o -name '*.action' | sort)
 
-.PHONY: help setup venv build test lint demo clean render synergy train eval eval-robust ship experiments bench-sim bench-train bench-decode bench-graph bench-discovery
+.PHONY: help setup venv build test lint demo clean render synergy train eval eval-robust ship experiments bench-sim bench-train bench-decode bench-graph bench-discovery soak
 
 help:
 	@echo "make setup   venv (pinned requirements.txt), wheel CMake fix, ros2 shim, colcon build"
@@ -28,6 +28,7 @@ help:
 	@echo "make ship    evaluate RUN's validation-chosen best/ (TRIALS) and install it as the shipped policy"
 	@echo "make experiments  the paper's experiments: train missing arms (resumable), evaluate, docs/results.md (ARMS=...)"
 	@echo "make bench-sim / bench-train / bench-decode / bench-graph / bench-discovery   benchmarks (print JSON last; bench-sim RANDOMIZATION=robust)"
+	@echo "make soak    EPISODES (default 1000) lockstep episodes with recording; RSS growth per node (JSON last)"
 	@echo "make clean   remove the venv and the workspace build"
 
 setup: $(VENV)/.tog-installed $(VENV)/.tog-cmake-fixed $(VENV)/bin/ros2 $(WS)/install/.tog-built $(VENV)/.tog-osmesa $(VENV)/.tog-xvfb
@@ -126,6 +127,9 @@ bench-decode: setup
 
 bench-graph: setup
 	$(ENV) && python benchmarks/bench_graph.py --both
+
+soak: setup
+	$(ENV) && python benchmarks/bench_soak.py $(if $(EPISODES),--episodes $(EPISODES),)
 
 bench-discovery: setup
 	$(ENV) && python benchmarks/bench_discovery.py && python benchmarks/bench_discovery.py --unclean --trials 20

@@ -180,6 +180,15 @@ def test_cli_bad_arguments_exit_2(graph):
     for wait in ("nan", "-1"):
         bad_wait = grasp(graph, "--intention", "use", "--intention-wait", wait, timeout=60)
         assert bad_wait.returncode == 2 and "--intention-wait must be in [0, 60] seconds" in bad_wait.stderr
+    for timeout in ("nan", "-5", "0", "inf"):
+        bad_timeout = grasp(graph, "--intention", "use", "--timeout", timeout, timeout=60)
+        assert bad_timeout.returncode == 2 and "--timeout must be a number of seconds in (0, 3600]" in bad_timeout.stderr
+    for args, message in ((("--episodes", "0"), "--episodes must be in [1, 1000000]"),
+                          (("--seed", "4294967295", "--episodes", "2"), "--seed must be in [0, 2**32 - episodes]"),
+                          (("--results", "/nonexistent/dir/results.jsonl"), "cannot append to --results")):
+        bad = grasp(graph, "--intention", "use", *args, timeout=60)
+        assert bad.returncode == 2 and message in bad.stderr, bad.stderr
+        assert "Traceback" not in bad.stderr
     missing = grasp(graph, "--intention", "use", "--checkpoint", "/nonexistent/ckpt", timeout=60)
     assert missing.returncode == 1 and "cannot load the policy" in missing.stderr
 
@@ -355,16 +364,37 @@ def test_watchdog_stops_commanding_while_the_sim_is_silent(graph):
     assert last_json(run)["results"][0]["steps"] == EPISODE_STEPS, run.output
 
 
-def test_ctrl_c_stops_the_policy_without_a_traceback(graph):
-    probe = graph["probe"]
-    before = max((m.episode_id for m in probe.got("/episode_status")), default=-1)
-    run = Process(["ros2", "run", "tog_policy", "grasp", "--intention", "use", "--scripted", "--episodes", "50"],
-                  env=graph["env"])
-    wait_until(lambda: any(m.episode_id > before and m.step >= 10 for m in probe.got("/episode_status")), 60.0,
-               what="our episode under way")
+def test_ctrl_c_stops_the_policy_without_a_traceback_and_prints_what_completed(graph, tmp_path):
+    """Results stream: one JSON line per episode as it ends (stdout and --results FILE); Ctrl-C
+    ends the run with the summary of the completed episodes, exit 130, no traceback."""
+    results_file = tmp_path / "results.jsonl"
+    run = Process(["ros2", "run", "tog_policy", "grasp", "--intention", "use", "--scripted", "--episodes", "50",
+                   "--results", str(results_file)], env=graph["env"])
+    wait_until(lambda: results_file.is_file() and len(results_file.read_text().splitlines()) >= 2, 120.0,
+               what="two episodes reported in the results file")
     code = run.stop(signal.SIGINT)
     assert code == 130, f"exit code {code}:\n{run.output}"
     assert "Traceback" not in run.output, run.output
+    out = last_json(run)
+    assert out["interrupted"] and out["episodes"] >= 2 and len(out["results"]) == out["episodes"]
+    streamed = [json.loads(ln) for ln in run.lines if ln.startswith('{"episode_id"')]
+    assert streamed == out["results"], "each completed episode was printed as it ended"
+    in_file = [json.loads(ln) for ln in results_file.read_text().splitlines()]
+    assert in_file[:-1] == out["results"] and in_file[-1] == out
+
+
+def test_results_file_keeps_every_reported_episode_through_a_sigkill(graph, tmp_path):
+    results_file = tmp_path / "results.jsonl"
+    run = Process(["ros2", "run", "tog_policy", "grasp", "--intention", "handoff", "--scripted", "--episodes", "50",
+                   "--seed", "40", "--results", str(results_file)], env=graph["env"])
+    with run:
+        wait_until(lambda: results_file.is_file() and len(results_file.read_text().splitlines()) >= 1, 120.0,
+                   what="an episode reported in the results file")
+        os.killpg(run.proc.pid, signal.SIGKILL)
+        run.proc.wait(10)
+    lines = results_file.read_text().splitlines()
+    assert lines and all(json.loads(ln)["intent"] == "handoff" for ln in lines)
+    assert [json.loads(ln)["seed"] for ln in lines] == list(range(40, 40 + len(lines)))
 
 
 def test_decoder_refuses_an_artifact_with_another_sha256(graph):
@@ -433,3 +463,175 @@ def test_decoder_node_decodes_by_the_trainers_step(graph):
         expected = finger_targets_from_latent(model, latents[k:k + 1])[0]
         assert np.array_equal(np.array(got[k].position), expected), k
         assert np.all(expected >= FINGER_LOWER_RAD) and np.all(expected <= FINGER_UPPER_RAD)
+
+
+def _rejections(probe, service: str) -> dict:
+    from std_srvs.srv import Trigger
+
+    return json.loads(probe.call(Trigger, service, Trigger.Request()).message)
+
+
+def test_a_second_publishers_bad_commands_on_the_current_stamp_do_not_stop_the_episode(graph):
+    """A NaN twist and an out-of-box latent, on every state's stamp, from a second publisher:
+    they are rejected and counted, take no stamp slot, and the policy's episode still succeeds
+    (the same episode as without them: lockstep). Each command topic warns once about the extra
+    publisher."""
+    from geometry_msgs.msg import TwistStamped
+    from sensor_msgs.msg import JointState
+    from tog_msgs.msg import SynergyCommand
+
+    from tog_sim.nodes.common import RELIABLE
+
+    probe = graph["probe"]
+    clean = summary(grasp(graph, "--intention", "use", "--object", "hammer", "--scripted", "--seed", "21"))
+    twist_pub = probe.node.create_publisher(TwistStamped, "/arm/twist_cmd", RELIABLE)
+    latent_pub = probe.node.create_publisher(SynergyCommand, "/hand/synergy_cmd", RELIABLE)
+    before_osc = sum(_rejections(probe, "/osc/rejections").values())
+    before_decoder = sum(_rejections(probe, "/synergy_decoder/rejections").values())
+
+    def sabotage(state):
+        bad = TwistStamped()
+        bad.header = state.header
+        bad.twist.linear.x = float("nan")
+        twist_pub.publish(bad)
+        latent = SynergyCommand(latent=[1e30, 0.0])
+        latent.header = state.header
+        latent_pub.publish(latent)
+
+    saboteur = probe.node.create_subscription(JointState, "/joint_states", sabotage, RELIABLE)
+    try:
+        time.sleep(1.0)  # discovery
+        attacked = summary(grasp(graph, "--intention", "use", "--object", "hammer", "--scripted", "--seed", "21"))
+    finally:
+        probe.node.destroy_subscription(saboteur)
+        probe.node.destroy_publisher(twist_pub)
+        probe.node.destroy_publisher(latent_pub)
+    assert attacked["results"][0]["steps"] == EPISODE_STEPS
+    assert attacked["results"][0]["success"] == clean["results"][0]["success"] is True
+    assert attacked["results"][0]["lift_height_m"] == clean["results"][0]["lift_height_m"]
+    osc, decoder = _rejections(probe, "/osc/rejections"), _rejections(probe, "/synergy_decoder/rejections")
+    assert sum(osc.values()) - before_osc >= EPISODE_STEPS and osc["non_finite_twist"] >= EPISODE_STEPS
+    assert sum(decoder.values()) - before_decoder >= EPISODE_STEPS and decoder["latent_outside_box"] >= EPISODE_STEPS
+    log = graph["bringup"].output
+    assert "publishers on /arm/twist_cmd" in log and "publishers on /hand/synergy_cmd" in log, log[-3000:]
+
+
+def test_absurd_commands_are_rejected_by_name_and_limit_and_counted(graph):
+    """Finite but absurd values (1e30) on every command topic: rejected with the field and the
+    limit named, counted by reason (/sim/stats, ~/rejections); the episode after them succeeds."""
+    from geometry_msgs.msg import TwistStamped
+    from sensor_msgs.msg import JointState
+    from std_srvs.srv import Trigger
+    from tog_msgs.msg import SynergyCommand
+
+    from tog_sim.constants import ARM_JOINT_NAMES, FINGER_JOINT_NAMES
+    from tog_sim.nodes.common import RELIABLE
+
+    probe = graph["probe"]
+    state = probe.wait_for("/joint_states")[-1]
+    pubs = {topic: probe.node.create_publisher(cls, topic, RELIABLE) for topic, cls in (
+        ("/arm/effort_cmd", JointState), ("/hand/joint_targets", JointState),
+        ("/arm/twist_cmd", TwistStamped), ("/hand/synergy_cmd", SynergyCommand))}
+    try:
+        wait_until(lambda: all(p.get_subscription_count() >= 1 for p in pubs.values()), 10.0, what="subscribers")
+        effort = JointState(name=list(ARM_JOINT_NAMES), effort=[1e30] * 7)
+        targets = JointState(name=list(FINGER_JOINT_NAMES), position=[1e30] * 16)
+        twist = TwistStamped()
+        twist.twist.linear.x = 1e30
+        latent = SynergyCommand(latent=[1e30, 1e30])
+        for topic, msg in (("/arm/effort_cmd", effort), ("/hand/joint_targets", targets),
+                           ("/arm/twist_cmd", twist), ("/hand/synergy_cmd", latent)):
+            msg.header = state.header
+            pubs[topic].publish(msg)
+
+        def counted() -> bool:
+            sim = json.loads(probe.call(Trigger, "/sim/stats", Trigger.Request()).message)["rejected"]
+            return (sim.get("effort_over_limit", 0) >= 1 and sim.get("target_out_of_range", 0) >= 1
+                    and _rejections(probe, "/osc/rejections").get("twist_over_limit", 0) >= 1
+                    and _rejections(probe, "/synergy_decoder/rejections").get("latent_outside_box", 0) >= 1)
+        wait_until(counted, 10.0, what="every absurd command counted")
+    finally:
+        for pub in pubs.values():
+            probe.node.destroy_publisher(pub)
+    log = graph["bringup"].output
+    assert "effort 1e+30 N m for gen3_joint_1 exceeds its torque limit 39 N m" in log, log[-3000:]
+    assert "for rh8d_" in log and "is outside its joint limits" in log
+    assert "exceeds max_linear_m_s" in log and "is outside the synergy's latent box" in log
+    out = summary(grasp(graph, "--intention", "use", "--object", "flashlight", "--scripted", "--seed", "3"))
+    assert out["results"][0]["steps"] == EPISODE_STEPS
+
+
+def test_reset_names_match_exactly_and_bad_input_is_echoed_short(graph):
+    from tog_msgs.srv import ResetEpisode
+
+    probe = graph["probe"]
+    for name in ("hammer ", "Hammer", "hammer\t", "x" * 100_000):
+        bad = probe.call(ResetEpisode, "/sim/reset", ResetEpisode.Request(object_name=name, intention=0, seed=1))
+        assert not bad.success and "valid objects: hammer, flashlight, light_bulb" in bad.message
+        assert len(bad.message) < 200, len(bad.message)
+
+
+def _interrupted_line(run) -> dict | None:
+    for line in run.lines:
+        if line.startswith('{"episode_id"'):
+            result = json.loads(line)
+            if result["interrupted"]:
+                return result
+    return None
+
+
+def test_an_external_reset_ends_the_running_episode_at_once_and_the_next_succeeds(graph):
+    from tog_msgs.srv import ResetEpisode
+
+    probe = graph["probe"]
+    before = max((m.episode_id for m in probe.got("/episode_status")), default=-1)
+    run = Process(["ros2", "run", "tog_policy", "grasp", "--intention", "use", "--object", "hammer", "--scripted",
+                   "--episodes", "2", "--seed", "30", "--timeout", "120"], env=graph["env"])
+    with run:
+        wait_until(lambda: any(m.episode_id > before and m.step >= 20 for m in probe.got("/episode_status")), 60.0,
+                   what="our episode under way")
+        other = probe.call(ResetEpisode, "/sim/reset", ResetEpisode.Request(object_name="flashlight", intention=1,
+                                                                            seed=99))
+        reset_at = time.monotonic()
+        wait_until(lambda: _interrupted_line(run) is not None, 10.0, what="the episode reported interrupted")
+        noticed_s = time.monotonic() - reset_at
+        wait_until(lambda: run.proc.poll() is not None, 150.0, what="the run to finish")
+    assert noticed_s <= 2.0, f"the external reset was noticed after {noticed_s:.2f} s"
+    interrupted = _interrupted_line(run)
+    assert f"episode {other.episode_id}" in interrupted["message"] and "another client reset it" in interrupted["message"]
+    out = last_json(run)
+    assert [r["interrupted"] for r in out["results"]] == [True, False]
+    assert out["results"][1]["steps"] == EPISODE_STEPS and out["results"][1]["success"], run.output
+
+
+def test_a_sim_restart_ends_the_running_episode_and_the_next_succeeds(graph):
+    """SIGKILL the sim mid-episode: bringup restarts it; the new instance announces itself on
+    /tog/graph_config and the policy ends the episode as interrupted within 2 s of that (not
+    after its --timeout), then runs the next episode on the new sim."""
+    bringup = graph["bringup"]
+    probe = graph["probe"]
+
+    def sim_instances() -> list[str]:
+        return [json.loads(m.data)["fields"].get("sim_instance", "") for m in probe.got("/tog/graph_config")
+                if json.loads(m.data)["node"] == "sim"]
+
+    seen = len(set(sim_instances()))
+    before = max((m.episode_id for m in probe.got("/episode_status")), default=-1)
+    run = Process(["ros2", "run", "tog_policy", "grasp", "--intention", "handoff", "--object", "flashlight",
+                   "--scripted", "--episodes", "2", "--seed", "31", "--timeout", "120"], env=graph["env"])
+    with run:
+        wait_until(lambda: any(m.episode_id > before and m.step >= 20 for m in probe.got("/episode_status")), 60.0,
+                   what="our episode under way")
+        sim_pid = [int(ln.split("sim (pid ")[1].split(")")[0]) for ln in bringup.lines if "sim (pid " in ln][-1]
+        os.kill(sim_pid, signal.SIGKILL)
+        bringup.wait_for_line("sim exited with -9", timeout_s=10)
+        wait_until(lambda: len(set(sim_instances())) > seen, 60.0, what="the restarted sim announcing itself")
+        up_at = time.monotonic()
+        wait_until(lambda: _interrupted_line(run) is not None, 10.0, what="the episode reported interrupted")
+        noticed_s = time.monotonic() - up_at
+        wait_until(lambda: run.proc.poll() is not None, 150.0, what="the run to finish")
+    assert noticed_s <= 2.0, f"the restarted sim was noticed {noticed_s:.2f} s after it announced itself"
+    assert "the sim restarted" in _interrupted_line(run)["message"]
+    out = last_json(run)
+    assert [r["interrupted"] for r in out["results"]] == [True, False], run.output
+    assert out["results"][1]["steps"] == EPISODE_STEPS, run.output

@@ -217,3 +217,99 @@ def test_sigkilled_recorder_leaves_finished_bags_intact(graph, tmp_path):
                              capture_output=True, text=True, env=graph["env"])
     rows = {r["bag"]: r for r in json.loads(summary.stdout.strip().splitlines()[-1])}
     assert rows[bag_dirs[0].name]["complete"] and not rows[bag_dirs[1].name]["complete"]
+
+
+def test_sigkilled_recording_is_recovered_by_bag_reindex_to_within_a_second(graph, tmp_path):
+    """SIGKILL a recording grasp mid-episode: its bag already holds the episode up to at most
+    about a second before the kill (chunks flushed each second); ``bag_reindex`` turns it into a
+    closed bag that rosbags (Reader, AnyReader), mcap, bag_summary and replay all read."""
+    from tog_msgs.msg import EpisodeStatus
+
+    from tog_sim import bags
+    from tog_sim.nodes.common import RELIABLE
+    from tog_sim.topics import stamp_to_ns
+
+    probe = graph["probe"]
+    heard: list[tuple[float, int, int]] = []  # (receipt time, episode id, step) of every status
+    listener = probe.node.create_subscription(
+        EpisodeStatus, "/episode_status", lambda m: heard.append((time.monotonic(), m.episode_id, m.step)), RELIABLE)
+    before = max((e for _, e, _ in heard), default=-1)
+    time.sleep(0.5)
+    run = Process(["ros2", "run", "tog_policy", "grasp", "--intention", "use", "--object", "hammer", "--scripted",
+                   "--seed", "8", "--record", str(tmp_path), "--timeout", "300"], env=graph["env"])
+    try:
+        with run:
+            wait_until(lambda: any(e > before and s >= 70 for _, e, s in heard), 120.0, what="the episode at step 70")
+            time.sleep(0.3)
+            killed_at = time.monotonic()
+            os.killpg(run.proc.pid, signal.SIGKILL)
+            run.proc.wait(10)
+    finally:
+        probe.node.destroy_subscription(listener)
+    (bag,) = [p for p in tmp_path.iterdir() if p.is_dir()]
+    assert not (bag / "metadata.yaml").exists()
+    recovered = subprocess.run(["ros2", "run", "tog_sim", "bag_reindex", str(bag)], capture_output=True, text=True,
+                               timeout=120, env=graph["env"])
+    assert recovered.returncode == 0 and "Traceback" not in recovered.stderr, recovered.stderr
+    report = json.loads(recovered.stdout.strip().splitlines()[-1])
+    assert report["custom"]["object"] == "hammer" and report["custom"]["seed"] == "8"
+    mc, rb, ar = bags.read_mcap(bag), bags.read_rosbags(bag), bags.read_rosbags(bag, any_reader=True)
+    assert mc.complete and mc.counts == rb.counts == ar.counts == report["counts"]
+    assert mc.custom["recovered_by"] == "bag_reindex" and mc.custom["intent"] == "use"
+    steps = sorted({m.step for _, m in mc.messages["/episode_status"]})  # a stalled step may be republished
+    assert steps == list(range(steps[0], steps[-1] + 1)) and steps[0] == 0, "a gap in the recovered episode"
+    episode = max(e for _, e, _ in heard if e > before)
+    last_recorded_heard_at = max(t for t, e, s in heard if e == episode and s == steps[-1])
+    lost_s = killed_at - last_recorded_heard_at
+    assert lost_s <= 1.5, f"the bag ends {lost_s:.2f} s before the kill (flushed each second)"
+    states = {stamp_to_ns(m.header.stamp) for _, m in mc.messages["/joint_states"]}
+    assert len(states) == len(steps)
+    summary = subprocess.run(["ros2", "run", "tog_sim", "bag_summary", str(tmp_path), "--json"],
+                             capture_output=True, text=True, env=graph["env"], timeout=120)
+    assert json.loads(summary.stdout.strip().splitlines()[-1])[0]["complete"], summary.stderr
+    replay = subprocess.run(["ros2", "run", "tog_sim", "replay", str(bag)], capture_output=True, text=True,
+                            env=graph["env"], timeout=120)
+    out = json.loads(replay.stdout.strip().splitlines()[-1])
+    assert out["states_compared"] == len(steps) and out["max_joint_deviation_rad"] == 0.0, replay.stdout
+    again = subprocess.run(["ros2", "run", "tog_sim", "bag_reindex", str(bag)], capture_output=True, text=True,
+                           timeout=60, env=graph["env"])
+    assert again.returncode == 1 and "nothing to reindex" in again.stderr
+
+
+def test_a_full_disk_stops_recording_cleanly_and_the_run_goes_on(graph, tmp_path):
+    """The record directory is a small tmpfs that fills mid-episode: recording stops with one
+    clear message, the episode and the next one go on (unrecorded), every result is printed,
+    no traceback."""
+    disk = tmp_path / "disk"
+    disk.mkdir()
+    size_mib = 66  # the recorder refuses to start an episode with less than 64 MiB free
+    mounted = subprocess.run(["mount", "-t", "tmpfs", "-o", f"size={size_mib}m", "tmpfs", str(disk)],
+                             capture_output=True, text=True)
+    if mounted.returncode != 0:
+        pytest.skip(f"cannot mount a tmpfs here: {mounted.stderr.strip()}")
+    try:
+        probe = graph["probe"]
+        from tog_msgs.msg import EpisodeStatus
+
+        probe.subscribe(EpisodeStatus, "/episode_status")
+        before = max((m.episode_id for m in probe.got("/episode_status")), default=-1)
+        run = Process(["ros2", "run", "tog_policy", "grasp", "--intention", "use", "--object", "hammer",
+                       "--scripted", "--episodes", "2", "--seed", "2", "--record", str(disk)], env=graph["env"])
+        with run:
+            wait_until(lambda: any(m.episode_id > before and m.step >= 20 for m in probe.got("/episode_status")),
+                       120.0, what="the first episode under way")
+            with open(disk / "filler", "wb", buffering=0) as f:  # fill it up: the next flush cannot land
+                try:
+                    while True:
+                        f.write(b"\0" * (256 * 1024))
+                except OSError:
+                    pass
+            wait_until(lambda: run.proc.poll() is not None, 240.0, what="the run to finish")
+        out = json.loads(next(ln for ln in reversed(run.lines) if ln.startswith('{"episodes"')))
+        assert out["episodes"] == 2 and all(r["steps"] == 125 for r in out["results"]), run.output
+        assert "Traceback" not in run.output, run.output
+        assert any("recording stopped" in ln for ln in run.lines), run.output
+        assert any("not recording this episode" in ln for ln in run.lines), run.output
+        assert "recording stopped" in out["results"][0]["message"]
+    finally:
+        subprocess.run(["umount", "-l", str(disk)], capture_output=True)

@@ -27,6 +27,7 @@ setup(
             "foxglove = tog_sim.nodes.foxglove:main",
             "replay = tog_sim.replay:main",
             "bag_summary = tog_sim.bag_summary:main",
+            "bag_reindex = tog_sim.bag_reindex:main",
         ],
     },
 )

@@ -53,7 +53,9 @@ def summarize(folder: Path) -> list[dict]:
         row = {"bag": bag.name, "complete": got.complete, "error": got.error,
                "counts": got.counts, "object": got.custom.get("object", last.object_name if last else "?"),
                "intent": got.custom.get("intent", C.INTENTS[last.intention] if last else "?"),
-               "success": got.custom.get("success", "?") == "true" if got.complete else None,
+               # a bag rebuilt by bag_reindex after its writer died has no outcome: None, shown RECOVERED
+               "success": got.custom["success"] == "true" if got.complete and "success" in got.custom else None,
+               "recovered": got.custom.get("recovered_by") == "bag_reindex",
                "lift_height_m": last.lift_height_m if last else float("nan"),
                "distance_to_intent_target_m": last.distance_to_target_m if last else float("nan"),
                "distance_to_other_target_m": last.distance_to_other_target_m if last else float("nan"),
@@ -76,7 +78,8 @@ def table(rows: list[dict]) -> str:
         if "counts" not in r:
             lines.append(f"{r['bag']:<48} unreadable: {r['error']}")
             continue
-        result = ("SUCCESS" if r["success"] else "failed") if r["complete"] else "INCOMPLETE"
+        result = ("INCOMPLETE" if not r["complete"] else "RECOVERED" if r["success"] is None
+                  else "SUCCESS" if r["success"] else "failed")
         lines.append(f"{r['bag']:<48} {r['object']:<11} {r['intent']:<8} {result:<10} {r['lift_height_m']:>7.3f} "
                      f"{r['distance_to_intent_target_m']:>10.3f} {r['distance_to_other_target_m']:>9.3f} "
                      f"{r['steps']:>5}")

@@ -4,11 +4,15 @@ ROS-free: the recorder node hands this module the raw CDR bytes it received from
 subscriptions (``rclpy.serialize_message`` output carries trailing bytes that rosbags
 rejects), and the replay and summary tools read bags back without ROS.
 
-One bag per episode, closed at the episode's end. rosbags keeps messages in an in-memory
-chunk flushed every 1 MiB and writes the summary, ``metadata.yaml`` and the MCAP
-``rosbag2`` metadata record (custom data included) only at ``close()``; a bag whose writer
-died before closing has no ``metadata.yaml`` and is read here as *incomplete*, with whatever
-chunks reached the disk.
+One bag per episode, closed at the episode's end. rosbags would keep messages in an
+in-memory chunk until it passes 1 MiB; ``EpisodeBagWriter`` closes the chunk and writes it to
+the file at least every ``FLUSH_PERIOD_S`` (and every ``CHUNK_BYTES``), so a writer killed
+mid-episode loses at most the last second. The summary, ``metadata.yaml`` and the MCAP
+``rosbag2`` metadata record (custom data included) are written at ``close()``; what is known
+when the bag opens (object, intent, seed) goes at once into ``episode.json`` beside it. A bag
+whose writer died is read here as *incomplete*, and ``reindex`` (``ros2 run tog_sim
+bag_reindex BAG``) rebuilds it into a closed bag (summary, ``metadata.yaml``, custom data from
+``episode.json``) that both readers open.
 """
 
 from __future__ import annotations
@@ -17,6 +21,7 @@ import json
 import os
 import shutil
 import struct
+import time
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -29,6 +34,13 @@ from tog_sim.topics import TOPIC_TYPES
 
 MIN_FREE_BYTES = 64 * 1024 * 1024
 """A record directory with less free space than this is refused before the episode starts."""
+
+FLUSH_PERIOD_S = 1.0
+"""An open bag's messages reach the file (chunk closed, written out) at least this often."""
+CHUNK_BYTES = 256 * 1024
+"""...and whenever the open chunk grows past this."""
+START_METADATA_FILE = "episode.json"
+"""Beside the .mcap: what is known about the episode when its bag opens (for ``reindex``)."""
 
 _INTERFACE_DIRS = ("msg",)
 
@@ -107,11 +119,13 @@ class EpisodeBagWriter:
     """
 
     def __init__(self, path: Path, topics: dict[str, str], typestore, qos_depth: int = 1000,
-                 transient_local: tuple[str, ...] = ()):
+                 transient_local: tuple[str, ...] = (), start_custom: dict[str, str] | None = None):
         self.path = Path(path)
         self._typestore = typestore
         self._writer = Writer(self.path, version=9, storage_plugin=StoragePlugin.MCAP)
         self._writer.open()
+        if start_custom:
+            (self.path / START_METADATA_FILE).write_text(json.dumps(start_custom, sort_keys=True))
         self._connections = {}
         for topic, msgtype in topics.items():
             qos = reliable_qos(qos_depth, transient_local=topic in transient_local)
@@ -119,13 +133,39 @@ class EpisodeBagWriter:
                 topic, msgtype, typestore=typestore, serialization_format="cdr", offered_qos_profiles=[qos])
         self.counts: dict[str, int] = dict.fromkeys(topics, 0)
         self.closed = False
+        self._flushed_at = time.monotonic()
 
     def write(self, topic: str, stamp_ns: int, data: bytes) -> None:
-        """Append one raw CDR message on ``topic`` at sim time ``stamp_ns``."""
+        """Append one raw CDR message on ``topic`` at sim time ``stamp_ns`` (OSError when the disk is full)."""
+        self.append(topic, stamp_ns, data)
+        self.flush_if_due()
+
+    def append(self, topic: str, stamp_ns: int, data: bytes) -> None:
+        """``write`` without the periodic flush (for rewriting a whole bag at once)."""
         if self.closed:
             raise BagError(f"bag {self.path} is closed")
         self._writer.write(self._connections[topic], int(stamp_ns), bytes(data))
         self.counts[topic] += 1
+
+    def flush_if_due(self) -> None:
+        """``flush()`` once ``FLUSH_PERIOD_S`` passed since the last one, or the open chunk passed ``CHUNK_BYTES``."""
+        storage = self._writer.storage
+        if not self.closed and (time.monotonic() - self._flushed_at >= FLUSH_PERIOD_S
+                                or storage.chunk.bio.tell() >= CHUNK_BYTES):
+            self.flush()
+
+    def flush(self) -> None:
+        """Write the open chunk (and its message index) to the file: from then on it survives the
+        writer's process being killed (the kernel holds it; a power cut is another matter, and
+        an fsync here would stall the node's callbacks on a slow disk).
+
+        Uses rosbags' MCAP storage writer (0.11.9: ``storage.close_chunk``, ``storage.bio``):
+        ``close()`` later writes the summary over every chunk, the early ones included."""
+        storage = self._writer.storage
+        if storage.chunk.bio.tell():
+            storage.close_chunk()
+        storage.bio.flush()
+        self._flushed_at = time.monotonic()
 
     def close(self, custom: dict[str, str]) -> Path:
         """Write custom metadata, the summary and metadata.yaml; return the .mcap path."""
@@ -139,8 +179,11 @@ class EpisodeBagWriter:
     def abort(self) -> None:
         """Drop the bag without finishing it (the summary tool lists it as incomplete)."""
         if not self.closed:
-            self._writer.abort()
             self.closed = True
+            try:
+                self._writer.abort()
+            except OSError:
+                pass  # the disk is full: closing flushes the file's buffer, which cannot land; the fd is closed
 
 
 def mcap_file(bag: Path) -> Path:
@@ -273,6 +316,80 @@ def _read_streamed(path: Path, topics, decode) -> BagContents:
         except (McapError, struct.error, EOFError, ValueError, KeyError) as exc:
             contents.complete, contents.error = False, f"{type(exc).__name__}: {exc}"
     return contents
+
+
+@dataclass
+class RawMessage:
+    """One message as an unclosed bag holds it."""
+
+    topic: str
+    msgtype: str
+    log_time_ns: int
+    data: bytes
+
+
+def read_raw_streamed(path: Path) -> tuple[list[RawMessage], str]:
+    """Every message of an .mcap up to its first damaged record, undecoded; and why it stopped ('' at the end)."""
+    from mcap.records import Channel, Message, Schema
+    from mcap.stream_reader import StreamReader
+
+    schemas: dict[int, Schema] = {}
+    channels: dict[int, Channel] = {}
+    out: list[RawMessage] = []
+    with open(path, "rb") as f:
+        try:
+            for record in StreamReader(f).records:
+                if isinstance(record, Schema):
+                    schemas[record.id] = record
+                elif isinstance(record, Channel):
+                    channels[record.id] = record
+                elif isinstance(record, Message):
+                    channel = channels[record.channel_id]
+                    out.append(RawMessage(channel.topic, schemas[channel.schema_id].name, record.log_time,
+                                          bytes(record.data)))
+        except (McapError, struct.error, EOFError, ValueError, KeyError) as exc:
+            return out, f"{type(exc).__name__}: {exc}"
+    return out, ""
+
+
+def reindex(bag: Path, transient_local: tuple[str, ...] = ()) -> dict:
+    """Rebuild a bag whose writer died (no metadata.yaml): every message that reached the disk,
+    rewritten into a closed bag of the same name (summary, metadata.yaml, the ``rosbag2``
+    record; custom data from ``episode.json`` plus ``recovered_by``). The damaged file is kept
+    beside it as ``<name>.mcap.unindexed``. Returns a report (messages per topic, why the old
+    file ended)."""
+    bag = Path(bag)
+    if not bag.is_dir():
+        raise BagError(f"{bag} is not a bag directory")
+    if (bag / "metadata.yaml").is_file():
+        raise BagError(f"{bag} has a metadata.yaml: it was closed, nothing to reindex")
+    damaged = mcap_file(bag)
+    messages, stopped = read_raw_streamed(damaged)
+    if not messages:
+        raise BagError(f"{damaged} holds no complete message ({stopped or 'empty'}): nothing to recover")
+    custom: dict[str, str] = {}
+    if (bag / START_METADATA_FILE).is_file():
+        try:
+            custom = {str(k): str(v) for k, v in json.loads((bag / START_METADATA_FILE).read_text()).items()}
+        except (ValueError, AttributeError):
+            custom = {}
+    topics = {m.topic: m.msgtype for m in messages}
+    staging = bag.parent / f".{bag.name}.reindex"
+    shutil.rmtree(staging, ignore_errors=True)
+    staging.mkdir()
+    try:
+        writer = EpisodeBagWriter(staging / bag.name, topics, tog_typestore(), transient_local=transient_local)
+        for m in messages:
+            writer.append(m.topic, m.log_time_ns, m.data)
+        written = writer.close({**custom, "recovered_by": "bag_reindex",
+                                "recovered_messages": str(len(messages))})
+        damaged.rename(damaged.with_name(damaged.name + ".unindexed"))
+        written.rename(bag / damaged.name)
+        (staging / bag.name / "metadata.yaml").rename(bag / "metadata.yaml")
+    finally:
+        shutil.rmtree(staging, ignore_errors=True)
+    return {"bag": str(bag), "messages": len(messages), "counts": dict(writer.counts),
+            "old_file_ended": stopped or "at a record boundary", "custom": custom}
 
 
 def episode_metadata(**fields) -> dict[str, str]:

@@ -5,9 +5,14 @@ scripted grasp instead), checks it against the running graph (observation/action
 the configuration fingerprint every node publishes on ``/tog/graph_config``), then for each
 episode resets the sim (``/sim/reset``), answers every ``/joint_states`` + ``/objects`` pair of
 the episode with ``/arm/twist_cmd`` and ``/hand/synergy_cmd`` (or ``/hand/joint_targets`` in
-joint mode) stamped with the state's stamp, and prints one line per episode. The last line is
-a JSON summary. Exit code: 0 if every episode succeeded, 1 otherwise, 2 on bad arguments,
-130 when interrupted (Ctrl-C) mid-run; ``--serve`` exits 0 on Ctrl-C.
+joint mode) stamped with the state's stamp.
+
+Results stream as they come: each episode, as it ends, prints one JSON line on stdout (its
+result; a readable line goes to stderr), and ``--results FILE`` appends the same line to FILE
+(flushed and synced, so a kill loses nothing already reported). The last stdout line is the
+JSON summary, also when Ctrl-C ends the run: it then covers the episodes that completed and
+says ``"interrupted": true``. Exit code: 0 if every episode succeeded, 1 otherwise, 2 on bad
+arguments, 130 when interrupted (Ctrl-C) mid-run; ``--serve`` exits 0 on Ctrl-C.
 
 Intent precedence: a Grasp action goal's intent, then the latest ``/intention``, then
 ``--intention``. An intent that arrives mid-episode applies from the next episode, unless
@@ -30,6 +35,8 @@ signal.signal(signal.SIGINT, lambda *_: sys.exit(130))
 
 import argparse  # noqa: E402
 import json  # noqa: E402
+import math  # noqa: E402
+import os  # noqa: E402
 
 import numpy as np  # noqa: E402
 
@@ -49,7 +56,9 @@ def parse_args(argv: list[str] | None):
     parser.add_argument("--env-config", default="package://tog_sim/config/env.yaml",
                         help="EnvConfig YAML of the running sim (default: the graph's, tog_sim/config/env.yaml); "
                              "'' = EnvConfig defaults")
-    parser.add_argument("--timeout", type=float, default=60.0, help="wall-clock limit per episode (s)")
+    parser.add_argument("--timeout", type=float, default=60.0, help="wall-clock limit per episode (s, in (0, 3600])")
+    parser.add_argument("--results", default=None, metavar="FILE",
+                        help="append each episode's JSON line, and the summary, to FILE as they come")
     parser.add_argument("--intention-wait", type=float, default=4.0, metavar="S",
                         help="at start-up, wait up to S seconds for another node's latched /intention before the "
                              "first episode (DDS discovery on localhost took up to 3.2 s here: make "
@@ -65,10 +74,12 @@ def parse_args(argv: list[str] | None):
     parser.add_argument("--release-on-cancel", action="store_true",
                         help="open the hand when a goal is canceled (default: keep the grasp)")
     args, ros_args = parser.parse_known_args(argv)
-    if args.episodes < 1:
-        parser.error("--episodes must be >= 1")
-    if args.seed < 0 or args.seed >= 2**32:
-        parser.error("--seed must be in [0, 2**32)")
+    if not 1 <= args.episodes <= MAX_EPISODES:
+        parser.error(f"--episodes must be in [1, {MAX_EPISODES}]")
+    if args.seed < 0 or args.seed + args.episodes > 2**32:
+        parser.error("--seed must be in [0, 2**32 - episodes] (episode k runs seed + k; the sim's seed is uint32)")
+    if not (math.isfinite(args.timeout) and 0.0 < args.timeout <= 3600.0):
+        parser.error("--timeout must be a number of seconds in (0, 3600]")
     if not 0.0 <= args.intention_wait <= 60.0:  # also refuses nan
         parser.error("--intention-wait must be in [0, 60] seconds")
     if args.scripted and args.checkpoint:
@@ -79,8 +90,71 @@ def parse_args(argv: list[str] | None):
     return args, ros_args
 
 
+MAX_EPISODES = 1_000_000
+"""Most episodes one run takes (a bound, not a budget: a mistyped count fails fast)."""
+
+
+class ResultStream:
+    """Each episode's result out as it ends: a JSON line on stdout (and in ``--results FILE``),
+    a readable line on stderr; the summary of what completed, last."""
+
+    def __init__(self, path: str | None):
+        self.results: list = []
+        self.file = None
+        if path is not None:
+            self.file = open(path, "a", encoding="utf-8")  # noqa: SIM115 - open for the whole run
+        self.file_error = ""
+
+    def add(self, result) -> None:
+        self.results.append(result)
+        print(result.line(), file=sys.stderr, flush=True)
+        self.emit(json.dumps(result.as_dict()))
+
+    def emit(self, line: str) -> None:
+        print(line, flush=True)
+        if self.file is None:
+            return
+        try:
+            self.file.write(line + "\n")
+            self.file.flush()
+            os.fsync(self.file.fileno())
+        except OSError as exc:  # a full disk: say it once, stop writing the file, run on
+            self.file_error = f"--results {self.file.name}: {exc.strerror or exc}; no longer written"
+            print(f"grasp: error: {self.file_error}", file=sys.stderr, flush=True)
+            self.close()
+
+    def summary(self, node, interrupted: bool) -> dict:
+        results = self.results
+        return {
+            "episodes": len(results),
+            "successes": sum(r.success for r in results),
+            "success_rate": float(np.mean([r.success for r in results])) if results else 0.0,
+            "intent_correct": sum(r.intent_correct for r in results if r.success),
+            "interrupted": interrupted,
+            "policy": node.runner.kind if node is not None else "",
+            "published": dict(node.counts.counts) if node is not None else {},
+            "received_between_bags": ({t: n for t, n in node.recorder.outside.items() if n}
+                                      if node is not None and node.recorder is not None else {}),
+            **({"results_file_error": self.file_error} if self.file_error else {}),
+            "results": [r.as_dict() for r in results],
+        }
+
+    def close(self) -> None:
+        if self.file is not None:
+            try:
+                self.file.close()
+            except OSError:
+                pass
+            self.file = None
+
+
 def main(argv: list[str] | None = None) -> int:
     args, ros_args = parse_args(sys.argv[1:] if argv is None else argv)
+    try:
+        stream = ResultStream(args.results)
+    except OSError as exc:
+        print(f"grasp: error: cannot append to --results {args.results}: {exc.strerror or exc}", file=sys.stderr)
+        return 2
     import rclpy
     from rclpy.executors import ExternalShutdownException, MultiThreadedExecutor, SingleThreadedExecutor
 
@@ -114,27 +188,16 @@ def main(argv: list[str] | None = None) -> int:
                 return 1
             return 0
         try:
-            results = node.run_episodes()
+            results = node.run_episodes(on_result=stream.add)
         except SetupError as exc:
             print(f"grasp: error: {exc}", file=sys.stderr)
             return 1
-        for r in results:
-            print(r.line(), flush=True)
-        summary = {
-            "episodes": len(results),
-            "successes": sum(r.success for r in results),
-            "success_rate": float(np.mean([r.success for r in results])) if results else 0.0,
-            "intent_correct": sum(r.intent_correct for r in results if r.success),
-            "policy": node.runner.kind,
-            "published": dict(node.counts.counts),
-            "received_between_bags": ({t: n for t, n in node.recorder.outside.items() if n}
-                                      if node.recorder is not None else {}),
-            "results": [r.as_dict() for r in results],
-        }
-        print(json.dumps(summary), flush=True)
+        stream.emit(json.dumps(stream.summary(node, interrupted=False)))
         code = 0 if results and all(r.success for r in results) else 1
     except (KeyboardInterrupt, ExternalShutdownException):
         code = 0 if args.serve else 130  # serving ends on Ctrl-C; interrupted episodes report 130
+        if not args.serve and node is not None:
+            stream.emit(json.dumps(stream.summary(node, interrupted=True)))
     finally:
         # Order matters: end the episode a Grasp goal may be running, stop and join the spin
         # threads, and only then destroy the nodes (a thread still in rclpy's wait aborts the
@@ -147,6 +210,7 @@ def main(argv: list[str] | None = None) -> int:
             node.shutdown_recording()
             node.destroy_node()
         rclpy.try_shutdown()
+        stream.close()
     return code
 
 

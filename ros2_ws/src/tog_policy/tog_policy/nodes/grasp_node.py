@@ -90,6 +90,7 @@ class EpisodeResult:
     message: str = ""
     bag_path: str = ""
     canceled: bool = False
+    interrupted: bool = False
 
     @property
     def intent_correct(self) -> bool:
@@ -164,6 +165,10 @@ class GraspNode(Node):
         self._running = threading.Lock()
         self._seed_counter = 0
         self._stopping = threading.Event()  # set by stop(): a running episode ends, serve() returns
+        self._interrupted = ""  # why the sim left the running episode (external reset, restart)
+        self._episode_stamp = 0  # newest state stamp of the running episode (ns)
+        self._watchdog_pauses = 0  # watchdog trips in the running episode (logged once, counted after)
+        self._sim_instance = ""
         # The Grasp action lives on a node of its own with a multi-threaded executor: a goal's
         # execute callback blocks for the whole episode while this node keeps answering states.
         self.action_node = rclpy.create_node(f"{self.get_name()}_action")
@@ -223,6 +228,19 @@ class GraspNode(Node):
             self.graph_config[str(data["node"])] = dict(data["fields"])
         except (ValueError, KeyError, TypeError):
             self.get_logger().warning("ignored a malformed /tog/graph_config message", throttle_duration_sec=5.0)
+            return
+        instance = str(self.graph_config.get("sim", {}).get("sim_instance", ""))
+        if data["node"] == "sim" and instance != self._sim_instance:
+            if self._sim_instance:
+                self._interrupt("the sim restarted (a new sim instance announced itself)")
+            self._sim_instance = instance
+
+    def _interrupt(self, why: str) -> None:
+        """End the running episode now: the sim is no longer in it."""
+        with self.lock:
+            if self._episode is not None and not self._interrupted:
+                self._interrupted = why
+                self._done.set()
 
     def check_graph(self, timeout_s: float = 10.0) -> None:
         """Refuse a graph whose configuration differs from the checkpoint's fingerprint."""
@@ -273,12 +291,19 @@ class GraspNode(Node):
 
     def on_joint_state(self, msg: JointState) -> None:
         self.last_state_time = time.monotonic()
+        stamp = stamp_to_ns(msg.header.stamp)
+        if self._episode is not None and self._episode_stamp and stamp < self._episode_stamp - 1_000_000_000:
+            self._interrupt("the sim's clock went back: the sim restarted")
+        self._episode_stamp = max(self._episode_stamp, stamp)
         self._remember(JOINT_STATES, msg)
 
     def on_objects(self, msg: ObjectStates) -> None:
         self._remember(OBJECTS, msg)
 
     def on_status(self, msg: EpisodeStatus) -> None:
+        if (self._episode is not None and msg.episode_id > self._episode
+                and stamp_to_ns(msg.header.stamp) >= self._episode_stamp):
+            self._interrupt(f"the sim started episode {msg.episode_id}: another client reset it (/sim/reset)")
         feedback = self._feedback
         if feedback is not None and self._episode is not None and msg.episode_id == self._episode:
             self._last_status = msg
@@ -369,9 +394,12 @@ class GraspNode(Node):
         silent = time.monotonic() - self.last_state_time
         if silent > WATCHDOG_PERIODS * self.period_s and not self.watchdog_tripped:
             self.watchdog_tripped = f"no /joint_states for {silent:.2f} s: stopped commanding"
-            self.get_logger().error(f"{self.watchdog_tripped} (is the sim running?)")
+            self._watchdog_pauses += 1
+            if self._watchdog_pauses == 1:  # once per episode; later pauses are counted in the result
+                self.get_logger().error(f"{self.watchdog_tripped} (is the sim running?)")
         elif silent <= WATCHDOG_PERIODS * self.period_s and self.watchdog_tripped:
-            self.get_logger().info("joint states are back: commanding again")
+            if self._watchdog_pauses == 1:
+                self.get_logger().info("joint states are back: commanding again")
             self.watchdog_tripped = ""
 
     # ---------------------------------------------------------------- episodes
@@ -428,6 +456,9 @@ class GraspNode(Node):
             self._final = None
             self._done.clear()
             self._join.clear()
+            self._interrupted = ""
+            self._episode_stamp = 0
+            self._watchdog_pauses = 0
         bag = None
         self._holding = 0
         self._feedback = on_feedback
@@ -435,9 +466,12 @@ class GraspNode(Node):
             bag = self.record_dir / f"tog_{time.strftime('%Y%m%d-%H%M%S')}_{object_name}_{self.intent}_s{seed}"
             while bag.exists():
                 bag = bag.with_name(bag.name + "_")
+            from tog_sim.bags import BagError
+
             try:
-                self.recorder.start(bag)
-            except (OSError, ValueError) as exc:
+                self.recorder.start(bag, {"object": object_name, "intent": self.intent, "seed": str(seed),
+                                          "policy": self.runner.kind})
+            except (OSError, ValueError, BagError) as exc:  # e.g. the disk is full: the episode runs unrecorded
                 self.get_logger().error(f"not recording this episode: {exc}")
                 bag = None
         response = self.reset_sim(object_name, self.intent, seed)
@@ -448,6 +482,7 @@ class GraspNode(Node):
         self.publish_intent()
         with self.lock:
             self._episode = episode_id
+            self._episode_stamp = stamp_to_ns(response.start_stamp)
         self.last_state_time = time.monotonic()
         # the state of the reset may have arrived before we knew the episode id
         with self.lock:
@@ -475,6 +510,13 @@ class GraspNode(Node):
                                    status.distance_to_other_target_m if status else float("nan"),
                                    status.step if status else 0, "canceled: the arm holds, episode stopped")
             result.canceled = True
+        elif self._interrupted:
+            with self.lock:
+                status = self._join.latest(EPISODE_STATUS)
+            steps = int(status.step) if status is not None and status.episode_id == episode_id else 0
+            result = EpisodeResult(episode_id, object_name, self.intent, seed, False, False, float("nan"),
+                                   float("nan"), float("nan"), steps,
+                                   f"interrupted: {self._interrupted}", interrupted=True)
         elif not finished or final is None:
             why = ("interrupted: the node is shutting down" if self._stopping.is_set() or not self.context.ok()
                    else self.watchdog_tripped or f"no end of episode within {timeout_s} s")
@@ -563,13 +605,16 @@ class GraspNode(Node):
             result.message = (result.message + "; " if result.message else "") + self.recorder.error
         return str(path.parent) if path is not None else ""
 
-    def run_episodes(self) -> list[EpisodeResult]:
+    def run_episodes(self, on_result=None) -> list[EpisodeResult]:
+        """The CLI's ``--episodes`` episodes; ``on_result(result)`` is called as each one ends."""
         self.check_graph()
         self.wait_for_latched_intention()
         results = []
         for _ in range(self.args.episodes):
             with self._running:
                 results.append(self.run_episode(self.args.object, self._next_seed(), self.args.timeout))
+            if on_result is not None:
+                on_result(results[-1])
             self._check_running()
         return results
 

@@ -21,7 +21,7 @@ from rclpy.qos import QoSDurabilityPolicy, QoSHistoryPolicy, QoSProfile, QoSReli
 from rclpy.serialization import deserialize_message
 
 from tog_sim import bags
-from tog_sim.nodes.common import stamp_to_ns
+from tog_sim.nodes.common import stamp_to_ns, steady_timer
 from tog_sim.topics import CAMERA_IMAGE, CLOCK, INTENTION, RECORDED_TOPICS, TF, TF_STATIC, TOPIC_TYPES
 
 _LATCHED_TOPICS = (INTENTION, TF_STATIC)
@@ -79,6 +79,7 @@ class EpisodeRecorder:
                                          else QoSDurabilityPolicy.VOLATILE))
             node.create_subscription(message_class(type_name), topic,
                                      lambda data, t=topic: self._on_raw(t, data), qos, raw=True)
+        steady_timer(node, bags.FLUSH_PERIOD_S / 4, self._flush_due)
 
     def _on_raw(self, topic: str, data: bytes) -> None:
         with self.lock:
@@ -95,6 +96,16 @@ class EpisodeRecorder:
                 return
             self._write(topic, stamp, data)
 
+    def _flush_due(self) -> None:
+        """Steady timer: an open bag reaches the disk at least once a second, also while no message comes."""
+        with self.lock:
+            if self.writer is None:
+                return
+            try:
+                self.writer.flush_if_due()
+            except OSError as exc:
+                self._fail(f"recording stopped: {exc.strerror or exc}")
+
     def _write(self, topic: str, stamp: int | None, data: bytes) -> None:
         """Write one message of the episode; anything stamped before its first state stays out."""
         if stamp is not None and stamp < self._episode_start:
@@ -103,7 +114,7 @@ class EpisodeRecorder:
         try:
             self.writer.write(topic, stamp if stamp is not None else self.clock_ns, data)
         except OSError as exc:  # disk full mid-episode: end the bag cleanly, the grasp goes on
-            self._fail(f"recording stopped: {exc.strerror}")
+            self._fail(f"recording stopped: {exc.strerror or exc}")
 
     def begin_episode(self, start_stamp_ns: int) -> None:
         """The episode's first stamp (from the reset's answer): flush what arrived before it."""
@@ -114,11 +125,13 @@ class EpisodeRecorder:
                 if self.writer is not None:
                     self._write(topic, stamp, data)
 
-    def start(self, path: Path) -> None:
-        """Open the episode's bag (raises BagError before the episode if it cannot be written)."""
+    def start(self, path: Path, start_custom: dict[str, str] | None = None) -> None:
+        """Open the episode's bag (raises BagError before the episode if it cannot be written);
+        ``start_custom``: what is known already (object, intent, seed), kept for ``bag_reindex``."""
         bags.check_writable(Path(path).parent)
         with self.lock:
-            self.writer = bags.EpisodeBagWriter(path, self.topics, self.store, transient_local=_LATCHED_TOPICS)
+            self.writer = bags.EpisodeBagWriter(path, self.topics, self.store, transient_local=_LATCHED_TOPICS,
+                                                start_custom=start_custom)
             self._episode_start = None
             self._pending = []
             self.error = ""
