@@ -169,6 +169,7 @@ class GraspNode(Node):
         self._episode_stamp = 0  # newest state stamp of the running episode (ns)
         self._watchdog_pauses = 0  # watchdog trips in the running episode (logged once, counted after)
         self._sim_instance = ""
+        self._expect_new_sim = False  # a restart was seen by the clock; the new sim's announcement may follow
         # The Grasp action lives on a node of its own with a multi-threaded executor: a goal's
         # execute callback blocks for the whole episode while this node keeps answering states.
         self.action_node = rclpy.create_node(f"{self.get_name()}_action")
@@ -231,9 +232,9 @@ class GraspNode(Node):
             return
         instance = str(self.graph_config.get("sim", {}).get("sim_instance", ""))
         if data["node"] == "sim" and instance != self._sim_instance:
-            if self._sim_instance:
+            if self._sim_instance and not self._expect_new_sim:
                 self._interrupt("the sim restarted (a new sim instance announced itself)")
-            self._sim_instance = instance
+            self._sim_instance, self._expect_new_sim = instance, False
 
     def _interrupt(self, why: str) -> None:
         """End the running episode now: the sim is no longer in it."""
@@ -293,6 +294,7 @@ class GraspNode(Node):
         self.last_state_time = time.monotonic()
         stamp = stamp_to_ns(msg.header.stamp)
         if self._episode is not None and self._episode_stamp and stamp < self._episode_stamp - 1_000_000_000:
+            self._expect_new_sim = True  # its /tog/graph_config may come later: the same restart
             self._interrupt("the sim's clock went back: the sim restarted")
         self._episode_stamp = max(self._episode_stamp, stamp)
         self._remember(JOINT_STATES, msg)
