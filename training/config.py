@@ -205,6 +205,12 @@ class TrainConfig:
     """Envs of the separate validation env."""
     log_every: int = 1
     """Print a progress line every this many iterations (the CSV gets every iteration)."""
+    init_from: str = ""
+    """Warm start (a second stage of one PPO run): a checkpoint directory of an earlier run of the
+    same env, network and PPO settings whose weights, normalizers and return scaler this run starts
+    from, with a fresh optimizer; its iteration, env-step and wall-time counters carry on, so budgets
+    and schedules (the start-state curriculum) count both stages. "" = start from scratch. Paths are
+    relative to the repository root."""
     stagger_episode_starts: bool = False
     """Start each env's first episode at a random step of its time limit, so that the envs'
     episodes are out of phase and every rollout holds every phase of the task (IsaacGymEnvs

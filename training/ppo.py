@@ -191,6 +191,8 @@ class Trainer:
         self.flags_reported: tuple[bool, ...] | None = None  # which EPISODE_FLAGS the env's info carries
         self.best_validation: list[float] | None = None
         self._validation_env = None
+        if config.init_from:
+            self._warm_start(Path(config.init_from))
         self._value_optimizer: torch.optim.Optimizer | None = None
         self._rollout_std = self.model.action_std().detach().clone()
         # Extension points (module docstring); training.imitation sets them, plain PPO leaves them.
@@ -588,6 +590,39 @@ class Trainer:
             shutil.rmtree(path)
         os.replace(tmp, path)
         return path
+
+    def _warm_start(self, path: Path) -> None:
+        """Start from another run's checkpoint (``TrainConfig.init_from``): weights, normalizers, return
+        scaler and the iteration / env-step / wall-time counters; optimizer and episodes fresh."""
+        from safetensors.torch import load_file
+
+        if not path.is_absolute() and not path.exists():
+            path = Path(__file__).resolve().parent.parent / path
+        ts = path / "training_state"
+        if not (ts / "trainer.json").is_file():
+            raise CheckpointError(f"init_from {path}: no training_state/trainer.json (need a full training checkpoint)")
+        meta = json.loads((path / "meta.json").read_text())
+        check_fingerprint(meta["fingerprint"], self.fingerprint)
+        saved = load_config(TrainConfig, path / "configs" / "train.yaml")
+        for name in ("network", "num_envs", "env_kind"):
+            if getattr(saved, name) != getattr(self.config, name):
+                raise ConfigError(f"init_from {path}: config field {name!r} differs "
+                                  f"(checkpoint {getattr(saved, name)!r}, now {getattr(self.config, name)!r})")
+        self.model.load_state_dict(load_file(str(path / "model.safetensors")))
+        arrays = load_numpy(str(ts / "arrays.safetensors"))
+        self.obs_normalizer.load_state_dict({k.split(".")[1]: v for k, v in arrays.items()
+                                             if k.startswith("obs_normalizer_raw.")})
+        if self.privileged_dim:
+            self.privileged_normalizer.load_state_dict({k.split(".")[1]: v for k, v in arrays.items()
+                                                        if k.startswith("privileged_normalizer.")})
+        self.return_scaler.load_state_dict({k.split(".")[1]: v for k, v in arrays.items()
+                                            if k.startswith("return_scaler.")})
+        info = json.loads((ts / "trainer.json").read_text())
+        self.iteration, self.env_steps = info["iteration"], info["env_steps"]
+        self.wall_time_s = info["wall_time_s"]
+        self._tell_progress()
+        print(f"warm start from {path}: iteration {self.iteration}, {self.env_steps} env steps, "
+              f"{self.wall_time_s:.0f} s of training so far", flush=True)
 
     def load(self, path: str | Path) -> None:
         """Restore a full checkpoint written by :meth:`save` (exact resume)."""

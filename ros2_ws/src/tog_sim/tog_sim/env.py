@@ -67,6 +67,7 @@ from .robot import (
     load_targets,
     measure,
     observation_from_measurements,
+    table_contacts,
 )
 from .scene import OBJECT_SLOTS_XY_M, TABLE_CENTER_XY_M, TABLE_HALF_SIZE_M, PhysicsConfig, build_model
 from .task import GraspTask
@@ -249,6 +250,8 @@ class BatchedGraspEnv:
         self._physics_warning = np.zeros(n, dtype=bool)
         self._hand_contacts = np.zeros((n, len(HAND_PARTS), len(OBJECT_NAMES)), dtype=bool)
         """(env, hand part, object): that hand part touches that object now."""
+        self._table_contacts = np.zeros((n, 1 + len(OBJECT_NAMES)), dtype=bool)
+        """(env, [hand, object k]): the hand / object k touches the table now."""
         self._ctrl = np.zeros((n, m.nu))
         self._training_env_steps = 0
         self.object_index = np.zeros(n, dtype=int)
@@ -350,7 +353,11 @@ class BatchedGraspEnv:
         penetration = np.maximum(0.0, -self._sens[:, ix.deepest_contact])
         grasping = self._grasping()
         diverged = self.task.diverged(self._physics_warning, self._qpos, self._qvel, penetration)
-        out = self.task.step(meas, touching, grasping, diverged, self._lift_streak, self.episode_step)
+        rows = np.arange(self.num_envs)
+        hand_on_table = self._table_contacts[:, 0].copy()
+        object_on_table = self._table_contacts[rows, 1 + self.object_index]
+        out = self.task.step(meas, touching, grasping, diverged, self._lift_streak, self.episode_step,
+                             ~(hand_on_table | object_on_table))
         self._lift_streak = out.lift_streak
         grasp_obj = meas.grasp_point_in_object()
         dist_to_targets = distances_to_targets(grasp_obj, self.targets, self.object_index)
@@ -370,6 +377,8 @@ class BatchedGraspEnv:
             "touching": touching,
             "grasping": grasping,
             "pressing": touching & ~grasping,
+            "hand_on_table": hand_on_table,
+            "object_on_table": object_on_table,
             "pregrasp_start": self.pregrasp_start.copy(),
             "penetration_m": np.nan_to_num(penetration, nan=np.inf),
             "finger_qpos": np.nan_to_num(self._qpos[:, ix.finger_q]),
@@ -458,7 +467,7 @@ class BatchedGraspEnv:
     _SLEEP_COUNTS = ("ntree_awake", "nbody_awake", "nparent_awake", "nv_awake")
     _STATE_FIELDS = ("object_index", "intent_index", "episode_step", "episode_id", "pregrasp_start",
                      "physics_factors", "_lift_streak", "_episode_seed", "_qpos", "_qvel", "_sens",
-                     "_physics_warning", "_hand_contacts", "_ctrl")
+                     "_physics_warning", "_hand_contacts", "_table_contacts", "_ctrl")
 
     @staticmethod
     def _generator_to_array(rng: np.random.Generator) -> np.ndarray:
@@ -585,6 +594,7 @@ class BatchedGraspEnv:
         # MuJoCo resets a data whose state blew up and counts a warning (zeroed by mj_resetData).
         self._physics_warning[i] = d.warning.number[_INSTABILITY_WARNINGS].any()
         hand_contacts(self.indices, d, self._hand_contacts[i])
+        table_contacts(self.indices, d, self._table_contacts[i])
         ctl.gather(d, i, self._osc_buf)
 
     def _grasping(self) -> np.ndarray:

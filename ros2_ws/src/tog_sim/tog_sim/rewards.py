@@ -49,6 +49,10 @@ class RewardScales:
     """Pay object_height only while the hand grasps the object (thumb and at least one other
     finger in contact): stricter than height_requires_touch, so pressing or tipping the object
     with the palm earns no height reward (issue 16's grasp gate)."""
+    height_requires_clearance: bool = False
+    """Pay object_height only while neither the target object nor the hand touches the table, so
+    that tipping the object up against the table or holding it in a claw pressed on the table
+    earns no height reward; only a lift does (issue 16: a PPO run got stuck there)."""
     grasp: float = 0.0
     """Weight of the grasp indicator (thumb and at least one other finger touch the target
     object); 0 (default) leaves the paper's reward unchanged."""
@@ -119,11 +123,14 @@ def compute_reward(
     lifted_now: np.ndarray,
     touching_hand: np.ndarray | None = None,
     grasping: np.ndarray | None = None,
+    clear_of_table: np.ndarray | None = None,
 ) -> tuple[np.ndarray, dict[str, np.ndarray]]:
     """Total reward (N,) and the weighted terms (name -> (N,)) whose sum it is.
 
     ``touching_hand`` (N,) bool is needed when ``scales.height_requires_touch`` is set;
-    ``grasping`` (N,) bool when ``scales.height_requires_grasp`` is set or ``scales.grasp`` != 0.
+    ``grasping`` (N,) bool when ``scales.height_requires_grasp`` is set or ``scales.grasp`` != 0;
+    ``clear_of_table`` (N,) bool (neither the object nor the hand touches the table) when
+    ``scales.height_requires_clearance`` is set.
     """
     height = object_height(lift_height_m, scales.height_cap_m)
     if scales.height_requires_touch:
@@ -134,6 +141,10 @@ def compute_reward(
         raise ValueError("height_requires_grasp and the grasp term need grasping")
     if scales.height_requires_grasp:
         height = np.where(grasping, height, 0.0)
+    if scales.height_requires_clearance:
+        if clear_of_table is None:
+            raise ValueError("height_requires_clearance needs clear_of_table")
+        height = np.where(clear_of_table, height, 0.0)
     terms = {
         "fingertips_to_target": scales.fingertips_to_target * fingertips_to_target(fingertip_pos, target_pos),
         "palm_to_target": scales.palm_to_target * palm_to_target(palm_pos, target_pos),

@@ -86,6 +86,8 @@ class RobotIndices:
     """(ngeom,) object index, -1 for geoms not on an object."""
     rest_z: np.ndarray
     """Per object, the world z (m) of its origin resting on the table."""
+    table_geom: int
+    """The table top's geom id."""
 
     @classmethod
     def from_model(cls, m: mujoco.MjModel) -> RobotIndices:
@@ -135,6 +137,7 @@ class RobotIndices:
             geom_hand_part=geom_part,
             geom_object=geom_object,
             rest_z=np.array([object_spawn_height_m(OBJECTS[o]) for o in OBJECT_NAMES]),
+            table_geom=int(m.geom(C.TABLE_GEOM).id),
         )
 
 
@@ -218,6 +221,23 @@ def hand_contacts(ix: RobotIndices, data: mujoco.MjData, out: np.ndarray) -> Non
         hit = (part[:, a] >= 0) & (obj[:, b] >= 0)
         if hit.any():
             out[part[hit, a], obj[hit, b]] = True
+
+
+def table_contacts(ix: RobotIndices, data: mujoco.MjData, out: np.ndarray) -> None:
+    """Fill ``out`` (1 + objects,) bool: [any hand part touches the table, object k touches the table]."""
+    out[:] = False
+    if data.ncon == 0:
+        return
+    geoms = data.contact.geom[: data.ncon]
+    on_table = geoms == ix.table_geom
+    for a, b in ((0, 1), (1, 0)):
+        rows = on_table[:, a]
+        if not rows.any():
+            continue
+        other = geoms[rows, b]
+        out[0] |= bool((ix.geom_hand_part[other] >= 0).any())
+        objects = ix.geom_object[other]
+        out[1 + objects[objects >= 0]] = True
 
 
 class Observer:
