@@ -37,6 +37,7 @@ class RunOutcome:
     wall_s: float
     traceback: bool
     aborted: bool
+    output_tail: str = ""
 
     @property
     def ok(self) -> bool:
@@ -62,8 +63,11 @@ def run_once(kind: str, env: dict[str, str], delay_s: float = 0.0, timeout_s: fl
     except subprocess.TimeoutExpired:
         os.killpg(proc.pid, signal.SIGKILL)
         output, _ = proc.communicate()
-    return RunOutcome(kind, delay_s, proc.returncode, time.monotonic() - start, "Traceback" in output,
-                      proc.returncode in (134, -6) or "terminate called" in output)
+    outcome = RunOutcome(kind, delay_s, proc.returncode, time.monotonic() - start, "Traceback" in output,
+                         proc.returncode in (134, -6) or "terminate called" in output)
+    if not outcome.ok:
+        outcome.output_tail = output[-3000:]
+    return outcome
 
 
 def main(argv: list[str] | None = None) -> int:

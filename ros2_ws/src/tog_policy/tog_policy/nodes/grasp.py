@@ -29,19 +29,39 @@ from __future__ import annotations
 import signal
 import sys
 
-# Ctrl-C while the heavy imports below are still loading: exit 130 quietly (rclpy installs its
-# own handler once it starts).
-signal.signal(signal.SIGINT, lambda *_: sys.exit(130))
+_SIGINT_WHILE_LOADING: list[int] = []
+
+
+def _exit_while_loading(signum, _frame) -> None:
+    """Ctrl-C while the heavy imports are still loading: exit 130 quietly (rclpy installs its own
+    handler once it starts). Inside a C extension's initialisation (mujoco, numpy) the exit
+    surfaces as an ImportError, which ``_quiet_if_interrupted`` turns back into exit 130."""
+    _SIGINT_WHILE_LOADING.append(signum)
+    sys.exit(130)
+
+
+def _quiet_if_interrupted(exc: ImportError) -> None:
+    if _SIGINT_WHILE_LOADING:
+        sys.exit(130)
+    raise exc
+
+
+signal.signal(signal.SIGINT, _exit_while_loading)
 
 import argparse  # noqa: E402
 import json  # noqa: E402
 import math  # noqa: E402
 import os  # noqa: E402
 
-import numpy as np  # noqa: E402
+try:
+    import numpy as np
 
-from tog_sim.constants import INTENTS  # noqa: E402
-from tog_sim.objects import OBJECT_NAMES  # noqa: E402
+    from tog_sim.constants import INTENTS
+    from tog_sim.objects import OBJECT_NAMES
+except ImportError as _exc:
+    _quiet_if_interrupted(_exc)
+if _SIGINT_WHILE_LOADING:
+    sys.exit(130)
 
 
 def parse_args(argv: list[str] | None):
@@ -155,18 +175,23 @@ def main(argv: list[str] | None = None) -> int:
     except OSError as exc:
         print(f"grasp: error: cannot append to --results {args.results}: {exc.strerror or exc}", file=sys.stderr)
         return 2
-    import rclpy
-    from rclpy.executors import ExternalShutdownException, MultiThreadedExecutor, SingleThreadedExecutor
+    try:
+        import rclpy
+        from rclpy.executors import ExternalShutdownException, MultiThreadedExecutor, SingleThreadedExecutor
 
-    from tog_policy.nodes.grasp_node import GraspNode, SetupError
-    from tog_sim.nodes.common import SpinThread
+        from tog_policy.nodes.grasp_node import GraspNode, SetupError
+        from tog_sim.nodes.common import SpinThread
+    except ImportError as exc:
+        _quiet_if_interrupted(exc)
+    if _SIGINT_WHILE_LOADING:  # a library's import swallowed the exit (a broad except): honour the Ctrl-C now
+        return 130
 
-    signal.signal(signal.SIGINT, signal.default_int_handler)  # rclpy chains to it: KeyboardInterrupt
-    rclpy.init(args=[sys.argv[0], *ros_args])
     node = None
     spinners: list[SpinThread] = []
     code = 1
+    signal.signal(signal.SIGINT, signal.default_int_handler)  # rclpy chains to it: KeyboardInterrupt
     try:
+        rclpy.init(args=[sys.argv[0], *ros_args])  # inside: a Ctrl-C during it is an interrupt like any other
         try:
             node = GraspNode(args)
         except SetupError as exc:
