@@ -70,6 +70,7 @@ def main(argv: list[str] | None = None) -> int:
                                  env=env, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, start_new_session=True)
         start = time.monotonic()
         warm: dict[str, int] = {}
+        final: dict[str, int] = {}
         while grasp.poll() is None:
             time.sleep(0.5)
             done = len(results.read_text().splitlines()) if results.is_file() else 0
@@ -79,8 +80,9 @@ def main(argv: list[str] | None = None) -> int:
             if not warm and done >= args.warmup:
                 warm = {name: rss_kib(pid) for name, pid in {**node_pids(bringup_log), "grasp": grasp.pid}.items()}
                 warm_at, warm_done = time.monotonic(), done
-            if warm:
-                final = {name: rss_kib(pid) for name, pid in {**node_pids(bringup_log), "grasp": grasp.pid}.items()}
+            if warm:  # the last reading of each process while it still ran
+                now = {name: rss_kib(pid) for name, pid in {**node_pids(bringup_log), "grasp": grasp.pid}.items()}
+                final = {**final, **{name: kib for name, kib in now.items() if kib}}
                 final_done = done
         wall_min = (time.monotonic() - start) / 60.0
         lines = [json.loads(ln) for ln in results.read_text().splitlines()] if results.is_file() else []
@@ -90,7 +92,7 @@ def main(argv: list[str] | None = None) -> int:
             "success_rate": sum(r["success"] for r in episodes) / len(episodes) if episodes else 0.0,
             "episodes_per_minute": len(episodes) / wall_min if wall_min else 0.0,
             "rss_kib_after_warmup": warm,
-            "rss_kib_at_end": final if warm else {},
+            "rss_kib_at_end": final,
             "rss_growth_percent": ({n: 100.0 * (final[n] - warm[n]) / warm[n] for n in warm if warm[n] and final.get(n)}
                                    if warm else {}),
             "episodes_between_readings": (final_done - warm_done) if warm else 0,
