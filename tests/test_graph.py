@@ -37,7 +37,9 @@ def graph():
 
     domain = fresh_domain_id()
     env = ros_env(domain)
-    os.environ.update(ROS_DOMAIN_ID=str(domain), ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST")
+    environ = pytest.MonkeyPatch()  # module scope: restored when the fixture ends
+    environ.setenv("ROS_DOMAIN_ID", str(domain))
+    environ.setenv("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
     bringup = Process(["ros2", "run", "tog_bringup", "bringup"], env=env)
     probe = Probe()
     probe.subscribe(JointState, "/joint_states")
@@ -48,6 +50,7 @@ def graph():
         start_episode(probe)
         yield {"env": env, "probe": probe, "bringup": bringup}
     finally:
+        environ.undo()
         probe.close()
         code = bringup.stop(signal.SIGINT, timeout_s=15)
         assert code == 0, bringup.output

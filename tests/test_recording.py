@@ -24,7 +24,9 @@ def graph():
 
     domain = fresh_domain_id()
     env = ros_env(domain)
-    os.environ.update(ROS_DOMAIN_ID=str(domain), ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST")
+    environ = pytest.MonkeyPatch()  # module scope: restored when the fixture ends
+    environ.setenv("ROS_DOMAIN_ID", str(domain))
+    environ.setenv("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
     bringup = Process(["ros2", "run", "tog_bringup", "bringup", "-p", "camera_hz:=10.0"], env=env)
     probe = Probe("tog_recording_probe")
     probe.subscribe(JointState, "/joint_states")
@@ -32,6 +34,7 @@ def graph():
         start_episode(probe)
         yield {"env": env, "probe": probe, "bringup": bringup}
     finally:
+        environ.undo()
         probe.close()
         assert bringup.stop(signal.SIGINT, timeout_s=15) == 0, bringup.output
 
@@ -111,7 +114,7 @@ def test_replay_is_exact_and_the_summary_lists_every_bag(graph, tmp_path):
                           "--scripted", "--record", str(tmp_path), "--seed", "3"],
                          capture_output=True, text=True, timeout=120, env=env)
     bag = json.loads(run.stdout.strip().splitlines()[-1])["results"][0]["bag_path"]
-    replay = subprocess.run(["ros2", "run", "tog_sim", "replay", bag], capture_output=True, text=True, env=env)
+    replay = subprocess.run(["ros2", "run", "tog_sim", "replay", bag], capture_output=True, text=True, env=env, timeout=180)
     assert replay.returncode == 0, replay.stderr
     report = json.loads(replay.stdout.strip().splitlines()[-1])
     assert report["max_joint_deviation_rad"] == 0.0 and report["states_compared"] == report["states_recorded"]
@@ -122,10 +125,10 @@ def test_replay_is_exact_and_the_summary_lists_every_bag(graph, tmp_path):
               "import os, signal\nfrom tog_sim import bags\n"
               f"w = bags.EpisodeBagWriter({str(killed)!r}, {{'/clock': 'rosgraph_msgs/msg/Clock'}}, bags.tog_typestore())\n"
               "w.write('/clock', 1, bytes([0, 1, 0, 0, 1, 0, 0, 0, 0, 0, 0, 0]))\nos.kill(os.getpid(), signal.SIGKILL)\n")
-    subprocess.run(["python", "-c", script], env=env)
+    subprocess.run(["python", "-c", script], env=env, timeout=180)
     plot = tmp_path / "grasps.png"
     summary = subprocess.run(["ros2", "run", "tog_sim", "bag_summary", str(tmp_path), "--plot", str(plot), "--json"],
-                             capture_output=True, text=True, env=env)
+                             capture_output=True, text=True, env=env, timeout=180)
     assert summary.returncode == 0, summary.stderr
     rows = json.loads(summary.stdout.strip().splitlines()[-1])
     by_name = {r["bag"]: r for r in rows}
@@ -144,9 +147,9 @@ def test_unwritable_record_directory_is_refused_before_the_episode(graph, tmp_pa
 
 
 @pytest.fixture(scope="module")
-def server(graph):
+def server(graph, tmp_path_factory):
     proc = Process(["ros2", "run", "tog_policy", "grasp", "--serve", "--intention", "use", "--scripted",
-                    "--record-dir", "/tmp/tog_test_action_bags"], env=graph["env"])
+                    "--record-dir", str(tmp_path_factory.mktemp("action_bags"))], env=graph["env"])
     proc.wait_for_line("serving the Grasp action", timeout_s=40)
     yield proc
     assert proc.stop(signal.SIGINT, timeout_s=15) == 0, proc.output
@@ -214,7 +217,7 @@ def test_sigkilled_recorder_leaves_finished_bags_intact(graph, tmp_path):
     assert finished.complete and finished.counts["/joint_states"] >= 126
     assert bags.read_rosbags(bag_dirs[0]).counts == finished.counts
     summary = subprocess.run(["ros2", "run", "tog_sim", "bag_summary", str(tmp_path), "--json"],
-                             capture_output=True, text=True, env=graph["env"])
+                             capture_output=True, text=True, env=graph["env"], timeout=180)
     rows = {r["bag"]: r for r in json.loads(summary.stdout.strip().splitlines()[-1])}
     assert rows[bag_dirs[0].name]["complete"] and not rows[bag_dirs[1].name]["complete"]
 
@@ -284,7 +287,7 @@ def test_a_full_disk_stops_recording_cleanly_and_the_run_goes_on(graph, tmp_path
     disk.mkdir()
     size_mib = 66  # the recorder refuses to start an episode with less than 64 MiB free
     mounted = subprocess.run(["mount", "-t", "tmpfs", "-o", f"size={size_mib}m", "tmpfs", str(disk)],
-                             capture_output=True, text=True)
+                             capture_output=True, text=True, timeout=180)
     if mounted.returncode != 0:
         pytest.skip(f"cannot mount a tmpfs here: {mounted.stderr.strip()}")
     try:
@@ -312,4 +315,4 @@ def test_a_full_disk_stops_recording_cleanly_and_the_run_goes_on(graph, tmp_path
         assert any("not recording this episode" in ln for ln in run.lines), run.output
         assert "recording stopped" in out["results"][0]["message"]
     finally:
-        subprocess.run(["umount", "-l", str(disk)], capture_output=True)
+        subprocess.run(["umount", "-l", str(disk)], capture_output=True, timeout=180)

@@ -18,12 +18,8 @@ ENV_MUTATORS = {"update", "pop", "setdefault", "clear", "popitem"}
 TMP_ALLOWED = {"rosutil.py", "test_suite_hygiene.py"}
 # Files whose owner has not fixed them yet: each entry must still break the rule (so a fixed file
 # cannot stay listed) and names who fixes it.
-KNOWN_UNFIXED: dict[tuple[str, str], str] = {
-    ("test_recording.py", "timeout"): "issue 17/18 helper owning test_recording.py",
-    ("test_recording.py", "environ"): "issue 17/18 helper owning test_recording.py",
-    ("test_recording.py", "tmp"): "issue 17/18 helper owning test_recording.py (/tmp/tog_test_action_bags)",
-    ("test_graph.py", "environ"): "issue 17/18 helper owning test_graph.py",
-}
+KNOWN_UNFIXED: dict[tuple[str, str], str] = {}
+"""(file, rule) pairs not fixed yet, with who fixes them (none today)."""
 
 
 def _violations(path: Path) -> dict[str, list[str]]:
