@@ -29,8 +29,14 @@ def test_a_warm_start_takes_the_weights_normalizer_and_counters_and_trains_on(tm
     assert (stage2.iteration, stage2.env_steps) == (info["iteration"], info["env_steps"]) == (2, 2 * 8 * 8)
     assert stage2.wall_time_s == info["wall_time_s"] > 0
     assert (stage2.obs_normalizer.stats.count == stage1.obs_normalizer.stats.count)
-    rows = stage2.train()
-    assert [r["iteration"] for r in rows] == [3, 4, 5, 6]  # the budget counts both stages
+    rows = stage2.train(max_iterations=2)
+    assert [r["iteration"] for r in rows] == [3, 4]
+    # A resume of stage 2 needs no stage-1 checkpoint any more (it may be gone in a fresh checkout).
+    import shutil
+    shutil.rmtree(tmp_path / "stage1")
+    resumed = Trainer(override_config(CFG, init_from=str(source)), tmp_path / "stage2")
+    rows = resumed.train(resume=True)
+    assert [r["iteration"] for r in rows] == [5, 6]  # the budget counts both stages
     assert any(not torch.equal(v, stage1.model.state_dict()[k]) for k, v in stage2.model.state_dict().items())
 
 

@@ -191,7 +191,8 @@ class Trainer:
         self.flags_reported: tuple[bool, ...] | None = None  # which EPISODE_FLAGS the env's info carries
         self.best_validation: list[float] | None = None
         self._validation_env = None
-        if config.init_from:
+        if config.init_from and not (self.run_dir is not None and self.checkpoint_dirs()):
+            # (a run dir with checkpoints is resumed by train(resume=True); its source may be gone)
             self._warm_start(Path(config.init_from))
         self._value_optimizer: torch.optim.Optimizer | None = None
         self._rollout_std = self.model.action_std().detach().clone()
