@@ -592,22 +592,21 @@ class Trainer:
         os.replace(tmp, path)
         return path
 
-    def _warm_start(self, path: Path) -> None:
-        """Start from another run's checkpoint (``TrainConfig.init_from``): weights, normalizers, return
-        scaler and the iteration / env-step / wall-time counters; optimizer and episodes fresh."""
+    def _read_training_checkpoint(self, path: Path, fields: tuple[str, ...], what: str) -> tuple[dict, dict]:
+        """Check a full training checkpoint against this run (fingerprint, the config ``fields``), load
+        its weights, observation / privileged normalizers and return scaler; returns (trainer.json, arrays)."""
         from safetensors.torch import load_file
 
-        if not path.is_absolute() and not path.exists():
-            path = Path(__file__).resolve().parent.parent / path
         ts = path / "training_state"
         if not (ts / "trainer.json").is_file():
-            raise CheckpointError(f"init_from {path}: no training_state/trainer.json (need a full training checkpoint)")
+            raise CheckpointError(f"{path} has no training_state/ (a policy-only checkpoint cannot be resumed "
+                                  "or warm-started from)")
         meta = json.loads((path / "meta.json").read_text())
         check_fingerprint(meta["fingerprint"], self.fingerprint)
         saved = load_config(TrainConfig, path / "configs" / "train.yaml")
-        for name in ("network", "num_envs", "env_kind"):
+        for name in fields:
             if getattr(saved, name) != getattr(self.config, name):
-                raise ConfigError(f"init_from {path}: config field {name!r} differs "
+                raise ConfigError(f"cannot {what} {path}: config field {name!r} differs "
                                   f"(checkpoint {getattr(saved, name)!r}, now {getattr(self.config, name)!r})")
         self.model.load_state_dict(load_file(str(path / "model.safetensors")))
         arrays = load_numpy(str(ts / "arrays.safetensors"))
@@ -618,7 +617,14 @@ class Trainer:
                                                         if k.startswith("privileged_normalizer.")})
         self.return_scaler.load_state_dict({k.split(".")[1]: v for k, v in arrays.items()
                                             if k.startswith("return_scaler.")})
-        info = json.loads((ts / "trainer.json").read_text())
+        return json.loads((ts / "trainer.json").read_text()), arrays
+
+    def _warm_start(self, path: Path) -> None:
+        """Start from another run's checkpoint (``TrainConfig.init_from``): weights, normalizers, return
+        scaler and the iteration / env-step / wall-time counters; optimizer and episodes fresh."""
+        if not path.is_absolute() and not path.exists():
+            path = Path(__file__).resolve().parent.parent / path
+        info, _ = self._read_training_checkpoint(path, ("network", "num_envs", "env_kind"), "warm-start from")
         self.iteration, self.env_steps = info["iteration"], info["env_steps"]
         self.wall_time_s = info["wall_time_s"]
         self._tell_progress()
@@ -629,25 +635,13 @@ class Trainer:
         """Restore a full checkpoint written by :meth:`save` (exact resume)."""
         path = Path(path)
         ts = path / "training_state"
-        if not (ts / "trainer.json").is_file():
-            raise CheckpointError(f"{path} has no training_state/ (a policy-only checkpoint cannot be resumed)")
-        meta = json.loads((path / "meta.json").read_text())
-        check_fingerprint(meta["fingerprint"], self.fingerprint)
-        saved_train = load_config(TrainConfig, path / "configs" / "train.yaml")
-        for name in ("network", "ppo", "num_envs", "seed", "env_kind"):
-            if getattr(saved_train, name) != getattr(self.config, name):
-                raise ConfigError(f"cannot resume {path}: config field {name!r} differs "
-                                  f"(checkpoint {getattr(saved_train, name)!r}, now {getattr(self.config, name)!r})")
-        from safetensors.torch import load_file
-
-        info = json.loads((ts / "trainer.json").read_text())
-        self.model.load_state_dict(load_file(str(path / "model.safetensors")))
+        info, arrays = self._read_training_checkpoint(path, ("network", "ppo", "num_envs", "seed", "env_kind"),
+                                                      "resume")
         self.optimizer.load_state_dict(torch.load(ts / "optimizer.pt", weights_only=True))
         tensors = load_tensors(ts / "tensors.safetensors")
         self.torch_rng.set_state(tensors["torch_rng"])
         self.state = tensors["state"].clone()
         self.episode_starts = tensors["episode_starts"].bool()
-        arrays = load_numpy(str(ts / "arrays.safetensors"))
         self.obs = arrays["obs"]
         self.episode_return = arrays["episode_return"]
         self.recent_episodes = deque(map(tuple, arrays["recent_episodes"]), maxlen=self.config.num_envs)
@@ -658,14 +652,8 @@ class Trainer:
                                       maxlen=self.config.num_envs)
         reported = info.get("flags_reported")
         self.flags_reported = tuple(reported) if reported is not None else None
-        self.obs_normalizer.load_state_dict({k.split(".")[1]: v for k, v in arrays.items()
-                                             if k.startswith("obs_normalizer_raw.")})
         if self.privileged_dim:
             self.privileged = arrays["privileged"]
-            self.privileged_normalizer.load_state_dict({k.split(".")[1]: v for k, v in arrays.items()
-                                                        if k.startswith("privileged_normalizer.")})
-        self.return_scaler.load_state_dict({k.split(".")[1]: v for k, v in arrays.items()
-                                            if k.startswith("return_scaler.")})
         self.np_rng.bit_generator.state = info["np_rng"]
         self.iteration, self.env_steps = info["iteration"], info["env_steps"]
         self.wall_time_s = info["wall_time_s"]

@@ -254,6 +254,8 @@ class BatchedGraspEnv:
         """(env, [hand, object k]): the hand / object k touches the table now."""
         self._ctrl = np.zeros((n, m.nu))
         self._training_env_steps = 0
+        self._last_measurements: Measurements | None = None
+        """Measurements behind the last observation (reused by privileged_observation)."""
         self.object_index = np.zeros(n, dtype=int)
         self.intent_index = np.zeros(n, dtype=int)
         self.episode_step = np.zeros(n, dtype=int)
@@ -407,7 +409,7 @@ class BatchedGraspEnv:
     def privileged_observation(self) -> np.ndarray:
         """(N, privileged_dim) float32 of the current state (aligned with the last observation)."""
         rows = np.arange(self.num_envs)
-        meas = self._measure()
+        meas = self._last_measurements  # the state the last observation was built from
         v_adr = self.indices.object_v[self.object_index]
         twist = self._qvel[rows[:, None], v_adr[:, None] + np.arange(6)]
         contacts = self._hand_contacts[rows, :, self.object_index]
@@ -563,6 +565,7 @@ class BatchedGraspEnv:
             d.sensordata[:] = self._sens[i]
             self._osc.gather(d, i, self._osc_buf)
         self._has_reset = True
+        self._last_measurements = self._measure()
 
     # ------------------------------------------------------------------ internals
 
@@ -706,7 +709,8 @@ class BatchedGraspEnv:
 
     def _observe(self) -> np.ndarray:
         cfg = self.config
-        obs = observation_from_measurements(self._measure(), self.object_index, self.intent_index,
+        self._last_measurements = self._measure()
+        obs = observation_from_measurements(self._last_measurements, self.object_index, self.intent_index,
                                             cfg.observe_object_category, cfg.observe_intent_target)
         std = cfg.randomization.observation_noise_std
         if std > 0:  # training-only observation noise (the graph's observer never adds it)

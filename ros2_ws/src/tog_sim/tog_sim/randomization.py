@@ -42,6 +42,7 @@ import mujoco
 import numpy as np
 
 from . import constants as C
+from .objects import OBJECT_NAMES
 
 ScaleRange = tuple[float, float]
 
@@ -173,7 +174,7 @@ class ModelRandomizer:
     def __init__(self, nominal: mujoco.MjModel):
         m = nominal
         self._nominal = nominal
-        object_bodies = [m.body(o).id for o in _object_names()]
+        object_bodies = [m.body(o).id for o in OBJECT_NAMES]
         self._object_bodies = np.array(object_bodies)
         hand_root = m.body(C.HAND_FOREARM_BODY).id
         in_hand = np.array([_descends_from(m, b, hand_root) for b in range(m.nbody)])
@@ -198,12 +199,6 @@ class ModelRandomizer:
         model.actuator_biasprm[a, 2] = nom.actuator_biasprm[a, 2] * draw.finger_damping_scale
         model.dof_damping[self._finger_dof] = nom.dof_damping[self._finger_dof] * draw.finger_damping_scale
         model.dof_damping[self._arm_dof] = nom.dof_damping[self._arm_dof] * draw.arm_damping_scale
-
-
-def _object_names() -> tuple[str, ...]:
-    from .objects import OBJECT_NAMES
-
-    return OBJECT_NAMES
 
 
 def _descends_from(m: mujoco.MjModel, body: int, root: int) -> bool:
