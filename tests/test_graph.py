@@ -574,6 +574,18 @@ def test_reset_names_match_exactly_and_bad_input_is_echoed_short(graph):
         assert len(bad.message) < 200, len(bad.message)
 
 
+def _after_the_interruption(results: list[dict]) -> dict:
+    """The result of the episode after the one interrupted; exactly one episode was interrupted.
+
+    The probe's view of /episode_status can lag a loaded machine by a whole episode, so the
+    interruption may land in the run's first or second episode; the runs ask for three so that
+    an episode always follows it."""
+    interrupted = [i for i, r in enumerate(results) if r["interrupted"]]
+    assert len(interrupted) == 1, results
+    assert interrupted[0] + 1 < len(results), f"the interrupted episode was the run's last: {results}"
+    return results[interrupted[0] + 1]
+
+
 def _interrupted_line(run) -> dict | None:
     for line in run.lines:
         if line.startswith('{"episode_id"'):
@@ -589,7 +601,7 @@ def test_an_external_reset_ends_the_running_episode_at_once_and_the_next_succeed
     probe = graph["probe"]
     before = max((m.episode_id for m in probe.got("/episode_status")), default=-1)
     run = Process(["ros2", "run", "tog_policy", "grasp", "--intention", "use", "--object", "hammer", "--scripted",
-                   "--episodes", "2", "--seed", "30", "--timeout", "120"], env=graph["env"])
+                   "--episodes", "3", "--seed", "30", "--timeout", "120"], env=graph["env"])
     with run:
         wait_until(lambda: any(m.episode_id > before and m.step >= 20 for m in probe.got("/episode_status")), 60.0,
                    what="our episode under way")
@@ -603,8 +615,8 @@ def test_an_external_reset_ends_the_running_episode_at_once_and_the_next_succeed
     interrupted = _interrupted_line(run)
     assert f"episode {other.episode_id}" in interrupted["message"] and "another client reset it" in interrupted["message"]
     out = last_json(run)
-    assert [r["interrupted"] for r in out["results"]] == [True, False]
-    assert out["results"][1]["steps"] == EPISODE_STEPS and out["results"][1]["success"], run.output
+    after = _after_the_interruption(out["results"])
+    assert after["steps"] == EPISODE_STEPS and after["success"], run.output
 
 
 def test_a_sim_restart_ends_the_running_episode_and_the_next_succeeds(graph):
@@ -621,7 +633,7 @@ def test_a_sim_restart_ends_the_running_episode_and_the_next_succeeds(graph):
     seen = len(set(sim_instances()))
     before = max((m.episode_id for m in probe.got("/episode_status")), default=-1)
     run = Process(["ros2", "run", "tog_policy", "grasp", "--intention", "handoff", "--object", "flashlight",
-                   "--scripted", "--episodes", "2", "--seed", "31", "--timeout", "120"], env=graph["env"])
+                   "--scripted", "--episodes", "3", "--seed", "31", "--timeout", "120"], env=graph["env"])
     with run:
         wait_until(lambda: any(m.episode_id > before and m.step >= 20 for m in probe.got("/episode_status")), 60.0,
                    what="our episode under way")
@@ -636,5 +648,4 @@ def test_a_sim_restart_ends_the_running_episode_and_the_next_succeeds(graph):
     assert noticed_s <= 2.0, f"the restarted sim was noticed {noticed_s:.2f} s after it announced itself"
     assert "the sim restarted" in _interrupted_line(run)["message"]
     out = last_json(run)
-    assert [r["interrupted"] for r in out["results"]] == [True, False], run.output
-    assert out["results"][1]["steps"] == EPISODE_STEPS, run.output
+    assert _after_the_interruption(out["results"])["steps"] == EPISODE_STEPS, run.output
