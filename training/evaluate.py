@@ -41,6 +41,8 @@ from typing import Any
 
 import numpy as np
 
+from tog_sim.robot import intent_correct
+
 REPO = Path(__file__).resolve().parents[1]
 EVAL_RUNS = REPO / "runs" / "eval"
 
@@ -121,16 +123,6 @@ def _rate(mask: np.ndarray, among: np.ndarray | None = None) -> tuple[float | No
 
 def _mean(x: np.ndarray) -> float | None:
     return float(np.mean(x)) if x.size else None
-
-
-def intent_correct(dist_to_targets: np.ndarray, intent_index: np.ndarray) -> np.ndarray:
-    """Per trial: the final grasp point is closer to the commanded intent's target than to any other
-    (``dist_to_targets``: trials x intents)."""
-    rows = np.arange(len(intent_index))
-    own = dist_to_targets[rows, intent_index]
-    others = np.ones(dist_to_targets.shape, dtype=bool)
-    others[rows, intent_index] = False
-    return own < np.where(others, dist_to_targets, np.inf).min(axis=1)
 
 
 def _group(records: dict[str, np.ndarray], sel: np.ndarray, postures: dict | None,

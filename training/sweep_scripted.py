@@ -35,9 +35,9 @@ def _scripted_task_success(env_kind: str, env_overrides: dict, cells: list[tuple
     ``first_seed``; ``grasp``: ScriptedGrasp's ``grasps=`` or ``part_grasps=``. Per episode: lifted
     and closer to the commanded intent's target (task success)."""
     from tog_sim.constants import INTENTS
+    from tog_sim.robot import intent_correct
     from tog_sim.scripted import ScriptedGrasp
     from training.envs import make_env
-    from training.evaluate import intent_correct
 
     env, cfg, _ = make_env(env_kind, env_overrides, len(cells), threads, synergy_path)
     try:

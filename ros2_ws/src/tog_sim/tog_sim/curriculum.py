@@ -13,7 +13,9 @@ from the nominal start; evaluation and validation always start from the nominal 
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
+
+from .objects import OBJECT_NAMES
 
 
 @dataclass(frozen=True)
@@ -25,6 +27,14 @@ class StartCurriculumConfig:
     episode starts from the nominal arm pose)."""
     anneal_env_steps: int = 0
     """The share decays linearly to 0 over this many training env steps (0 = constant)."""
+    anneal_start_env_steps: int = 0
+    """The training env step the schedule starts from: the share is ``pregrasp_fraction`` up to it
+    and decays over the ``anneal_env_steps`` after it. A later stage of a warm-started run, whose
+    step counter carries on, restarts the curriculum with it (0: from the start of training)."""
+    object_scale: dict[str, float] = field(default_factory=dict)
+    """Per target object, a factor on the share (capped at 1); objects not named keep factor 1.
+    For a stage that aims the pre-grasp starts at the objects the policy fails on (the factors
+    are chosen from a measured evaluation and stated in the run's config)."""
     height_range_m: tuple[float, float] = (0.04, 0.10)
     """Palm-site height above the target at the start, drawn uniformly (m)."""
     position_noise_m: float = 0.01
@@ -42,11 +52,23 @@ class StartCurriculumConfig:
             raise ValueError(f"height_range_m must satisfy 0 < low <= high, got {self.height_range_m}")
         if self.position_noise_m < 0 or self.yaw_noise_rad < 0:
             raise ValueError("position_noise_m and yaw_noise_rad must be >= 0")
+        if self.anneal_start_env_steps < 0:
+            raise ValueError(f"anneal_start_env_steps must be >= 0, got {self.anneal_start_env_steps}")
+        for name, factor in self.object_scale.items():
+            if name not in OBJECT_NAMES:
+                raise ValueError(f"object_scale names unknown object {name!r}; valid: {', '.join(OBJECT_NAMES)}")
+            if not factor >= 0.0:  # also rejects NaN
+                raise ValueError(f"object_scale[{name!r}] must be >= 0, got {factor}")
 
-    def fraction_at(self, env_steps: int) -> float:
-        """The pre-grasp share after ``env_steps`` training env steps."""
+    def fraction_at(self, env_steps: int, object_name: str | None = None) -> float:
+        """The pre-grasp share after ``env_steps`` training env steps (for ``object_name``, with its
+        ``object_scale`` factor)."""
         if self.pregrasp_fraction == 0.0:
             return 0.0
-        if self.anneal_env_steps == 0:
-            return self.pregrasp_fraction
-        return self.pregrasp_fraction * max(0.0, 1.0 - env_steps / self.anneal_env_steps)
+        share = self.pregrasp_fraction
+        if self.anneal_env_steps > 0:
+            elapsed = max(0, env_steps - self.anneal_start_env_steps)
+            share *= max(0.0, 1.0 - elapsed / self.anneal_env_steps)
+        if object_name is not None:
+            share = min(1.0, share * self.object_scale.get(object_name, 1.0))
+        return share

@@ -64,6 +64,7 @@ from .robot import (
     RobotIndices,
     distances_to_targets,
     hand_contacts,
+    intent_correct,
     load_targets,
     measure,
     observation_from_measurements,
@@ -358,11 +359,11 @@ class BatchedGraspEnv:
         rows = np.arange(self.num_envs)
         hand_on_table = self._table_contacts[:, 0].copy()
         object_on_table = self._table_contacts[rows, 1 + self.object_index]
-        out = self.task.step(meas, touching, grasping, diverged, self._lift_streak, self.episode_step,
-                             ~(hand_on_table | object_on_table))
-        self._lift_streak = out.lift_streak
         grasp_obj = meas.grasp_point_in_object()
         dist_to_targets = distances_to_targets(grasp_obj, self.targets, self.object_index)
+        out = self.task.step(meas, touching, grasping, diverged, self._lift_streak, self.episode_step,
+                             ~(hand_on_table | object_on_table), intent_correct(dist_to_targets, self.intent_index))
+        self._lift_streak = out.lift_streak
         info = {
             "success": out.success,
             "lifted": out.lifted,
@@ -403,7 +404,7 @@ class BatchedGraspEnv:
 
     @property
     def pregrasp_fraction(self) -> float:
-        """The start-state curriculum's share of pre-grasp starts now."""
+        """The start-state curriculum's share of pre-grasp starts now (before any per-object factor)."""
         return self.config.start_curriculum.fraction_at(self._training_env_steps)
 
     def privileged_observation(self) -> np.ndarray:
@@ -634,7 +635,7 @@ class BatchedGraspEnv:
                                                        rand.spawn_yaw_range_rad]
         self._place_objects(d, obj, rng, spawn, rand.spawn_xy_range_m > 0 or rand.spawn_yaw_range_rad > 0)
         self.pregrasp_start[i] = False
-        fraction = self.pregrasp_fraction
+        fraction = self.config.start_curriculum.fraction_at(self._training_env_steps, OBJECT_NAMES[obj])
         if fraction > 0.0:
             # A separate stream of the episode seed: curriculum-off episodes draw exactly as before.
             start_rng = np.random.default_rng([int(self._episode_seed[i]), 1])

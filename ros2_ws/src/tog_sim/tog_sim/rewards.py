@@ -15,6 +15,11 @@ the current state (no memory), returns an (N,) array, and has the documented ran
 | palm_down | cos(angle between the palm normal and world -z) | [-1, 1] |
 | grasp | 1 while the thumb and at least one other finger touch the target object, else 0 | {0, 1} |
 
+Gates, each off by default (the paper pays every term always): ``height_requires_touch``,
+``height_requires_grasp`` and ``height_requires_clearance`` zero object_height unless the object
+touches the hand / is grasped / neither it nor the hand touches the table; ``lift_requires_intent``
+zeroes object_height and lifted unless the grasp point is nearest the commanded intent's target.
+
 The target point is the intent's grasp target on the object, moving with the object.
 ``reward_terms`` in the env's step are the weighted terms; their sum is the reward.
 """
@@ -53,6 +58,13 @@ class RewardScales:
     """Pay object_height only while neither the target object nor the hand touches the table, so
     that tipping the object up against the table or holding it in a claw pressed on the table
     earns no height reward; only a lift does (issue 16: a PPO run got stuck there)."""
+    lift_requires_intent: bool = False
+    """Pay object_height and lifted only while the grasp point is nearer the commanded intent's
+    target than any other intent's target (the evaluation's intent criterion), so that a lift by
+    the other intent's part earns only the reach and grasp terms. Without it a lift pays ~20 per
+    step whichever part is held, against under 1 per step that the reach terms tell the two
+    targets of the light bulb (4 cm apart) apart by (issue 16: a PPO run lifted the bulb by its
+    use part for either intent)."""
     grasp: float = 0.0
     """Weight of the grasp indicator (thumb and at least one other finger touch the target
     object); 0 (default) leaves the paper's reward unchanged."""
@@ -124,13 +136,16 @@ def compute_reward(
     touching_hand: np.ndarray | None = None,
     grasping: np.ndarray | None = None,
     clear_of_table: np.ndarray | None = None,
+    intent_correct: np.ndarray | None = None,
 ) -> tuple[np.ndarray, dict[str, np.ndarray]]:
     """Total reward (N,) and the weighted terms (name -> (N,)) whose sum it is.
 
     ``touching_hand`` (N,) bool is needed when ``scales.height_requires_touch`` is set;
     ``grasping`` (N,) bool when ``scales.height_requires_grasp`` is set or ``scales.grasp`` != 0;
     ``clear_of_table`` (N,) bool (neither the object nor the hand touches the table) when
-    ``scales.height_requires_clearance`` is set.
+    ``scales.height_requires_clearance`` is set; ``intent_correct`` (N,) bool (the grasp point is
+    nearest the commanded intent's target, ``robot.intent_correct``) when
+    ``scales.lift_requires_intent`` is set.
     """
     height = object_height(lift_height_m, scales.height_cap_m)
     if scales.height_requires_touch:
@@ -145,11 +160,17 @@ def compute_reward(
         if clear_of_table is None:
             raise ValueError("height_requires_clearance needs clear_of_table")
         height = np.where(clear_of_table, height, 0.0)
+    lift_bonus = lifted(lifted_now)
+    if scales.lift_requires_intent:
+        if intent_correct is None:
+            raise ValueError("lift_requires_intent needs intent_correct")
+        height = np.where(intent_correct, height, 0.0)
+        lift_bonus = np.where(intent_correct, lift_bonus, 0.0)
     terms = {
         "fingertips_to_target": scales.fingertips_to_target * fingertips_to_target(fingertip_pos, target_pos),
         "palm_to_target": scales.palm_to_target * palm_to_target(palm_pos, target_pos),
         "object_height": scales.object_height * height,
-        "lifted": scales.lifted * lifted(lifted_now),
+        "lifted": scales.lifted * lift_bonus,
         "palm_down": scales.palm_down * palm_down(palm_normal_world),
         "grasp": scales.grasp * (grasp(grasping) if grasping is not None else np.zeros_like(height)),
     }

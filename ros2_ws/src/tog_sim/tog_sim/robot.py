@@ -202,6 +202,16 @@ def distances_to_targets(grasp_point_obj: np.ndarray, targets: np.ndarray, objec
     return np.linalg.norm(grasp_point_obj[:, None, :] - targets[object_index], axis=-1)
 
 
+def intent_correct(dist_to_targets: np.ndarray, intent_index: np.ndarray) -> np.ndarray:
+    """(N,) bool: the grasp point is closer to the commanded intent's target than to any other
+    (``dist_to_targets``: (N, intents), from :func:`distances_to_targets`)."""
+    rows = np.arange(len(intent_index))
+    own = dist_to_targets[rows, intent_index]
+    others = np.ones(dist_to_targets.shape, dtype=bool)
+    others[rows, intent_index] = False
+    return own < np.where(others, dist_to_targets, np.inf).min(axis=1)
+
+
 def observation_from_measurements(m: Measurements, object_index: np.ndarray, intent_index: np.ndarray,
                                   observe_object_category: bool, observe_intent_target: bool) -> np.ndarray:
     """The policy observation (N, obs_dim) float32 (``tog_sim.observation`` layout), noise-free."""
