@@ -25,6 +25,10 @@ def main(argv: list[str] | None = None) -> int:
     args = parser.parse_args(argv)
     failed = 0
     for bag in args.bags:
+        if not bag.exists():
+            print(f"bag_reindex: {bag}: does not exist", file=sys.stderr)
+            failed += 1
+            continue
         try:
             report = reindex(bag, transient_local=(INTENTION, TF_STATIC))
         except (BagError, OSError) as exc:
