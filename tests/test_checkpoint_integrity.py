@@ -59,6 +59,8 @@ DAMAGE = {
     "truncated_normalizer": (NORMALIZER_FILE, lambda p: _truncate(p, 20)),
     "garbled_normalizer_values": (NORMALIZER_FILE, _garble_tensor_bytes),
     "truncated_meta": (META_FILE, lambda p: _truncate(p, 100)),
+    "undecodable_meta": (META_FILE, lambda p: p.write_bytes(b'{"format_version": "\xff\xfe"}')),
+    "non_object_meta": (META_FILE, lambda p: p.write_text("[1, 2, 3]")),
 }
 
 
@@ -81,7 +83,8 @@ def test_garbled_values_are_caught_only_by_the_hash(checkpoint):
 
 
 @pytest.mark.skipif(not ros_available(), reason="needs the sourced workspace (make test)")
-@pytest.mark.parametrize("damage", ["truncated_weights", "garbled_weights_header", "garbled_weight_values"])
+@pytest.mark.parametrize("damage", ["truncated_weights", "garbled_weights_header", "garbled_weight_values",
+                                    "truncated_meta"])
 def test_grasp_cli_refuses_a_damaged_checkpoint_in_one_line(checkpoint, damage):
     name, spoil = DAMAGE[damage]
     spoil(checkpoint / name)
