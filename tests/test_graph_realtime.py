@@ -1,0 +1,117 @@
+"""The graph in realtime mode (``-p mode:=realtime``, as the README gives it): the sim steps on
+the wall clock, not when commands arrive, and a scripted episode runs to its end.
+
+One bringup for the module. The checks are conditions, not timings: with no policy running
+the sim's /clock still advances (in lockstep it would stand still, republishing one state);
+sim time per wall second is checked only loosely (0.5-1.5, the machine is shared)."""
+
+from __future__ import annotations
+
+import json
+import signal
+import subprocess
+import threading
+import time
+
+import pytest
+from rosutil import Process, fresh_domain_id, ros_available, ros_env, wait_until
+
+pytestmark = pytest.mark.skipif(not ros_available(), reason="needs the sourced workspace (make test)")
+
+EPISODE_STEPS = 125  # EnvConfig defaults: 5 s at 25 Hz
+
+
+@pytest.fixture(scope="module")
+def realtime_graph():
+    """bringup in realtime mode + a probe recording (receipt time, sim time) of every /clock."""
+    from graphutil import Probe
+    from rosgraph_msgs.msg import Clock
+    from tog_msgs.msg import EpisodeStatus
+
+    from tog_sim.nodes.common import RELIABLE, stamp_to_ns
+
+    domain = fresh_domain_id()
+    env = ros_env(domain)
+    environ = pytest.MonkeyPatch()
+    environ.setenv("ROS_DOMAIN_ID", str(domain))
+    environ.setenv("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
+    bringup = Process(["ros2", "run", "tog_bringup", "bringup", "-p", "mode:=realtime"], env=env)
+    probe = Probe("tog_realtime_probe")
+    clock: list[tuple[float, int]] = []
+    lock = threading.Lock()
+
+    def on_clock(msg):
+        with lock:
+            clock.append((time.monotonic(), stamp_to_ns(msg.clock)))
+
+    probe.node.create_subscription(Clock, "/clock", on_clock, RELIABLE)
+    probe.subscribe(EpisodeStatus, "/episode_status")
+    try:
+        bringup.wait_for_line("realtime at 25 Hz control", timeout_s=60)
+        yield {"env": env, "probe": probe, "bringup": bringup, "clock": lambda: list(clock)}
+    finally:
+        environ.undo()
+        probe.close()
+        code = bringup.stop(signal.SIGINT, timeout_s=15)
+        assert code == 0, bringup.output
+        assert "Traceback" not in bringup.output, bringup.output
+
+
+def _stats(probe) -> dict:
+    from std_srvs.srv import Trigger
+
+    return json.loads(probe.call(Trigger, "/sim/stats", Trigger.Request()).message)
+
+
+def _sim_per_wall_s(clock: list[tuple[float, int]], first_ns: int, last_ns: int) -> tuple[float, float]:
+    """Sim seconds and wall seconds (receipt times) between the /clock messages in [first_ns, last_ns]."""
+    window = [(t, ns) for t, ns in clock if first_ns <= ns <= last_ns]
+    assert len(window) >= 2, f"{len(window)} /clock messages in the window"
+    return (window[-1][1] - window[0][1]) * 1e-9, window[-1][0] - window[0][0]
+
+
+def test_the_clock_advances_at_about_wall_time_with_no_policy_running(realtime_graph):
+    """A reset and no commands at all: the sim steps on its own, holding the arm (each period a
+    missed one), so /clock passes the episode start by 2 s of sim time; lockstep would wait for
+    commands forever."""
+    from tog_msgs.srv import ResetEpisode
+
+    from tog_sim.nodes.common import stamp_to_ns
+
+    probe = realtime_graph["probe"]
+    before = _stats(probe)
+    response = probe.call(ResetEpisode, "/sim/reset", ResetEpisode.Request(object_name="hammer", intention=0, seed=4),
+                          timeout_s=40)
+    assert response.success, response.message
+    start = stamp_to_ns(response.start_stamp)
+    wait_until(lambda: any(ns >= start + 2_000_000_000 for _, ns in realtime_graph["clock"]()), 20.0,
+               what="the sim's clock 2 s past the reset with no policy running")
+    after = _stats(probe)
+    sim_s, wall_s = _sim_per_wall_s(realtime_graph["clock"](), start, start + 2_000_000_000)
+    assert sim_s >= 1.5 and 0.5 <= sim_s / wall_s <= 1.5, f"{sim_s:.2f} sim-s in {wall_s:.2f} wall-s"
+    assert after["missed_periods"] - before["missed_periods"] >= 40, (before, after)  # 50 periods in 2 s
+    assert after["held_arm"] - before["held_arm"] >= 40, (before, after)
+
+
+def test_a_scripted_episode_runs_to_its_end_in_realtime(realtime_graph):
+    """The scripted grasp against the realtime sim: the episode ends after its 125 steps (not
+    interrupted, not timed out), sim time running at about wall time meanwhile. Success is
+    reported, not required: a late command is replaced by a hold in this mode."""
+    from tog_sim.nodes.common import stamp_to_ns
+
+    probe = realtime_graph["probe"]
+    run = subprocess.run(["ros2", "run", "tog_policy", "grasp", "--intention", "use", "--object", "hammer",
+                          "--scripted", "--seed", "0", "--timeout", "60"], capture_output=True, text=True,
+                         timeout=180, env=realtime_graph["env"])
+    assert run.returncode in (0, 1) and "Traceback" not in run.stderr, run.stderr
+    (result,) = json.loads(run.stdout.strip().splitlines()[-1])["results"]
+    assert result["steps"] == EPISODE_STEPS and not result["interrupted"] and result["message"] == "", result
+    assert run.returncode == (0 if result["success"] else 1)
+
+    def statuses() -> list:
+        return [m for m in probe.got("/episode_status") if m.episode_id == result["episode_id"]]
+    wait_until(lambda: any(m.done for m in statuses()), 10.0, what="the episode's last status")
+    stamps = [stamp_to_ns(m.header.stamp) for m in statuses()]
+    sim_s, wall_s = _sim_per_wall_s(realtime_graph["clock"](), min(stamps), max(stamps))
+    assert sim_s == pytest.approx(EPISODE_STEPS / 25.0, abs=0.05)
+    assert 0.5 <= sim_s / wall_s <= 1.5, f"{sim_s:.2f} sim-s in {wall_s:.2f} wall-s"
