@@ -20,19 +20,25 @@ class Probe:
         rclpy.init()
         self.node = rclpy.create_node(name)
         self.messages: dict[str, list] = defaultdict(list)
+        self._subscriptions: dict[str, object] = {}
         self.lock = threading.Lock()
         executor = MultiThreadedExecutor(num_threads=2)
         executor.add_node(self.node)
         self.spinner = SpinThread(executor, "tog_test_probe_spin")
 
     def subscribe(self, msg_type, topic: str, qos=None):
+        """Collect ``topic``'s messages (once: a second call for a topic keeps the first subscription)."""
         from tog_sim.nodes.common import RELIABLE
+
+        if topic in self._subscriptions:
+            return self._subscriptions[topic]
 
         def keep(msg, topic=topic):
             with self.lock:
                 self.messages[topic].append(msg)
 
-        return self.node.create_subscription(msg_type, topic, keep, qos or RELIABLE)
+        self._subscriptions[topic] = self.node.create_subscription(msg_type, topic, keep, qos or RELIABLE)
+        return self._subscriptions[topic]
 
     def got(self, topic: str) -> list:
         with self.lock:

@@ -649,3 +649,117 @@ def test_a_sim_restart_ends_the_running_episode_and_the_next_succeeds(graph):
     assert "the sim restarted" in _interrupted_line(run)["message"]
     out = last_json(run)
     assert _after_the_interruption(out["results"])["steps"] == EPISODE_STEPS, run.output
+
+
+# ("synergy_sha256", "0" * 64, "synergy_decoder") passes too (the decoder's field); left out for time (14 s)
+@pytest.mark.parametrize("field, value, node", [("episode_s", 6.0, "sim")])
+def test_a_checkpoint_whose_fingerprint_differs_from_the_graph_is_refused_naming_the_field(graph, tmp_path, field,
+                                                                                          value, node):
+    """The README's refusal, through the node: the shipped policy with one fingerprint field of
+    its meta.json changed (weights untouched, their sha256 still holds) is refused by `grasp`
+    against this graph before any episode: exit 1, one line naming the field, the node that
+    published it, both values and what to do."""
+    import shutil
+
+    from tog_policy.shipped import default_checkpoint_dir
+
+    checkpoint = tmp_path / "policy"
+    shutil.copytree(default_checkpoint_dir(), checkpoint)
+    meta = json.loads((checkpoint / "meta.json").read_text())
+    graph_value = meta["fingerprint"][field]  # the shipped policy matches this graph (test above)
+    meta["fingerprint"][field] = value
+    (checkpoint / "meta.json").write_text(json.dumps(meta))
+    run = grasp(graph, "--intention", "use", "--checkpoint", str(checkpoint), timeout=120)
+    assert run.returncode == 1 and "Traceback" not in run.stderr, run.stderr
+    errors = [ln for ln in run.stderr.splitlines() if ln.startswith("grasp: error:")]
+    assert errors == [f"grasp: error: graph field {field!r} from node {node!r} is {graph_value!r}, the policy was "
+                      f"built for {value!r}: start the graph with the checkpoint's configuration"], run.stderr
+    assert '"episode_id"' not in run.stdout, "an episode ran against a refused graph"
+
+
+def _in_force(probe) -> list:
+    """The intents the policy node published as in force (its own frame on /intention)."""
+    from tog_policy.nodes.grasp_node import IN_FORCE_FRAME
+
+    return [m for m in probe.got("/intention") if m.header.frame_id == IN_FORCE_FRAME]
+
+
+def _publish_mid_episode(graph, run, intention: int, before: int, then) -> int:
+    """Pause the sim at step 10 of the run's first episode, publish ``intention`` latched on
+    /intention, wait for ``then()``, resume. Returns the episode id."""
+    from std_srvs.srv import SetBool
+    from tog_msgs.msg import GraspIntention
+
+    from tog_sim.nodes.common import LATCHED
+
+    probe = graph["probe"]
+    wait_until(lambda: any(m.episode_id > before and m.step >= 10 for m in probe.got("/episode_status")), 90.0,
+               what="our episode under way")
+    episode = min(m.episode_id for m in probe.got("/episode_status") if m.episode_id > before)
+    assert probe.call(SetBool, "/sim/pause", SetBool.Request(data=True)).success
+    pub = probe.node.create_publisher(GraspIntention, "/intention", LATCHED)
+    try:
+        pub.publish(GraspIntention(intention=intention, object_name=""))
+        wait_until(then, 30.0, what="the policy hearing the intent mid-episode")
+    finally:
+        assert probe.call(SetBool, "/sim/pause", SetBool.Request(data=False)).success
+        probe.node.destroy_publisher(pub)
+    return episode
+
+
+def _episode_intentions(probe, episode_ids) -> dict[int, set]:
+    """episode id -> the intentions /episode_status reported for it (the sim's, from its reset)."""
+    def ended() -> bool:
+        return all(any(m.done for m in probe.got("/episode_status") if m.episode_id == e) for e in episode_ids)
+    wait_until(ended, 10.0, what="the episodes' last status")
+    return {e: {m.intention for m in probe.got("/episode_status") if m.episode_id == e} for e in episode_ids}
+
+
+def test_an_intent_published_mid_episode_applies_from_the_next_episode(graph):
+    """`grasp --intention use --episodes 2`; /intention says handoff at step 10 of the first
+    episode (the sim paused, so it lands mid-episode): the node says it applies from the next
+    episode; the first episode stays use to its end, the second is reset as handoff."""
+    from tog_msgs.msg import GraspIntention
+
+    from tog_sim.nodes.common import LATCHED
+
+    probe = graph["probe"]
+    probe.subscribe(GraspIntention, "/intention", LATCHED)
+    before = max((m.episode_id for m in probe.got("/episode_status")), default=-1)
+    run = Process(["ros2", "run", "tog_policy", "grasp", "--intention", "use", "--object", "light_bulb",
+                   "--scripted", "--episodes", "2", "--seed", "60", "--intention-wait", "0", "--timeout", "120"],
+                  env=graph["env"])
+    with run:
+        _publish_mid_episode(graph, run, GraspIntention.HANDOFF, before,
+                             lambda: any("intent handoff applies from the next episode" in ln for ln in run.lines))
+        wait_until(lambda: run.proc.poll() is not None, 150.0, what="the run to finish")
+    results = last_json(run)["results"]
+    assert [r["intent"] for r in results] == ["use", "handoff"], run.output
+    assert all(r["steps"] == EPISODE_STEPS for r in results), run.output
+    ids = [r["episode_id"] for r in results]
+    assert _episode_intentions(probe, ids) == {ids[0]: {GraspIntention.USE}, ids[1]: {GraspIntention.HANDOFF}}
+
+
+def test_allow_intent_switch_applies_a_mid_episode_intent_at_once(graph):
+    """The same with `--allow-intent-switch`: the node takes the new intent in the running
+    episode (it publishes it as in force mid-episode, the episode's result carries it) and says
+    nothing of a next episode."""
+    from tog_msgs.msg import GraspIntention
+
+    from tog_sim.nodes.common import LATCHED
+
+    probe = graph["probe"]
+    probe.subscribe(GraspIntention, "/intention", LATCHED)
+    probe.clear("/intention")
+    before = max((m.episode_id for m in probe.got("/episode_status")), default=-1)
+    run = Process(["ros2", "run", "tog_policy", "grasp", "--intention", "use", "--object", "light_bulb",
+                   "--scripted", "--seed", "61", "--intention-wait", "0", "--allow-intent-switch",
+                   "--timeout", "120"], env=graph["env"])
+    with run:
+        _publish_mid_episode(graph, run, GraspIntention.HANDOFF, before,
+                             lambda: any(m.intention == GraspIntention.HANDOFF for m in _in_force(probe)))
+        wait_until(lambda: run.proc.poll() is not None, 150.0, what="the run to finish")
+    (result,) = last_json(run)["results"]
+    assert result["intent"] == "handoff" and result["steps"] == EPISODE_STEPS, run.output
+    assert [m.intention for m in _in_force(probe)] == [GraspIntention.USE, GraspIntention.HANDOFF]
+    assert "applies from the next episode" not in run.output

@@ -316,3 +316,64 @@ def test_a_full_disk_stops_recording_cleanly_and_the_run_goes_on(graph, tmp_path
         assert "recording stopped" in out["results"][0]["message"]
     finally:
         subprocess.run(["umount", "-l", str(disk)], capture_output=True, timeout=180)
+
+
+def _goal_in_thread(client, object_name: str, intent: str) -> tuple[threading.Thread, dict]:
+    """Send a Grasp goal from a thread; the dict gets its "result" (or the "error" it raised)."""
+    out: dict = {}
+
+    def run():
+        try:
+            out["result"] = client.grasp(object_name, intent)
+        except Exception as exc:  # noqa: BLE001 - the test asserts on it
+            out["error"] = exc
+    thread = threading.Thread(target=run)
+    thread.start()
+    return thread, out
+
+
+def test_a_goals_intent_wins_over_the_intention_topic(graph, server):
+    """Precedence through the server (started with --intention use): /intention says handoff
+    in the middle of a `use` goal's episode (the sim paused, so it lands mid-episode; the
+    server says it applies from the next episode). The next goal, `use`, is reset as `use`,
+    although the latest /intention the server heard says handoff. Both goals are canceled once
+    their episodes show their intent (a whole goal episode takes about 30 s here)."""
+    from std_srvs.srv import SetBool
+    from tog_msgs.msg import EpisodeStatus, GraspIntention
+
+    from tog_policy.client import GraspClient
+    from tog_sim.nodes.common import LATCHED, RELIABLE
+
+    probe = graph["probe"]
+    heard: list = []
+    listener = probe.node.create_subscription(EpisodeStatus, "/episode_status", heard.append, RELIABLE)
+    pub = probe.node.create_publisher(GraspIntention, "/intention", LATCHED)
+    client = GraspClient(node=probe.node)
+    episodes: list[int] = []
+    try:
+        for k in range(2):
+            before = max((m.episode_id for m in heard), default=-1)
+            thread, out = _goal_in_thread(client, "light_bulb", "use")
+            try:
+                wait_until(lambda before=before, thread=thread: not thread.is_alive()
+                           or any(m.episode_id > before and m.step >= 5 for m in heard),
+                           60.0, what="the goal's episode under way")
+                assert thread.is_alive(), out
+                episodes.append(min(m.episode_id for m in heard if m.episode_id > before))
+                if k == 0:
+                    assert probe.call(SetBool, "/sim/pause", SetBool.Request(data=True)).success
+                    try:
+                        pub.publish(GraspIntention(intention=GraspIntention.HANDOFF, object_name=""))
+                        server.wait_for_line("intent handoff applies from the next episode", timeout_s=30)
+                    finally:
+                        assert probe.call(SetBool, "/sim/pause", SetBool.Request(data=False)).success
+                client.cancel()
+            finally:
+                thread.join(60)
+            assert "canceled" in out["result"].message, out
+    finally:
+        probe.node.destroy_subscription(listener)
+        probe.node.destroy_publisher(pub)
+    assert episodes[1] > episodes[0]
+    assert {e: {m.intention for m in heard if m.episode_id == e} for e in episodes} == \
+        {e: {GraspIntention.USE} for e in episodes}
