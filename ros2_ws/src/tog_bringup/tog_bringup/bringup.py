@@ -2,7 +2,7 @@
 
 Each node runs as its own process (default; a crash or kill of one leaves the others
 running, and bringup restarts it after ``--respawn-delay`` seconds), or all three composed in
-one process on a multi-threaded executor (``--composed``). Every node gets the parameters
+one process on one executor (``--composed``; ``--executor events|single|multi``). Every node gets the parameters
 YAML (``--params-file``, default this package's ``config/graph.yaml``) and ``use_sim_time``.
 ``--serve INTENT`` also starts the grasp policy serving the Grasp action (``ros2 run tog_policy
 grasp --serve --intention INTENT``), restarted like the others; ``--foxglove`` the Foxglove
@@ -101,15 +101,16 @@ def run_processes(params_file: Path, respawn_delay_s: float, extra: list[str], s
     return 0
 
 
-def run_composed(params_file: Path, extra: list[str], foxglove: bool = False) -> int:
-    """All nodes in this process on one multi-threaded executor."""
+def run_composed(params_file: Path, extra: list[str], foxglove: bool = False, executor_name: str | None = None) -> int:
+    """All nodes in this process on one executor (``--executor``, default tog_sim's DEFAULT_EXECUTOR)."""
     import rclpy
-    from rclpy.executors import ExternalShutdownException, MultiThreadedExecutor
 
+    from tog_sim.nodes.executors import DEFAULT_EXECUTOR, make_executor, spin_until_shutdown
     from tog_sim.nodes.osc import OSCNode
     from tog_sim.nodes.sim import SimNode
     from tog_synergy.nodes.decoder import SynergyDecoderNode
 
+    executor_name = executor_name or DEFAULT_EXECUTOR
     rclpy.init(args=[sys.argv[0], *ros_args(params_file, extra)])
     nodes = []
     try:
@@ -118,12 +119,12 @@ def run_composed(params_file: Path, extra: list[str], foxglove: bool = False) ->
             from tog_sim.nodes.foxglove import FoxgloveNode
 
             nodes.append(FoxgloveNode())
-        executor = MultiThreadedExecutor(num_threads=4)
+        executor = make_executor(executor_name, num_threads=4)
         for node in nodes:
             executor.add_node(node)
-        print("bringup: composed sim, osc, decoder in one process", flush=True)
-        executor.spin()
-    except (KeyboardInterrupt, ExternalShutdownException):
+        print(f"bringup: composed sim, osc, decoder in one process ({executor_name} executor)", flush=True)
+        spin_until_shutdown(executor)
+    except KeyboardInterrupt:  # during the nodes' construction
         pass
     finally:
         for node in nodes:
@@ -136,7 +137,10 @@ def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(prog="ros2 run tog_bringup bringup", description=__doc__.splitlines()[0])
     parser.add_argument("--params-file", type=Path, default=None,
                         help="ROS parameters YAML (default: share/tog_bringup/config/graph.yaml)")
-    parser.add_argument("--composed", action="store_true", help="one process, multi-threaded executor")
+    parser.add_argument("--composed", action="store_true", help="one process, one executor for all nodes")
+    parser.add_argument("--executor", choices=("events", "single", "multi"), default=None,
+                        help="executor of the graph's nodes (composed: the one executor; processes: "
+                             "-p executor:=NAME for each node); default: tog_sim's DEFAULT_EXECUTOR")
     parser.add_argument("--respawn-delay", type=float, default=1.0,
                         help="seconds before a dead node is restarted (negative: never)")
     parser.add_argument("-p", "--param", action="append", default=[], metavar="NAME:=VALUE",
@@ -157,7 +161,9 @@ def main(argv: list[str] | None = None) -> int:
         parser.error("--serve runs the policy as its own process: leave out --composed")
     extra = [x for p in args.param for x in ("-p", p)] + (["-p", "sim:viewer:=true"] if args.viewer else [])
     if args.composed:
-        return run_composed(params_file, extra, args.foxglove)
+        return run_composed(params_file, extra, args.foxglove, args.executor)
+    if args.executor:
+        extra += ["-p", f"executor:={args.executor}"]
     return run_processes(params_file, args.respawn_delay, extra, args.serve, args.foxglove)
 
 

@@ -93,6 +93,9 @@ def parse_args(argv: list[str] | None):
                         "(default: reject it)")
     parser.add_argument("--release-on-cancel", action="store_true",
                         help="open the hand when a goal is canceled (default: keep the grasp)")
+    parser.add_argument("--executor", choices=("events", "single", "multi"), default="single",
+                        help="executor of the node answering states (default single; the Grasp action's node "
+                             "always runs on a multi-threaded one: its execute callback blocks for an episode)")
     args, ros_args = parser.parse_known_args(argv)
     if not 1 <= args.episodes <= MAX_EPISODES:
         parser.error(f"--episodes must be in [1, {MAX_EPISODES}]")
@@ -177,10 +180,10 @@ def main(argv: list[str] | None = None) -> int:
         return 2
     try:
         import rclpy
-        from rclpy.executors import ExternalShutdownException, MultiThreadedExecutor, SingleThreadedExecutor
+        from rclpy.executors import ExternalShutdownException
 
         from tog_policy.nodes.grasp_node import GraspNode, SetupError
-        from tog_sim.nodes.common import SpinThread
+        from tog_sim.nodes.executors import SpinThread, make_executor
     except ImportError as exc:
         _quiet_if_interrupted(exc)
     if _SIGINT_WHILE_LOADING:  # a library's import swallowed the exit (a broad except): honour the Ctrl-C now
@@ -197,12 +200,12 @@ def main(argv: list[str] | None = None) -> int:
         except SetupError as exc:
             print(f"grasp: error: {exc}", file=sys.stderr)
             return 1
-        # One executor thread: rclpy's MultiThreadedExecutor busy-spins on this node's traffic
-        # (measured: 90% CPU, episodes 10x slower). Blocking work (episodes, Grasp goals) runs
-        # on other threads and waits on events the callbacks set.
-        executor = SingleThreadedExecutor()
+        # One executor thread (--executor, default single): rclpy's MultiThreadedExecutor
+        # busy-spins on this node's traffic (measured: 90% CPU, episodes 10x slower). Blocking
+        # work (episodes, Grasp goals) runs on other threads and waits on events the callbacks set.
+        executor = make_executor(args.executor)
         executor.add_node(node)
-        action_executor = MultiThreadedExecutor(num_threads=2)
+        action_executor = make_executor("multi", num_threads=2)  # a goal's execute blocks: cancels need a thread
         action_executor.add_node(node.action_node)
         spinners = [SpinThread(executor, "grasp_spin"), SpinThread(action_executor, "grasp_action_spin")]
         if args.serve:

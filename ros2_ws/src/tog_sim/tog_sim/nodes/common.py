@@ -1,4 +1,4 @@
-"""What every tog node shares: config-backed parameters, QoS, stamps, counts, clean shutdown.
+"""What every tog node shares: config-backed parameters, QoS, stamps, counts (executors: executors.py).
 
 Parameters are generated from a component's config dataclass (one parameter per field,
 nested configs as ``a.b``, the field docstring as description) and validated in an on-set
@@ -9,22 +9,18 @@ from __future__ import annotations
 
 import dataclasses
 import json
-import sys
-import threading
 import typing
 import weakref
 from collections import Counter
 from collections.abc import Callable
 
-import rclpy
 from rcl_interfaces.msg import ParameterDescriptor, SetParametersResult
-from rclpy.exceptions import ParameterException
-from rclpy.executors import ExternalShutdownException, MultiThreadedExecutor
 from rclpy.node import Node
 from rclpy.qos import QoSDurabilityPolicy, QoSHistoryPolicy, QoSProfile, QoSReliabilityPolicy
 from std_srvs.srv import Trigger
 
 from tog_sim.config import ConfigError, field_docs, from_dict, to_dict
+from tog_sim.nodes.executors import SpinThread, run_node  # noqa: F401 (re-exported for the nodes)
 from tog_sim.topics import stamp_to_ns  # noqa: F401 (re-exported for the nodes)
 
 RELIABLE = QoSProfile(history=QoSHistoryPolicy.KEEP_LAST, depth=1000, reliability=QoSReliabilityPolicy.RELIABLE)
@@ -226,73 +222,6 @@ def warn_on_extra_publishers(node: Node, topics: tuple[str, ...], period_s: floa
                 warned[topic] = False
 
     return steady_timer(node, period_s, check)
-
-
-def run_node(make_node: Callable[[], Node], threads: int = 1) -> int:
-    """rclpy.init, build the node, spin until Ctrl-C / SIGTERM / shutdown; exit without a traceback.
-
-    A node whose construction fails on bad configuration (ValueError, ConfigError, a missing
-    file, a parameter of the wrong type) prints the reason and exits 1.
-    """
-    rclpy.init(args=sys.argv)
-    node = None
-    try:
-        try:
-            node = make_node()
-        except (ValueError, OSError, ParameterException) as exc:
-            print(f"{sys.argv[0].rsplit('/', 1)[-1]}: error: {exc}", file=sys.stderr)
-            return 1
-        executor = MultiThreadedExecutor(num_threads=threads) if threads > 1 else rclpy.executors.SingleThreadedExecutor()
-        executor.add_node(node)
-        executor.spin()
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    except Exception:
-        if rclpy.ok():
-            raise
-        # a signal shut the context down while a callback was publishing: that is the shutdown
-    finally:
-        if node is not None:
-            node.destroy_node()
-        rclpy.try_shutdown()
-    return 0
-
-
-class SpinThread:
-    """An executor spinning in a thread of its own, stopped and joined before its nodes go.
-
-    A thread still inside rclpy's wait when its nodes are destroyed or the interpreter exits
-    aborts the process ("terminate called without an active exception", exit code -6 / 134):
-    call ``stop()`` (or leave the ``with`` block) before destroying the executor's nodes. The
-    spin ends quietly on a context shutdown (Ctrl-C), and so does a callback that races it.
-    """
-
-    def __init__(self, executor, name: str = "tog_spin"):
-        self.executor = executor
-        self.thread = threading.Thread(target=self._spin, name=name, daemon=True)
-        self.thread.start()
-
-    def _spin(self) -> None:
-        try:
-            self.executor.spin()
-        except ExternalShutdownException:
-            pass
-        except Exception:
-            if self.executor.context.ok():
-                raise
-            # the context was shut down while a callback was publishing: that is the shutdown
-
-    def stop(self, timeout_s: float = 5.0) -> bool:
-        """Shut the executor down and join the thread; False if it is still running after ``timeout_s``."""
-        self.executor.shutdown(timeout_sec=timeout_s)
-        self.thread.join(timeout_s)
-        return not self.thread.is_alive()
-
-    def __enter__(self) -> SpinThread:
-        return self
-
-    def __exit__(self, *exc) -> None:
-        self.stop()
 
 
 def steady_timer(node: Node, period_s: float, callback):

@@ -1,0 +1,166 @@
+"""One way to pick, spin and stop an rclpy executor, for every tog node and the composed bringup.
+
+Executors by name (``EXECUTORS``):
+
+- ``single``: ``rclpy.executors.SingleThreadedExecutor`` (the default, ``DEFAULT_EXECUTOR``:
+  it measured best, see benchmarks/bench_lockstep.py);
+- ``multi``: ``MultiThreadedExecutor(num_threads)``; rclpy's version busy-spins on a node's
+  traffic (issue 19), kept for nodes whose callbacks block (the Grasp action's execute);
+- ``events``: ``rclpy.experimental.EventsExecutor``. In the installed rclpy (7.1.6 wheels) its
+  ``spin()`` is broken: a steady-clock timer never fires, a ROS-time timer fires once, and
+  neither SIGINT, SIGTERM, ``executor.shutdown()`` nor ``rclpy.shutdown()`` from another thread
+  ends it (the last two hang). Its ``spin_once()`` works (timers, subscriptions, services,
+  signals), so this module drives it with a ``spin_once`` loop and never calls its ``spin()``.
+  It refuses nodes with guard conditions (``RuntimeError: Guard conditions not supported``).
+
+``spin_until_shutdown`` runs an executor in the calling thread until Ctrl-C, SIGTERM or a
+context shutdown, without a traceback; ``SpinThread`` runs one in a thread of its own and
+stops it before its nodes are destroyed; ``run_node`` is a node process's whole ``main``.
+"""
+
+from __future__ import annotations
+
+import sys
+import threading
+from collections.abc import Callable
+
+import rclpy
+from rcl_interfaces.msg import ParameterDescriptor
+from rclpy.exceptions import ParameterException
+from rclpy.executors import ExternalShutdownException, MultiThreadedExecutor, SingleThreadedExecutor
+from rclpy.node import Node
+
+EXECUTORS = ("events", "single", "multi")
+"""Executor names accepted by ``make_executor``, the ``executor`` parameter and ``--executor``."""
+DEFAULT_EXECUTOR = "single"
+"""The executor that measured best in lockstep (benchmarks/bench_lockstep.py --executors)."""
+EVENTS_POLL_S = 0.1
+"""The events executor's ``spin_once`` timeout (s): how soon a stop request is noticed."""
+EXECUTOR_PARAMETER = "executor"
+
+
+def make_executor(name: str, num_threads: int = 2, context=None):
+    """A fresh executor by name (``EXECUTORS``); ``num_threads`` is for ``multi`` only."""
+    if name == "single":
+        return SingleThreadedExecutor(context=context)
+    if name == "multi":
+        return MultiThreadedExecutor(num_threads=num_threads, context=context)
+    if name == "events":
+        from rclpy.experimental import EventsExecutor
+
+        return EventsExecutor(context=context)  # spin_until_shutdown drives it with spin_once
+    raise ValueError(f"unknown executor {name!r}; valid executors: {', '.join(EXECUTORS)}")
+
+
+def is_events(executor) -> bool:
+    """True for an ``rclpy.experimental.EventsExecutor`` (a C++ object, not an rclpy Executor)."""
+    from rclpy.impl.implementation_singleton import rclpy_implementation
+
+    return isinstance(executor, rclpy_implementation.EventsExecutor)
+
+
+def _spin(executor, stop: threading.Event | None) -> None:
+    """Spin until shutdown (or ``stop``); raises what the executor raises."""
+    if not is_events(executor):
+        executor.spin()
+        return
+    context = executor.context if hasattr(executor, "context") else rclpy.get_default_context()
+    while context.ok() and not (stop is not None and stop.is_set()):
+        executor.spin_once(timeout_sec=EVENTS_POLL_S)
+
+
+def spin_until_shutdown(executor) -> None:
+    """Spin in this thread until Ctrl-C, SIGTERM or a context shutdown; return quietly on each.
+
+    A callback that raises because a signal shut the context down while it was publishing is
+    part of the shutdown too; any other exception propagates."""
+    try:
+        _spin(executor, None)
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    except Exception:
+        if rclpy.ok():
+            raise
+
+
+class SpinThread:
+    """An executor spinning in a thread of its own, stopped and joined before its nodes go.
+
+    A thread still inside rclpy's wait when its nodes are destroyed or the interpreter exits
+    aborts the process ("terminate called without an active exception", exit code -6 / 134):
+    call ``stop()`` (or leave the ``with`` block) before destroying the executor's nodes. The
+    spin ends quietly on a context shutdown (Ctrl-C), and so does a callback that races it.
+    """
+
+    def __init__(self, executor, name: str = "tog_spin"):
+        self.executor = executor
+        self._stop = threading.Event()
+        self.thread = threading.Thread(target=self._run, name=name, daemon=True)
+        self.thread.start()
+
+    def _run(self) -> None:
+        try:
+            _spin(self.executor, self._stop)
+        except ExternalShutdownException:
+            pass
+        except Exception:
+            if rclpy.ok():
+                raise
+            # the context was shut down while a callback was publishing: that is the shutdown
+
+    def stop(self, timeout_s: float = 5.0) -> bool:
+        """Stop the executor and join the thread; False if it is still running after ``timeout_s``."""
+        self._stop.set()
+        if is_events(self.executor):  # its shutdown() from another thread hangs: the loop ends on _stop
+            self.thread.join(timeout_s)
+            if not self.thread.is_alive():
+                self.executor.shutdown()
+        else:
+            self.executor.shutdown(timeout_sec=timeout_s)
+            self.thread.join(timeout_s)
+        return not self.thread.is_alive()
+
+    def __enter__(self) -> SpinThread:
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.stop()
+
+
+def declare_executor_parameter(node: Node, default: str = DEFAULT_EXECUTOR) -> str:
+    """Declare the node's ``executor`` parameter (read once, at start-up) and return its valid value."""
+    name = node.declare_parameter(EXECUTOR_PARAMETER, default, ParameterDescriptor(
+        description=f"executor this node spins on, read at start-up: {', '.join(EXECUTORS)}",
+        read_only=True)).value
+    if name not in EXECUTORS:
+        raise ValueError(f"executor must be one of {', '.join(EXECUTORS)}, got {name!r}")
+    return name
+
+
+def run_node(make_node: Callable[[], Node], threads: int = 1, default_executor: str = DEFAULT_EXECUTOR) -> int:
+    """rclpy.init, build the node, spin until Ctrl-C / SIGTERM / shutdown; exit without a traceback.
+
+    The node's ``executor`` parameter (``-p executor:=events|single|multi``, default
+    ``default_executor``) picks the executor; ``threads`` is ``multi``'s thread count. A node
+    whose construction fails on bad configuration (ValueError, ConfigError, a missing file, a
+    parameter of the wrong type) prints the reason and exits 1.
+    """
+    rclpy.init(args=sys.argv)
+    node = None
+    try:
+        try:
+            node = make_node()
+            name = declare_executor_parameter(node, default_executor)
+        except (ValueError, OSError, ParameterException) as exc:
+            print(f"{sys.argv[0].rsplit('/', 1)[-1]}: error: {exc}", file=sys.stderr)
+            return 1
+        executor = make_executor(name, num_threads=max(2, threads))
+        executor.add_node(node)
+        spin_until_shutdown(executor)
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    finally:
+        if node is not None:
+            node.destroy_node()
+        rclpy.try_shutdown()
+    return 0
