@@ -7,7 +7,9 @@ actuator efforts), ``/objects`` (the three object frames in the robot base frame
 ``/arm/effort_cmd`` (efforts of the 7 arm joints, by name) and ``/hand/joint_targets``
 (positions of the 16 finger joints, by name). Services: ``/sim/reset``
 (tog_msgs/ResetEpisode), ``/sim/pause`` (std_srvs/SetBool), ``/sim/step`` (std_srvs/Trigger,
-one control period while paused), ``/sim/stats`` (std_srvs/Trigger, JSON counters).
+one control period while paused), ``/sim/stats`` (std_srvs/Trigger, JSON counters;
+``mujoco_warnings`` counts MuJoCo's warnings in this process, each also logged by
+``tog_sim.mujoco_log``).
 
 The physics is ``tog_sim.env.BatchedGraspEnv`` at batch size 1: the trainer's env itself,
 driven by commands instead of policy actions.
@@ -59,6 +61,7 @@ from tog_msgs.msg import EpisodeStatus, ObjectStates
 from tog_msgs.srv import ResetEpisode
 
 from tog_sim import constants as C
+from tog_sim import mujoco_log
 from tog_sim.config import ConfigError, load_config
 from tog_sim.env import EnvConfig
 from tog_sim.graph import GraphSimulation, graph_fingerprint
@@ -489,7 +492,7 @@ class SimNode(Node):
         out = {k: v for k, v in self.stats.items() if k != "command_latency_ms"}
         out.update(latency_ms_median=float(np.median(lat)), latency_ms_p99=float(np.percentile(lat, 99)),
                    latency_samples=len(self.stats["command_latency_ms"]), rejected=dict(self.rejected),
-                   sim_time_s=self.sim.time_ns * 1e-9,
+                   sim_time_s=self.sim.time_ns * 1e-9, mujoco_warnings=mujoco_log.warning_count(),
                    wall_time_s=time.monotonic() - self._wall_start,
                    publish_counts=dict(self.counts.counts),
                    episode_publish_counts={t: n - self.episode_counts_start.get(t, 0)
