@@ -21,3 +21,26 @@ def test_bench_discovery_hears_the_latched_intention():
     assert out["trials"] == 2 and out["timeouts"] == 0, run.stdout
     assert 0.0 < out["latency_median_s"] <= out["latency_max_s"] < 20.0
     assert set(out["share_over_s"]) == {"0.5", "1.5", "3.0", "5.0"}
+
+
+def test_bench_lockstep_prints_both_modes_with_positive_figures():
+    """A tiny bench-lockstep (one measured episode per mode): the last line's JSON shape, figures finite and > 0."""
+    import math
+
+    from rosutil import fresh_domain_id
+
+    run = subprocess.run([sys.executable, str(REPO / "benchmarks" / "bench_lockstep.py"), "--episodes", "1",
+                          "--warmup", "1", "--timeout", "240", "--domain-id", str(fresh_domain_id())],
+                         capture_output=True, text=True, timeout=600, env=ros_env(0))
+    assert run.returncode == 0, run.stdout + run.stderr
+    out = json.loads(run.stdout.strip().splitlines()[-1])
+    assert set(out) == {"processes", "composed"}, out
+    for mode, r in out.items():
+        assert r["episodes"] == 1 and r["control_steps"] > 0, (mode, r)
+        for key in ("control_steps_per_s", "real_time_factor"):
+            assert math.isfinite(r[key]) and r[key] > 0, (mode, key, r[key])
+        assert set(r["hop_ms_median"]) == {"sim_publish", "policy", "osc", "decoder", "sim_step", "step"}
+        for hop, ms in r["hop_ms_median"].items():
+            assert ms is not None and math.isfinite(ms) and ms > 0, (mode, hop, ms)
+        # a control step is at least its hops in sequence (each measured on the same clock)
+        assert r["hop_ms_median"]["step"] >= r["hop_ms_median"]["sim_step"]
