@@ -2,8 +2,8 @@
 
 Publishes ``/clock``, ``/joint_states`` (all 26 joints by model name: positions, velocities,
 actuator efforts), ``/objects`` (the three object frames in the robot base frame),
-``/episode_status``, ``/tf``, the latched ``/tog/graph_config`` and the latched
-``/robot_description`` (URDF of the simulated robot, ``tog_sim.urdf``). Subscribes
+``/episode_status``, ``/tf`` (every control step, or at ``tf_hz`` of sim time), the latched
+``/tog/graph_config`` and the latched ``/robot_description`` (URDF of the simulated robot, ``tog_sim.urdf``). Subscribes
 ``/arm/effort_cmd`` (efforts of the 7 arm joints, by name) and ``/hand/joint_targets``
 (positions of the 16 finger joints, by name). Services: ``/sim/reset``
 (tog_msgs/ResetEpisode), ``/sim/pause`` (std_srvs/SetBool), ``/sim/step`` (std_srvs/Trigger,
@@ -133,6 +133,11 @@ class SimNode(Node):
             description="publish the workspace camera (sensor_msgs/CompressedImage, JPEG) at this sim-time rate; "
                         "0 = off")).value)
         camera_size = p("camera_size", [320, 240], ParameterDescriptor(description="camera image width, height")).value
+        self.tf_hz = float(p("tf_hz", 0.0, ParameterDescriptor(
+            description="publish /tf at this sim-time rate (Hz; rounded to whole control periods); "
+                        "0 = every control step", dynamic_typing=True)).value)
+        if not (self.tf_hz >= 0.0 and np.isfinite(self.tf_hz)):
+            raise ValueError(f"tf_hz must be a finite rate >= 0 Hz (0 = every control step), got {self.tf_hz!r}")
         viewer = bool(p("viewer", False, ParameterDescriptor(
             description="open MuJoCo's passive viewer on the sim (needs a display; the physics is untouched)")).value)
         viewer_hz = float(p("viewer_hz", 30.0, ParameterDescriptor(description="viewer refresh rate (Hz)",
@@ -166,6 +171,8 @@ class SimNode(Node):
         except ImportError:
             self.get_logger().warning("tf2_msgs not found: /tf is not published")
         self.between_joints = IntermediateFrames(self.sim.model)  # URDF links between a body's joints
+        self._tf_msg = self._tf_transforms = None  # built once, updated in place (tf_message)
+        self.tf_every = 1 if self.tf_hz <= 0 else max(1, round(1e9 / self.period_ns / self.tf_hz))
         self.pub_description = self.create_publisher(String, ROBOT_DESCRIPTION, LATCHED)
         self.pub_description.publish(String(data=robot_urdf(self.sim.model)))
         self.lock = threading.RLock()
@@ -238,7 +245,7 @@ class SimNode(Node):
                                done=st.done, success=st.success)
         status.header = joints.header
         self.counts.publish(self.pub_status, status)
-        if self.tf is not None:
+        if self.tf is not None and st.step % self.tf_every == 0:
             self.counts.publish(self.tf[1], self.tf_message(joints.header.stamp))
         if self.camera is not None:
             self.publish_image(joints.header)
@@ -289,18 +296,27 @@ class SimNode(Node):
         self.counts.publish(self.tf_static, msg)
 
     def tf_message(self, stamp):
-        """tf2_msgs/TFMessage: every body, the palm frame and the objects as children of base_link."""
-        msg = self.tf[0]()
-        for name, pos, quat in self.sim.frames() + self.between_joints.frames(self.sim.data):
-            t = TransformStamped()
-            t.header.stamp = stamp
-            t.header.frame_id = BASE_FRAME
-            t.child_frame_id = name
-            t.transform.translation.x, t.transform.translation.y, t.transform.translation.z = (float(x) for x in pos)
-            (t.transform.rotation.x, t.transform.rotation.y, t.transform.rotation.z,
-             t.transform.rotation.w) = quat_wxyz_to_xyzw(quat)
-            msg.transforms.append(t)
-        return msg
+        """tf2_msgs/TFMessage: every body, the palm frame and the objects as children of base_link.
+
+        One message, built on the first call (a TransformStamped per frame, names fixed) and
+        updated in place after: constructing ~33 TransformStamped per step was ~half of the sim's
+        publishing time (profile, issue 19). Publishing copies it, so the reuse is safe."""
+        frames = self.sim.frames() + self.between_joints.frames(self.sim.data)
+        if self._tf_msg is None:
+            self._tf_msg = self.tf[0]()
+            for name, _pos, _quat in frames:
+                t = TransformStamped()
+                t.header.frame_id = BASE_FRAME
+                t.child_frame_id = name
+                self._tf_msg.transforms.append(t)
+            self._tf_transforms = [(t.header, t.transform.translation, t.transform.rotation)
+                                   for t in self._tf_msg.transforms]
+        for (header, translation, rotation), (_name, pos, quat) in zip(self._tf_transforms, frames):
+            header.stamp = stamp
+            translation.x, translation.y, translation.z = float(pos[0]), float(pos[1]), float(pos[2])
+            rotation.w, rotation.x, rotation.y, rotation.z = (float(quat[0]), float(quat[1]), float(quat[2]),
+                                                              float(quat[3]))
+        return self._tf_msg
 
     # ---------------------------------------------------------------- commands
 
