@@ -684,18 +684,17 @@ def _in_force(probe) -> list:
     return [m for m in probe.got("/intention") if m.header.frame_id == IN_FORCE_FRAME]
 
 
-def _publish_mid_episode(graph, run, intention: int, before: int, then) -> int:
+def _publish_mid_episode(graph, intention: int, then) -> None:
     """Pause the sim at step 10 of the run's first episode, publish ``intention`` latched on
-    /intention, wait for ``then()``, resume. Returns the episode id."""
+    /intention, wait for ``then()``, resume. The caller clears /episode_status before it starts
+    the run (episode ids start again at 0 after the sim restart test: no "id > before")."""
     from std_srvs.srv import SetBool
     from tog_msgs.msg import GraspIntention
 
     from tog_sim.nodes.common import LATCHED
 
     probe = graph["probe"]
-    wait_until(lambda: any(m.episode_id > before and m.step >= 10 for m in probe.got("/episode_status")), 90.0,
-               what="our episode under way")
-    episode = min(m.episode_id for m in probe.got("/episode_status") if m.episode_id > before)
+    wait_until(lambda: any(m.step >= 10 for m in probe.got("/episode_status")), 90.0, what="our episode under way")
     assert probe.call(SetBool, "/sim/pause", SetBool.Request(data=True)).success
     pub = probe.node.create_publisher(GraspIntention, "/intention", LATCHED)
     try:
@@ -704,7 +703,6 @@ def _publish_mid_episode(graph, run, intention: int, before: int, then) -> int:
     finally:
         assert probe.call(SetBool, "/sim/pause", SetBool.Request(data=False)).success
         probe.node.destroy_publisher(pub)
-    return episode
 
 
 def _episode_intentions(probe, episode_ids) -> dict[int, set]:
@@ -725,12 +723,12 @@ def test_an_intent_published_mid_episode_applies_from_the_next_episode(graph):
 
     probe = graph["probe"]
     probe.subscribe(GraspIntention, "/intention", LATCHED)
-    before = max((m.episode_id for m in probe.got("/episode_status")), default=-1)
+    probe.clear("/episode_status")
     run = Process(["ros2", "run", "tog_policy", "grasp", "--intention", "use", "--object", "light_bulb",
                    "--scripted", "--episodes", "2", "--seed", "60", "--intention-wait", "0", "--timeout", "120"],
                   env=graph["env"])
     with run:
-        _publish_mid_episode(graph, run, GraspIntention.HANDOFF, before,
+        _publish_mid_episode(graph, GraspIntention.HANDOFF,
                              lambda: any("intent handoff applies from the next episode" in ln for ln in run.lines))
         wait_until(lambda: run.proc.poll() is not None, 150.0, what="the run to finish")
     results = last_json(run)["results"]
@@ -751,12 +749,12 @@ def test_allow_intent_switch_applies_a_mid_episode_intent_at_once(graph):
     probe = graph["probe"]
     probe.subscribe(GraspIntention, "/intention", LATCHED)
     probe.clear("/intention")
-    before = max((m.episode_id for m in probe.got("/episode_status")), default=-1)
+    probe.clear("/episode_status")
     run = Process(["ros2", "run", "tog_policy", "grasp", "--intention", "use", "--object", "light_bulb",
                    "--scripted", "--seed", "61", "--intention-wait", "0", "--allow-intent-switch",
                    "--timeout", "120"], env=graph["env"])
     with run:
-        _publish_mid_episode(graph, run, GraspIntention.HANDOFF, before,
+        _publish_mid_episode(graph, GraspIntention.HANDOFF,
                              lambda: any(m.intention == GraspIntention.HANDOFF for m in _in_force(probe)))
         wait_until(lambda: run.proc.poll() is not None, 150.0, what="the run to finish")
     (result,) = last_json(run)["results"]
