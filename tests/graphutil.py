@@ -10,7 +10,39 @@ import rclpy
 from rclpy.executors import MultiThreadedExecutor
 from rosutil import wait_until
 
-from tog_sim.nodes.common import SpinThread
+
+class _ProbeSpin:
+    """The probe's executor in a thread of its own, spun by ``spin_once`` in a loop that outlives
+    rclpy's destroy race: a publisher or subscription a test destroys while the executor builds
+    its wait set raises ``InvalidHandle`` in the spin thread (rclpy 7.1.6), which ends
+    ``SpinThread``'s spin, and the probe heard nothing more for the rest of the module (seen in
+    test_graph's full run). Here the next wait set simply leaves the destroyed entity out;
+    ``races`` counts how often that happened."""
+
+    def __init__(self, executor, name: str):
+        self.executor = executor
+        self.races = 0
+        self._stop = threading.Event()
+        self.thread = threading.Thread(target=self._run, name=name, daemon=True)
+        self.thread.start()
+
+    def _run(self) -> None:
+        from rclpy.executors import ExternalShutdownException
+        from rclpy.impl.implementation_singleton import rclpy_implementation
+
+        while not self._stop.is_set() and self.executor.context.ok():
+            try:
+                self.executor.spin_once(timeout_sec=0.1)
+            except rclpy_implementation.InvalidHandle:
+                self.races += 1
+            except ExternalShutdownException:
+                return
+
+    def stop(self, timeout_s: float = 5.0) -> None:
+        """End the loop and join the thread, then shut the executor down (before the node goes)."""
+        self._stop.set()
+        self.thread.join(timeout_s)
+        self.executor.shutdown(timeout_sec=timeout_s)
 
 
 class Probe:
@@ -24,7 +56,7 @@ class Probe:
         self.lock = threading.Lock()
         executor = MultiThreadedExecutor(num_threads=2)
         executor.add_node(self.node)
-        self.spinner = SpinThread(executor, "tog_test_probe_spin")
+        self.spinner = _ProbeSpin(executor, "tog_test_probe_spin")
 
     def subscribe(self, msg_type, topic: str, qos=None):
         """Collect ``topic``'s messages (once: a second call for a topic keeps the first subscription)."""
