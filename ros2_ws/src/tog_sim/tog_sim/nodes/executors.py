@@ -2,15 +2,16 @@
 
 Executors by name (``EXECUTORS``):
 
-- ``single``: ``rclpy.executors.SingleThreadedExecutor`` (the default, ``DEFAULT_EXECUTOR``:
-  it measured best, see benchmarks/bench_lockstep.py);
+- ``single``: ``rclpy.executors.SingleThreadedExecutor``;
 - ``multi``: ``MultiThreadedExecutor(num_threads)``; rclpy's version busy-spins on a node's
   traffic (issue 19), kept for nodes whose callbacks block (the Grasp action's execute);
-- ``events``: ``rclpy.experimental.EventsExecutor``. In the installed rclpy (7.1.6 wheels) its
-  ``spin()`` is broken: a steady-clock timer never fires, a ROS-time timer fires once, and
-  neither SIGINT, SIGTERM, ``executor.shutdown()`` nor ``rclpy.shutdown()`` from another thread
-  ends it (the last two hang). Its ``spin_once()`` works (timers, subscriptions, services,
-  signals), so this module drives it with a ``spin_once`` loop and never calls its ``spin()``.
+- ``events``: ``rclpy.experimental.EventsExecutor``, the default (``DEFAULT_EXECUTOR``): it
+  measured best in lockstep (benchmarks/bench_lockstep.py --executors events,single). In the
+  installed rclpy (7.1.6 wheels) its ``spin()`` is broken: a steady-clock timer never fires, a
+  ROS-time timer fires once, and neither SIGINT, SIGTERM, ``executor.shutdown()`` nor
+  ``rclpy.shutdown()`` from another thread ends it (the last two hang). Its ``spin_once()``
+  works (timers, subscriptions, services, signals, publishing from other threads), so this
+  module drives it with a ``spin_once`` loop and never calls its ``spin()``.
   It refuses nodes with guard conditions (``RuntimeError: Guard conditions not supported``).
 
 ``spin_until_shutdown`` runs an executor in the calling thread until Ctrl-C, SIGTERM or a
@@ -32,8 +33,11 @@ from rclpy.node import Node
 
 EXECUTORS = ("events", "single", "multi")
 """Executor names accepted by ``make_executor``, the ``executor`` parameter and ``--executor``."""
-DEFAULT_EXECUTOR = "single"
-"""The executor that measured best in lockstep (benchmarks/bench_lockstep.py --executors)."""
+DEFAULT_EXECUTOR = "events"
+"""The executor that measured best in lockstep (``bench_lockstep.py --executors events,single``, one
+run, loaded 2-core machine, 2 episodes per mode): 36.7 vs 34.2 control steps/s with one process per
+node, 73.6 vs 32.0 composed; command latency median 7.7 vs 17.4 ms and 3.9 vs 14.0 ms; CPU per
+step 3.6 vs 5.2 ms (sim), 1.3 vs 2.3 (osc), 1.0 vs 1.8 (decoder), 4.2 vs 7.7 (composed)."""
 EVENTS_POLL_S = 0.1
 """The events executor's ``spin_once`` timeout (s): how soon a stop request is noticed."""
 EXECUTOR_PARAMETER = "executor"
