@@ -2,12 +2,11 @@
 
 Executors by name (``EXECUTORS``):
 
-- ``single``: ``rclpy.executors.SingleThreadedExecutor``;
+- ``single``: ``rclpy.executors.SingleThreadedExecutor``, the default (``DEFAULT_EXECUTOR``);
 - ``multi``: ``MultiThreadedExecutor(num_threads)``; rclpy's version busy-spins on a node's
   traffic (issue 19), kept for nodes whose callbacks block (the Grasp action's execute);
-- ``events``: ``rclpy.experimental.EventsExecutor``, the default (``DEFAULT_EXECUTOR``): it
-  measured best in lockstep (benchmarks/bench_lockstep.py --executors events,single). In the
-  installed rclpy (7.1.6 wheels) its ``spin()`` is broken: a steady-clock timer never fires, a
+- ``events``: ``rclpy.experimental.EventsExecutor``: fastest in lockstep, but not the default
+  (see ``DEFAULT_EXECUTOR``: steady timers in use_sim_time nodes). In the installed rclpy (7.1.6 wheels) its ``spin()`` is broken: a steady-clock timer never fires, a
   ROS-time timer fires once, and neither SIGINT, SIGTERM, ``executor.shutdown()`` nor
   ``rclpy.shutdown()`` from another thread ends it (the last two hang). Its ``spin_once()``
   works (timers, subscriptions, services, signals, publishing from other threads), so this
@@ -33,11 +32,15 @@ from rclpy.node import Node
 
 EXECUTORS = ("events", "single", "multi")
 """Executor names accepted by ``make_executor``, the ``executor`` parameter and ``--executor``."""
-DEFAULT_EXECUTOR = "events"
-"""The executor that measured best in lockstep (``bench_lockstep.py --executors events,single``, one
-run, loaded 2-core machine, 2 episodes per mode): 36.7 vs 34.2 control steps/s with one process per
-node, 73.6 vs 32.0 composed; command latency median 7.7 vs 17.4 ms and 3.9 vs 14.0 ms; CPU per
-step 3.6 vs 5.2 ms (sim), 1.3 vs 2.3 (osc), 1.0 vs 1.8 (decoder), 4.2 vs 7.7 (composed)."""
+DEFAULT_EXECUTOR = "single"
+"""Every node's default. The events executor measured faster in lockstep (``bench_lockstep.py
+--executors events,single``, one run, loaded 2-core machine, 2 episodes per mode: 36.7 vs 34.2
+control steps/s with one process per node, 73.6 vs 32.0 composed; command latency median 7.7 vs
+17.4 ms and 3.9 vs 14.0 ms), but in nodes with ``use_sim_time`` (sim, osc, decoder) its
+steady-clock timers do not fire while sim time stands still: the OSC's and the decoder's
+fallback after a rejected command never came and the lockstep sim's republishing stopped
+(tests/test_graph.py: bad commands, decoder, back-to-back CLI and sim-restart tests failed on
+it, all pass on ``single``). So it stays opt-in (``-p executor:=events``, ``--executor events``)."""
 EVENTS_POLL_S = 0.1
 """The events executor's ``spin_once`` timeout (s): how soon a stop request is noticed."""
 EXECUTOR_PARAMETER = "executor"
