@@ -7,6 +7,7 @@ import pytest
 from training.diagnose import main
 
 SHIPPED = "ros2_ws/src/tog_policy/tog_policy/policies/default"
+IMITATION = "ros2_ws/src/tog_policy/tog_policy/policies/imitation"  # cloned, without a start curriculum
 
 
 def test_the_shipped_policy_traced_per_cell_touches_grasps_and_lifts_every_object(capsys):
@@ -21,7 +22,7 @@ def test_the_shipped_policy_traced_per_cell_touches_grasps_and_lifts_every_objec
         assert r["share_grasping"] + r["share_pressing"] == pytest.approx(r["share_touching"], abs=1e-9)
         assert r["closest_distance_m"] <= r["final_distance_m"] + 1e-12
         assert len(r["mean_action_first_40"]) == len(r["mean_action_after_40"]) == 8
-    # the shipped policy (0.94 on 6000 trials) grasps and lifts in most cells; a broken trace reads 0 everywhere
+    # the shipped policy (0.98 on 6000 trials) grasps and lifts in most cells; a broken trace reads 0 everywhere
     grasped = [r for r in report.values() if r["episodes_grasped"] == 1 and r["max_lift_m"] > 0.2]
     assert len(grasped) >= 4, report
 
@@ -31,5 +32,5 @@ def test_refusals_say_what_to_pass(tmp_path, capsys):
         main(["--checkpoint", str(tmp_path), "--episodes", "6"])
     assert exc.value.code == 2 and "not a checkpoint directory" in capsys.readouterr().err
     with pytest.raises(SystemExit) as exc:
-        main(["--checkpoint", SHIPPED, "--episodes", "6", "--pregrasp"])  # cloned without a start curriculum
+        main(["--checkpoint", IMITATION, "--episodes", "6", "--pregrasp"])
     assert exc.value.code == 2 and "without a start-state curriculum" in capsys.readouterr().err

@@ -123,17 +123,17 @@ def test_demonstrator_check_runs_the_arms_scripted_grasp_and_is_reused(tmp_path)
     assert experiments.demonstrator_check(toy, tmp_path / "toy") is None
 
 
-def test_reproduction_check_compares_the_vae_d2_s0_arm_with_the_shipped_policy_cell_by_cell_and_by_hash():
-    shipped = json.loads((experiments.SHIPPED_POLICY / "evaluation" / "evaluation.json").read_text())
+def test_reproduction_check_compares_the_vae_d2_s0_arm_with_the_imitation_policy_cell_by_cell_and_by_hash():
+    shipped = json.loads((experiments.IMITATION_POLICY / "evaluation" / "evaluation.json").read_text())
     committed = json.loads((experiments.DOCS_DIR / "results" / "arms" / "vae_d2_s0.json").read_text())
-    text = experiments._reproduction({"vae_d2_s0": committed}, shipped, experiments.SHIPPED_POLICY)
-    assert text.startswith("The `vae_d2_s0` arm reproduces the shipped policy: the same success in every cell")
+    text = experiments._reproduction({"vae_d2_s0": committed}, shipped, experiments.IMITATION_POLICY)
+    assert text.startswith("The `vae_d2_s0` arm reproduces the imitation policy: the same success in every cell")
     assert "byte-identical" in text
     # one cell off by one trial, and other weights: both are reported
     cells = {k: dict(v) for k, v in committed["cells"].items()}
     cells["hammer/use"]["success_rate"] -= 0.001
     changed = {**committed, "cells": cells, "weights_sha256": "0" * 64}
-    text = experiments._reproduction({"vae_d2_s0": changed}, shipped, experiments.SHIPPED_POLICY)
-    assert text.startswith("The `vae_d2_s0` arm does not reproduce the shipped policy exactly")
-    assert "weights differ from the shipped ones" in text
-    assert "has not run yet" in experiments._reproduction({}, shipped, experiments.SHIPPED_POLICY)
+    text = experiments._reproduction({"vae_d2_s0": changed}, shipped, experiments.IMITATION_POLICY)
+    assert text.startswith("The `vae_d2_s0` arm does not reproduce the imitation policy exactly")
+    assert "weights differ from the imitation policy's" in text
+    assert "has not run yet" in experiments._reproduction({}, shipped, experiments.IMITATION_POLICY)

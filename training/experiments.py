@@ -42,7 +42,10 @@ RUNS_DIR = REPO / "runs" / "experiments"
 DOCS_DIR = REPO / "docs"
 DISCUSSION = DOCS_DIR / "results_discussion.md"  # hand-written: where our order agrees with the paper's, and why
 SHIPPED_CONFIG = REPO / "training" / "configs" / "default.yaml"
-SHIPPED_POLICY = REPO / "ros2_ws" / "src" / "tog_policy" / "tog_policy" / "policies" / "default"
+IMITATION_POLICY = REPO / "ros2_ws" / "src" / "tog_policy" / "tog_policy" / "policies" / "imitation"
+"""The policy of the imitation recipe (``training/configs/default.yaml``: BC, DAgger, PPO fine-tuning),
+the shipped policy until 2026-12-18 (now the PPO-only ``ppo_vae_d2``, docs/training.md). The
+``vae_d2_s0`` arm is its config and seed: the reproduction check compares the two."""
 
 
 @dataclass(frozen=True)
@@ -427,11 +430,11 @@ def _imitation_table(reports: dict[str, dict]) -> list[str]:
 
 
 def _reproduction(reports: dict[str, dict], shipped: dict, shipped_dir: Path) -> str:
-    """Does the ``vae_d2_s0`` arm (the shipped config, same seed) reproduce the shipped policy?"""
+    """Does the ``vae_d2_s0`` arm (the imitation config, same seed) reproduce the imitation policy?"""
     arm = reports.get("vae_d2_s0")
     if arm is None:
         return ("The `vae_d2_s0` arm has not run yet (`make experiments ARMS=vae_d2_s0`), so whether "
-                "training reproduces the shipped policy is not checked.")
+                "training reproduces the imitation policy is not checked.")
     same_eval = arm.get("trials") == shipped.get("trials") and arm.get("seed") == shipped.get("seed")
     cells = {k: v.get("success_rate") for k, v in arm.get("cells", {}).items()}
     shipped_cells = {k: v.get("success_rate") for k, v in shipped.get("cells", {}).items()}
@@ -441,15 +444,15 @@ def _reproduction(reports: dict[str, dict], shipped: dict, shipped_dir: Path) ->
         from tog_synergy.models import file_sha256
 
         same_weights = sha == file_sha256(weights)
-        weights_text = ("its chosen checkpoint's weights are byte-identical to the shipped ones (sha256)"
-                        if same_weights else "its chosen checkpoint's weights differ from the shipped ones")
+        weights_text = ("its chosen checkpoint's weights are byte-identical to the imitation policy's (sha256)"
+                        if same_weights else "its chosen checkpoint's weights differ from the imitation policy's")
     else:
         weights_text = "its weights were not hashed"
     if same_eval and cells == shipped_cells:
-        verdict = ("The `vae_d2_s0` arm reproduces the shipped policy: the same success in every cell of the "
+        verdict = ("The `vae_d2_s0` arm reproduces the imitation policy: the same success in every cell of the "
                    f"same {arm.get('trials')} trials")
     else:
-        verdict = (f"The `vae_d2_s0` arm does not reproduce the shipped policy exactly: success "
+        verdict = (f"The `vae_d2_s0` arm does not reproduce the imitation policy exactly: success "
                    f"{_pct(arm['success_rate'])} against {_pct(shipped['success_rate'])}")
     return f"{verdict}, and {weights_text}."
 
@@ -520,7 +523,7 @@ def write_results(docs: Path = DOCS_DIR, arms: dict[str, Path] | None = None) ->
         "(the checkpoints' fingerprints include the synergy sha256, so old ones are refused).",
         "",
         "Method: every arm is a committed config in `training/configs/experiments/`, a delta of the",
-        "shipped policy's `training/configs/default.yaml`, trained for the same budget (its",
+        "imitation recipe's `training/configs/default.yaml` (the shipped policy's until 2026-12-18), trained for the same budget (its",
         "`total_env_steps`) on 2 CPU cores. Its evaluated checkpoint is the arm's best on validation",
         "seeds during training (never the evaluation seeds), evaluated with `make eval` semantics:",
         "6000 trials (1000 per object x intent), deterministic actions, evaluation seeds. Success",
@@ -576,19 +579,19 @@ def write_results(docs: Path = DOCS_DIR, arms: dict[str, Path] | None = None) ->
     lines.append("")
     lines += _cells_table(reports)
     lines += _imitation_table(reports)
-    shipped = SHIPPED_POLICY / "evaluation" / "evaluation.json"
+    shipped = IMITATION_POLICY / "evaluation" / "evaluation.json"
     if shipped.is_file():
         s = json.loads(shipped.read_text())
         t = s.get("training", {})
-        lines += ["## The shipped policy", "",
+        lines += ["## The imitation policy (`policies/imitation`, shipped until 2026-12-18)", "",
                   f"`training/configs/default.yaml`, chosen at {t.get('env_steps', 0) / 1e6:.1f} M env steps, "
                   f"{t.get('wall_time_s', 0) / 3600:.2f} h: success {_pct(s['success_rate'])}"
                   f"{_ci(s.get('success_rate_ci95'))}, intent accuracy {_num(s.get('intent_accuracy'))}, "
                   f"posture distance {_num(s.get('posture_distance_to_human'))} rad "
                   f"({s['trials']} trials); the checkpoint chosen on validation in a run of the full "
                   "2 M env-step budget. The `vae_d2_s0` arm is the same config and seed at the same budget: if "
-                  "training is deterministic, that arm's run reproduces the shipped policy. "
-                  + _reproduction(reports, s, SHIPPED_POLICY), ""]
+                  "training is deterministic, that arm's run reproduces the imitation policy. "
+                  + _reproduction(reports, s, IMITATION_POLICY), ""]
     missing = [a for a in arms if a not in reports]
     lines += ["## Arms", "", f"{len(arms) - len(missing)} of {len(arms)} arms have an evaluation report "
               "(`docs/results/arms/<arm>.json`)."]
