@@ -38,6 +38,10 @@ class RunOutcome:
     traceback: bool
     aborted: bool
     output_tail: str = ""
+    before_python_started: bool = False
+    """The SIGINT landed while the interpreter was still initialising (``site``: the venv's .pth
+    files), before any code of ours ran: Python itself prints a traceback there and no program
+    can handle it. Not a defect of the grasp CLI; a loaded machine widens that window past 0.3 s."""
 
     @property
     def ok(self) -> bool:
@@ -64,9 +68,21 @@ def run_once(kind: str, env: dict[str, str], delay_s: float = 0.0, timeout_s: fl
         os.killpg(proc.pid, signal.SIGKILL)
         output, _ = proc.communicate()
     outcome = RunOutcome(kind, delay_s, proc.returncode, time.monotonic() - start, "Traceback" in output,
-                         proc.returncode in (134, -6) or "terminate called" in output)
+                         proc.returncode in (134, -6) or "terminate called" in output,
+                         before_python_started='File "<frozen site>"' in output and "KeyboardInterrupt" in output)
     if not outcome.ok:
         outcome.output_tail = output[-3000:]
+    return outcome
+
+
+def run_past_python_start(kind: str, env: dict[str, str], delay_s: float, tries: int = 4,
+                          step_s: float = 0.5) -> RunOutcome:
+    """``run_once``, again ``step_s`` later while the SIGINT landed before Python started (see
+    ``RunOutcome.before_python_started``), at most ``tries`` times."""
+    for attempt in range(tries):
+        outcome = run_once(kind, env, delay_s + attempt * step_s)
+        if not outcome.before_python_started:
+            return outcome
     return outcome
 
 
@@ -94,7 +110,7 @@ def main(argv: list[str] | None = None) -> int:
         for k in range(args.runs):
             kind = "finish" if k % 2 == 0 else "sigint"
             delay = rng.uniform(*args.delay) if kind == "sigint" else 0.0
-            outcome = run_once(kind, env, delay)
+            outcome = run_past_python_start(kind, env, delay)
             outcomes.append(outcome)
             print(f"run {k + 1}: {kind} delay {delay:.2f} s -> exit {outcome.returncode} in {outcome.wall_s:.1f} s"
                   + ("" if outcome.ok else "  UNEXPECTED"), flush=True)
