@@ -5,7 +5,7 @@ from pathlib import Path
 
 import pytest
 
-from tog_sim.config import ConfigError, load_config
+from tog_sim.config import ConfigError, load_config, to_dict
 from training.config import TrainConfig, load_train_config
 
 CONFIGS = sorted((Path(__file__).resolve().parents[1] / "training" / "configs").rglob("*.yaml"))
@@ -76,3 +76,68 @@ def test_experiment_arms_differ_from_the_shipped_config_only_where_they_say():
     assert {a for a, seen in observed.items() if seen != (True, True)} == {
         "vae_d2_no_category", "vae_d2_no_target", "vae_d2_no_category_no_target"}
     assert observed["vae_d2_no_category_no_target"] == (False, False)
+
+
+STAGED = Path(__file__).resolve().parents[1] / "training" / "configs" / "experiments"
+SAVED = Path(__file__).resolve().parents[1] / "training" / "runs_saved"
+
+
+def test_the_staged_recipe_resolves_stage_by_stage_to_the_saved_runs():
+    """ppo_vae_d2_staged.yaml at each stage's first step equals the train.yaml of the run that
+    trained that stage (apart from init_from and the budget); the thresholds are the iterations
+    at which each run started (8192 env steps per iteration)."""
+    cfg = load_train_config(STAGED / "ppo_vae_d2_staged.yaml")
+    runs = ["ppo_vae_d2", "ppo_vae_d2_stage2", "ppo_vae_d2_stage3", "ppo_vae_d2_stage4"]
+    starts = [0, 725, 1275, 1475]
+    steps_per_iteration = cfg.num_envs * cfg.ppo.horizon
+    assert [s.from_env_steps for s in cfg.stages] == [i * steps_per_iteration for i in starts[1:]]
+    assert (cfg.total_env_steps, cfg.max_wall_time_s) == (17_500_000, 10800)
+    for k, (run, start) in enumerate(zip(runs, starts)):
+        steps = start * steps_per_iteration
+        assert cfg.stage_at(steps) == k and cfg.stage_at(steps - 1) == max(k - 1, 0)
+        saved = load_config(TrainConfig, SAVED / run / "train.yaml")
+        assert saved.stages == ()
+        stage = dataclasses.replace(cfg, env=cfg.env_at(steps), stages=())
+        budget = {"init_from": "", "total_env_steps": 0, "max_wall_time_s": 0.0}
+        assert to_dict(dataclasses.replace(stage, **budget)) == to_dict(dataclasses.replace(saved, **budget)), run
+
+
+@pytest.mark.parametrize("arm,mode", [("ppo_joint", "joint"), ("ppo_pca_d2", "pca")])
+def test_the_staged_action_space_arms_share_the_recipe_and_budget(arm, mode):
+    vae = load_train_config(STAGED / "ppo_vae_d2_staged.yaml")
+    staged = load_train_config(STAGED / f"{arm}_staged.yaml")
+    single = load_train_config(STAGED / f"{arm}.yaml")
+    assert staged.env["hand_action_mode"] == single.env["hand_action_mode"] == mode
+    assert dataclasses.replace(staged, env=vae.env) == vae  # nothing else differs: stages, budget, PPO, net
+    assert {k: v for k, v in staged.env.items() if k != "hand_action_mode"} == \
+        {k: v for k, v in vae.env.items() if k != "hand_action_mode"}
+
+
+def _stages(*stages, env_kind="grasp"):
+    return {"env_kind": env_kind, "stages": list(stages)}
+
+
+def test_stage_schedules_are_validated_with_what_to_do():
+    reward = {"reward": {"grasp": 1.0}}
+    with pytest.raises(ConfigError, match="must increase.*in the order they start"):
+        load_config(TrainConfig, _stages({"from_env_steps": 200, "env": reward}, {"from_env_steps": 100, "env": reward}))
+    with pytest.raises(ConfigError, match="must increase"):
+        load_config(TrainConfig, _stages({"from_env_steps": 100, "env": reward}, {"from_env_steps": 100, "env": reward}))
+    with pytest.raises(ConfigError, match="positive integer.*env section"):
+        load_config(TrainConfig, _stages({"from_env_steps": 0, "env": reward}))
+    with pytest.raises(ConfigError, match="no env overrides"):
+        load_config(TrainConfig, _stages({"from_env_steps": 10}))
+    with pytest.raises(ConfigError, match=r"stages\[1\].*'episode_s'.*only reward, start_curriculum.*init_from"):
+        load_config(TrainConfig, _stages({"from_env_steps": 10, "env": {"episode_s": 2.0, **reward}}))
+    with pytest.raises(ConfigError, match="'toy' has no env fields that can change mid-run"):
+        load_config(TrainConfig, _stages({"from_env_steps": 10, "env": {"reward_scales": {"reach": 2.0}}},
+                                         env_kind="toy"))
+    with pytest.raises(ConfigError, match="valid keys"):  # the stage itself is a strict schema too
+        load_config(TrainConfig, _stages({"from_env_steps": 10, "env": reward, "at_iteration": 3}))
+    cfg = load_config(TrainConfig, {"env": {"reward": {"grasp": 2.0, "lifted": 5.0}}, **_stages(
+        {"from_env_steps": 10, "env": {"reward": {"grasp": 1.0}}},
+        {"from_env_steps": 20, "env": {"start_curriculum": {"pregrasp_fraction": 0.5}}})})
+    assert [cfg.stage_at(s) for s in (0, 9, 10, 19, 20, 10**9)] == [0, 0, 1, 1, 2, 2]
+    assert cfg.env_at(25) == {"reward": {"grasp": 1.0, "lifted": 5.0}, "start_curriculum": {"pregrasp_fraction": 0.5}}
+    assert cfg.env_at(5) == cfg.env == {"reward": {"grasp": 2.0, "lifted": 5.0}}
+    assert load_config(TrainConfig, to_dict(cfg)) == cfg  # a run's train.yaml loads back

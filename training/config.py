@@ -4,7 +4,8 @@
 imitation warm start (``training.imitation``); the network's ``NetworkConfig`` lives with the
 network (``tog_policy.network``), which the policy node loads without the trainer. Unknown keys
 are rejected with the valid ones listed (``tog_sim.config.load_config``); a file may start from
-another one (``base:``, see :func:`load_train_config`).
+another one (``base:``, see :func:`load_train_config`). ``TrainStage`` is one step of a run's stage
+schedule (``TrainConfig.stages``): env overrides that apply from a given env step on.
 """
 
 from __future__ import annotations
@@ -172,6 +173,38 @@ class DemoConfig:
 
 
 @dataclass(frozen=True)
+class TrainStage:
+    """One stage of a run's schedule: env overrides in force from ``from_env_steps`` on."""
+
+    from_env_steps: int
+    """The training env step from which this stage applies (> 0; the stage before it, or the
+    config's own ``env``, runs until then). Applied at the first iteration boundary at or after it."""
+    env: dict[str, Any] = field(default_factory=dict)
+    """Partial overrides of the env config, merged key by key over the config's ``env`` and every
+    earlier stage's (as a ``base:`` chain merges), so a stage states only what changes. Only the
+    fields a running env can swap (grasp: ``reward``, ``start_curriculum``) may appear."""
+
+    def __post_init__(self) -> None:
+        if isinstance(self.from_env_steps, bool) or not isinstance(self.from_env_steps, int) \
+                or self.from_env_steps <= 0:
+            raise ConfigError(f"stage from_env_steps must be a positive integer, got {self.from_env_steps!r}; "
+                              "settings from step 0 belong in the config's env section")
+        if not isinstance(self.env, dict) or not self.env:
+            raise ConfigError(f"the stage from {self.from_env_steps} env steps has no env overrides; give it "
+                              "env: {...} (e.g. env: {reward: {height_requires_clearance: true}}) or drop it")
+
+
+def runtime_env_fields(env_kind: str) -> tuple[str, ...]:
+    """The env config fields a running env of ``env_kind`` can swap (``BatchedGraspEnv.set_config``);
+    () for an env without ``set_config`` (the toy env)."""
+    if env_kind == "grasp":
+        from tog_sim.env import EnvConfig
+
+        return tuple(EnvConfig.runtime_fields)
+    return ()
+
+
+@dataclass(frozen=True)
 class TrainConfig:
     """A training run: env, network, PPO, seeds, length and checkpointing (one YAML file)."""
 
@@ -211,6 +244,12 @@ class TrainConfig:
     from, with a fresh optimizer; its iteration, env-step and wall-time counters carry on, so budgets
     and schedules (the start-state curriculum) count both stages. "" = start from scratch. Paths are
     relative to the repository root."""
+    stages: tuple[TrainStage, ...] = ()
+    """A stage schedule in one run: each ``{from_env_steps: N, env: {...}}`` changes the training
+    env's reward and start-state curriculum from env step N on (increasing N; see TrainStage), so
+    a recipe of several stages is one config run from scratch (or resumed: the stage is recomputed
+    from the saved env steps). The validation env follows with its start kept nominal. metrics.csv
+    gets the stage in force per iteration (``stage``: 0 = the config's own env, k = the k-th stage)."""
     stagger_episode_starts: bool = False
     """Start each env's first episode at a random step of its time limit, so that the envs'
     episodes are out of phase and every rollout holds every phase of the task (IsaacGymEnvs
@@ -226,6 +265,37 @@ class TrainConfig:
         if self.num_envs % self.ppo.num_minibatches:
             raise ValueError(f"num_envs {self.num_envs} must be divisible by "
                              f"ppo.num_minibatches {self.ppo.num_minibatches}")
+        if self.stages:
+            self._check_stages()
+
+    def _check_stages(self) -> None:
+        thresholds = [s.from_env_steps for s in self.stages]
+        if any(b <= a for a, b in zip(thresholds, thresholds[1:])):
+            raise ConfigError(f"stages: from_env_steps must increase from stage to stage, got {thresholds}; "
+                              "list the stages in the order they start")
+        allowed = runtime_env_fields(self.env_kind)
+        for k, stage in enumerate(self.stages, start=1):
+            fixed = sorted(set(stage.env) - set(allowed))
+            if fixed and not allowed:
+                raise ConfigError(f"stages: env_kind {self.env_kind!r} has no env fields that can change mid-run; "
+                                  "stages need env_kind: grasp (or run the stages as separate runs with init_from)")
+            if fixed:
+                raise ConfigError(f"stages[{k}] (from {stage.from_env_steps} env steps) changes "
+                                  f"{', '.join(map(repr, fixed))}, which a running env cannot change; a stage may "
+                                  f"change only {', '.join(allowed)}. For the others start a new run warm-started "
+                                  "from this one's checkpoint (init_from)")
+
+    def stage_at(self, env_steps: int) -> int:
+        """The stage in force after ``env_steps`` training env steps: 0 = the config's own env, k = stages[k-1]."""
+        return sum(1 for s in self.stages if s.from_env_steps <= env_steps)
+
+    def env_at(self, env_steps: int) -> dict[str, Any]:
+        """The env overrides in force after ``env_steps`` env steps: ``env`` with every stage reached
+        merged over it in order."""
+        out = dict(self.env)
+        for stage in self.stages[:self.stage_at(env_steps)]:
+            out = _merge(out, stage.env)
+        return out
 
 
 def load_train_config(path: str | Path | dict | None) -> TrainConfig:
