@@ -25,6 +25,10 @@ Algorithm, per iteration:
    Clipped surrogate, optional clipped value loss, entropy bonus, gradient clipping. The first
    ``critic_warmup_iterations`` fit the critic alone (the actor frozen).
 4. Learning rate: constant, linear decay, or adaptive on the KL between old and new policy.
+5. Stages (``TrainConfig.stages``): when the env steps reach a stage's ``from_env_steps``, the
+   training env (and the validation env, its start kept nominal) swaps in that stage's reward
+   and curriculum (:class:`StageSchedule`) before the next iteration; a resume recomputes the
+   stage from the saved env steps, so a resumed run equals a straight one.
 
 Extension points (plain PPO leaves them alone; ``training.imitation`` sets them when
 ``demos.source`` is not ``none``): ``auxiliary_loss``, the one hook the update calls (a loss
@@ -51,6 +55,7 @@ import sys
 import time
 from collections import deque
 from collections.abc import Callable
+from dataclasses import replace
 from pathlib import Path
 from typing import Any, Protocol
 
@@ -147,6 +152,54 @@ class AuxiliaryLoss(Protocol):
 
 
 # ---------------------------------------------------------------------------------------------
+# Stages
+# ---------------------------------------------------------------------------------------------
+def stage_env_config(env_config: Any, env_overrides: dict[str, Any]) -> Any:
+    """``env_config`` with its runtime fields (``type(env_config).runtime_fields``: reward,
+    start_curriculum) parsed from ``env_overrides``, a full env section; every other field kept."""
+    parsed = load_config(type(env_config), dict(env_overrides))
+    return replace(env_config, **{name: getattr(parsed, name) for name in type(env_config).runtime_fields})
+
+
+class StageSchedule:
+    """Applies ``TrainConfig.stages`` to a running training env and validation env (shared by our
+    trainer and ``training.library_ppo``). ``stage`` is the stage in force: 0 = the config's env."""
+
+    def __init__(self, config: TrainConfig, env_config: Any):
+        """Checks every stage's env against ``env_config`` (the training env's) now, so that a bad
+        value fails at the start of the run, not hours into it."""
+        self.config = config
+        self.stage = 0
+        for k, stage in enumerate(config.stages, start=1):
+            overrides = config.env_at(stage.from_env_steps)
+            try:
+                stage_env_config(env_config, overrides)
+                stage_env_config(env_config, nominal_start(config.env_kind, overrides))
+            except ConfigError as exc:
+                raise ConfigError(f"stages[{k}] (from {stage.from_env_steps} env steps): {exc}") from exc
+
+    def apply(self, env_steps: int, env: Any, validation_env: Any = None) -> bool:
+        """Put ``env`` (and ``validation_env``, from the nominal start) in the stage in force after
+        ``env_steps`` env steps, saying so; True if the stage changed."""
+        stage = self.config.stage_at(env_steps)
+        if stage == self.stage:
+            return False
+        overrides = self.config.env_at(env_steps)
+        env.set_config(stage_env_config(env.config, overrides))
+        if validation_env is not None:
+            validation_env.set_config(stage_env_config(validation_env.config,
+                                                       nominal_start(self.config.env_kind, overrides)))
+        self.stage = stage
+        if stage:
+            spec = self.config.stages[stage - 1]
+            print(f"stage {stage}/{len(self.config.stages)} (from {spec.from_env_steps} env steps) in force at "
+                  f"{env_steps} env steps: env {spec.env}", flush=True)
+        else:
+            print(f"stage 0 (the config's env) in force at {env_steps} env steps", flush=True)
+        return True
+
+
+# ---------------------------------------------------------------------------------------------
 # Trainer
 # ---------------------------------------------------------------------------------------------
 class Trainer:
@@ -160,6 +213,7 @@ class Trainer:
             config.env_kind, config.env, config.num_envs, config.physics_threads, config.synergy_path)
         self.fingerprint = env_fingerprint(self.env, self.env_config, self.decoder)
         self.fingerprint["env_kind"] = config.env_kind
+        self.stages = StageSchedule(config, self.env_config)
         obs_dim, action_dim = self.env.obs_dim, self.env.action_dim
         self.privileged_dim = self._privileged_dim()
         torch.manual_seed(config.seed)
@@ -235,6 +289,11 @@ class Trainer:
 
     def _privileged_observation(self) -> np.ndarray | None:
         return self.env.privileged_observation() if self.privileged_dim else None
+
+    def _apply_stage(self) -> None:
+        """Put the training and validation envs in the stage in force at ``env_steps`` (``stages``)."""
+        if self.stages.apply(self.env_steps, self.env, self._validation_env):
+            self.env_config = self.env.config
 
     def _tell_progress(self) -> None:
         """Tell an env with training-progress schedules how many env steps this run has taken."""
@@ -506,9 +565,13 @@ class Trainer:
         self.env_steps += steps
         self.wall_time_s += t2 - t0
         row = {"iteration": self.iteration, "env_steps": self.env_steps, "wall_time_s": self.wall_time_s,
-               "env_steps_per_s": steps / (t2 - t0), "update_s": t2 - t1, "iteration_s": t2 - t0}
+               "env_steps_per_s": steps / (t2 - t0), "update_s": t2 - t1, "iteration_s": t2 - t0,
+               "stage": self.stages.stage}
         row.update(rollout)
         row.update(losses)
+        # The next iteration's stage, now: a checkpoint of this iteration then holds the env in the
+        # stage a resume at these env steps recomputes.
+        self._apply_stage()
         return row
 
     # --- checkpoints --------------------------------------------------------------------------
@@ -551,7 +614,7 @@ class Trainer:
                      "network": to_dict(self.config.network), "ppo": to_dict(self.config.ppo)},
             extra_meta={"training": {"env_kind": self.config.env_kind, "iteration": self.iteration,
                                      "env_steps": self.env_steps, "wall_time_s": self.wall_time_s,
-                                     "seed": self.config.seed,
+                                     "seed": self.config.seed, "stage": self.stages.stage,
                                      # randomization is not in the fingerprint (the nominal graph runs it)
                                      "randomization": self._trained_randomization()}},
         )
@@ -627,6 +690,7 @@ class Trainer:
         info, _ = self._read_training_checkpoint(path, ("network", "num_envs", "env_kind"), "warm-start from")
         self.iteration, self.env_steps = info["iteration"], info["env_steps"]
         self.wall_time_s = info["wall_time_s"]
+        self._apply_stage()
         self._tell_progress()
         print(f"warm start from {path}: iteration {self.iteration}, {self.env_steps} env steps, "
               f"{self.wall_time_s:.0f} s of training so far", flush=True)
@@ -658,6 +722,7 @@ class Trainer:
         self.iteration, self.env_steps = info["iteration"], info["env_steps"]
         self.wall_time_s = info["wall_time_s"]
         self.best_validation = info.get("best_validation")
+        self._apply_stage()  # before the env state: it was saved in this stage's curriculum
         self._tell_progress()
         if info["env_state_saved"] and hasattr(self.env, "load_state_dict"):
             self.env.load_state_dict(load_numpy(str(ts / "env.safetensors")))
@@ -682,7 +747,8 @@ class Trainer:
 
         if self._validation_env is None:
             self._validation_env, _, _ = make_env(self.config.env_kind,
-                                                  nominal_start(self.config.env_kind, self.config.env),
+                                                  nominal_start(self.config.env_kind,
+                                                                self.config.env_at(self.env_steps)),
                                                   self.config.validation_envs, self.config.physics_threads,
                                                   self.config.synergy_path)
         env = self._validation_env

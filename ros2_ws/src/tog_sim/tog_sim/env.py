@@ -35,8 +35,8 @@ from __future__ import annotations
 import copy
 import math
 from concurrent.futures import ThreadPoolExecutor
-from dataclasses import dataclass, field
-from typing import Literal, NamedTuple
+from dataclasses import dataclass, field, fields
+from typing import ClassVar, Literal, NamedTuple
 
 import mujoco
 import numpy as np
@@ -139,6 +139,10 @@ class EnvConfig:
     start_curriculum: StartCurriculumConfig = field(default_factory=StartCurriculumConfig)
     """Start-state curriculum (training only; off by default): a share of episodes starts with the
     open hand above the target (``tog_sim.curriculum``). Evaluation always starts nominal."""
+
+    runtime_fields: ClassVar[tuple[str, ...]] = ("reward", "start_curriculum")
+    """The fields a running env can swap (``BatchedGraspEnv.set_config``; a training config's
+    ``stages``): every other field shapes the model, the spaces or the checkpoint's fingerprint."""
 
     def __post_init__(self) -> None:
         if not 0.0 < self.control_hz <= 60.0:
@@ -396,6 +400,21 @@ class BatchedGraspEnv:
             for i in np.flatnonzero(out.done):
                 self._reset_env(int(i))
         return StepResult(self._observe(), out.reward, out.terms, out.done, info)
+
+    def set_config(self, config: EnvConfig) -> None:
+        """Swap in ``config`` mid-run (a training stage): it may differ from the current config only
+        in ``EnvConfig.runtime_fields`` (reward weights and gates, the start-state curriculum).
+        Applies from the next step (reward) and the next reset (curriculum); episodes in progress
+        carry on. Raises ValueError naming any other field that differs."""
+        if not isinstance(config, EnvConfig):
+            raise TypeError(f"set_config needs an EnvConfig, got {type(config).__name__}")
+        fixed = [f.name for f in fields(EnvConfig)
+                 if f.name not in EnvConfig.runtime_fields and getattr(config, f.name) != getattr(self.config, f.name)]
+        if fixed:
+            raise ValueError(f"set_config can change only {', '.join(EnvConfig.runtime_fields)} of a running env; "
+                             f"{', '.join(fixed)} differ: build a new env for those")
+        self.config = config
+        self.task = GraspTask(config)  # the task keeps its config (reward scales and gates)
 
     def set_training_progress(self, env_steps: int) -> None:
         """Tell the env how many training env steps have run (the trainer calls this before each
