@@ -3,11 +3,14 @@
 - Exact resume: 3 iterations, save, a fresh trainer resumes and runs 2 more: bit-identical to 5
   straight iterations (``BatchedGraspEnv.state_dict``: MuJoCo state, sleep arrays, RNG streams,
   episode bookkeeping; per-env model parameters re-derived), and not without the env state.
+- Exact resume across stage switches (``TrainConfig.stages``): one at the checkpoint's own step
+  count, one between the resume and the end; the stage is recomputed from the saved env steps.
 - The randomized checkpoint loads where the nominal env runs (randomization is not in the
   fingerprint) and records the profile it was trained with.
 - ``training.robust`` (make eval-robust): the report, the verdict, the heat map, bad conditions.
 """
 
+import dataclasses
 import json
 import shutil
 
@@ -17,7 +20,7 @@ import torch
 import yaml
 
 from tog_policy.network import NetworkConfig
-from training.config import PPOConfig, TrainConfig
+from training.config import PPOConfig, TrainConfig, TrainStage
 from training.ppo import Trainer
 
 torch.set_num_threads(1)
@@ -72,6 +75,42 @@ def test_a_resumed_grasp_run_is_bit_identical(straight, tmp_path):
         for name in ("body_mass", "geom_friction", "actuator_gainprm", "dof_damping", "dof_invweight0"):
             np.testing.assert_array_equal(getattr(ma, name), getattr(mb, name), err_msg=name)
     resumed.env.close()
+
+
+STAGED = dataclasses.replace(CFG, stages=(
+    TrainStage(96, {"reward": {"palm_to_target": 40.0}, "start_curriculum": {"pregrasp_fraction": 0.9}}),
+    TrainStage(128, {"reward": {"grasp": 3.0, "lift_requires_intent": True},
+                     "start_curriculum": {"anneal_start_env_steps": 128}})))
+"""32 env steps per iteration: stage 1 from iteration 4 (a switch at the iteration-3 checkpoint), stage 2 from 5."""
+
+
+def test_a_grasp_run_resumed_across_stage_switches_is_bit_identical(straight, tmp_path, capsys):
+    plain, _, _ = straight
+    trainer_a = Trainer(STAGED, tmp_path / "a")
+    rows_a = trainer_a.train()
+    assert [r["stage"] for r in rows_a] == [0, 0, 0, 1, 2]
+    assert any(not torch.equal(v, _params(trainer_a)[k]) for k, v in _params(plain).items())  # the stages mattered
+    interrupted = Trainer(STAGED, tmp_path / "b")
+    interrupted.train(max_iterations=3)  # its last checkpoint: iteration 3, 96 env steps, stage 1 already in force
+    interrupted.env.close()
+    capsys.readouterr()
+    resumed = Trainer(STAGED, tmp_path / "b")  # what a fresh process builds: stage 0 until the checkpoint loads
+    rows_b = resumed.train(resume=True)
+    out = capsys.readouterr().out
+    assert "stage 1/2 (from 96 env steps) in force at 96 env steps" in out
+    assert "stage 2/2 (from 128 env steps) in force at 128 env steps" in out
+    assert [r["stage"] for r in rows_b] == [1, 2]
+    for key, value in _params(trainer_a).items():
+        assert torch.equal(value, _params(resumed)[key]), key
+    for a, b in zip(rows_a[3:], rows_b):
+        for key in ("episode_return", "policy_loss", "value_loss", "kl", "term_palm_to_target", "term_grasp"):
+            np.testing.assert_array_equal(a[key], b[key], err_msg=key)
+    state_a, state_b = trainer_a.env.state_dict(), resumed.env.state_dict()
+    for key in state_a:
+        np.testing.assert_array_equal(state_a[key], state_b[key], err_msg=key)
+    assert resumed.env.config == trainer_a.env.config and resumed.env.config.reward.lift_requires_intent
+    for trainer in (trainer_a, resumed):
+        trainer.env.close()
 
 
 def test_without_the_env_state_a_grasp_resume_differs(straight, tmp_path):
