@@ -1,4 +1,5 @@
-"""rl_games' recurrent PPO on the grasp env (training.library_ppo): a tiny run, its CSV, an exact resume."""
+"""rl_games' recurrent PPO on the grasp env (training.library_ppo): a tiny run, its CSV, an exact resume
+(across stage switches: the library trainer applies ``TrainConfig.stages`` as ours does)."""
 
 import csv
 import json
@@ -31,14 +32,20 @@ def _rows(run_dir: Path) -> list[dict[str, str]]:
         return list(csv.DictReader(f))
 
 
+STAGES = ("[{from_env_steps: 128, env: {reward: {palm_to_target: 6.0}, start_curriculum: {pregrasp_fraction: 0.9}}},"
+          " {from_env_steps: 192, env: {reward: {grasp: 4.0}}}]")
+"""64 env steps per iteration: a switch at the iteration-2 checkpoint, another in the resumed part."""
+
+
 def test_tiny_run_logs_our_columns_checkpoints_and_resumes_exactly(tmp_path, capsys):
-    config = _tiny_config(tmp_path)
+    config = _tiny_config(tmp_path, stages=STAGES)
     main(["--config", str(config), "--run-dir", str(tmp_path / "straight"), "--total-env-steps", "256"])
     main(["--config", str(config), "--run-dir", str(tmp_path / "resumed")])           # 2 iterations
     summary = json.loads(capsys.readouterr().out.strip().splitlines()[-1])
     assert summary["iterations"] == 2 and summary["env_steps"] == 128
     main(["--config", str(config), "--run-dir", str(tmp_path / "resumed"), "--total-env-steps", "256", "--resume"])
-    assert "resumed from" in capsys.readouterr().out
+    out = capsys.readouterr().out
+    assert "resumed from" in out and "stage 2/2 (from 192 env steps) in force at 192 env steps" in out
 
     straight, resumed = _rows(tmp_path / "straight"), _rows(tmp_path / "resumed")
     assert [int(r["iteration"]) for r in resumed] == [1, 2, 3, 4]  # one header, no row twice
@@ -49,6 +56,7 @@ def test_tiny_run_logs_our_columns_checkpoints_and_resumes_exactly(tmp_path, cap
         assert column in resumed[0], column
     assert resumed[1]["val_success_rate"] != "" and resumed[0]["val_success_rate"] == ""
     assert float(resumed[3]["episode_return"]) > 0.0
+    assert [int(r["stage"]) for r in resumed] == [0, 0, 1, 2]
     # The resumed run continues bit for bit: every non-timing figure equals the straight run's.
     for a, b in zip(straight, resumed):
         assert {k: v for k, v in a.items() if k not in TIMING} == {k: v for k, v in b.items() if k not in TIMING}
@@ -56,6 +64,7 @@ def test_tiny_run_logs_our_columns_checkpoints_and_resumes_exactly(tmp_path, cap
     ckpt = tmp_path / "resumed" / "checkpoints" / "iter_000004"
     info = json.loads((ckpt / "trainer.json").read_text())
     assert info["env_steps"] == 256 and info["demonstrations"] == 0 and info["library"] == "rl-games"
+    assert info["stage"] == 2
     for name in ("model.safetensors", "central_value.safetensors", "env.safetensors", "rollout.safetensors"):
         assert (ckpt / name).is_file(), name
 

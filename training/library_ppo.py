@@ -16,7 +16,8 @@ This module only drives it one iteration at a time (``agent.train_epoch()``, the
 ``metrics.csv`` with our trainer's column names (``training.plot_runs`` draws both runs in one
 figure), validation on our validation seeds with ``training.evaluate.run_trials`` from the
 nominal start, and checkpoints in safetensors (the optimizer as torch.save, loaded with
-``weights_only=True``, as our trainer does) with an exact resume.
+``weights_only=True``, as our trainer does) with an exact resume. A config's ``stages`` apply here
+as in our trainer (``training.ppo.StageSchedule``, at iteration boundaries, recomputed on resume).
 
 Settings (:func:`rl_games_params`): our arm's wherever rl_games has the knob (num_envs, horizon,
 epochs, minibatches, lr, adaptive KL target and the lr floor and ceiling, entropy, gamma, lambda,
@@ -53,7 +54,14 @@ from tog_sim.config import ConfigError, to_dict
 from training.config import TrainConfig, load_train_config, override_config
 from training.envs import intent_names, make_env, nominal_start, object_names
 from training.gym_adapter import GraspVectorEnv
-from training.ppo import EPISODE_FLAGS, SHARE_COLUMNS, VALIDATION_COLUMNS, MetricsLog, tensorboard_writer
+from training.ppo import (
+    EPISODE_FLAGS,
+    SHARE_COLUMNS,
+    VALIDATION_COLUMNS,
+    MetricsLog,
+    StageSchedule,
+    tensorboard_writer,
+)
 from training.seeds import training_seeds, validation_seeds
 
 BOUNDS_LOSS_COEF = 1e-4
@@ -294,6 +302,7 @@ class LibraryTrainer:
                                    config.synergy_path)
         privileged = config.network.critic == "separate" and config.network.critic_inputs == "privileged"
         stagger = env_cfg.episode_steps if config.stagger_episode_starts else 0
+        self.stages = StageSchedule(config, env_cfg)
         self.vec_env = RlGamesVecEnv(GraspVectorEnv(env), config.seed, privileged, stagger)
         self.agent = A2CAgent("run", rl_games_params(config, self.vec_env, self.run_dir))
         if self.agent.is_adaptive_lr:  # our arm's lr floor and ceiling (rl_games': 1e-6 and 1e-2)
@@ -326,7 +335,7 @@ class LibraryTrainer:
         steps = agent.curr_frames
         row = {"iteration": self.iteration, "env_steps": self.env_steps, "wall_time_s": self.wall_time_s,
                "env_steps_per_s": steps / elapsed, "update_s": update_time, "iteration_s": elapsed,
-               "physics_s": step_time, "forward_s": play_time - step_time}
+               "physics_s": step_time, "forward_s": play_time - step_time, "stage": self.stages.stage}
         row.update(self.vec_env.iteration_stats())
         row.update({"policy_loss": _mean(a_losses), "value_loss": _mean(c_losses), "entropy": _mean(entropies),
                     "bounds_loss": _mean(b_losses), "kl": _mean(kls), "learning_rate": float(last_lr * lr_mul),
@@ -335,7 +344,12 @@ class LibraryTrainer:
             del row["value_loss"]
         agent.write_stats(self.wall_time_s, agent.epoch_num, step_time, play_time, update_time, a_losses, c_losses,
                           entropies, kls, last_lr, lr_mul, self.env_steps, elapsed, play_time, steps)
+        self._apply_stage(self.env_steps)  # the next iteration's stage (see training.ppo.Trainer.iterate)
         return row
+
+    def _apply_stage(self, env_steps: int) -> None:
+        """Put the training and validation envs in the stage in force at ``env_steps`` (``stages``)."""
+        self.stages.apply(env_steps, self.vec_env.env.env, self._validation_env)
 
     def validate(self) -> dict[str, float]:
         """The deterministic policy on our validation seeds, from the nominal start, with our harness."""
@@ -343,8 +357,9 @@ class LibraryTrainer:
 
         cfg = self.config
         if self._validation_env is None:
-            self._validation_env, _, _ = make_env(cfg.env_kind, nominal_start(cfg.env_kind, cfg.env),
-                                                  cfg.validation_envs, cfg.physics_threads, cfg.synergy_path)
+            overrides = nominal_start(cfg.env_kind, cfg.env_at(self.env_steps))  # the stage in force
+            self._validation_env, _, _ = make_env(cfg.env_kind, overrides, cfg.validation_envs, cfg.physics_threads,
+                                                  cfg.synergy_path)
         env = self._validation_env
         policy = RlGamesPolicy(self.agent.model, env.num_envs)
         with torch.random.fork_rng():  # rl_games' forward also samples: keep training's torch stream untouched
@@ -390,7 +405,7 @@ class LibraryTrainer:
         (tmp / "trainer.json").write_text(json.dumps({
             "library": "rl-games", "iteration": self.iteration, "env_steps": self.env_steps,
             "wall_time_s": self.wall_time_s, "epoch_num": agent.epoch_num, "last_lr": float(agent.last_lr),
-            "demonstrations": 0}))
+            "stage": self.stages.stage, "demonstrations": 0}))
         if path.exists():
             shutil.rmtree(path)
         os.replace(tmp, path)
@@ -424,6 +439,7 @@ class LibraryTrainer:
             if cv.rnn_states is not None:
                 cv.rnn_states = [t[f"cv_rnn_state.{i}"].clone() for i in range(len(cv.rnn_states))]
         self.vec_env.load_state_arrays(load_numpy(str(path / "counters.safetensors")))
+        self._apply_stage(info["env_steps"])  # before the env state: it was saved in this stage's curriculum
         self.vec_env.env.env.load_state_dict(load_numpy(str(path / "env.safetensors")))
         agent.epoch_num, agent.frame = info["epoch_num"], info["env_steps"]
         agent.last_lr = info["last_lr"]
