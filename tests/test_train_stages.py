@@ -109,3 +109,9 @@ def test_a_run_switches_stage_at_the_threshold_in_both_envs_the_metrics_and_the_
     assert yaml.safe_load((before / "configs" / "env.yaml").read_text())["reward"]["palm_to_target"] == 5.0
     trainer.env.close()
     validation.close()
+
+    # A warm start (init_from) carries the env steps on, and with them the stage.
+    warm = Trainer(dataclasses.replace(STAGED, init_from=str(before)), tmp_path / "warm")
+    assert warm.env_steps == 64 and warm.stages.stage == 1
+    assert warm.env.config.reward.palm_to_target == 5.0 and warm.env.pregrasp_fraction == 1.0
+    warm.env.close()
