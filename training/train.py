@@ -4,6 +4,8 @@ The run directory holds ``train.yaml`` (the resolved config), ``metrics.csv`` (o
 iteration), ``checkpoints/iter_NNNNNN/`` (periodic, the last few kept) and ``best/`` (the best
 checkpoint on validation seeds, when validation is on). ``--resume`` continues exactly from
 the latest checkpoint, on this or a fresh machine (optimizer, normalizers, RNG and env state).
+A config with ``stages`` (``training.config.TrainStage``) runs its whole stage schedule in one run;
+a resume recomputes the stage in force from the saved env steps.
 """
 
 from __future__ import annotations

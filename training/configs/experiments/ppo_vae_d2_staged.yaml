@@ -8,8 +8,9 @@
 #   the curriculum restarted and aimed per object (its anneal starts at 10,543,104, as in that file);
 # - stage 3 from iteration 1475 (12,083,200): ppo_vae_d2_stage4.yaml, pre-grasp starts down to 0.5 cm.
 # The shipped checkpoint was best at iteration 2125 (17,408,000 env steps, 3 h of training); this
-# run's budget is 17.5 M env steps or 3 h. Unlike the four runs, the optimizer, the episodes in
-# progress and the best-validation record carry over a stage switch. No demonstrations.
+# run's budget is 17.5 M env steps or 3 h. Unlike the four runs, the optimizer (Adam moments and the
+# adaptive learning rate; a warm start began each stage afresh at 3e-4), the episodes in progress and
+# the best-validation record carry over a stage switch. No demonstrations.
 # tests/test_train_configs.py checks that each stage here resolves to the saved train.yaml of its run
 # (training/runs_saved/ppo_vae_d2*/train.yaml) apart from init_from and the budget.
 # python -m training.train --config training/configs/experiments/ppo_vae_d2_staged.yaml --run-dir runs/experiments/ppo_vae_d2_staged
