@@ -83,15 +83,15 @@ SAVED = Path(__file__).resolve().parents[1] / "training" / "runs_saved"
 
 
 def test_the_staged_recipe_resolves_stage_by_stage_to_the_saved_runs():
-    """ppo_vae_d2_staged.yaml at each stage's first step equals the train.yaml of the run that
+    """The ppo_vae_d2 arm at each stage's first step equals the train.yaml of the run that
     trained that stage (apart from init_from and the budget); the thresholds are the iterations
     at which each run started (8192 env steps per iteration)."""
-    cfg = load_train_config(STAGED / "ppo_vae_d2_staged.yaml")
+    cfg = load_train_config(STAGED / "ppo_vae_d2.yaml")
     runs = ["ppo_vae_d2", "ppo_vae_d2_stage2", "ppo_vae_d2_stage3", "ppo_vae_d2_stage4"]
     starts = [0, 725, 1275, 1475]
     steps_per_iteration = cfg.num_envs * cfg.ppo.horizon
     assert [s.from_env_steps for s in cfg.stages] == [i * steps_per_iteration for i in starts[1:]]
-    assert (cfg.total_env_steps, cfg.max_wall_time_s) == (17_500_000, 10800)
+    assert (cfg.total_env_steps, cfg.max_wall_time_s) == (17_500_000, 0)
     for k, (run, start) in enumerate(zip(runs, starts)):
         steps = start * steps_per_iteration
         assert cfg.stage_at(steps) == k and cfg.stage_at(steps - 1) == max(k - 1, 0)
@@ -103,13 +103,12 @@ def test_the_staged_recipe_resolves_stage_by_stage_to_the_saved_runs():
 
 
 @pytest.mark.parametrize("arm,mode", [("ppo_joint", "joint"), ("ppo_pca_d2", "pca")])
-def test_the_staged_action_space_arms_share_the_recipe_and_budget(arm, mode):
-    vae = load_train_config(STAGED / "ppo_vae_d2_staged.yaml")
-    staged = load_train_config(STAGED / f"{arm}_staged.yaml")
-    single = load_train_config(STAGED / f"{arm}.yaml")
-    assert staged.env["hand_action_mode"] == single.env["hand_action_mode"] == mode
-    assert dataclasses.replace(staged, env=vae.env) == vae  # nothing else differs: stages, budget, PPO, net
-    assert {k: v for k, v in staged.env.items() if k != "hand_action_mode"} == \
+def test_the_action_space_arms_share_the_vae_arms_stages_and_budget(arm, mode):
+    vae = load_train_config(STAGED / "ppo_vae_d2.yaml")
+    other = load_train_config(STAGED / f"{arm}.yaml")
+    assert vae.env["hand_action_mode"] == "vae" and other.env["hand_action_mode"] == mode
+    assert dataclasses.replace(other, env=vae.env) == vae  # nothing else differs: stages, budget, PPO, net
+    assert {k: v for k, v in other.env.items() if k != "hand_action_mode"} == \
         {k: v for k, v in vae.env.items() if k != "hand_action_mode"}
 
 

@@ -38,6 +38,9 @@ def test_experiments_train_evaluate_and_report(tmp_path, capsys):
     report = json.loads((docs / "results" / "arms" / "vae_d2_s0.json").read_text())
     assert report["trials"] == 12 and report["config"].endswith("vae_d2_s0.yaml")
     assert report["training"]["env_steps"] <= TOY_ARM["total_env_steps"]
+    expected_demos = 0 if TOY_ARM.get("demos", {}).get("source", "none") == "none" else TOY_ARM["demos"]["episodes"]
+    assert report["demonstrations"] == expected_demos
+    assert report["run_env_steps"] >= report["training"]["env_steps"] and report["run_wall_time_s"] > 0
     text = (docs / "results.md").read_text()
     assert "synthetic" in text and "| VAE synergy | 83% |" in text
     assert "not run: `make experiments ARMS=\"joint_s0 joint_s1\"`" in text

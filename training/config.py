@@ -298,6 +298,24 @@ class TrainConfig:
         return out
 
 
+def checkpoint_train_config(checkpoint: str | Path) -> TrainConfig:
+    """A checkpoint's ``configs/train.yaml`` with the stage in force when it was saved flattened into
+    ``env`` (``stages`` emptied): the env the checkpoint was trained in at the end, which evaluation,
+    robustness and diagnosis tools build (from ``meta.json``'s ``training.env_steps``; 0 without it)."""
+    import dataclasses
+    import json
+
+    from tog_sim.config import load_config
+
+    checkpoint = Path(checkpoint)
+    cfg = load_config(TrainConfig, checkpoint / "configs" / "train.yaml")
+    if not cfg.stages:
+        return cfg
+    meta = checkpoint / "meta.json"
+    steps = int(json.loads(meta.read_text()).get("training", {}).get("env_steps", 0)) if meta.is_file() else 0
+    return dataclasses.replace(cfg, env=cfg.env_at(steps), stages=())
+
+
 def load_train_config(path: str | Path | dict | None) -> TrainConfig:
     """Load a TrainConfig from YAML (unknown keys rejected, listing the valid ones).
 

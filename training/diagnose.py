@@ -35,14 +35,13 @@ def diagnose(checkpoint: str | Path, episodes: int, pregrasp: bool = False, stoc
     import torch
 
     from tog_policy.policy import Policy
-    from tog_sim.config import load_config
-    from training.config import TrainConfig
+    from training.config import checkpoint_train_config
     from training.envs import env_fingerprint, intent_names, make_env, nominal_start, object_names
     from training.evaluate import trial_cells
 
     torch.set_num_threads(1)
     checkpoint = Path(checkpoint)
-    cfg = load_config(TrainConfig, checkpoint / "configs" / "train.yaml")
+    cfg = checkpoint_train_config(checkpoint)  # the stage in force when it was saved
     env_overrides = dict(nominal_start(cfg.env_kind, cfg.env))
     if pregrasp:
         curriculum = dict(cfg.env.get("start_curriculum", {}))

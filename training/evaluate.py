@@ -289,8 +289,7 @@ def evaluate_checkpoint(checkpoint: str | Path, trials: int, seed: int, num_envs
     import torch
 
     from tog_policy.policy import Policy
-    from tog_sim.config import load_config
-    from training.config import TrainConfig
+    from training.config import checkpoint_train_config
     from training.envs import (
         env_fingerprint,
         human_postures,
@@ -305,7 +304,7 @@ def evaluate_checkpoint(checkpoint: str | Path, trials: int, seed: int, num_envs
     torch.set_num_threads(1)
     checkpoint = Path(checkpoint)
     out = check_output_dir(out_dir if out_dir is not None else checkpoint / "evaluation")
-    train_cfg = load_config(TrainConfig, checkpoint / "configs" / "train.yaml")
+    train_cfg = checkpoint_train_config(checkpoint)  # the stage in force when it was saved
     num_envs = min(num_envs, trials)
     env, env_cfg, decoder = make_env(train_cfg.env_kind, nominal_start(train_cfg.env_kind, train_cfg.env), num_envs,
                                      train_cfg.physics_threads, train_cfg.synergy_path)

@@ -209,6 +209,7 @@ def publish_arm(name: str, run_dir: Path, docs: Path, demonstrator: dict | None 
     if figure.is_file():
         shutil.copy2(figure, docs / "results" / "figures" / f"distance_{name}.png")
     data.update(_imitation_and_validation(run_dir, data.get("training", {}).get("iteration")))
+    data.update(_budget(run_dir))
     if demonstrator is not None:
         data["demonstrator_check"] = demonstrator
     weights = run_dir / "best" / "model.safetensors"
@@ -228,6 +229,27 @@ def publish_arm(name: str, run_dir: Path, docs: Path, demonstrator: dict | None 
             writer.writeheader()
             for r in rows:
                 writer.writerow({k: r.get(k, "") for k in keep})
+
+
+def _budget(run_dir: Path) -> dict[str, Any]:
+    """What an arm's training used: ``demonstrations`` (scripted demonstration episodes before
+    DAgger; 0 for PPO alone), the env steps and training wall time of the whole run (the last
+    ``metrics.csv`` row), beside the chosen checkpoint's own in ``training``."""
+    from training.config import load_train_config
+
+    out: dict[str, Any] = {}
+    if (run_dir / "train.yaml").is_file():
+        cfg = load_train_config(run_dir / "train.yaml")
+        out["demonstrations"] = 0 if cfg.demos.source == "none" else cfg.demos.episodes
+    curve = run_dir / "metrics.csv"
+    if curve.is_file():
+        with curve.open() as f:
+            rows = list(csv.DictReader(f))
+        last = rows[-1] if rows else None
+        if last is not None:
+            out["run_env_steps"] = int(float(last["env_steps"]))
+            out["run_wall_time_s"] = round(float(last["wall_time_s"]), 1)
+    return out
 
 
 def _float(x: str | None) -> float | None:

@@ -170,8 +170,7 @@ def plot_heatmap(report: dict[str, Any], path: Path, title: str) -> None:
 
 
 def main(argv: list[str] | None = None) -> None:
-    from tog_sim.config import load_config
-    from training.config import TrainConfig, load_train_config
+    from training.config import checkpoint_train_config, load_train_config
 
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     who = parser.add_mutually_exclusive_group(required=True)
@@ -196,7 +195,7 @@ def main(argv: list[str] | None = None) -> None:
         train_yaml = checkpoint / "configs" / "train.yaml"
         if not train_yaml.is_file():
             parser.error(f"{checkpoint} is not a checkpoint directory (no configs/train.yaml)")
-        train_cfg = load_config(TrainConfig, train_yaml)
+        train_cfg = checkpoint_train_config(checkpoint)  # the stage in force when it was saved
         label = checkpoint.name if checkpoint.name not in ("best", "default") else \
             f"{checkpoint.parent.name}-{checkpoint.name}"
     else:

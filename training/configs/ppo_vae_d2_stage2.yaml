@@ -7,8 +7,8 @@
 # touches the table, so only a lift earns it. Counters (iterations, env steps, wall time, the
 # curriculum's schedule) carry on from stage 1; no demonstrations in either stage.
 # python -m training.train --config training/configs/ppo_vae_d2_stage2.yaml --run-dir runs/experiments/ppo_vae_d2_stage2
-base: experiments/ppo_vae_d2.yaml
-init_from: runs/experiments/ppo_vae_d2/checkpoints/iter_000725
+base: ppo_vae_d2_stage1.yaml
+init_from: runs/experiments/ppo_vae_d2_stage1/checkpoints/iter_000725
 env:
   reward:
     height_requires_clearance: true
