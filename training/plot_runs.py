@@ -6,6 +6,10 @@
 Panels against env steps: validation success (deterministic, nominal start), the share of training
 the grasp reward per step, the training episodes that lifted (stochastic), the mean object-height
 reward per step, explained variance and the mean policy std. A column a run lacks is left out.
+
+A run trained in warm-started parts is one curve: ``--runs a+b+c`` joins the parts' metrics in
+order, each part's rows kept up to the first env step of the next (a part that ran past the
+checkpoint the next one started from loses those rows).
 """
 
 from __future__ import annotations
@@ -36,7 +40,20 @@ def read_metrics(path: Path) -> dict[str, np.ndarray]:
     return {k: np.array([float(r[k]) if r.get(k) not in (None, "") else np.nan for r in rows]) for k in keys}
 
 
-def plot(runs: list[Path], labels: list[str], out: Path) -> None:
+def read_joined(spec: str | Path) -> dict[str, np.ndarray]:
+    """``read_metrics`` of one run directory, or of ``a+b+...`` parts joined (see the module docstring)."""
+    parts = [read_metrics(Path(p) / "metrics.csv") for p in str(spec).split("+")]
+    kept = []
+    for k, cols in enumerate(parts):
+        if k + 1 < len(parts):
+            cut = cols["env_steps"] < parts[k + 1]["env_steps"][0]
+            cols = {key: v[cut] for key, v in cols.items()}
+        kept.append(cols)
+    keys = set().union(*kept)
+    return {key: np.concatenate([c.get(key, np.full(len(c["env_steps"]), np.nan)) for c in kept]) for key in keys}
+
+
+def plot(runs: list[Path | str], labels: list[str], out: Path) -> None:
     """Write the figure (see the module docstring)."""
     import matplotlib
 
@@ -45,7 +62,7 @@ def plot(runs: list[Path], labels: list[str], out: Path) -> None:
 
     fig, axes = plt.subplots(2, 3, figsize=(13, 6.5))
     for run, label in zip(runs, labels):
-        cols = read_metrics(run / "metrics.csv")
+        cols = read_joined(run)
         steps = cols["env_steps"] / 1e6
         for ax, (key, title) in zip(axes.flat, PANELS):
             y = cols.get(key)
@@ -66,15 +83,16 @@ def plot(runs: list[Path], labels: list[str], out: Path) -> None:
 
 def main(argv: list[str] | None = None) -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
-    parser.add_argument("--runs", nargs="+", required=True, help="run directories (each with metrics.csv)")
+    parser.add_argument("--runs", nargs="+", required=True,
+                        help="run directories (each with metrics.csv); a+b+c joins a run's warm-started parts")
     parser.add_argument("--labels", nargs="*", default=None, help="one legend label per run (default: names)")
     parser.add_argument("--out", required=True, help="PNG to write")
     args = parser.parse_args(argv)
-    runs = [Path(r) for r in args.runs]
-    labels = args.labels or [r.name for r in runs]
+    runs = list(args.runs)
+    labels = args.labels or [Path(r.split("+")[0]).name for r in runs]
     if len(labels) != len(runs):
         parser.error(f"{len(labels)} labels for {len(runs)} runs")
-    missing = [str(r) for r in runs if not (r / "metrics.csv").is_file()]
+    missing = [p for r in runs for p in r.split("+") if not (Path(p) / "metrics.csv").is_file()]
     if missing:
         parser.error(f"no metrics.csv in {', '.join(missing)}")
     plot(runs, labels, Path(args.out))
