@@ -1,8 +1,9 @@
 """``ros2 run tog_sim replay`` and ``bag_reindex`` on bags that cannot be replayed as they are:
 a missing path, a directory with no .mcap, a bag never closed, a closed bag truncated mid-chunk.
 Each gets its documented exit code (replay: 2, 3, 3, 4; see tog_sim/replay.py) and one
-``error:`` line naming the bag, never a traceback; bag_reindex rebuilds the unclosed truncated
-bag from the chunks before the cut and refuses the rest by name."""
+``error:`` line naming the bag, never a traceback; bag_reindex rebuilds a truncated bag (closed or
+not), and a renamed one from the chunks before the damage, and refuses
+the rest by name."""
 
 from __future__ import annotations
 
@@ -140,15 +141,53 @@ def test_bag_reindex_rebuilds_a_bag_truncated_mid_chunk_from_the_chunks_before_t
     assert rebuilt.custom["recovered_by"] == "bag_reindex" and rebuilt.custom["object"] == "hammer"
 
 
+def _reindex(*paths: Path) -> subprocess.CompletedProcess:
+    return subprocess.run(["ros2", "run", "tog_sim", "bag_reindex", *map(str, paths)], capture_output=True,
+                          text=True, timeout=120)
+
+
+def _assert_rebuilt_prefix(bag: Path, run: subprocess.CompletedProcess, whole: int) -> dict:
+    """The rebuilt bag holds the original's first messages in order (at most the damaged chunk's lost),
+    and both readers open it through its metadata.yaml."""
+    assert run.returncode == 0 and "Traceback" not in run.stderr, run.stderr
+    report = json.loads(run.stdout.strip().splitlines()[-1])
+    assert whole <= report["messages"] < MESSAGES
+    rebuilt = bags.read_mcap(bag)
+    assert rebuilt.complete and bags.read_rosbags(bag).counts == rebuilt.counts == report["counts"]
+    assert [t for t, _ in rebuilt.messages["/joint_states"]] == [i * PERIOD_NS for i in range(report["messages"])]
+    return report
+
+
+def test_bag_reindex_rebuilds_a_closed_bag_damaged_since_and_keeps_its_old_metadata(closed_bag, tmp_path):
+    """A closed bag truncated mid-chunk afterwards (a copy cut short, a full disk on a later
+    copy): replay refuses it (exit 4); bag_reindex rebuilds it like a killed one."""
+    bag, whole = _truncated_copy(closed_bag, tmp_path / "cut_after_closing", keep_metadata=True)
+    old_metadata = (bag / "metadata.yaml").read_text()
+    _assert_rebuilt_prefix(bag, _reindex(bag), whole)
+    assert (bag / "metadata.yaml.damaged").read_text() == old_metadata
+    assert replay(bag).returncode == 1  # readable again: replayed (its made-up states deviate)
+
+
+def test_bag_reindex_of_a_renamed_bag_names_the_rebuilt_file_as_its_metadata_says(closed_bag, tmp_path):
+    """A killed bag whose directory was renamed before the reindex: the rebuilt .mcap is named
+    after the directory as it is now, the name its new metadata.yaml records (rosbags opens the
+    bag through that name)."""
+    bag, whole = _truncated_copy(closed_bag, tmp_path / "renamed", keep_metadata=False)
+    moved = bag.rename(bag.with_name("episode_renamed"))
+    _assert_rebuilt_prefix(moved, _reindex(moved), whole)
+    assert bags.mcap_file(moved).name.startswith("episode_renamed")
+
+
 def test_bag_reindex_refuses_what_it_cannot_rebuild_each_by_name_with_exit_1(closed_bag, tmp_path):
     missing, empty = tmp_path / "no_such_bag", tmp_path / "no_mcap"
     empty.mkdir()
-    truncated, _ = _truncated_copy(closed_bag, tmp_path / "truncated", keep_metadata=True)
-    run = subprocess.run(["ros2", "run", "tog_sim", "bag_reindex", str(missing), str(empty), str(truncated)],
-                         capture_output=True, text=True, timeout=120)
+    whole = tmp_path / "whole" / closed_bag.name
+    shutil.copytree(closed_bag, whole)
+    run = _reindex(missing, empty, whole)
     assert run.returncode == 1 and "Traceback" not in run.stderr, run.stderr
     lines = run.stderr.strip().splitlines()
     assert lines == [f"bag_reindex: {missing}: does not exist",
                      f"bag_reindex: {empty}: {empty} holds no .mcap file: not an MCAP rosbag2 bag",
-                     f"bag_reindex: {truncated}: {truncated} has a metadata.yaml: it was closed, nothing to reindex"]
+                     f"bag_reindex: {whole}: {whole} has a metadata.yaml and its .mcap is whole: it was closed, "
+                     "nothing to reindex"]
     assert run.stdout == ""

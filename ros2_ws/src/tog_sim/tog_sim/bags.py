@@ -295,7 +295,7 @@ def _read_streamed(path: Path, topics, decode) -> BagContents:
     contents = BagContents(counts={}, custom={})
     with open(path, "rb") as f:
         try:
-            for record in StreamReader(f).records:
+            for record in StreamReader(f, validate_crcs=True).records:
                 if isinstance(record, Schema):
                     schemas[record.id] = record
                 elif isinstance(record, Channel):
@@ -329,7 +329,10 @@ class RawMessage:
 
 
 def read_raw_streamed(path: Path) -> tuple[list[RawMessage], str]:
-    """Every message of an .mcap up to its first damaged record, undecoded; and why it stopped ('' at the end)."""
+    """Every message of an .mcap up to its first damaged record (truncated, or a chunk whose CRC does
+    not match), undecoded; and why it stopped ('' at the end). Our own bags' chunks carry no CRC
+    (rosbags' writer writes 0: not checked), so a byte garbled inside a message body goes unseen;
+    the CRC check applies to bags of writers that compute one (``ros2 bag record`` with mcap)."""
     from mcap.records import Channel, Message, Schema
     from mcap.stream_reader import StreamReader
 
@@ -338,7 +341,7 @@ def read_raw_streamed(path: Path) -> tuple[list[RawMessage], str]:
     out: list[RawMessage] = []
     with open(path, "rb") as f:
         try:
-            for record in StreamReader(f).records:
+            for record in StreamReader(f, validate_crcs=True).records:
                 if isinstance(record, Schema):
                     schemas[record.id] = record
                 elif isinstance(record, Channel):
@@ -353,26 +356,29 @@ def read_raw_streamed(path: Path) -> tuple[list[RawMessage], str]:
 
 
 def reindex(bag: Path, transient_local: tuple[str, ...] = ()) -> dict:
-    """Rebuild a bag whose writer died (no metadata.yaml): every message that reached the disk,
-    rewritten into a closed bag of the same name (summary, metadata.yaml, the ``rosbag2``
-    record; custom data from ``episode.json`` plus ``recovered_by``). The damaged file is kept
-    beside it as ``<name>.mcap.unindexed``. Returns a report (messages per topic, why the old
-    file ended)."""
+    """Rebuild a bag whose writer died (no metadata.yaml), or a closed bag whose .mcap was damaged
+    since (truncated, or a chunk failing its CRC): every message before the damage, rewritten into
+    a closed bag (summary, metadata.yaml, the ``rosbag2`` record; custom data from the old
+    metadata.yaml and ``episode.json``, plus ``recovered_by``), its .mcap named after the bag directory as it is now (a renamed bag
+    gets a consistent name). The damaged file is kept beside it as ``<old name>.unindexed``, a
+    closed bag's old ``metadata.yaml`` as ``metadata.yaml.damaged``. Returns a report (messages per
+    topic, why the old file ended). A closed, whole bag is refused: nothing to reindex."""
     bag = Path(bag)
     if not bag.is_dir():
         raise BagError(f"{bag} is not a bag directory")
-    if (bag / "metadata.yaml").is_file():
-        raise BagError(f"{bag} has a metadata.yaml: it was closed, nothing to reindex")
     damaged = mcap_file(bag)
     messages, stopped = read_raw_streamed(damaged)
+    closed = (bag / "metadata.yaml").is_file()
+    if closed and not stopped:
+        raise BagError(f"{bag} has a metadata.yaml and its .mcap is whole: it was closed, nothing to reindex")
     if not messages:
         raise BagError(f"{damaged} holds no complete message ({stopped or 'empty'}): nothing to recover")
-    custom: dict[str, str] = {}
+    custom: dict[str, str] = _closed_bag_custom(bag / "metadata.yaml") if closed else {}
     if (bag / START_METADATA_FILE).is_file():
         try:
-            custom = {str(k): str(v) for k, v in json.loads((bag / START_METADATA_FILE).read_text()).items()}
+            custom.update({str(k): str(v) for k, v in json.loads((bag / START_METADATA_FILE).read_text()).items()})
         except (ValueError, AttributeError):
-            custom = {}
+            pass
     topics = {m.topic: m.msgtype for m in messages}
     staging = bag.parent / f".{bag.name}.reindex"
     shutil.rmtree(staging, ignore_errors=True)
@@ -384,12 +390,25 @@ def reindex(bag: Path, transient_local: tuple[str, ...] = ()) -> dict:
         written = writer.close({**custom, "recovered_by": "bag_reindex",
                                 "recovered_messages": str(len(messages))})
         damaged.rename(damaged.with_name(damaged.name + ".unindexed"))
-        written.rename(bag / damaged.name)
+        if closed:
+            (bag / "metadata.yaml").rename(bag / "metadata.yaml.damaged")
+        written.rename(bag / written.name)  # the name metadata.yaml records
         (staging / bag.name / "metadata.yaml").rename(bag / "metadata.yaml")
     finally:
         shutil.rmtree(staging, ignore_errors=True)
     return {"bag": str(bag), "messages": len(messages), "counts": dict(writer.counts),
             "old_file_ended": stopped or "at a record boundary", "custom": custom}
+
+
+def _closed_bag_custom(metadata_yaml: Path) -> dict[str, str]:
+    """The custom data a closed bag's metadata.yaml records ({} if it cannot be read)."""
+    import yaml
+
+    try:
+        info = yaml.safe_load(metadata_yaml.read_text())["rosbag2_bagfile_information"]
+        return {str(k): str(v) for k, v in (info.get("custom_data") or {}).items()}
+    except (OSError, yaml.YAMLError, KeyError, TypeError, AttributeError):
+        return {}
 
 
 def episode_metadata(**fields) -> dict[str, str]:
