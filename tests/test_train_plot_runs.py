@@ -30,6 +30,8 @@ def test_parts_are_joined_up_to_the_next_parts_first_step_and_drawn(tmp_path):
     out = tmp_path / "fig.png"
     plot_runs.main(["--runs", f"{tmp_path / 'a'}+{tmp_path / 'b'}", str(tmp_path / "c"), "--out", str(out)])
     assert out.stat().st_size > 10_000
+    plot_runs.main(["--runs", str(tmp_path / "c"), "--out", str(tmp_path / "cut.png"), "--max-env-steps", "60"])
+    assert (tmp_path / "cut.png").is_file()
 
 
 def test_a_missing_part_is_named(tmp_path, capsys):

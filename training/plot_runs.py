@@ -53,8 +53,8 @@ def read_joined(spec: str | Path) -> dict[str, np.ndarray]:
     return {key: np.concatenate([c.get(key, np.full(len(c["env_steps"]), np.nan)) for c in kept]) for key in keys}
 
 
-def plot(runs: list[Path | str], labels: list[str], out: Path) -> None:
-    """Write the figure (see the module docstring)."""
+def plot(runs: list[Path | str], labels: list[str], out: Path, max_env_steps: float | None = None) -> None:
+    """Write the figure (see the module docstring); ``max_env_steps``: cut every curve there (an equal budget)."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -63,6 +63,8 @@ def plot(runs: list[Path | str], labels: list[str], out: Path) -> None:
     fig, axes = plt.subplots(2, 3, figsize=(13, 6.5))
     for run, label in zip(runs, labels):
         cols = read_joined(run)
+        if max_env_steps is not None:
+            cols = {k: v[cols["env_steps"] <= max_env_steps] for k, v in cols.items()}
         steps = cols["env_steps"] / 1e6
         for ax, (key, title) in zip(axes.flat, PANELS):
             y = cols.get(key)
@@ -87,6 +89,7 @@ def main(argv: list[str] | None = None) -> None:
                         help="run directories (each with metrics.csv); a+b+c joins a run's warm-started parts")
     parser.add_argument("--labels", nargs="*", default=None, help="one legend label per run (default: names)")
     parser.add_argument("--out", required=True, help="PNG to write")
+    parser.add_argument("--max-env-steps", type=float, default=None, help="cut every curve at this many env steps")
     args = parser.parse_args(argv)
     runs = list(args.runs)
     labels = args.labels or [Path(r.split("+")[0]).name for r in runs]
@@ -95,7 +98,7 @@ def main(argv: list[str] | None = None) -> None:
     missing = [p for r in runs for p in r.split("+") if not (Path(p) / "metrics.csv").is_file()]
     if missing:
         parser.error(f"no metrics.csv in {', '.join(missing)}")
-    plot(runs, labels, Path(args.out))
+    plot(runs, labels, Path(args.out), args.max_env_steps)
     print(f"wrote {args.out}")
 
 
