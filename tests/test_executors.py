@@ -76,6 +76,22 @@ def test_node_refuses_an_unknown_executor_parameter():
     assert "Traceback" not in run.stderr
 
 
+def test_the_default_executor_comes_from_tog_executor_and_a_bad_one_is_refused():
+    """events is the default unless TOG_EXECUTOR names another; that name is validated like the
+    ``executor`` parameter (exit 1, one line, no traceback)."""
+    import os
+    import subprocess
+
+    from tog_sim.nodes.executors import DEFAULT_EXECUTOR, EXECUTOR_ENV
+
+    assert DEFAULT_EXECUTOR == os.environ.get(EXECUTOR_ENV, "events")
+    env = ros_env(fresh_domain_id(), TOG_EXECUTOR="eventz")
+    run = subprocess.run(["ros2", "run", "tog_sim", "osc"], capture_output=True, text=True, timeout=60, env=env)
+    assert run.returncode == 1, run.stdout + run.stderr
+    assert "executor must be one of events, single, multi, got 'eventz'" in run.stderr
+    assert "Traceback" not in run.stderr
+
+
 @pytest.mark.parametrize("composed", [False, True], ids=["processes", "composed"])
 def test_lockstep_graph_on_the_events_executor_matches_the_env_and_warns_nothing(monkeypatch, composed):
     from graphutil import Probe, start_episode

@@ -2,16 +2,17 @@
 
 Executors by name (``EXECUTORS``):
 
-- ``single``: ``rclpy.executors.SingleThreadedExecutor``, the default (``DEFAULT_EXECUTOR``);
+- ``events``: ``rclpy.experimental.EventsExecutor``, the default (``DEFAULT_EXECUTOR``) of
+  every graph node and of the composed bringup. In the installed rclpy (7.1.6 wheels) its
+  ``spin()`` is broken: a steady-clock timer never fires, a ROS-time timer fires once, and
+  neither SIGINT, SIGTERM, ``executor.shutdown()`` nor ``rclpy.shutdown()`` from another
+  thread ends it (the last two hang). Its ``spin_once()`` works (timers, subscriptions,
+  services, signals, publishing from other threads), so this module drives it with a
+  ``spin_once`` loop and never calls its ``spin()``. It refuses nodes with guard conditions
+  (``RuntimeError: Guard conditions not supported``).
+- ``single``: ``rclpy.executors.SingleThreadedExecutor`` (rebuilds its wait set on every spin);
 - ``multi``: ``MultiThreadedExecutor(num_threads)``; rclpy's version busy-spins on a node's
-  traffic (issue 19), kept for nodes whose callbacks block (the Grasp action's execute);
-- ``events``: ``rclpy.experimental.EventsExecutor``: fastest in lockstep, but not the default
-  (see ``DEFAULT_EXECUTOR``: steady timers in use_sim_time nodes). In the installed rclpy (7.1.6 wheels) its ``spin()`` is broken: a steady-clock timer never fires, a
-  ROS-time timer fires once, and neither SIGINT, SIGTERM, ``executor.shutdown()`` nor
-  ``rclpy.shutdown()`` from another thread ends it (the last two hang). Its ``spin_once()``
-  works (timers, subscriptions, services, signals, publishing from other threads), so this
-  module drives it with a ``spin_once`` loop and never calls its ``spin()``.
-  It refuses nodes with guard conditions (``RuntimeError: Guard conditions not supported``).
+  traffic (issue 19), kept for nodes whose callbacks block (the Grasp action's execute).
 
 ``spin_until_shutdown`` runs an executor in the calling thread until Ctrl-C, SIGTERM or a
 context shutdown, without a traceback; ``SpinThread`` runs one in a thread of its own and
@@ -20,6 +21,7 @@ stops it before its nodes are destroyed; ``run_node`` is a node process's whole 
 
 from __future__ import annotations
 
+import os
 import sys
 import threading
 from collections.abc import Callable
@@ -32,15 +34,23 @@ from rclpy.node import Node
 
 EXECUTORS = ("events", "single", "multi")
 """Executor names accepted by ``make_executor``, the ``executor`` parameter and ``--executor``."""
-DEFAULT_EXECUTOR = "single"
-"""Every node's default. The events executor measured faster in lockstep (``bench_lockstep.py
---executors events,single``, one run, loaded 2-core machine, 2 episodes per mode: 36.7 vs 34.2
-control steps/s with one process per node, 73.6 vs 32.0 composed; command latency median 7.7 vs
-17.4 ms and 3.9 vs 14.0 ms), but in nodes with ``use_sim_time`` (sim, osc, decoder) its
-steady-clock timers do not fire while sim time stands still: the OSC's and the decoder's
-fallback after a rejected command never came and the lockstep sim's republishing stopped
-(tests/test_graph.py: bad commands, decoder, back-to-back CLI and sim-restart tests failed on
-it, all pass on ``single``). So it stays opt-in (``-p executor:=events``, ``--executor events``)."""
+EXECUTOR_ENV = "TOG_EXECUTOR"
+"""Environment variable that overrides ``DEFAULT_EXECUTOR`` for every node and the composed
+bringup started with it (``TOG_EXECUTOR=events pytest tests/test_graph.py`` runs the graph tests
+on another executor); an explicit ``-p executor:=`` or ``--executor`` still wins."""
+DEFAULT_EXECUTOR = os.environ.get(EXECUTOR_ENV) or "events"
+"""Every graph node's default (sim, osc, decoder, foxglove, the composed bringup). The events
+executor measured fastest in lockstep (``bench_lockstep.py --executors events,single``, one run,
+loaded 2-core machine: 128.7 vs 96.4 control steps/s with one process per node, 138.8 vs 115.8
+composed). Its steady-clock timers fire in use_sim_time nodes whether sim time runs or stands
+still (a use_sim_time node on a spin_once loop, /clock flooding in at ~400 Hz from another
+process with pauses of 2 s: both 0.1 s and 0.125 s steady timers kept their rates throughout),
+and tests/test_graph.py runs on it (``TOG_EXECUTOR=events``, loaded machine: 22 of 24 passed;
+the shipped-policy parity test hit pytest's 300 s limit for its six episodes and passed alone in
+132 s, and one Ctrl-C of the back-to-back CLI test landed in the grasp script's imports, before
+its own handler: neither is the graph's executor). An earlier report that the OSC's and the
+decoder's fallbacks never came on it did not reproduce (tests/test_graph.py -k bad_commands: 2
+passed on it)."""
 EVENTS_POLL_S = 0.1
 """The events executor's ``spin_once`` timeout (s): how soon a stop request is noticed."""
 EXECUTOR_PARAMETER = "executor"
