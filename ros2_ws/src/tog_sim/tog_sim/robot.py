@@ -166,8 +166,15 @@ class Measurements:
 
     def grasp_point_in_object(self) -> np.ndarray:
         """(N, 3) mean of the grasp fingertips, in the object frame (the paper's grasp point)."""
-        rot = quat_to_matrix_batch(np.nan_to_num(self.object_quat, nan=1.0))
+        rot = quat_to_matrix_batch(_nan_to(self.object_quat, nan=1.0))
         return np.einsum("nji,nj->ni", rot, self.grasp_tips.mean(axis=1) - self.object_pos)
+
+
+def _nan_to(x: np.ndarray, nan: float) -> np.ndarray:
+    """``np.nan_to_num(x, nan=nan)`` with a fast path: an all-finite array comes back as it is
+    (the same values; callers only read it). nan_to_num costs ~30 us per call even on 4 values,
+    and a batch-1 step calls this several times (profile of the graph's sim, issue 19)."""
+    return x if np.isfinite(x).all() else np.nan_to_num(x, nan=nan)
 
 
 def measure(ix: RobotIndices, qpos: np.ndarray, qvel: np.ndarray, sensordata: np.ndarray,
@@ -179,7 +186,7 @@ def measure(ix: RobotIndices, qpos: np.ndarray, qvel: np.ndarray, sensordata: np
     object_pos = qpos[rows[:, None], q_adr[:, None] + np.arange(3)]
     object_quat = qpos[rows[:, None], q_adr[:, None] + 3 + np.arange(4)]
     palm_quat = sensordata[:, ix.palm_quat]
-    palm_rot = quat_to_matrix_batch(np.nan_to_num(palm_quat, nan=1.0))
+    palm_rot = quat_to_matrix_batch(_nan_to(palm_quat, nan=1.0))
     target_obj = targets[object_index, intent_index]
     return Measurements(
         arm_qpos=qpos[:, ix.arm_q],
@@ -191,7 +198,7 @@ def measure(ix: RobotIndices, qpos: np.ndarray, qvel: np.ndarray, sensordata: np
         palm_quat=palm_quat,
         palm_normal=palm_rot[:, :, 2],
         grasp_tips=sensordata[:, ix.grasp_tips],
-        target=target_world(object_pos, np.nan_to_num(object_quat, nan=1.0), target_obj),
+        target=target_world(object_pos, _nan_to(object_quat, nan=1.0), target_obj),
         target_in_object=target_obj,
         lift_height_m=object_pos[:, 2] - ix.rest_z[object_index],
     )

@@ -131,11 +131,15 @@ class PublishCounts:
 
     def __init__(self, node: Node):
         self.counts: Counter[str] = Counter()
+        self._topics: dict = {}  # publisher -> its topic name (a C call each time it is asked)
         node.create_service(Trigger, "~/publish_counts", self._serve)
 
     def publish(self, publisher, msg) -> None:
         publisher.publish(msg)
-        self.counts[publisher.topic_name] += 1
+        topic = self._topics.get(publisher)
+        if topic is None:
+            topic = self._topics[publisher] = publisher.topic_name
+        self.counts[topic] += 1
 
     def _serve(self, _request, response):
         response.success = True

@@ -2,7 +2,8 @@
 
 Publishes ``/clock``, ``/joint_states`` (all 26 joints by model name: positions, velocities,
 actuator efforts), ``/objects`` (the three object frames in the robot base frame),
-``/episode_status``, ``/tf`` (every control step, or at ``tf_hz`` of sim time), the latched
+``/episode_status``, ``/tf`` (every control step, or at ``tf_hz`` of sim time; built and published
+only while someone subscribes: 33 frames cost ~1 ms of the sim's step), the latched
 ``/tog/graph_config`` and the latched ``/robot_description`` (URDF of the simulated robot, ``tog_sim.urdf``). Subscribes
 ``/arm/effort_cmd`` (efforts of the 7 arm joints, by name) and ``/hand/joint_targets``
 (positions of the 16 finger joints, by name). Services: ``/sim/reset``
@@ -131,7 +132,7 @@ class SimNode(Node):
         config_path = p("env_config", "", ParameterDescriptor(description="EnvConfig YAML; empty = defaults")).value
         self.camera_hz = float(p("camera_hz", 0.0, ParameterDescriptor(
             description="publish the workspace camera (sensor_msgs/CompressedImage, JPEG) at this sim-time rate; "
-                        "0 = off")).value)
+                        "0 = off; rendered only while someone subscribes")).value)
         camera_size = p("camera_size", [320, 240], ParameterDescriptor(description="camera image width, height")).value
         self.tf_hz = float(p("tf_hz", 0.0, ParameterDescriptor(
             description="publish /tf at this sim-time rate (Hz; rounded to whole control periods); "
@@ -245,9 +246,9 @@ class SimNode(Node):
                                done=st.done, success=st.success)
         status.header = joints.header
         self.counts.publish(self.pub_status, status)
-        if self.tf is not None and st.step % self.tf_every == 0:
+        if self.tf is not None and st.step % self.tf_every == 0 and self.tf[1].get_subscription_count():
             self.counts.publish(self.tf[1], self.tf_message(joints.header.stamp))
-        if self.camera is not None:
+        if self.camera is not None and self.camera[1].get_subscription_count():
             self.publish_image(joints.header)
         self.published_at = time.monotonic()
         self._pending_answers.setdefault(stamp_ns, [self.published_at, False, False])
