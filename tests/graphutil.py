@@ -2,13 +2,17 @@
 
 from __future__ import annotations
 
+import contextlib
+import os
+import signal
 import threading
 import time
 from collections import defaultdict
+from collections.abc import Iterator
 
 import rclpy
 from rclpy.executors import MultiThreadedExecutor
-from rosutil import wait_until
+from rosutil import Process, fresh_domain_id, ros_env, wait_until
 
 
 class _ProbeSpin:
@@ -114,3 +118,32 @@ def start_episode(probe, object_name: str = "hammer", intention: int = 0, seed: 
     assert response.success, response.message
     probe.wait_for("/joint_states", timeout_s=timeout_s)
     return response
+
+
+@contextlib.contextmanager
+def bringup_graph(*bringup_args: str, probe_name: str = "tog_test_probe") -> Iterator[dict]:
+    """``ros2 run tog_bringup bringup *bringup_args`` on a fresh domain, and a Probe in this process
+    on the same domain (os.environ's ROS_DOMAIN_ID and discovery range set for the block, restored
+    after). Yields ``{"env", "probe", "bringup"}``. On the way out the probe closes and bringup gets
+    SIGINT: it must exit 0 with no traceback (the assertion names its output)."""
+    domain = fresh_domain_id()
+    env = ros_env(domain)
+    saved = {k: os.environ.get(k) for k in ("ROS_DOMAIN_ID", "ROS_AUTOMATIC_DISCOVERY_RANGE")}
+    os.environ["ROS_DOMAIN_ID"] = str(domain)
+    os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
+    bringup = Process(["ros2", "run", "tog_bringup", "bringup", *bringup_args], env=env)
+    probe = None
+    try:
+        probe = Probe(probe_name)
+        yield {"env": env, "probe": probe, "bringup": bringup}
+    finally:
+        for key, value in saved.items():
+            if value is None:
+                os.environ.pop(key, None)
+            else:
+                os.environ[key] = value
+        if probe is not None:
+            probe.close()
+        code = bringup.stop(signal.SIGINT, timeout_s=15)
+        assert code == 0, bringup.output
+        assert "Traceback" not in bringup.output, bringup.output

@@ -125,6 +125,21 @@ class Process:
             raise AssertionError(f"{exc}\noutput so far:\n{self.output}") from None
         return next(ln for ln in self.lines if text in ln)
 
+    def wait_until(self, predicate: Callable[[], bool], timeout_s: float, what: str = "condition") -> None:
+        """``wait_until(predicate)`` for something this process should bring about: fails at once,
+        with its output, if the process exits first (instead of waiting out the deadline)."""
+        def holds() -> bool:
+            if predicate():
+                return True
+            if self.proc.poll() is not None:
+                self._reader.join(1.0)  # its last lines in, the predicate gets one more look
+                if predicate():
+                    return True
+                raise AssertionError(f"{' '.join(self.argv)} exited ({self.proc.returncode}) while waiting for "
+                                     f"{what}:\n{self.output}")
+            return False
+        wait_until(holds, timeout_s, what=what)
+
     def stop(self, sig: int = signal.SIGINT, timeout_s: float = 10.0) -> int:
         """Send ``sig``; SIGKILL the process group after ``timeout_s``. Returns the exit code."""
         if self.proc.poll() is None:
@@ -140,8 +155,11 @@ class Process:
     def __enter__(self) -> Process:
         return self
 
-    def __exit__(self, *exc) -> None:
+    def __exit__(self, exc_type, exc, tb) -> None:
         self.stop()
+        if exc is not None:  # a failed wait inside the block: show what the process said
+            tail = "\n".join(self.lines[-60:])
+            exc.add_note(f"--- last output of {' '.join(self.argv)} (exit {self.proc.returncode}):\n{tail}")
 
 
 def python_process(script: Path, *args: str, env: dict[str, str]) -> Process:

@@ -17,7 +17,7 @@ import time
 
 import numpy as np
 import pytest
-from rosutil import Process, fresh_domain_id, ros_available, ros_env, wait_until
+from rosutil import Process, ros_available, wait_until
 
 pytestmark = pytest.mark.skipif(not ros_available(), reason="needs the sourced workspace (make test)")
 
@@ -28,33 +28,21 @@ GRAPH_ENV = "package://tog_sim/config/env.yaml"  # the graph's env (graph.yaml),
 @pytest.fixture(scope="module")
 def graph():
     """bringup (sim, osc, decoder as processes) + a probe node in this process."""
-    from graphutil import Probe, start_episode
+    from graphutil import bringup_graph, start_episode
     from sensor_msgs.msg import JointState
     from std_msgs.msg import String
     from tog_msgs.msg import EpisodeStatus, ObjectStates
 
     from tog_sim.nodes.common import LATCHED
 
-    domain = fresh_domain_id()
-    env = ros_env(domain)
-    environ = pytest.MonkeyPatch()  # module scope: restored when the fixture ends
-    environ.setenv("ROS_DOMAIN_ID", str(domain))
-    environ.setenv("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
-    bringup = Process(["ros2", "run", "tog_bringup", "bringup"], env=env)
-    probe = Probe()
-    probe.subscribe(JointState, "/joint_states")
-    probe.subscribe(EpisodeStatus, "/episode_status")
-    probe.subscribe(ObjectStates, "/objects")
-    probe.subscribe(String, "/tog/graph_config", LATCHED)
-    try:
+    with bringup_graph() as graph:
+        probe = graph["probe"]
+        probe.subscribe(JointState, "/joint_states")
+        probe.subscribe(EpisodeStatus, "/episode_status")
+        probe.subscribe(ObjectStates, "/objects")
+        probe.subscribe(String, "/tog/graph_config", LATCHED)
         start_episode(probe)
-        yield {"env": env, "probe": probe, "bringup": bringup}
-    finally:
-        environ.undo()
-        probe.close()
-        code = bringup.stop(signal.SIGINT, timeout_s=15)
-        assert code == 0, bringup.output
-        assert "Traceback" not in bringup.output, bringup.output
+        yield graph
 
 
 def grasp(graph, *args: str, timeout: float = 240.0) -> subprocess.CompletedProcess:
@@ -336,7 +324,7 @@ def test_killed_node_is_restarted_and_the_episode_completes(graph):
     run = Process(["ros2", "run", "tog_policy", "grasp", "--intention", "use", "--object", "hammer", "--scripted",
                    "--seed", "11", "--timeout", "120"], env=graph["env"])
     with run:
-        wait_until(lambda: any(m.episode_id > before and m.step >= 10 for m in probe.got("/episode_status")),
+        run.wait_until(lambda: any(m.episode_id > before and m.step >= 10 for m in probe.got("/episode_status")),
                    60.0, what="our episode under way")
         osc_pid = [int(ln.split("osc (pid ")[1].split(")")[0]) for ln in bringup.lines if "osc (pid " in ln][-1]
         os.kill(osc_pid, signal.SIGKILL)
@@ -355,7 +343,7 @@ def test_watchdog_stops_commanding_while_the_sim_is_silent(graph):
     probe = graph["probe"]
     before = max((m.episode_id for m in probe.got("/episode_status")), default=-1)
     with run:
-        wait_until(lambda: any(m.episode_id > before and 10 <= m.step <= 60 for m in probe.got("/episode_status")),
+        run.wait_until(lambda: any(m.episode_id > before and 10 <= m.step <= 60 for m in probe.got("/episode_status")),
                    60.0, what="our episode under way")
         os.kill(sim_pid, signal.SIGSTOP)
         try:
@@ -391,7 +379,7 @@ def test_results_file_keeps_every_reported_episode_through_a_sigkill(graph, tmp_
     run = Process(["ros2", "run", "tog_policy", "grasp", "--intention", "handoff", "--scripted", "--episodes", "50",
                    "--seed", "40", "--results", str(results_file)], env=graph["env"])
     with run:
-        wait_until(lambda: results_file.is_file() and len(results_file.read_text().splitlines()) >= 1, 120.0,
+        run.wait_until(lambda: results_file.is_file() and len(results_file.read_text().splitlines()) >= 1, 120.0,
                    what="an episode reported in the results file")
         os.killpg(run.proc.pid, signal.SIGKILL)
         run.proc.wait(10)
@@ -605,12 +593,12 @@ def test_an_external_reset_ends_the_running_episode_at_once_and_the_next_succeed
     run = Process(["ros2", "run", "tog_policy", "grasp", "--intention", "use", "--object", "hammer", "--scripted",
                    "--episodes", "3", "--seed", "30", "--timeout", "120"], env=graph["env"])
     with run:
-        wait_until(lambda: any(m.episode_id > before and m.step >= 20 for m in probe.got("/episode_status")), 60.0,
+        run.wait_until(lambda: any(m.episode_id > before and m.step >= 20 for m in probe.got("/episode_status")), 60.0,
                    what="our episode under way")
         other = probe.call(ResetEpisode, "/sim/reset", ResetEpisode.Request(object_name="flashlight", intention=1,
                                                                             seed=99))
         reset_at = time.monotonic()
-        wait_until(lambda: _interrupted_line(run) is not None, 10.0, what="the episode reported interrupted")
+        run.wait_until(lambda: _interrupted_line(run) is not None, 10.0, what="the episode reported interrupted")
         noticed_s = time.monotonic() - reset_at
         wait_until(lambda: run.proc.poll() is not None, 150.0, what="the run to finish")
     assert noticed_s <= 2.0, f"the external reset was noticed after {noticed_s:.2f} s"
@@ -637,14 +625,14 @@ def test_a_sim_restart_ends_the_running_episode_and_the_next_succeeds(graph):
     run = Process(["ros2", "run", "tog_policy", "grasp", "--intention", "handoff", "--object", "flashlight",
                    "--scripted", "--episodes", "3", "--seed", "31", "--timeout", "120"], env=graph["env"])
     with run:
-        wait_until(lambda: any(m.episode_id > before and m.step >= 20 for m in probe.got("/episode_status")), 60.0,
+        run.wait_until(lambda: any(m.episode_id > before and m.step >= 20 for m in probe.got("/episode_status")), 60.0,
                    what="our episode under way")
         sim_pid = [int(ln.split("sim (pid ")[1].split(")")[0]) for ln in bringup.lines if "sim (pid " in ln][-1]
         os.kill(sim_pid, signal.SIGKILL)
         bringup.wait_for_line("sim exited with -9", timeout_s=10)
-        wait_until(lambda: len(set(sim_instances())) > seen, 60.0, what="the restarted sim announcing itself")
+        run.wait_until(lambda: len(set(sim_instances())) > seen, 60.0, what="the restarted sim announcing itself")
         up_at = time.monotonic()
-        wait_until(lambda: _interrupted_line(run) is not None, 10.0, what="the episode reported interrupted")
+        run.wait_until(lambda: _interrupted_line(run) is not None, 10.0, what="the episode reported interrupted")
         noticed_s = time.monotonic() - up_at
         wait_until(lambda: run.proc.poll() is not None, 150.0, what="the run to finish")
     assert noticed_s <= 2.0, f"the restarted sim was noticed {noticed_s:.2f} s after it announced itself"

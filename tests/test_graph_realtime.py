@@ -8,13 +8,12 @@ sim time per wall second is checked only loosely (0.5-1.5, the machine is shared
 from __future__ import annotations
 
 import json
-import signal
 import subprocess
 import threading
 import time
 
 import pytest
-from rosutil import Process, fresh_domain_id, ros_available, ros_env, wait_until
+from rosutil import ros_available, wait_until
 
 pytestmark = pytest.mark.skipif(not ros_available(), reason="needs the sourced workspace (make test)")
 
@@ -24,19 +23,12 @@ EPISODE_STEPS = 125  # EnvConfig defaults: 5 s at 25 Hz
 @pytest.fixture(scope="module")
 def realtime_graph():
     """bringup in realtime mode + a probe recording (receipt time, sim time) of every /clock."""
-    from graphutil import Probe
+    from graphutil import bringup_graph
     from rosgraph_msgs.msg import Clock
     from tog_msgs.msg import EpisodeStatus
 
     from tog_sim.nodes.common import RELIABLE, stamp_to_ns
 
-    domain = fresh_domain_id()
-    env = ros_env(domain)
-    environ = pytest.MonkeyPatch()
-    environ.setenv("ROS_DOMAIN_ID", str(domain))
-    environ.setenv("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
-    bringup = Process(["ros2", "run", "tog_bringup", "bringup", "-p", "mode:=realtime"], env=env)
-    probe = Probe("tog_realtime_probe")
     clock: list[tuple[float, int]] = []
     lock = threading.Lock()
 
@@ -44,17 +36,12 @@ def realtime_graph():
         with lock:
             clock.append((time.monotonic(), stamp_to_ns(msg.clock)))
 
-    probe.node.create_subscription(Clock, "/clock", on_clock, RELIABLE)
-    probe.subscribe(EpisodeStatus, "/episode_status")
-    try:
-        bringup.wait_for_line("realtime at 25 Hz control", timeout_s=60)
-        yield {"env": env, "probe": probe, "bringup": bringup, "clock": lambda: list(clock)}
-    finally:
-        environ.undo()
-        probe.close()
-        code = bringup.stop(signal.SIGINT, timeout_s=15)
-        assert code == 0, bringup.output
-        assert "Traceback" not in bringup.output, bringup.output
+    with bringup_graph("-p", "mode:=realtime", probe_name="tog_realtime_probe") as graph:
+        probe = graph["probe"]
+        probe.node.create_subscription(Clock, "/clock", on_clock, RELIABLE)
+        probe.subscribe(EpisodeStatus, "/episode_status")
+        graph["bringup"].wait_for_line("realtime at 25 Hz control", timeout_s=60)
+        yield {**graph, "clock": lambda: list(clock)}
 
 
 def _stats(probe) -> dict:

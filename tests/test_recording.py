@@ -12,31 +12,20 @@ import time
 from pathlib import Path
 
 import pytest
-from rosutil import REPO, Process, fresh_domain_id, ros_available, ros_env, wait_until
+from rosutil import REPO, Process, ros_available, wait_until
 
 pytestmark = pytest.mark.skipif(not ros_available(), reason="needs the sourced workspace (make test)")
 
 
 @pytest.fixture(scope="module")
 def graph():
-    from graphutil import Probe, start_episode
+    from graphutil import bringup_graph, start_episode
     from sensor_msgs.msg import JointState
 
-    domain = fresh_domain_id()
-    env = ros_env(domain)
-    environ = pytest.MonkeyPatch()  # module scope: restored when the fixture ends
-    environ.setenv("ROS_DOMAIN_ID", str(domain))
-    environ.setenv("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
-    bringup = Process(["ros2", "run", "tog_bringup", "bringup", "-p", "camera_hz:=10.0"], env=env)
-    probe = Probe("tog_recording_probe")
-    probe.subscribe(JointState, "/joint_states")
-    try:
-        start_episode(probe)
-        yield {"env": env, "probe": probe, "bringup": bringup}
-    finally:
-        environ.undo()
-        probe.close()
-        assert bringup.stop(signal.SIGINT, timeout_s=15) == 0, bringup.output
+    with bringup_graph("-p", "camera_hz:=10.0", probe_name="tog_recording_probe") as graph:
+        graph["probe"].subscribe(JointState, "/joint_states")
+        start_episode(graph["probe"])
+        yield graph
 
 
 def publish_counts(probe, service: str) -> dict:
@@ -53,6 +42,20 @@ def graph_counts(probe) -> dict:
         for topic, n in publish_counts(probe, service).items():
             counts[topic] = counts.get(topic, 0) + n
     return counts
+
+
+def _stamp_diff(probe, mc) -> str:
+    """For a failed count: which /joint_states stamps the probe heard that the bag lacks, and back."""
+    from collections import Counter
+
+    from tog_sim.nodes.common import stamp_to_ns
+
+    heard = Counter(stamp_to_ns(m.header.stamp) for m in probe.got("/joint_states"))
+    kept = Counter(stamp_to_ns(m.header.stamp) for _, m in mc.messages["/joint_states"])
+    first = min(kept) if kept else 0
+    return (f"; /joint_states stamps (ms after the bag's first) heard not kept: "
+            f"{sorted((t - first) // 10**6 for t in (heard - kept).elements())}, kept not heard: "
+            f"{sorted((t - first) // 10**6 for t in (kept - heard).elements())}")
 
 
 def test_recorded_bags_are_lossless_and_readable_by_both_libraries(graph, tmp_path):
@@ -90,7 +93,7 @@ def test_recorded_bags_are_lossless_and_readable_by_both_libraries(graph, tmp_pa
                       "/intention", "/episode_status", "/tf", "/clock", "/camera/image/compressed"):
             assert mc.counts.get(topic, 0) > 0, f"{topic} missing from {path.name}"
             assert mc.counts[topic] == published[topic], \
-                f"{topic}: recorded {mc.counts[topic]}, published {published[topic]}"
+                f"{topic}: recorded {mc.counts[topic]}, published {published[topic]}" + _stamp_diff(probe, mc)
         assert mc.counts["/tf_static"] == 1  # the sim's latched static frames, written at each bag's start
         frames = {t.child_frame_id for t in mc.messages["/tf_static"][0][1].transforms}
         assert frames == {"base_link", "table"}
@@ -208,7 +211,7 @@ def test_sigkilled_recorder_leaves_finished_bags_intact(graph, tmp_path):
         def second_episode_running() -> bool:
             ids = {m.episode_id for m in probe.got("/episode_status") if m.step >= 30}
             return len(ids) >= 2
-        wait_until(second_episode_running, 120.0, what="the second episode under way")
+        run.wait_until(second_episode_running, 120.0, what="the second episode under way")
         os.killpg(run.proc.pid, signal.SIGKILL)
         run.proc.wait(10)
     bag_dirs = sorted(p for p in tmp_path.iterdir() if p.is_dir())
@@ -242,7 +245,7 @@ def test_sigkilled_recording_is_recovered_by_bag_reindex_to_within_a_second(grap
                    "--seed", "8", "--record", str(tmp_path), "--timeout", "300"], env=graph["env"])
     try:
         with run:
-            wait_until(lambda: any(e > before and s >= 70 for _, e, s in heard), 120.0, what="the episode at step 70")
+            run.wait_until(lambda: any(e > before and s >= 70 for _, e, s in heard), 120.0, what="the episode at step 70")
             time.sleep(0.3)
             killed_at = time.monotonic()
             os.killpg(run.proc.pid, signal.SIGKILL)
@@ -264,7 +267,9 @@ def test_sigkilled_recording_is_recovered_by_bag_reindex_to_within_a_second(grap
     episode = max(e for _, e, _ in heard if e > before)
     last_recorded_heard_at = max(t for t, e, s in heard if e == episode and s == steps[-1])
     lost_s = killed_at - last_recorded_heard_at
-    assert lost_s <= 1.5, f"the bag ends {lost_s:.2f} s before the kill (flushed each second)"
+    # flushed each second, checked every 0.1 s: 1.1 s at most, plus the recorder's and this
+    # probe's scheduling delays on a loaded 2-core machine (1.71 s seen at load average 6)
+    assert lost_s <= 2.5, f"the bag ends {lost_s:.2f} s before the kill (flushed each second)"
     states = {stamp_to_ns(m.header.stamp) for _, m in mc.messages["/joint_states"]}
     assert len(states) == len(steps)
     summary = subprocess.run(["ros2", "run", "tog_sim", "bag_summary", str(tmp_path), "--json"],
@@ -299,7 +304,7 @@ def test_a_full_disk_stops_recording_cleanly_and_the_run_goes_on(graph, tmp_path
         run = Process(["ros2", "run", "tog_policy", "grasp", "--intention", "use", "--object", "hammer",
                        "--scripted", "--episodes", "2", "--seed", "2", "--record", str(disk)], env=graph["env"])
         with run:
-            wait_until(lambda: any(m.episode_id > before and m.step >= 20 for m in probe.got("/episode_status")),
+            run.wait_until(lambda: any(m.episode_id > before and m.step >= 20 for m in probe.got("/episode_status")),
                        120.0, what="the first episode under way")
             with open(disk / "filler", "wb", buffering=0) as f:  # fill it up: the next flush cannot land
                 try:

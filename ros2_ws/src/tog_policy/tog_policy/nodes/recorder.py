@@ -14,6 +14,7 @@ from __future__ import annotations
 import importlib
 import struct
 import threading
+import time
 from pathlib import Path
 
 from rclpy.node import Node
@@ -22,7 +23,17 @@ from rclpy.serialization import deserialize_message
 
 from tog_sim import bags
 from tog_sim.nodes.common import stamp_to_ns, steady_timer
-from tog_sim.topics import CAMERA_IMAGE, CLOCK, INTENTION, RECORDED_TOPICS, TF, TF_STATIC, TOPIC_TYPES
+from tog_sim.topics import (
+    CAMERA_IMAGE,
+    CLOCK,
+    EPISODE_STATUS,
+    INTENTION,
+    JOINT_STATES,
+    RECORDED_TOPICS,
+    TF,
+    TF_STATIC,
+    TOPIC_TYPES,
+)
 
 _LATCHED_TOPICS = (INTENTION, TF_STATIC)
 
@@ -72,14 +83,32 @@ class EpisodeRecorder:
         self.outside = dict.fromkeys(self.topics, 0)  # received while no bag was open
         self.error = ""
         self._clock_cls = message_class(TOPIC_TYPES[CLOCK])
+        self._status_cls = message_class(TOPIC_TYPES[EPISODE_STATUS])
+        self.done_stamp: int | None = None  # the open bag's done /episode_status, once written
+        self.last_state_stamp: int | None = None  # the open bag's latest /joint_states
+        self.subscriptions = {}
         for topic, type_name in self.topics.items():
             qos = QoSProfile(history=QoSHistoryPolicy.KEEP_LAST, depth=1000,
                              reliability=QoSReliabilityPolicy.RELIABLE,
                              durability=(QoSDurabilityPolicy.TRANSIENT_LOCAL if topic in _LATCHED_TOPICS
                                          else QoSDurabilityPolicy.VOLATILE))
-            node.create_subscription(message_class(type_name), topic,
-                                     lambda data, t=topic: self._on_raw(t, data), qos, raw=True)
-        steady_timer(node, bags.FLUSH_PERIOD_S / 4, self._flush_due)
+            self.subscriptions[topic] = node.create_subscription(
+                message_class(type_name), topic, lambda data, t=topic: self._on_raw(t, data), qos, raw=True)
+        steady_timer(node, bags.FLUSH_PERIOD_S / 10, self._flush_due)
+
+    def unmatched_topics(self) -> list[str]:
+        """Recorded topics whose subscription has not yet matched every publisher the graph knows
+        for it (DDS matching lags discovery: a message sent before the match is not received)."""
+        return [t for t, sub in self.subscriptions.items()
+                if sub.get_publisher_count() < self.node.count_publishers(t)]
+
+    def wait_matched(self, timeout_s: float = 10.0) -> list[str]:
+        """Wait until ``unmatched_topics()`` is empty (at most ``timeout_s``); returns what is still
+        unmatched. Matching runs in the middleware's threads, so no spinning is needed here."""
+        deadline = time.monotonic() + timeout_s
+        while (missing := self.unmatched_topics()) and time.monotonic() < deadline:
+            time.sleep(0.02)
+        return missing
 
     def _on_raw(self, topic: str, data: bytes) -> None:
         with self.lock:
@@ -115,6 +144,11 @@ class EpisodeRecorder:
             self.writer.write(topic, stamp if stamp is not None else self.clock_ns, data)
         except OSError as exc:  # disk full mid-episode: end the bag cleanly, the grasp goes on
             self._fail(f"recording stopped: {exc.strerror or exc}")
+            return
+        if topic == JOINT_STATES:
+            self.last_state_stamp = stamp
+        elif topic == EPISODE_STATUS and deserialize_message(data, self._status_cls).done:
+            self.done_stamp = stamp
 
     def begin_episode(self, start_stamp_ns: int) -> None:
         """The episode's first stamp (from the reset's answer): flush what arrived before it."""
@@ -129,20 +163,37 @@ class EpisodeRecorder:
         """Open the episode's bag (raises BagError before the episode if it cannot be written);
         ``start_custom``: what is known already (object, intent, seed), kept for ``bag_reindex``."""
         bags.check_writable(Path(path).parent)
+        missing = self.wait_matched()
+        if missing:  # go on: the episode matters more than its bag's first messages
+            self.node.get_logger().warning(
+                f"recording: {', '.join(missing)} not yet matched with every publisher after 10 s; "
+                "the bag may miss their first messages")
         with self.lock:
             self.writer = bags.EpisodeBagWriter(path, self.topics, self.store, transient_local=_LATCHED_TOPICS,
                                                 start_custom=start_custom)
             self._episode_start = None
             self._pending = []
             self.error = ""
+            self.done_stamp = self.last_state_stamp = None
             if self._static is not None:
                 self.writer.write(TF_STATIC, max(self.clock_ns, 0), self._static)
 
-    def wait_quiet(self, expect_done_status: bool = True, quiet_s: float = 0.3, timeout_s: float = 5.0) -> None:
-        """Wait until nothing new arrived for ``quiet_s`` (the episode's last messages are in)."""
-        import time
+    def final_state_written(self) -> bool:
+        """The bag holds the episode's done /episode_status and the /joint_states of the same stamp."""
+        with self.lock:
+            return (self.writer is None or self.error != "" or
+                    (self.done_stamp is not None and self.last_state_stamp is not None
+                     and self.last_state_stamp >= self.done_stamp))
 
+    def wait_quiet(self, expect_done_status: bool = True, quiet_s: float = 0.3, timeout_s: float = 5.0) -> None:
+        """Wait until the episode's last messages are in: with ``expect_done_status`` (an episode
+        that ran to its end) until its final state is written (``final_state_written``: a condition,
+        not a pause, so a starved process does not close the bag early), then in any case until
+        nothing new arrived for ``quiet_s`` (the commands answering the last state). At most
+        ``timeout_s`` in all."""
         deadline = time.monotonic() + timeout_s
+        while expect_done_status and not self.final_state_written() and time.monotonic() < deadline:
+            time.sleep(0.01)
         last = None
         stable_since = time.monotonic()
         while time.monotonic() < deadline:
