@@ -144,7 +144,8 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--respawn-delay", type=float, default=1.0,
                         help="seconds before a dead node is restarted (negative: never)")
     parser.add_argument("-p", "--param", action="append", default=[], metavar="NAME:=VALUE",
-                        help="extra parameter for every node (NODE:NAME:=VALUE for one node; the params file's node sections win over plain NAME:=VALUE)")
+                        help="extra parameter for every node (NODE:NAME:=VALUE for one node); it wins over the params file, "
+                             "node sections included (-p mode:=realtime overrides the file's sim: mode: lockstep)")
     parser.add_argument("--serve", choices=INTENTS, default=None, metavar="INTENT",
                         help="also start the grasp policy serving /grasp with this default intent (use, handoff)")
     parser.add_argument("--viewer", action="store_true",

@@ -91,6 +91,11 @@ class PolicyRunner:
         if self.policy is not None:
             self.policy.reset()
 
+    def set_intent(self, intent: str) -> None:
+        """Condition the running episode on another intent; the recurrent state (or the script's
+        phase) is kept: the episode goes on, only what the policy is asked for changes."""
+        self._inputs.intent_index[0] = INTENTS.index(intent)
+
     def observe(self, joint_names, positions, velocities, object_poses, episode_step: int) -> np.ndarray:
         """Observation (obs_dim,) float32 from decoded messages.
 

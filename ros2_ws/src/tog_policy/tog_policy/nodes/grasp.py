@@ -84,7 +84,9 @@ def parse_args(argv: list[str] | None):
                              "first episode (DDS discovery on localhost took up to 3.2 s here: make "
                              "bench-discovery); it returns as soon as one arrives; 0 = do not wait")
     parser.add_argument("--allow-intent-switch", action="store_true",
-                        help="apply a new /intention mid-episode (untrained behaviour)")
+                        help="apply a new /intention mid-episode (untrained behaviour): the policy's input "
+                             "changes, its memory is kept; the sim still judges the episode by the intent "
+                             "it was reset with")
     parser.add_argument("--record", default=None, metavar="DIR", help="record each episode as an MCAP bag in DIR")
     parser.add_argument("--record-dir", default="bags", help="where Grasp goals with record=true write bags")
     parser.add_argument("--serve", action="store_true",

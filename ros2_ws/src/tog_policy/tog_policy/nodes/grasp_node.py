@@ -49,6 +49,10 @@ from tog_sim.topics import (
 IN_FORCE_FRAME = "tog_policy_in_force"
 """frame_id of the /intention messages this node publishes (the intent in force), so it can
 tell them from the commands of others."""
+GRAPH_WAIT_S = 30.0
+"""How long the node waits for the graph: its latched /tog/graph_config, the /sim/reset service and
+its answer. DDS discovery has no "done" signal; under load it is slow (a grasp CLI of the test
+suite got no /tog/graph_config within 10 s on the 2-core machine at load average 6)."""
 HOLD_STEPS_ON_CANCEL = 5
 """Control steps of hold commands after a cancel, before commanding stops."""
 WATCHDOG_PERIODS = 5
@@ -205,8 +209,11 @@ class GraspNode(Node):
             self._apply_intent_now()
 
     def _apply_intent_now(self) -> None:
+        """--allow-intent-switch: the policy is conditioned on the new intent from the next step, its
+        recurrent state kept (a reset mid-episode would forget the grasp under way). The sim's
+        status and success keep judging the episode by the intent it was reset with."""
         self.intent = self.goal_intent or self.topic_intent or self.args.intention
-        self.runner.new_episode(self._episode or 0, self._object, self.intent)
+        self.runner.set_intent(self.intent)
         self.publish_intent()
 
     def intent_in_force(self) -> str:
@@ -243,7 +250,7 @@ class GraspNode(Node):
                 self._interrupted = why
                 self._done.set()
 
-    def check_graph(self, timeout_s: float = 10.0) -> None:
+    def check_graph(self, timeout_s: float = GRAPH_WAIT_S) -> None:
         """Refuse a graph whose configuration differs from the checkpoint's fingerprint."""
         deadline = time.monotonic() + timeout_s
         need = {"sim"} | ({"synergy_decoder"} if self.decoder is not None else set())
@@ -421,7 +428,7 @@ class GraspNode(Node):
         if self._stopping.is_set() or not self.context.ok():
             raise ExternalShutdownException()
 
-    def reset_sim(self, object_name: str, intent: str, seed: int, timeout_s: float = 10.0):
+    def reset_sim(self, object_name: str, intent: str, seed: int, timeout_s: float = GRAPH_WAIT_S):
         if not self.reset_client.wait_for_service(timeout_sec=timeout_s):
             raise SetupError("no /sim/reset service: start the graph first (ros2 run tog_bringup bringup)")
         future = self.reset_client.call_async(ResetEpisode.Request(
@@ -448,8 +455,7 @@ class GraspNode(Node):
         if record and self.recorder is None:
             from tog_policy.nodes.recorder import EpisodeRecorder
 
-            self.recorder = EpisodeRecorder(self)
-            time.sleep(0.5)  # let the new raw subscriptions match the graph's publishers
+            self.recorder = EpisodeRecorder(self)  # start() waits for its subscriptions to match
         self.intent = self.intent_in_force()
         self._current_object = object_name
         with self.lock:
@@ -529,7 +535,7 @@ class GraspNode(Node):
                                    bool(final.lifted), final.lift_height_m, final.distance_to_target_m,
                                    final.distance_to_other_target_m, int(final.step))
         if bag is not None:
-            result.bag_path = self.close_bag(result)
+            result.bag_path = self.close_bag(result, ran_to_end=final is not None and result.message == "")
         return result
 
     # ---------------------------------------------------------------- Grasp action
@@ -589,12 +595,13 @@ class GraspNode(Node):
         while self.context.ok() and not self._stopping.wait(0.1):
             pass
 
-    def close_bag(self, result: EpisodeResult) -> str:
-        """Close the episode's bag once its last messages are in; returns the bag directory."""
+    def close_bag(self, result: EpisodeResult, ran_to_end: bool = True) -> str:
+        """Close the episode's bag once its last messages are in (``ran_to_end``: the sim's done
+        state among them); returns the bag directory."""
         from tog_sim import __version__
         from tog_sim.bags import episode_metadata
 
-        self.recorder.wait_quiet()
+        self.recorder.wait_quiet(expect_done_status=ran_to_end)
         custom = episode_metadata(
             object=result.object, intent=result.intent, seed=result.seed, success=result.success,
             lift_height_m=result.lift_height_m, distance_to_intent_target_m=result.distance_to_intent_target_m,
