@@ -3,11 +3,14 @@
     python benchmarks/bench_lockstep.py                         # 20 episodes per mode (make bench-lockstep)
     python benchmarks/bench_lockstep.py --episodes 2 --warmup 1 # a quick look
     python benchmarks/bench_lockstep.py --executors single,events,multi   # executors compared in one run
+    python benchmarks/bench_lockstep.py --variants "=;-p use_sim_time:=false"  # bringup arguments compared
 
 For each mode (``processes``: sim, osc, decoder one process each; ``composed``: the three in
-one process) and each executor named, starts the graph (``ros2 run tog_bringup bringup``,
-lockstep, fresh ROS_DOMAIN_ID) and one ``grasp`` run of ``--warmup`` + ``--episodes`` episodes
-of the shipped policy (no recording), and measures the ``--episodes`` after the warm-up:
+one process), each executor named and each variant (extra bringup arguments), starts the graph
+(``ros2 run tog_bringup bringup``, lockstep, fresh ROS_DOMAIN_ID) and one ``grasp`` run of
+``--warmup`` + ``--episodes`` episodes of the shipped policy (no recording; the policy on
+``--grasp-executor``, default the grasp CLI's own), and measures the ``--episodes`` after the
+warm-up:
 
 - ``control_steps_per_s``: control steps per wall second (the sim's ``/sim/stats`` steps);
 - ``real_time_factor``: simulated seconds per wall second (steps x control period / wall);
@@ -21,8 +24,9 @@ of the shipped policy (no recording), and measures the ``--episodes`` after the 
 - ``cpu_ms_per_step``: CPU time (user + system) of each process per control step.
 
 Prints one line per run, then as its last line one JSON object ``{"processes": {...},
-"composed": {...}}`` for the first executor named (the default's), with ``by_executor`` added
-when several were compared.
+"composed": {...}}`` for the first executor named (the default's) and the first variant, with
+``by_executor`` (first variant) and ``by_variant`` (first executor) added when several were
+compared.
 """
 
 from __future__ import annotations
@@ -136,7 +140,8 @@ def _results(path: Path) -> list[dict]:
 
 
 def measure(composed: bool, executor: str, episodes: int, warmup: int, timeout_s: float,
-            domain_id: int | None = None) -> dict:
+            domain_id: int | None = None, grasp_executor: str | None = None,
+            bringup_args: tuple[str, ...] = ()) -> dict:
     """One graph, one grasp run; figures of the episodes after the warm-up."""
     import rclpy
 
@@ -148,7 +153,8 @@ def measure(composed: bool, executor: str, episodes: int, warmup: int, timeout_s
     period_ns = round(1e9 / EnvConfig().control_hz)
     work = Path(tempfile.mkdtemp(prefix="tog_bench_lockstep_"))
     log_path, results = work / "bringup.log", work / "results.jsonl"
-    cmd = ["ros2", "run", "tog_bringup", "bringup", "--executor", executor] + (["--composed"] if composed else [])
+    cmd = (["ros2", "run", "tog_bringup", "bringup", "--executor", executor] + (["--composed"] if composed else [])
+           + list(bringup_args))
     rclpy.init()
     probe = grasp = None
     with open(log_path, "w") as log:
@@ -158,7 +164,8 @@ def measure(composed: bool, executor: str, episodes: int, warmup: int, timeout_s
         stats()  # the graph is up
         grasp = subprocess.Popen(["ros2", "run", "tog_policy", "grasp", "--intention", "use", "--object", "hammer",
                                   "--episodes", str(warmup + episodes), "--results", str(results),
-                                  "--intention-wait", "0", "--executor", executor],
+                                  "--intention-wait", "0"]
+                                 + (["--executor", grasp_executor] if grasp_executor else []),
                                  env=env, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, start_new_session=True)
         deadline = time.monotonic() + timeout_s
         while len(_results(results)) < warmup and grasp.poll() is None and time.monotonic() < deadline:
@@ -194,7 +201,8 @@ def measure(composed: bool, executor: str, episodes: int, warmup: int, timeout_s
     steps = last["steps"] - first["steps"]
     measured = _results(results)[warmup:warmup + episodes]
     return {
-        "executor": executor, "episodes": len(measured),
+        "executor": executor, "grasp_executor": grasp_executor or "default", "bringup_args": list(bringup_args),
+        "episodes": len(measured),
         "success_rate": sum(r["success"] for r in measured) / max(len(measured), 1),
         "wall_s": round(wall, 3), "control_steps": steps,
         "control_steps_per_s": steps / wall, "real_time_factor": steps * period_ns * 1e-9 / wall,
@@ -211,6 +219,11 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--warmup", type=int, default=1, help="episodes before the measurement (>= 1)")
     parser.add_argument("--executors", default=None,
                         help="comma-separated executors to compare (events, single, multi); default: the default one")
+    parser.add_argument("--grasp-executor", default=None, choices=("events", "single", "multi"),
+                        help="the policy's executor (grasp --executor); default: the grasp CLI's own default")
+    parser.add_argument("--variants", default="",
+                        help="';'-separated sets of extra bringup arguments to compare (an empty set: none), "
+                             "e.g. \"=;-p use_sim_time:=false\" (a leading '=' marks the empty set)")
     parser.add_argument("--modes", default="processes,composed", help="comma-separated: processes, composed")
     parser.add_argument("--timeout", type=float, default=1800.0, help="wall-clock limit per run (s)")
     parser.add_argument("--domain-id", type=int, default=None, help="ROS_DOMAIN_ID (default: a random one in 101..200)")
@@ -225,17 +238,24 @@ def main(argv: list[str] | None = None) -> int:
         parser.error(f"unknown executors {bad}; valid: {', '.join(EXECUTORS)}")
     if bad := [m for m in modes if m not in ("processes", "composed")]:
         parser.error(f"unknown modes {bad}; valid: processes, composed")
-    by_executor: dict[str, dict[str, dict]] = {}
-    for executor in executors:
-        for mode in modes:
-            r = measure(mode == "composed", executor, args.episodes, args.warmup, args.timeout, args.domain_id)
-            by_executor.setdefault(executor, {})[mode] = r
-            hops = ", ".join(f"{h} {v:.2f}" for h, v in r["hop_ms_median"].items() if v is not None)
-            print(f"{mode} ({executor}): {r['control_steps_per_s']:.1f} steps/s, {r['real_time_factor']:.2f}x real "
-                  f"time, success {r['success_rate']:.2f}; hop medians (ms): {hops}", flush=True)
-    out: dict = dict(by_executor[executors[0]])
+    variants = [tuple(v.lstrip("=").split()) for v in args.variants.split(";")] if args.variants else [()]
+    runs: dict[tuple, dict[str, dict]] = {}
+    for variant in variants:
+        for executor in executors:
+            for mode in modes:
+                r = measure(mode == "composed", executor, args.episodes, args.warmup, args.timeout, args.domain_id,
+                            args.grasp_executor, variant)
+                runs.setdefault((executor, variant), {})[mode] = r
+                hops = ", ".join(f"{h} {v:.2f}" for h, v in r["hop_ms_median"].items() if v is not None)
+                cpu = ", ".join(f"{n} {v:.2f}" for n, v in r["cpu_ms_per_step"].items())
+                print(f"{mode} ({executor}{', ' + ' '.join(variant) if variant else ''}): "
+                      f"{r['control_steps_per_s']:.1f} steps/s, {r['real_time_factor']:.2f}x real time, success "
+                      f"{r['success_rate']:.2f}; hop medians (ms): {hops}; CPU ms per step: {cpu}", flush=True)
+    out: dict = dict(runs[(executors[0], variants[0])])
     if len(executors) > 1:
-        out["by_executor"] = by_executor
+        out["by_executor"] = {e: runs[(e, variants[0])] for e in executors}
+    if len(variants) > 1:
+        out["by_variant"] = {" ".join(v): runs[(executors[0], v)] for v in variants}
     print(json.dumps(out))
     return 0
 
