@@ -23,6 +23,9 @@ warm-up:
   ``step`` (/clock to the next /clock);
 - ``cpu_ms_per_step``: CPU time (user + system) of each process per control step.
 
+The hop probe is one more reader on six topics (each publish to it costs the publisher a
+shared-memory send and a wake-up of this process): ``--no-hops`` measures without it.
+
 Prints one line per run, then as its last line one JSON object ``{"processes": {...},
 "composed": {...}}`` for the first executor named (the default's) and the first variant, with
 ``by_executor`` (first variant) and ``by_variant`` (first executor) added when several were
@@ -141,7 +144,7 @@ def _results(path: Path) -> list[dict]:
 
 def measure(composed: bool, executor: str, episodes: int, warmup: int, timeout_s: float,
             domain_id: int | None = None, grasp_executor: str | None = None,
-            bringup_args: tuple[str, ...] = ()) -> dict:
+            bringup_args: tuple[str, ...] = (), hops: bool = True) -> dict:
     """One graph, one grasp run; figures of the episodes after the warm-up."""
     import rclpy
 
@@ -160,7 +163,7 @@ def measure(composed: bool, executor: str, episodes: int, warmup: int, timeout_s
     with open(log_path, "w") as log:
         bringup = subprocess.Popen(cmd, env=env, stdout=log, stderr=subprocess.STDOUT, start_new_session=True)
     try:
-        probe = HopProbe()
+        probe = HopProbe() if hops else None
         stats()  # the graph is up
         grasp = subprocess.Popen(["ros2", "run", "tog_policy", "grasp", "--intention", "use", "--object", "hammer",
                                   "--episodes", str(warmup + episodes), "--results", str(results),
@@ -174,15 +177,17 @@ def measure(composed: bool, executor: str, episodes: int, warmup: int, timeout_s
         if composed:
             pids["composed"] = bringup.pid  # ros2 run execs: bringup is the composed process
         first, t0, cpu0 = stats(), time.monotonic(), {n: cpu_s(p) for n, p in pids.items()}
-        probe.recording = True
+        if probe is not None:
+            probe.recording = True
         while len(_results(results)) < warmup + episodes and grasp.poll() is None and time.monotonic() < deadline:
             time.sleep(0.05)
         last, t1, cpu1 = stats(), time.monotonic(), {n: cpu_s(p) for n, p in pids.items()}
-        probe.recording = False
+        if probe is not None:
+            probe.recording = False
         if len(_results(results)) < warmup + episodes:
             raise RuntimeError(f"only {len(_results(results))} of {warmup + episodes} episodes ended within "
                                f"{timeout_s} s (grasp exit code {grasp.poll()}); bringup log: {log_path}")
-        hops = probe.hops_ms(period_ns)
+        hop_ms = probe.hops_ms(period_ns) if probe is not None else {h: [] for h in HOPS}
     finally:
         if probe is not None:
             probe.close()
@@ -206,8 +211,8 @@ def measure(composed: bool, executor: str, episodes: int, warmup: int, timeout_s
         "success_rate": sum(r["success"] for r in measured) / max(len(measured), 1),
         "wall_s": round(wall, 3), "control_steps": steps,
         "control_steps_per_s": steps / wall, "real_time_factor": steps * period_ns * 1e-9 / wall,
-        "hop_ms_median": {h: statistics.median(v) if v else None for h, v in hops.items()},
-        "hop_samples": {h: len(v) for h, v in hops.items()},
+        "hop_ms_median": {h: statistics.median(v) if v else None for h, v in hop_ms.items()},
+        "hop_samples": {h: len(v) for h, v in hop_ms.items()},
         "command_latency_ms_median": last["latency_ms_median"],
         "cpu_ms_per_step": {n: 1e3 * (cpu1[n] - cpu0[n]) / max(steps, 1) for n in cpu0 if n in cpu1},
     }
@@ -224,6 +229,8 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--variants", default="",
                         help="';'-separated sets of extra bringup arguments to compare (an empty set: none), "
                              "e.g. \"=;-p use_sim_time:=false\" (a leading '=' marks the empty set)")
+    parser.add_argument("--no-hops", action="store_true",
+                        help="no hop probe (one reader less on six topics; hop medians are then null)")
     parser.add_argument("--modes", default="processes,composed", help="comma-separated: processes, composed")
     parser.add_argument("--timeout", type=float, default=1800.0, help="wall-clock limit per run (s)")
     parser.add_argument("--domain-id", type=int, default=None, help="ROS_DOMAIN_ID (default: a random one in 101..200)")
@@ -244,7 +251,7 @@ def main(argv: list[str] | None = None) -> int:
         for executor in executors:
             for mode in modes:
                 r = measure(mode == "composed", executor, args.episodes, args.warmup, args.timeout, args.domain_id,
-                            args.grasp_executor, variant)
+                            args.grasp_executor, variant, hops=not args.no_hops)
                 runs.setdefault((executor, variant), {})[mode] = r
                 hops = ", ".join(f"{h} {v:.2f}" for h, v in r["hop_ms_median"].items() if v is not None)
                 cpu = ", ".join(f"{n} {v:.2f}" for n, v in r["cpu_ms_per_step"].items())
