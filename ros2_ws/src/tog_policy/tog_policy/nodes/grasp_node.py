@@ -127,6 +127,13 @@ class GraspNode(Node):
         if self.env_config.hand_action_mode != "joint":
             decoder = _load_decoder(self.env_config)
         checkpoint = None if args.scripted else (args.checkpoint or _default_checkpoint())
+        if checkpoint is not None:
+            import torch
+
+            # Batch size 1: one intra-op thread. With torch's default (one per core) each act waited
+            # on a second thread the loaded machine had no core for: 13.5 ms -> 0.71 ms per act of
+            # the shipped policy (2 cores, training running), the actions bit for bit the same.
+            torch.set_num_threads(1)
         try:
             self.runner = PolicyRunner(self.env_config, checkpoint, decoder)
         except (OSError, ValueError) as exc:
