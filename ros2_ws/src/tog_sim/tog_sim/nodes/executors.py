@@ -3,7 +3,7 @@
 Executors by name (``EXECUTORS``):
 
 - ``events``: ``rclpy.experimental.EventsExecutor``, the default (``DEFAULT_EXECUTOR``) of
-  every graph node and of the composed bringup. In the installed rclpy (7.1.6 wheels) its
+  every graph node, the composed bringup and the grasp CLI. In the installed rclpy (7.1.6 wheels) its
   ``spin()`` is broken: a steady-clock timer never fires, a ROS-time timer fires once, and
   neither SIGINT, SIGTERM, ``executor.shutdown()`` nor ``rclpy.shutdown()`` from another
   thread ends it (the last two hang). Its ``spin_once()`` works (timers, subscriptions,
@@ -39,7 +39,8 @@ EXECUTOR_ENV = "TOG_EXECUTOR"
 bringup started with it (``TOG_EXECUTOR=events pytest tests/test_graph.py`` runs the graph tests
 on another executor); an explicit ``-p executor:=`` or ``--executor`` still wins."""
 DEFAULT_EXECUTOR = os.environ.get(EXECUTOR_ENV) or "events"
-"""Every graph node's default (sim, osc, decoder, foxglove, the composed bringup). The events
+"""Every graph node's default (sim, osc, decoder, foxglove, the composed bringup, the grasp CLI's
+state-answering node; its Grasp action node stays on ``multi``). The events
 executor measured fastest in lockstep (``bench_lockstep.py --executors events,single``, one run,
 loaded 2-core machine: 128.7 vs 96.4 control steps/s with one process per node, 138.8 vs 115.8
 composed). Its steady-clock timers fire in use_sim_time nodes whether sim time runs or stands
