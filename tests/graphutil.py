@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import contextlib
-import os
 import signal
 import threading
 import time
@@ -126,22 +125,20 @@ def bringup_graph(*bringup_args: str, probe_name: str = "tog_test_probe") -> Ite
     on the same domain (os.environ's ROS_DOMAIN_ID and discovery range set for the block, restored
     after). Yields ``{"env", "probe", "bringup"}``. On the way out the probe closes and bringup gets
     SIGINT: it must exit 0 with no traceback (the assertion names its output)."""
+    import pytest
+
     domain = fresh_domain_id()
     env = ros_env(domain)
-    saved = {k: os.environ.get(k) for k in ("ROS_DOMAIN_ID", "ROS_AUTOMATIC_DISCOVERY_RANGE")}
-    os.environ["ROS_DOMAIN_ID"] = str(domain)
-    os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
+    environ = pytest.MonkeyPatch()  # restored on the way out
+    environ.setenv("ROS_DOMAIN_ID", str(domain))
+    environ.setenv("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
     bringup = Process(["ros2", "run", "tog_bringup", "bringup", *bringup_args], env=env)
     probe = None
     try:
         probe = Probe(probe_name)
         yield {"env": env, "probe": probe, "bringup": bringup}
     finally:
-        for key, value in saved.items():
-            if value is None:
-                os.environ.pop(key, None)
-            else:
-                os.environ[key] = value
+        environ.undo()
         if probe is not None:
             probe.close()
         code = bringup.stop(signal.SIGINT, timeout_s=15)
