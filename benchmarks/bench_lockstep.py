@@ -38,6 +38,7 @@ import argparse
 import json
 import os
 import random
+import shutil
 import signal
 import statistics
 import struct
@@ -205,6 +206,7 @@ def measure(composed: bool, executor: str, episodes: int, warmup: int, timeout_s
     wall = t1 - t0
     steps = last["steps"] - first["steps"]
     measured = _results(results)[warmup:warmup + episodes]
+    shutil.rmtree(work, ignore_errors=True)  # kept only when the run failed (the error names its log)
     return {
         "executor": executor, "grasp_executor": grasp_executor or "default", "bringup_args": list(bringup_args),
         "episodes": len(measured),

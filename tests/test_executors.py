@@ -77,14 +77,15 @@ def test_node_refuses_an_unknown_executor_parameter():
 
 
 def test_the_default_executor_comes_from_tog_executor_and_a_bad_one_is_refused():
-    """events is the default unless TOG_EXECUTOR names another; that name is validated like the
-    ``executor`` parameter (exit 1, one line, no traceback)."""
+    """single is the graph nodes' default and events the grasp CLI's, unless TOG_EXECUTOR names
+    another; that name is validated like the ``executor`` parameter (exit 1, one line, no traceback)."""
     import os
     import subprocess
 
-    from tog_sim.nodes.executors import DEFAULT_EXECUTOR, EXECUTOR_ENV
+    from tog_sim.nodes.executors import DEFAULT_EXECUTOR, EXECUTOR_ENV, GRASP_DEFAULT_EXECUTOR
 
-    assert DEFAULT_EXECUTOR == os.environ.get(EXECUTOR_ENV, "events")
+    assert DEFAULT_EXECUTOR == os.environ.get(EXECUTOR_ENV, "single")
+    assert GRASP_DEFAULT_EXECUTOR == os.environ.get(EXECUTOR_ENV, "events")
     env = ros_env(fresh_domain_id(), TOG_EXECUTOR="eventz")
     run = subprocess.run(["ros2", "run", "tog_sim", "osc"], capture_output=True, text=True, timeout=60, env=env)
     assert run.returncode == 1, run.stdout + run.stderr

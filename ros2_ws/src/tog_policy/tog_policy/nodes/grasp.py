@@ -97,7 +97,7 @@ def parse_args(argv: list[str] | None):
                         help="open the hand when a goal is canceled (default: keep the grasp)")
     parser.add_argument("--executor", choices=("events", "single", "multi"), default=None,
                         help="executor of the node answering states (default events, or $TOG_EXECUTOR: "
-                             "tog_sim.nodes.executors.DEFAULT_EXECUTOR; the Grasp action's node always runs on a "
+                             "tog_sim.nodes.executors.GRASP_DEFAULT_EXECUTOR; the Grasp action's node always runs on a "
                              "multi-threaded one: its execute callback blocks for an episode)")
     args, ros_args = parser.parse_known_args(argv)
     if not 1 <= args.episodes <= MAX_EPISODES:
@@ -186,7 +186,7 @@ def main(argv: list[str] | None = None) -> int:
         from rclpy.executors import ExternalShutdownException
 
         from tog_policy.nodes.grasp_node import GraspNode, SetupError
-        from tog_sim.nodes.executors import DEFAULT_EXECUTOR, SpinThread, make_executor
+        from tog_sim.nodes.executors import GRASP_DEFAULT_EXECUTOR, SpinThread, make_executor
     except ImportError as exc:
         _quiet_if_interrupted(exc)
     if _SIGINT_WHILE_LOADING:  # a library's import swallowed the exit (a broad except): honour the Ctrl-C now
@@ -208,7 +208,7 @@ def main(argv: list[str] | None = None) -> int:
         # MultiThreadedExecutor busy-spins on this node's traffic (measured: 90% CPU, episodes 10x
         # slower). Blocking work (episodes, Grasp goals) runs on other threads and waits on
         # events the callbacks set.
-        executor = make_executor(args.executor or DEFAULT_EXECUTOR)
+        executor = make_executor(args.executor or GRASP_DEFAULT_EXECUTOR)
         executor.add_node(node)
         action_executor = make_executor("multi", num_threads=2)  # a goal's execute blocks: cancels need a thread
         action_executor.add_node(node.action_node)

@@ -2,15 +2,16 @@
 
 Executors by name (``EXECUTORS``):
 
-- ``events``: ``rclpy.experimental.EventsExecutor``, the default (``DEFAULT_EXECUTOR``) of
-  every graph node, the composed bringup and the grasp CLI. In the installed rclpy (7.1.6 wheels) its
+- ``events``: ``rclpy.experimental.EventsExecutor``, the grasp CLI's default
+  (``GRASP_DEFAULT_EXECUTOR``; opt-in for the graph nodes, see ``DEFAULT_EXECUTOR``). In the installed rclpy (7.1.6 wheels) its
   ``spin()`` is broken: a steady-clock timer never fires, a ROS-time timer fires once, and
   neither SIGINT, SIGTERM, ``executor.shutdown()`` nor ``rclpy.shutdown()`` from another
   thread ends it (the last two hang). Its ``spin_once()`` works (timers, subscriptions,
   services, signals, publishing from other threads), so this module drives it with a
   ``spin_once`` loop and never calls its ``spin()``. It refuses nodes with guard conditions
   (``RuntimeError: Guard conditions not supported``).
-- ``single``: ``rclpy.executors.SingleThreadedExecutor`` (rebuilds its wait set on every spin);
+- ``single``: ``rclpy.executors.SingleThreadedExecutor`` (rebuilds its wait set on every spin), the
+  graph nodes' default;
 - ``multi``: ``MultiThreadedExecutor(num_threads)``; rclpy's version busy-spins on a node's
   traffic (issue 19), kept for nodes whose callbacks block (the Grasp action's execute).
 
@@ -38,20 +39,22 @@ EXECUTOR_ENV = "TOG_EXECUTOR"
 """Environment variable that overrides ``DEFAULT_EXECUTOR`` for every node and the composed
 bringup started with it (``TOG_EXECUTOR=events pytest tests/test_graph.py`` runs the graph tests
 on another executor); an explicit ``-p executor:=`` or ``--executor`` still wins."""
-DEFAULT_EXECUTOR = os.environ.get(EXECUTOR_ENV) or "events"
-"""Every graph node's default (sim, osc, decoder, foxglove, the composed bringup, the grasp CLI's
-state-answering node; its Grasp action node stays on ``multi``). The events
-executor measured fastest in lockstep (``bench_lockstep.py --executors events,single``, one run,
-loaded 2-core machine: 128.7 vs 96.4 control steps/s with one process per node, 138.8 vs 115.8
-composed). Its steady-clock timers fire in use_sim_time nodes whether sim time runs or stands
-still (a use_sim_time node on a spin_once loop, /clock flooding in at ~400 Hz from another
-process with pauses of 2 s: both 0.1 s and 0.125 s steady timers kept their rates throughout),
-and tests/test_graph.py runs on it (``TOG_EXECUTOR=events``, loaded machine: 22 of 24 passed;
-the shipped-policy parity test hit pytest's 300 s limit for its six episodes and passed alone in
-132 s, and one Ctrl-C of the back-to-back CLI test landed in the grasp script's imports, before
-its own handler: neither is the graph's executor). An earlier report that the OSC's and the
-decoder's fallbacks never came on it did not reproduce (tests/test_graph.py -k bad_commands: 2
-passed on it)."""
+DEFAULT_EXECUTOR = os.environ.get(EXECUTOR_ENV) or "single"
+"""The graph nodes' default (sim, osc, decoder, foxglove, the composed bringup). ``events``
+measured fastest in lockstep (``bench_lockstep.py --executors events,single``, one run, loaded
+2-core machine: 78.0 vs 41.7 control steps/s with one process per node; realtime missed periods
+7.3% vs 46.7%), but with the graph nodes on it a sim restart hung the graph: after the sim was
+killed and respawned, the new sim's episode never advanced (no end of episode within 120 s;
+the next two tests waited 90 s for an episode in vain; tests/test_graph.py, 2026-12-18, loaded
+machine, 3 failed of 24, where the same file on ``single`` passes; session 7 saw the same
+restart failure). Until that is understood, events stays opt-in for the graph nodes
+(``-p executor:=events``, ``bringup --executor events``, ``TOG_EXECUTOR=events``). Its steady
+timers do fire in use_sim_time nodes (a use_sim_time node on a spin_once loop with /clock at
+~400 Hz and 2 s pauses kept 0.1 s and 0.125 s steady timers at rate)."""
+GRASP_DEFAULT_EXECUTOR = os.environ.get(EXECUTOR_ENV) or "events"
+"""The grasp CLI's state-answering node (its Grasp action node stays on ``multi``): events, 3.17 /
+3.40 CPU ms per step against 5.44 / 4.39 on single (back-to-back bench_lockstep runs); it heard
+the restarted sim and commanded again in the restart test above."""
 EVENTS_POLL_S = 0.1
 """The events executor's ``spin_once`` timeout (s): how soon a stop request is noticed."""
 EXECUTOR_PARAMETER = "executor"
