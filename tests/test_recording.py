@@ -271,14 +271,16 @@ def test_sigkilled_recording_is_recovered_by_bag_reindex_to_within_a_second(grap
     # probe's scheduling delays on a loaded 2-core machine (1.71 s seen at load average 6)
     assert lost_s <= 2.5, f"the bag ends {lost_s:.2f} s before the kill (flushed each second)"
     states = {stamp_to_ns(m.header.stamp) for _, m in mc.messages["/joint_states"]}
-    assert len(states) == len(steps)
+    # every recovered status has its state; the kill may fall between a state and its status (the
+    # sim publishes the state first), so the states may run one step ahead (seen in CI: 65 vs 64)
+    assert len(steps) <= len(states) <= len(steps) + 1, (len(states), len(steps))
     summary = subprocess.run(["ros2", "run", "tog_sim", "bag_summary", str(tmp_path), "--json"],
                              capture_output=True, text=True, env=graph["env"], timeout=120)
     assert json.loads(summary.stdout.strip().splitlines()[-1])[0]["complete"], summary.stderr
     replay = subprocess.run(["ros2", "run", "tog_sim", "replay", str(bag)], capture_output=True, text=True,
                             env=graph["env"], timeout=120)
     out = json.loads(replay.stdout.strip().splitlines()[-1])
-    assert out["states_compared"] == len(steps) and out["max_joint_deviation_rad"] == 0.0, replay.stdout
+    assert out["states_compared"] == len(states) and out["max_joint_deviation_rad"] == 0.0, replay.stdout
     again = subprocess.run(["ros2", "run", "tog_sim", "bag_reindex", str(bag)], capture_output=True, text=True,
                            timeout=60, env=graph["env"])
     assert again.returncode == 1 and "nothing to reindex" in again.stderr
