@@ -113,21 +113,13 @@ class Process:
 
     def wait_for_line(self, text: str, timeout_s: float = 20.0) -> str:
         """Wait until a line containing ``text`` is printed; fail with the output so far."""
-        def found() -> bool:
-            if self.proc.poll() is not None and not any(text in ln for ln in self.lines):
-                self._reader.join(1.0)
-                raise AssertionError(f"{self.argv[0]} exited ({self.proc.returncode}) before printing "
-                                     f"{text!r}:\n{self.output}")
-            return any(text in ln for ln in self.lines)
-        try:
-            wait_until(found, timeout_s, what=f"{text!r} from {' '.join(self.argv)}")
-        except AssertionError as exc:
-            raise AssertionError(f"{exc}\noutput so far:\n{self.output}") from None
+        self.wait_until(lambda: any(text in ln for ln in self.lines), timeout_s,
+                        what=f"{text!r} from {' '.join(self.argv)}")
         return next(ln for ln in self.lines if text in ln)
 
     def wait_until(self, predicate: Callable[[], bool], timeout_s: float, what: str = "condition") -> None:
-        """``wait_until(predicate)`` for something this process should bring about: fails at once,
-        with its output, if the process exits first (instead of waiting out the deadline)."""
+        """``wait_until(predicate)`` for something this process should bring about: fails at once if
+        the process exits first (instead of waiting out the deadline); either failure shows its output."""
         def holds() -> bool:
             if predicate():
                 return True
@@ -138,7 +130,12 @@ class Process:
                 raise AssertionError(f"{' '.join(self.argv)} exited ({self.proc.returncode}) while waiting for "
                                      f"{what}:\n{self.output}")
             return False
-        wait_until(holds, timeout_s, what=what)
+        try:
+            wait_until(holds, timeout_s, what=what)
+        except AssertionError as exc:
+            if self.proc.poll() is not None:
+                raise  # the exit message carries the output already
+            raise AssertionError(f"{exc}\noutput so far:\n{self.output}") from None
 
     def stop(self, sig: int = signal.SIGINT, timeout_s: float = 10.0) -> int:
         """Send ``sig``; SIGKILL the process group after ``timeout_s``. Returns the exit code."""
