@@ -90,6 +90,21 @@ class Probe:
         wait_until(lambda: len(self.got(topic)) >= count, timeout_s, what=f"{count} messages on {topic}")
         return self.got(topic)
 
+    def wait_matched(self, *endpoints, timeout_s: float = 30.0) -> None:
+        """Wait until each of this probe's publishers has matched every subscription the graph
+        knows on its topic, and each subscription every publisher (endpoint discovery, which
+        takes over a second under load): what a fixed "sleep for discovery" only hoped for."""
+        def matched(endpoint) -> bool:
+            if hasattr(endpoint, "get_subscription_count"):  # a publisher
+                known = self.node.count_subscribers(endpoint.topic_name)
+                return known >= 1 and endpoint.get_subscription_count() >= known
+            known = self.node.count_publishers(endpoint.topic_name)
+            return known >= 1 and endpoint.get_publisher_count() >= known
+
+        for endpoint in endpoints:
+            wait_until(lambda: matched(endpoint), timeout_s, lambda: time.sleep(0.02),
+                       f"{endpoint.topic_name} matched by the graph")
+
     def call(self, srv_type, name: str, request, timeout_s: float = 20.0):
         client = self.node.create_client(srv_type, name)
         try:

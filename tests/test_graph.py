@@ -289,7 +289,7 @@ def test_bad_commands_are_refused_and_the_graph_holds(graph):
     twist_pub = probe.node.create_publisher(TwistStamped, "/arm/twist_cmd", RELIABLE)
     latent_pub = probe.node.create_publisher(SynergyCommand, "/hand/synergy_cmd", RELIABLE)
     effort_pub = probe.node.create_publisher(JointState, "/arm/effort_cmd", RELIABLE)
-    time.sleep(1.0)  # discovery
+    probe.wait_matched(twist_pub, latent_pub, effort_pub)
     state = probe.wait_for("/joint_states")[-1]
     bad_twist = TwistStamped()
     bad_twist.header = state.header
@@ -493,7 +493,7 @@ def test_a_second_publishers_bad_commands_on_the_current_stamp_do_not_stop_the_e
 
     saboteur = probe.node.create_subscription(JointState, "/joint_states", sabotage, RELIABLE)
     try:
-        time.sleep(1.0)  # discovery
+        probe.wait_matched(twist_pub, latent_pub, saboteur)  # else the first states go unsabotaged (CI: 112 of 125)
         attacked = summary(grasp(graph, "--intention", "use", "--object", "hammer", "--scripted", "--seed", "21"))
     finally:
         probe.node.destroy_subscription(saboteur)
@@ -612,9 +612,32 @@ def test_an_external_reset_ends_the_running_episode_at_once_and_the_next_succeed
 def test_a_sim_restart_ends_the_running_episode_and_the_next_succeeds(graph):
     """SIGKILL the sim mid-episode: bringup restarts it; the new instance announces itself on
     /tog/graph_config and the policy ends the episode as interrupted within 2 s of that (not
-    after its --timeout), then runs the next episode on the new sim."""
+    after its --timeout), then runs the next episode on the new sim.
+
+    The new sim's clock starts again at zero, below the stamps the OSC still holds from the old
+    one (each episode's final state is never answered). CI of 2026-12-18 hung here once eight
+    such leftovers had piled up: the OSC's stamp join dropped every state of the new sim as the
+    "oldest". Eight states stamped far ahead of any sim time are published first, so the OSC's
+    join is full of higher stamps whatever ran before this test."""
+    from sensor_msgs.msg import JointState
+
+    from tog_sim.nodes.common import RELIABLE
+
     bringup = graph["bringup"]
     probe = graph["probe"]
+    leftovers = probe.node.create_publisher(JointState, "/joint_states", RELIABLE)
+    try:
+        probe.wait_matched(leftovers)
+        far = [10**6 + i for i in range(8)]  # seconds: about 11.6 days of sim time
+        for sec in far:
+            msg = JointState()
+            msg.header.stamp.sec = sec
+            leftovers.publish(msg)
+        wait_until(lambda: sum(m.header.stamp.sec in far for m in probe.got("/joint_states")) == 8, 10.0,
+                   what="the eight far-stamped states delivered (here, so at the OSC too)")
+    finally:
+        probe.node.destroy_publisher(leftovers)
+    probe.clear("/joint_states")
 
     def sim_instances() -> list[str]:
         return [json.loads(m.data)["fields"].get("sim_instance", "") for m in probe.got("/tog/graph_config")

@@ -59,8 +59,11 @@ class StampJoin:
     together share one stamp. ``add(stream, msg)`` files a message under its stamp (a second
     message of the same stream and stamp replaces the first) and returns the stamp;
     ``complete(stamp)`` is ``{stream: msg}`` once every stream has one there, else None. At
-    most ``keep`` stamps are kept, the oldest dropped first (None: all, for reading a bag).
-    Not thread-safe: a node calls it under its own lock.
+    most ``keep`` stamps are kept (None: all, for reading a bag); the stamp least recently
+    filed to goes first. Age is arrival order, not stamp order: a restarted sim starts its
+    clock again at zero, and its states must push out the old sim's leftovers, not be dropped
+    as "older" than them (that wedged a lockstep graph after a sim respawn: the OSC dropped
+    every new state). Not thread-safe: a node calls it under its own lock.
     """
 
     def __init__(self, streams: tuple[str, ...], keep: int | None = 16):
@@ -71,16 +74,20 @@ class StampJoin:
         self.streams = tuple(streams)
         self.keep = keep
         self._by_stamp: dict[int, dict[str, object]] = {}
+        self._latest: dict[str, object] = {}
 
     def add(self, stream: str, msg, stamp: int | None = None) -> int:
         """File ``msg`` (its ``header.stamp``, or ``stamp`` ns) under ``stream``; returns the stamp."""
         if stream not in self.streams:
             raise KeyError(f"unknown stream {stream!r}; this join has {', '.join(self.streams)}")
         stamp = stamp_to_ns(msg.header.stamp) if stamp is None else int(stamp)
-        self._by_stamp.setdefault(stamp, {})[stream] = msg
+        entry = self._by_stamp.pop(stamp, {})  # re-filed last: the dict's order is arrival order
+        entry[stream] = msg
+        self._by_stamp[stamp] = entry
+        self._latest[stream] = msg
         if self.keep is not None:
             while len(self._by_stamp) > self.keep:
-                del self._by_stamp[min(self._by_stamp)]
+                del self._by_stamp[next(iter(self._by_stamp))]
         return stamp
 
     def complete(self, stamp: int) -> dict[str, object] | None:
@@ -103,12 +110,12 @@ class StampJoin:
         return self._by_stamp.get(stamp, {}).get(stream)
 
     def latest(self, stream: str):
-        """The newest message of ``stream`` kept, or None."""
-        stamps = [s for s, entry in self._by_stamp.items() if stream in entry]
-        return self._by_stamp[max(stamps)][stream] if stamps else None
+        """The message of ``stream`` filed last (by arrival, not stamp), or None since ``clear()``."""
+        return self._latest.get(stream)
 
     def clear(self) -> None:
         self._by_stamp.clear()
+        self._latest.clear()
 
     def __len__(self) -> int:
         return len(self._by_stamp)

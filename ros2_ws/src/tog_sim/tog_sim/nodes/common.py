@@ -194,8 +194,8 @@ class DeferredFallbacks:
 
     def defer(self, stamp: int, now: float) -> None:
         self._since.setdefault(stamp, now)
-        while len(self._since) > self.keep:
-            del self._since[min(self._since)]
+        while len(self._since) > self.keep:  # the first deferred goes (a restarted sim's stamps are lower)
+            del self._since[next(iter(self._since))]
 
     def settle(self, stamp: int) -> None:
         """A valid command answered ``stamp``: no fallback for it."""
