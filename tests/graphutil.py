@@ -102,7 +102,7 @@ class Probe:
             return known >= 1 and endpoint.get_publisher_count() >= known
 
         for endpoint in endpoints:
-            wait_until(lambda: matched(endpoint), timeout_s, lambda: time.sleep(0.02),
+            wait_until(lambda endpoint=endpoint: matched(endpoint), timeout_s, lambda: time.sleep(0.02),
                        f"{endpoint.topic_name} matched by the graph")
 
     def call(self, srv_type, name: str, request, timeout_s: float = 20.0):

@@ -1,6 +1,8 @@
 """make experiments end to end on TEST ENV arms: trains, resumes, evaluates, writes docs/results.md."""
 
 import json
+import subprocess
+from pathlib import Path
 
 import torch
 import yaml
@@ -41,6 +43,10 @@ def test_experiments_train_evaluate_and_report(tmp_path, capsys):
     expected_demos = 0 if TOY_ARM.get("demos", {}).get("source", "none") == "none" else TOY_ARM["demos"]["episodes"]
     assert report["demonstrations"] == expected_demos
     assert report["run_env_steps"] >= report["training"]["env_steps"] and report["run_wall_time_s"] > 0
+    head = subprocess.run(["git", "-C", str(Path(experiments.__file__).parent), "rev-parse", "HEAD"],
+                          capture_output=True, text=True, timeout=10, check=True).stdout.strip()
+    [segment] = report["training_segments"]  # one start, no resume: the code that trained it
+    assert segment["commit"] == head and segment["started_at_env_steps"] == 0, segment
     text = (docs / "results.md").read_text()
     assert "synthetic" in text and "| VAE synergy | 83% |" in text
     assert "not run: `make experiments ARMS=\"joint_s0 joint_s1\"`" in text

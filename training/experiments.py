@@ -234,8 +234,10 @@ def publish_arm(name: str, run_dir: Path, docs: Path, demonstrator: dict | None 
 def _budget(run_dir: Path) -> dict[str, Any]:
     """What an arm's training used: ``demonstrations`` (scripted demonstration episodes before
     DAgger; 0 for PPO alone), the env steps and training wall time of the whole run (the last
-    ``metrics.csv`` row), beside the chosen checkpoint's own in ``training``."""
+    ``metrics.csv`` row), beside the chosen checkpoint's own in ``training``, and the code that
+    trained it (``training_segments``: commit per start or resume, from segments.jsonl)."""
     from training.config import load_train_config
+    from training.ppo import read_segments
 
     out: dict[str, Any] = {}
     if (run_dir / "train.yaml").is_file():
@@ -249,6 +251,9 @@ def _budget(run_dir: Path) -> dict[str, Any]:
         if last is not None:
             out["run_env_steps"] = int(float(last["env_steps"]))
             out["run_wall_time_s"] = round(float(last["wall_time_s"]), 1)
+    segments = read_segments(run_dir)
+    if segments:  # the code that trained it, per start or resume
+        out["training_segments"] = segments
     return out
 
 

@@ -60,6 +60,7 @@ from training.ppo import (
     VALIDATION_COLUMNS,
     MetricsLog,
     StageSchedule,
+    record_segment,
     tensorboard_writer,
 )
 from training.seeds import training_seeds, validation_seeds
@@ -456,6 +457,7 @@ class LibraryTrainer:
         elif resume:
             print(f"--resume: no checkpoint in {self.run_dir / 'checkpoints'}; starting fresh", flush=True)
         (self.run_dir / "train.yaml").write_text(yaml.safe_dump(to_dict(cfg), sort_keys=False))
+        record_segment(self.run_dir, self.iteration, self.env_steps)
         log = MetricsLog(self.run_dir / "metrics.csv", keep_until=self.iteration,
                          later_columns=VALIDATION_COLUMNS if cfg.validation_every else ())
         board = tensorboard_writer(self.run_dir / "tensorboard")

@@ -202,6 +202,51 @@ class StageSchedule:
 # ---------------------------------------------------------------------------------------------
 # Trainer
 # ---------------------------------------------------------------------------------------------
+SEGMENTS_FILE = "segments.jsonl"
+"""One JSON line per start or resume of a run: where it began and the code that trained it."""
+CODE_COMMIT_ENV = "TOG_CODE_COMMIT"
+"""The commit of a code snapshot without .git (``git archive`` of a commit, as a long run's frozen copy)."""
+
+
+def code_commit() -> dict[str, Any]:
+    """``{"commit", "dirty"}`` of the code this trainer runs: git's HEAD of the checkout holding
+    this file (dirty: uncommitted changes under it), else $TOG_CODE_COMMIT (a frozen snapshot of
+    that commit), else commit "unknown"."""
+    import subprocess
+
+    here = Path(__file__).resolve().parent
+    try:
+        head = subprocess.run(["git", "-C", str(here), "rev-parse", "HEAD"], capture_output=True, text=True,
+                              timeout=10, check=True).stdout.strip()
+        status = subprocess.run(["git", "-C", str(here), "status", "--porcelain", "--untracked-files=no"],
+                                capture_output=True, text=True, timeout=10, check=True).stdout
+        return {"commit": head, "dirty": bool(status.strip())}
+    except (OSError, subprocess.SubprocessError):
+        pass
+    return {"commit": os.environ.get(CODE_COMMIT_ENV) or "unknown", "dirty": False}
+
+
+def record_segment(run_dir: Path, iteration: int, env_steps: int) -> None:
+    """Append this start (or resume) of a run to ``run_dir/segments.jsonl``."""
+    line = {"started_at_iteration": iteration, "started_at_env_steps": env_steps,
+            "started": time.strftime("%Y-%m-%dT%H:%M:%S%z"), **code_commit()}
+    with (run_dir / SEGMENTS_FILE).open("a") as f:
+        f.write(json.dumps(line) + "\n")
+
+
+def read_segments(run_dir: Path) -> list[dict[str, Any]]:
+    """The run's segments (see ``record_segment``); unreadable lines are skipped, not fatal."""
+    path = Path(run_dir) / SEGMENTS_FILE
+    out = []
+    if path.is_file():
+        for ln in path.read_text().splitlines():
+            try:
+                out.append(json.loads(ln))
+            except json.JSONDecodeError:
+                continue
+    return out
+
+
 class Trainer:
     """Builds env, net and optimizer from a TrainConfig; runs iterations; saves and resumes exactly."""
 
@@ -781,6 +826,7 @@ class Trainer:
         elif resume:
             print(f"--resume: no checkpoint in {self.run_dir / 'checkpoints'}; starting fresh", flush=True)
         (self.run_dir / "train.yaml").write_text(yaml.safe_dump(to_dict(cfg), sort_keys=False))
+        record_segment(self.run_dir, self.iteration, self.env_steps)
         if self.pretraining is not None:
             t0 = time.perf_counter()
             stats = self.pretraining()
