@@ -175,10 +175,15 @@ def test_action_success_reject_cancel_and_bad_goal(graph, server):
     bad = client.send(Grasp.Goal(object_name="anvil", intention=0))
     assert not bad.success and "valid objects: hammer, flashlight, light_bulb" in bad.message
 
+    from tog_msgs.msg import EpisodeStatus
+
+    probe.subscribe(EpisodeStatus, "/episode_status")
+    before = max((m.episode_id for m in probe.got("/episode_status")), default=-1)
     results: dict = {}
     first = threading.Thread(target=lambda: results.setdefault("first", client.grasp("hammer", "use")))
     first.start()
-    time.sleep(1.0)
+    wait_until(lambda: any(m.episode_id > before for m in probe.got("/episode_status")), 60.0,
+               what="the first goal's episode under way")
     second = GraspClient(node=probe.node)
     with pytest.raises(GraspRejected):
         second.grasp("flashlight", "use")
@@ -203,8 +208,7 @@ def test_sigkilled_recorder_leaves_finished_bags_intact(graph, tmp_path):
     from tog_sim import bags
 
     probe = graph["probe"]
-    probe.subscribe(EpisodeStatus, "/episode_status")
-    time.sleep(0.5)
+    probe.wait_matched(probe.subscribe(EpisodeStatus, "/episode_status"))
     run = Process(["ros2", "run", "tog_policy", "grasp", "--intention", "use", "--object", "flashlight",
                    "--scripted", "--episodes", "3", "--seed", "3", "--record", str(tmp_path)], env=graph["env"])
     with run:
@@ -240,13 +244,13 @@ def test_sigkilled_recording_is_recovered_by_bag_reindex_to_within_a_second(grap
     listener = probe.node.create_subscription(
         EpisodeStatus, "/episode_status", lambda m: heard.append((time.monotonic(), m.episode_id, m.step)), RELIABLE)
     before = max((e for _, e, _ in heard), default=-1)
-    time.sleep(0.5)
+    probe.wait_matched(listener)
     run = Process(["ros2", "run", "tog_policy", "grasp", "--intention", "use", "--object", "hammer", "--scripted",
                    "--seed", "8", "--record", str(tmp_path), "--timeout", "300"], env=graph["env"])
     try:
         with run:
             run.wait_until(lambda: any(e > before and s >= 70 for _, e, s in heard), 120.0, what="the episode at step 70")
-            time.sleep(0.3)
+            time.sleep(0.3)  # not a wait for anything: the kill lands between chunk flushes
             killed_at = time.monotonic()
             os.killpg(run.proc.pid, signal.SIGKILL)
             run.proc.wait(10)

@@ -60,7 +60,9 @@ from training.ppo import (
     VALIDATION_COLUMNS,
     MetricsLog,
     StageSchedule,
+    periodic_checkpoints,
     record_segment,
+    save_periodic_checkpoint,
     tensorboard_writer,
 )
 from training.seeds import training_seeds, validation_seeds
@@ -372,8 +374,7 @@ class LibraryTrainer:
     # --- checkpoints --------------------------------------------------------------------------
     def checkpoint_dirs(self) -> list[Path]:
         """Complete checkpoints of this run, oldest first."""
-        root = self.run_dir / "checkpoints"
-        return sorted(p for p in root.glob("iter_*") if (p / "trainer.json").is_file()) if root.is_dir() else []
+        return periodic_checkpoints(self.run_dir, "trainer.json")
 
     def save(self, path: Path) -> Path:
         """Weights (with rl_games' normalizers), optimizers, the rollout state and the env, atomically."""
@@ -490,9 +491,7 @@ class LibraryTrainer:
         return rows
 
     def _checkpoint(self) -> None:
-        self.save(self.run_dir / "checkpoints" / f"iter_{self.iteration:06d}")
-        for old in self.checkpoint_dirs()[:-self.config.keep_checkpoints]:
-            shutil.rmtree(old)
+        save_periodic_checkpoint(self.save, self.run_dir, self.iteration, self.config.keep_checkpoints, "trainer.json")
 
 
 def main(argv: list[str] | None = None) -> None:

@@ -806,11 +806,7 @@ class Trainer:
     # --- the loop -----------------------------------------------------------------------------
     def checkpoint_dirs(self) -> list[Path]:
         """Complete periodic checkpoints of this run, oldest first."""
-        root = self.run_dir / "checkpoints"
-        if not root.is_dir():
-            return []
-        return sorted(p for p in root.iterdir() if p.name.startswith("iter_")
-                      and (p / "training_state" / "trainer.json").is_file())
+        return periodic_checkpoints(self.run_dir, "training_state/trainer.json")
 
     def train(self, resume: bool = False, max_iterations: int | None = None) -> list[dict[str, float]]:
         """Run until total_env_steps / max_wall_time_s / max_iterations; log CSV, checkpoint; returns rows."""
@@ -877,9 +873,25 @@ class Trainer:
         return rows
 
     def _periodic_checkpoint(self) -> None:
-        self.save(self.run_dir / "checkpoints" / f"iter_{self.iteration:06d}")
-        for old in self.checkpoint_dirs()[:-self.config.keep_checkpoints]:
-            shutil.rmtree(old)
+        save_periodic_checkpoint(self.save, self.run_dir, self.iteration, self.config.keep_checkpoints,
+                                 "training_state/trainer.json")
+
+
+def periodic_checkpoints(run_dir: Path, marker: str) -> list[Path]:
+    """``run_dir/checkpoints/iter_*`` holding ``marker`` (the file a checkpoint writes last, so one
+    cut short by a kill does not count), oldest first; the trainers' and the library run's layout."""
+    root = Path(run_dir) / "checkpoints"
+    if not root.is_dir():
+        return []
+    return sorted(p for p in root.iterdir() if p.name.startswith("iter_") and (p / marker).is_file())
+
+
+def save_periodic_checkpoint(save: Callable[[Path], Any], run_dir: Path, iteration: int, keep: int,
+                             marker: str) -> None:
+    """``save(run_dir/checkpoints/iter_NNNNNN)``, then remove all but the newest ``keep`` complete ones."""
+    save(Path(run_dir) / "checkpoints" / f"iter_{iteration:06d}")
+    for old in periodic_checkpoints(run_dir, marker)[:-keep]:
+        shutil.rmtree(old)
 
 
 def tensorboard_writer(path: Path):
