@@ -22,6 +22,12 @@ from rosutil import Process, ros_available, wait_until
 pytestmark = pytest.mark.skipif(not ros_available(), reason="needs the sourced workspace (make test)")
 
 EPISODE_STEPS = 125  # EnvConfig defaults: 5 s at 25 Hz
+NOTICE_BOUND_S = 10.0
+"""How soon an interruption (an external reset, a restarted sim) must end the policy's episode: far
+below the --timeout (120 s) it would wait without noticing. Noticing is one message (a status of
+another episode, the new sim's latched /tog/graph_config) delivered to two processes: 0.2-1 s on
+a quiet machine, 2.3 s seen at load average 6 (a fresh-clone CI beside a training run), so the
+bound is not a latency figure (those are bench_graph's)."""
 GRAPH_ENV = "package://tog_sim/config/env.yaml"  # the graph's env (graph.yaml), the shipped policy's
 
 
@@ -601,7 +607,7 @@ def test_an_external_reset_ends_the_running_episode_at_once_and_the_next_succeed
         run.wait_until(lambda: _interrupted_line(run) is not None, 10.0, what="the episode reported interrupted")
         noticed_s = time.monotonic() - reset_at
         wait_until(lambda: run.proc.poll() is not None, 150.0, what="the run to finish")
-    assert noticed_s <= 2.0, f"the external reset was noticed after {noticed_s:.2f} s"
+    assert noticed_s <= NOTICE_BOUND_S, f"the external reset was noticed after {noticed_s:.2f} s"
     interrupted = _interrupted_line(run)
     assert f"episode {other.episode_id}" in interrupted["message"] and "another client reset it" in interrupted["message"]
     out = last_json(run)
@@ -611,8 +617,8 @@ def test_an_external_reset_ends_the_running_episode_at_once_and_the_next_succeed
 
 def test_a_sim_restart_ends_the_running_episode_and_the_next_succeeds(graph):
     """SIGKILL the sim mid-episode: bringup restarts it; the new instance announces itself on
-    /tog/graph_config and the policy ends the episode as interrupted within 2 s of that (not
-    after its --timeout), then runs the next episode on the new sim.
+    /tog/graph_config and the policy ends the episode as interrupted soon after (NOTICE_BOUND_S,
+    not after its --timeout), then runs the next episode on the new sim.
 
     The new sim's clock starts again at zero, below the stamps the OSC still holds from the old
     one (each episode's final state is never answered). CI of 2026-12-18 hung here once eight
@@ -658,7 +664,7 @@ def test_a_sim_restart_ends_the_running_episode_and_the_next_succeeds(graph):
         run.wait_until(lambda: _interrupted_line(run) is not None, 10.0, what="the episode reported interrupted")
         noticed_s = time.monotonic() - up_at
         wait_until(lambda: run.proc.poll() is not None, 150.0, what="the run to finish")
-    assert noticed_s <= 2.0, f"the restarted sim was noticed {noticed_s:.2f} s after it announced itself"
+    assert noticed_s <= NOTICE_BOUND_S, f"the restarted sim was noticed {noticed_s:.2f} s after it announced itself"
     assert "the sim restarted" in _interrupted_line(run)["message"]
     out = last_json(run)
     assert _after_the_interruption(out["results"])["steps"] == EPISODE_STEPS, run.output
