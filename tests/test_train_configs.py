@@ -140,3 +140,13 @@ def test_stage_schedules_are_validated_with_what_to_do():
     assert cfg.env_at(25) == {"reward": {"grasp": 1.0, "lifted": 5.0}, "start_curriculum": {"pregrasp_fraction": 0.5}}
     assert cfg.env_at(5) == cfg.env == {"reward": {"grasp": 2.0, "lifted": 5.0}}
     assert load_config(TrainConfig, to_dict(cfg)) == cfg  # a run's train.yaml loads back
+
+
+@pytest.mark.parametrize("probe", sorted(p.name for p in (SAVED / "probes").iterdir() if p.is_dir()))
+def test_each_saved_probe_run_was_trained_by_its_committed_probe_config(probe):
+    """docs/training.md's probe table quotes these runs: each one's train.yaml is what its config in
+    training/configs/probes/ resolves to, so rerunning the command in that config reproduces it."""
+    config = STAGED.parent / "probes" / f"{probe}.yaml"
+    assert config.is_file(), f"training/runs_saved/probes/{probe} has no config {config}"
+    saved = load_config(TrainConfig, SAVED / "probes" / probe / "train.yaml")
+    assert to_dict(load_train_config(config)) == to_dict(saved)
