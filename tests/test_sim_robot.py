@@ -20,6 +20,7 @@ from tog_sim.decoders import (
 )
 from tog_sim.env import BatchedGraspEnv, EnvConfig
 from tog_sim.objects import OBJECT_NAMES
+from tog_sim.observation import quat_to_matrix_batch
 from tog_sim.robot import Observer
 from tog_sim.scripted import ScriptedGrasp
 
@@ -36,7 +37,8 @@ def _joint_state(env: BatchedGraspEnv, i: int):
 
 
 def test_the_observer_gives_exactly_the_envs_observation_for_the_same_state():
-    for flags in ({}, {"observe_object_category": False, "observe_intent_target": False}):
+    for flags in ({}, {"observe_object_category": False, "observe_intent_target": False},
+                  {"observe_object_category": False, "observe_object_height_above_rest": True}):
         cfg = override(EnvConfig(), flags)
         env = BatchedGraspEnv(cfg, 3, num_threads=1)
         obs = env.reset(np.array([4, 5, 6]), objects=["hammer", "flashlight", "light_bulb"],
@@ -137,3 +139,28 @@ def test_pressing_is_the_palm_pushed_onto_the_object_with_an_open_hand():
     assert pressing[:, 0].sum() >= 3 and not pressing[:2, 0].any()  # from above, then pressed for a while
     np.testing.assert_array_equal(pressing, touching)  # no grasp: every touch is a press
     assert not touching[:, 1].any()
+
+
+def test_the_height_above_rest_layout_reads_every_category_the_same_at_rest():
+    """observe_object_height_above_rest (the no-category arm): at the nominal start every object
+    reads z = 0 in the renamed position field, where the table-frame z tells the categories
+    apart; x, y and every other field are the default layout's; in-palm is the shifted vector."""
+    objects, intents = ["hammer", "flashlight", "light_bulb"], ["use", "use", "use"]
+    plain_cfg = override(EnvConfig(), {"observe_object_category": False})
+    hidden_cfg = override(plain_cfg, {"observe_object_height_above_rest": True})
+    plain = BatchedGraspEnv(plain_cfg, 3, num_threads=1)
+    hidden = BatchedGraspEnv(hidden_cfg, 3, num_threads=1)
+    a = plain.reset(np.array([1, 2, 3]), objects=objects, intents=intents)
+    b = hidden.reset(np.array([1, 2, 3]), objects=objects, intents=intents)
+    lp, lh = dict(plain.observation_layout), dict(hidden.observation_layout)
+    assert "object_pos" not in lh and "object_pos_above_rest_in_palm" in lh and "object_pos_in_palm" not in lh
+    z_plain, z_hidden = a[:, lp["object_pos"]][:, 2], b[:, lh["object_pos_above_rest"]][:, 2]
+    assert np.ptp(z_plain) > 0.005, z_plain  # the categories rest at different heights ...
+    np.testing.assert_allclose(z_hidden, 0.0, atol=2e-3)  # ... and read the same above their rest
+    np.testing.assert_allclose(b[:, lh["object_pos_above_rest"]][:, :2], a[:, lp["object_pos"]][:, :2], atol=1e-6)
+    rest_z = (z_plain - z_hidden)[:, None]
+    palm_rot = quat_to_matrix_batch(a[:, lp["palm_quat"]].astype(float))
+    expected = a[:, lp["object_pos_in_palm"]] - np.einsum("nji,nj->ni", palm_rot, np.pad(rest_z, ((0, 0), (2, 0))))
+    np.testing.assert_allclose(b[:, lh["object_pos_above_rest_in_palm"]], expected, atol=1e-5)
+    for name in ("arm_qpos", "finger_qpos", "palm_pos", "object_quat", "target_pos", "intent_onehot"):
+        np.testing.assert_array_equal(b[:, lh[name]], a[:, lp[name]])

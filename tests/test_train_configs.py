@@ -150,3 +150,13 @@ def test_each_saved_probe_run_was_trained_by_its_committed_probe_config(probe):
     assert config.is_file(), f"training/runs_saved/probes/{probe} has no config {config}"
     saved = load_config(TrainConfig, SAVED / "probes" / probe / "train.yaml")
     assert to_dict(load_train_config(config)) == to_dict(saved)
+
+
+def test_the_no_category_rl_arm_differs_from_ppo_vae_d2_only_in_what_it_observes():
+    vae = load_train_config(STAGED / "ppo_vae_d2.yaml")
+    arm = load_train_config(STAGED / "ppo_vae_d2_no_category.yaml")
+    assert arm.env["observe_object_category"] is False and arm.env["observe_object_height_above_rest"] is True
+    hidden = ("observe_object_category", "observe_object_height_above_rest")
+    assert {k: v for k, v in arm.env.items() if k not in hidden} == {k: v for k, v in vae.env.items() if k not in hidden}
+    assert vae.env.get("observe_object_category", True) and not vae.env.get("observe_object_height_above_rest", False)
+    assert dataclasses.replace(arm, env=vae.env) == vae  # the stages, budget, PPO and net are the VAE arm's

@@ -69,6 +69,13 @@ TABLES: dict[str, tuple[str, tuple[Row, ...]]] = {
         Row("PCA synergy", ("ppo_pca_d2",), 0.71),
         Row("VAE synergy", ("ppo_vae_d2",), 0.83),
     )),
+    "object_category_rl": ("Object-category observation, PPO without demonstrations (VAE, latent dim 2; "
+                           "without it, the object z is observed from its own resting height)", (
+        Row("with the object category", ("ppo_vae_d2",), 0.83,
+            "every successful trial ends closer to the commanded intent's target"),
+        Row("without the object category", ("ppo_vae_d2_no_category",), 0.82,
+            "both intents end near the handoff target"),
+    )),
     "latent_dims": ("VAE latent dimension", (
         Row("1", ("vae_d1",), 0.59),
         Row("2", ("vae_d2_s0", "vae_d2_s1"), 0.83),

@@ -68,6 +68,7 @@ from .robot import (
     load_targets,
     measure,
     observation_from_measurements,
+    observation_switches,
     table_contacts,
 )
 from .scene import OBJECT_SLOTS_XY_M, TABLE_CENTER_XY_M, TABLE_HALF_SIZE_M, PhysicsConfig, build_model
@@ -120,6 +121,11 @@ class EnvConfig:
     The paper's policy does not observe it; without it, only the category and the intent tell the
     policy where to grasp (the ablation arm vae_d2_no_category_no_target). A checkpoint's
     fingerprint holds it through its observation layout."""
+    observe_object_height_above_rest: bool = False
+    """Measure the observed object z from the object's own resting height, not the table frame's
+    origin (``tog_sim.observation``): at rest every category then reads z = 0, so the pose does
+    not give away the category that the no-category arm hides (with observe_object_category
+    off). The fields are renamed, so a checkpoint's fingerprint tells the layouts apart."""
     targets_path: str = ""
     """Grasp targets file (JSON/YAML: {object: {intent: [x, y, z]}}, object frame, m), a path or
     package://<package>/<path> (e.g. package://tog_synergy/artifacts/targets.json, the synergy
@@ -237,7 +243,7 @@ class BatchedGraspEnv:
         self.action_map = ActionMap.from_config(config, self.decoder)
         self.action_layout = self.action_map.layout
         self.action_dim = self.action_map.action_dim
-        self.observation_layout = observation_layout(config.observe_object_category, config.observe_intent_target)
+        self.observation_layout = observation_layout(**observation_switches(config))
         self.obs_dim = self.observation_layout[-1][1].stop
         self.task = GraspTask(config)
         self._spawn_limits = np.array([
@@ -394,8 +400,7 @@ class BatchedGraspEnv:
         }
         if self.keep_final_observation and out.done.any():
             self._final_obs[out.done] = observation_from_measurements(
-                meas, self.object_index, self.intent_index, self.config.observe_object_category,
-                self.config.observe_intent_target)[out.done]
+                meas, self.object_index, self.intent_index, **observation_switches(self.config))[out.done]
         if self.auto_reset:
             for i in np.flatnonzero(out.done):
                 self._reset_env(int(i))
@@ -731,7 +736,7 @@ class BatchedGraspEnv:
         cfg = self.config
         self._last_measurements = self._measure()
         obs = observation_from_measurements(self._last_measurements, self.object_index, self.intent_index,
-                                            cfg.observe_object_category, cfg.observe_intent_target)
+                                            **observation_switches(cfg))
         std = cfg.randomization.observation_noise_std
         if std > 0:  # training-only observation noise (the graph's observer never adds it)
             obs = obs + np.stack([r.normal(0.0, std, self.obs_dim) for r in self._rngs]).astype(np.float32)

@@ -23,6 +23,13 @@ Layout (``observation_layout``), in order:
 | target_rel_palm | 3 | target_pos - palm_pos (m), base frame (absent if not observed) |
 | object_onehot | 3 | object category, OBJECT_NAMES order (absent if not observed) |
 | intent_onehot | 2 | intent, INTENTS order |
+
+With ``object_height_above_rest`` (the no-category arm's switch: each object rests at its own
+height, so the resting z would tell the category the arm hides) the two object position fields
+are renamed ``object_pos_above_rest`` and ``object_pos_above_rest_in_palm`` and computed from the
+object origin with z measured from the object's own resting height (0 on the table, the lift
+above it in the air): every category reads the same at rest. A checkpoint's fingerprint tells the
+two layouts apart by these names.
 """
 
 from __future__ import annotations
@@ -33,18 +40,19 @@ from .constants import ARM_JOINT_NAMES, FINGER_JOINT_NAMES, INTENTS
 from .objects import OBJECT_NAMES
 
 
-def observation_layout(observe_object_category: bool = True,
-                       observe_intent_target: bool = True) -> list[tuple[str, slice]]:
+def observation_layout(observe_object_category: bool = True, observe_intent_target: bool = True,
+                       object_height_above_rest: bool = False) -> list[tuple[str, slice]]:
     """(name, slice) of every observation field, in order (the checkpoint carries this)."""
+    pos = "object_pos_above_rest" if object_height_above_rest else "object_pos"
     sizes = [
         ("arm_qpos", len(ARM_JOINT_NAMES)),
         ("arm_qvel", len(ARM_JOINT_NAMES)),
         ("finger_qpos", len(FINGER_JOINT_NAMES)),
         ("palm_pos", 3),
         ("palm_quat", 4),
-        ("object_pos", 3),
+        (pos, 3),
         ("object_quat", 4),
-        ("object_pos_in_palm", 3),
+        (f"{pos}_in_palm", 3),
     ]
     if observe_intent_target:
         sizes += [("target_pos", 3), ("target_rel_palm", 3)]
@@ -106,12 +114,15 @@ def build_observation(
     intent_index: np.ndarray,
     observe_object_category: bool = True,
     observe_intent_target: bool = True,
+    object_rest_z: np.ndarray | None = None,
 ) -> np.ndarray:
     """Observations (N, obs_dim) float32 from raw state; layout in ``observation_layout``.
 
     Shapes: arm_qpos, arm_qvel (N,7); finger_qpos (N,16); palm_pos, object_pos (N,3);
     palm_quat, object_quat (N,4) w-first; target_in_object (N,3) the intent's grasp target
     in the object frame (m); object_index, intent_index (N,) ints into OBJECT_NAMES, INTENTS.
+    ``object_rest_z`` (N,): each object's resting height (m), given for the layout with
+    ``object_height_above_rest``: the object position fields then measure z from it.
     A single env passes N = 1.
     """
     n = np.asarray(arm_qpos).shape[0]
@@ -119,14 +130,18 @@ def build_observation(
     object_pos = np.asarray(object_pos, dtype=float)
     palm_pos = np.asarray(palm_pos, dtype=float)
     target = target_world(object_pos, object_quat, np.asarray(target_in_object, dtype=float))
-    object_in_palm = np.einsum("nji,nj->ni", palm_rot, object_pos - palm_pos)
+    seen_pos = object_pos
+    if object_rest_z is not None:
+        seen_pos = object_pos.copy()
+        seen_pos[:, 2] -= np.asarray(object_rest_z, dtype=float).reshape(n)
+    object_in_palm = np.einsum("nji,nj->ni", palm_rot, seen_pos - palm_pos)
     parts = [
         np.asarray(arm_qpos, dtype=float),
         np.asarray(arm_qvel, dtype=float),
         np.asarray(finger_qpos, dtype=float),
         palm_pos,
         canonical_quat(palm_quat),
-        object_pos,
+        seen_pos,
         canonical_quat(object_quat),
         object_in_palm,
     ]

@@ -219,12 +219,23 @@ def intent_correct(dist_to_targets: np.ndarray, intent_index: np.ndarray) -> np.
     return own < np.where(others, dist_to_targets, np.inf).min(axis=1)
 
 
+def observation_switches(config) -> dict[str, bool]:
+    """An EnvConfig's observation switches, as ``observation_layout`` and
+    ``observation_from_measurements`` take them (``**observation_switches(config)``): a new switch
+    is added here, not at every call site."""
+    return {"observe_object_category": config.observe_object_category,
+            "observe_intent_target": config.observe_intent_target,
+            "object_height_above_rest": config.observe_object_height_above_rest}
+
+
 def observation_from_measurements(m: Measurements, object_index: np.ndarray, intent_index: np.ndarray,
-                                  observe_object_category: bool, observe_intent_target: bool) -> np.ndarray:
+                                  observe_object_category: bool, observe_intent_target: bool,
+                                  object_height_above_rest: bool = False) -> np.ndarray:
     """The policy observation (N, obs_dim) float32 (``tog_sim.observation`` layout), noise-free."""
+    rest_z = m.object_pos[:, 2] - m.lift_height_m if object_height_above_rest else None
     return build_observation(m.arm_qpos, m.arm_qvel, m.finger_qpos, m.palm_pos, m.palm_quat, m.object_pos,
                              m.object_quat, m.target_in_object, object_index, intent_index,
-                             observe_object_category, observe_intent_target)
+                             observe_object_category, observe_intent_target, object_rest_z=rest_z)
 
 
 def hand_contacts(ix: RobotIndices, data: mujoco.MjData, out: np.ndarray) -> None:
@@ -267,7 +278,7 @@ class Observer:
         self.data = mujoco.MjData(self.model)
         self.indices = RobotIndices.from_model(self.model)
         self.targets = targets if targets is not None else load_targets(config.targets_path)
-        self.observation_layout = observation_layout(config.observe_object_category, config.observe_intent_target)
+        self.observation_layout = observation_layout(**observation_switches(config))
         self.obs_dim = self.observation_layout[-1][1].stop
         self._joint_q = {n: int(self.model.jnt_qposadr[self.model.joint(n).id]) for n in C.ALL_JOINT_NAMES}
         self._joint_v = {n: int(self.model.jnt_dofadr[self.model.joint(n).id]) for n in C.ALL_JOINT_NAMES}
@@ -306,5 +317,4 @@ class Observer:
         self.load(joint_positions, joint_velocities, object_poses)
         m = self.measurements(object_index, intent_index)
         return observation_from_measurements(m, np.array([object_index]), np.array([intent_index]),
-                                             self.config.observe_object_category,
-                                             self.config.observe_intent_target)[0]
+                                             **observation_switches(self.config))[0]
