@@ -209,11 +209,12 @@ def test_sigkilled_recorder_leaves_finished_bags_intact(graph, tmp_path):
 
     probe = graph["probe"]
     probe.wait_matched(probe.subscribe(EpisodeStatus, "/episode_status"))
+    before = max((m.episode_id for m in probe.got("/episode_status")), default=-1)  # earlier tests' episodes
     run = Process(["ros2", "run", "tog_policy", "grasp", "--intention", "use", "--object", "flashlight",
                    "--scripted", "--episodes", "3", "--seed", "3", "--record", str(tmp_path)], env=graph["env"])
     with run:
         def second_episode_running() -> bool:
-            ids = {m.episode_id for m in probe.got("/episode_status") if m.step >= 30}
+            ids = {m.episode_id for m in probe.got("/episode_status") if m.episode_id > before and m.step >= 30}
             return len(ids) >= 2
         run.wait_until(second_episode_running, 120.0, what="the second episode under way")
         os.killpg(run.proc.pid, signal.SIGKILL)

@@ -57,6 +57,9 @@ HOLD_STEPS_ON_CANCEL = 5
 """Control steps of hold commands after a cancel, before commanding stops."""
 WATCHDOG_PERIODS = 5
 """Stop commanding after this many control periods without /joint_states."""
+LATCHED_QUIET_S = 0.5
+"""``wait_for_latched_intention``: once an /intention message is heard, the later ones of a
+latched history are waited for until the topic has been quiet this long (s)."""
 
 
 def _feedback(status: EpisodeStatus) -> Grasp.Feedback:
@@ -156,6 +159,7 @@ class GraspNode(Node):
         self.graph_config: dict[str, dict] = {}
         self.topic_intent: str | None = None
         self.intention_heard = False
+        self._intention_heard_at = 0.0
         self._created_at = time.monotonic()
         self.goal_intent: str | None = None
         self.intent = args.intention
@@ -205,6 +209,7 @@ class GraspNode(Node):
         if msg.header.frame_id == IN_FORCE_FRAME:
             return  # our own republication of the intent in force
         self.intention_heard = True
+        self._intention_heard_at = time.monotonic()
         if msg.intention >= len(INTENTS):
             self.get_logger().warning(f"ignored /intention with out-of-range value {msg.intention} "
                                       f"(valid: 0 use, 1 handoff)")
@@ -289,8 +294,15 @@ class GraspNode(Node):
         while (self.count_publishers(INTENTION) > 1 and not self.intention_heard
                and time.monotonic() < deadline):
             time.sleep(0.02)
-        if self.intention_heard:
-            time.sleep(0.2)  # the rest of a latched history arrives right behind its first message
+        # The rest of a latched history arrives behind its first message, and the newest one is
+        # the intent in force: wait until /intention has been quiet for LATCHED_QUIET_S. A fixed
+        # 0.2 s sleep was too short at load average 6 (CI beside a training run: the first
+        # episode ran on the older of two latched intents).
+        deadline = time.monotonic() + timeout_s
+        while (self.intention_heard and time.monotonic() - self._intention_heard_at < LATCHED_QUIET_S
+               and time.monotonic() < deadline):
+            self._check_running()
+            time.sleep(0.02)
 
     def expected_fingerprint(self) -> dict:
         from tog_sim.graph import graph_fingerprint
