@@ -290,12 +290,13 @@ def test_bad_commands_are_refused_and_the_graph_holds(graph):
     from tog_sim.nodes.common import RELIABLE
 
     probe = graph["probe"]
-    probe.subscribe(JointState, "/arm/effort_cmd")
-    probe.subscribe(JointState, "/hand/joint_targets")
+    efforts = probe.subscribe(JointState, "/arm/effort_cmd")
+    targets = probe.subscribe(JointState, "/hand/joint_targets")
     twist_pub = probe.node.create_publisher(TwistStamped, "/arm/twist_cmd", RELIABLE)
     latent_pub = probe.node.create_publisher(SynergyCommand, "/hand/synergy_cmd", RELIABLE)
     effort_pub = probe.node.create_publisher(JointState, "/arm/effort_cmd", RELIABLE)
-    probe.wait_matched(twist_pub, latent_pub, effort_pub)
+    # the subscriptions too: the OSC's hold answer comes once, 0.5 s after the bad twist
+    probe.wait_matched(twist_pub, latent_pub, effort_pub, efforts, targets)
     state = probe.wait_for("/joint_states")[-1]
     bad_twist = TwistStamped()
     bad_twist.header = state.header
