@@ -17,6 +17,7 @@ import argparse
 import json
 import os
 import random
+import re
 import signal
 import subprocess
 import sys
@@ -39,13 +40,24 @@ class RunOutcome:
     aborted: bool
     output_tail: str = ""
     before_python_started: bool = False
-    """The SIGINT landed while the interpreter was still initialising (``site``: the venv's .pth
-    files), before any code of ours ran: Python itself prints a traceback there and no program
-    can handle it. Not a defect of the grasp CLI; a loaded machine widens that window past 0.3 s."""
+    """The SIGINT landed before any code of ours ran: while the interpreter was still initialising
+    (``site``: the venv's .pth files), or in the console-script wrapper that setuptools generates
+    (``importlib.metadata`` looking up the entry point) before it imports ``tog_policy.nodes.grasp``,
+    whose first statement installs the quiet handler. Python prints a traceback there, with no frame
+    of ours in it, and no program can handle it. Not a defect of the grasp CLI; a loaded machine
+    widens that window past 0.5 s (seen: a Ctrl-C at 0.5 s in the wrapper's importlib, load ~6)."""
 
     @property
     def ok(self) -> bool:
         return self.returncode == EXPECTED[self.kind] and not self.traceback and not self.aborted
+
+
+_OUR_FRAME = re.compile(r'File "[^"]*/tog_(?:policy|sim|synergy|bringup)/[^"]*\.py"')
+
+
+def interrupted_before_our_code(output: str) -> bool:
+    """A KeyboardInterrupt traceback none of whose frames is a source file of our packages."""
+    return "KeyboardInterrupt" in output and "Traceback" in output and not _OUR_FRAME.search(output)
 
 
 def run_once(kind: str, env: dict[str, str], delay_s: float = 0.0, timeout_s: float = 120.0) -> RunOutcome:
@@ -69,7 +81,7 @@ def run_once(kind: str, env: dict[str, str], delay_s: float = 0.0, timeout_s: fl
         output, _ = proc.communicate()
     outcome = RunOutcome(kind, delay_s, proc.returncode, time.monotonic() - start, "Traceback" in output,
                          proc.returncode in (134, -6) or "terminate called" in output,
-                         before_python_started='File "<frozen site>"' in output and "KeyboardInterrupt" in output)
+                         before_python_started=interrupted_before_our_code(output))
     if not outcome.ok:
         outcome.output_tail = output[-3000:]
     return outcome
