@@ -43,14 +43,17 @@ DEFAULT_EXECUTOR = os.environ.get(EXECUTOR_ENV) or "single"
 """The graph nodes' default (sim, osc, decoder, foxglove, the composed bringup). ``events``
 measured fastest in lockstep (``bench_lockstep.py --executors events,single``, one run, loaded
 2-core machine: 78.0 vs 41.7 control steps/s with one process per node; realtime missed periods
-7.3% vs 46.7%), but it does not pass the graph tests yet. The sim-restart hang first blamed on it
+7.3% vs 46.7%), but it has passed the graph tests only once. The sim-restart hang first blamed on it
 was a StampJoin defect that hung ``single`` too (CI of 2026-12-18; fixed 2026-12-21, see
 ``tog_sim.topics.StampJoin``). With that fixed, ``TOG_EXECUTOR=events pytest tests/test_graph.py``
-(2026-12-21, loaded machine, one run) still fails 2 of 24, both on commands a second publisher
+(2026-12-21, loaded machine) failed 2 of 24 in a first run, both on commands a second publisher
 sends to the OSC: the hold answer to a lone NaN twist never came within 10 s
-(test_bad_commands_are_refused_and_the_graph_holds), and only 85 of 125 NaN twists sent on
-every state's stamp were counted as rejected (test_a_second_publishers_..., 125 of 125 on
-``single``). Until those are understood, events stays opt-in for the graph nodes
+(test_bad_commands_are_refused_and_the_graph_holds: the test did not wait for its own
+subscriptions to match, a race of the test, since mended), and only 85 of 125 NaN twists were
+counted as rejected in the test after it. A second run, with the mended test, passed both (and
+each alone); its one failure was a Ctrl-C landing in setuptools' console-script wrapper, before
+any code of ours (scripts/grasp_start_stop.py now retries that case). One clean run is not
+enough to change the default on, so events stays opt-in for the graph nodes
 (``-p executor:=events``, ``bringup --executor events``, ``TOG_EXECUTOR=events``). Its steady
 timers do fire in use_sim_time nodes (a use_sim_time node on a spin_once loop with /clock at
 ~400 Hz and 2 s pauses kept 0.1 s and 0.125 s steady timers at rate)."""
