@@ -39,7 +39,7 @@ class RunOutcome:
     traceback: bool
     aborted: bool
     output_tail: str = ""
-    before_python_started: bool = False
+    before_our_code: bool = False
     """The SIGINT landed before any code of ours ran: while the interpreter was still initialising
     (``site``: the venv's .pth files), or in the console-script wrapper that setuptools generates
     (``importlib.metadata`` looking up the entry point) before it imports ``tog_policy.nodes.grasp``,
@@ -81,19 +81,19 @@ def run_once(kind: str, env: dict[str, str], delay_s: float = 0.0, timeout_s: fl
         output, _ = proc.communicate()
     outcome = RunOutcome(kind, delay_s, proc.returncode, time.monotonic() - start, "Traceback" in output,
                          proc.returncode in (134, -6) or "terminate called" in output,
-                         before_python_started=interrupted_before_our_code(output))
+                         before_our_code=interrupted_before_our_code(output))
     if not outcome.ok:
         outcome.output_tail = output[-3000:]
     return outcome
 
 
-def run_past_python_start(kind: str, env: dict[str, str], delay_s: float, tries: int = 4,
+def run_past_our_start_up(kind: str, env: dict[str, str], delay_s: float, tries: int = 4,
                           step_s: float = 0.5) -> RunOutcome:
-    """``run_once``, again ``step_s`` later while the SIGINT landed before Python started (see
-    ``RunOutcome.before_python_started``), at most ``tries`` times."""
+    """``run_once``, again ``step_s`` later while the SIGINT landed before any code of ours (see
+    ``RunOutcome.before_our_code``), at most ``tries`` times."""
     for attempt in range(tries):
         outcome = run_once(kind, env, delay_s + attempt * step_s)
-        if not outcome.before_python_started:
+        if not outcome.before_our_code:
             return outcome
     return outcome
 
@@ -122,7 +122,7 @@ def main(argv: list[str] | None = None) -> int:
         for k in range(args.runs):
             kind = "finish" if k % 2 == 0 else "sigint"
             delay = rng.uniform(*args.delay) if kind == "sigint" else 0.0
-            outcome = run_past_python_start(kind, env, delay)
+            outcome = run_past_our_start_up(kind, env, delay)
             outcomes.append(outcome)
             print(f"run {k + 1}: {kind} delay {delay:.2f} s -> exit {outcome.returncode} in {outcome.wall_s:.1f} s"
                   + ("" if outcome.ok else "  UNEXPECTED"), flush=True)

@@ -420,9 +420,9 @@ def test_grasp_cli_starts_and_stops_cleanly_back_to_back(graph):
     sys.modules[spec.name] = start_stop  # its dataclass looks its module up there
     spec.loader.exec_module(start_stop)
     runs = [("finish", 0.0), ("sigint", 0.5), ("sigint", 2.5), ("finish", 0.0), ("sigint", 4.0)]
-    # A SIGINT inside the interpreter's own start-up (before any code of ours) is retried later:
-    # under load that window can pass 0.5 s (measured here: a Ctrl-C at 0.3 s landed in site.py).
-    outcomes = [start_stop.run_past_python_start(kind, graph["env"], delay) for kind, delay in runs]
+    # A SIGINT before any code of ours (the interpreter's start-up, setuptools' entry-point wrapper)
+    # is retried later: under load that window can pass 0.5 s (seen: site.py at 0.3 s, the wrapper at 0.5 s).
+    outcomes = [start_stop.run_past_our_start_up(kind, graph["env"], delay) for kind, delay in runs]
     assert all(o.ok for o in outcomes), [o for o in outcomes if not o.ok]
     assert [o.returncode for o in outcomes] == [0, 130, 130, 0, 130]
 
