@@ -146,3 +146,62 @@ def test_reproduction_check_compares_the_vae_d2_s0_arm_with_the_imitation_policy
     assert text.startswith("The `vae_d2_s0` arm does not reproduce the imitation policy exactly")
     assert "weights differ from the imitation policy's" in text
     assert "has not run yet" in experiments._reproduction({}, shipped, experiments.IMITATION_POLICY)
+
+
+def _stage(path: Path, iterations: range, wall_per_it: float = 2.0) -> Path:
+    path.mkdir(parents=True)
+    (path / "train.yaml").write_text(yaml.safe_dump(TOY_ARM))
+    lines = ["iteration,env_steps,wall_time_s,episode_return,success_rate,val_success_rate,val_task_success_rate"]
+    for it in iterations:
+        val = f"{it / 100:.2f},{it / 200:.3f}" if it % 5 == 0 else ","
+        lines.append(f"{it},{it * 100},{it * wall_per_it},{it},0.5,{val}")
+    (path / "metrics.csv").write_text("\n".join(lines) + "\n")
+    return path
+
+
+def test_a_staged_arm_reports_its_shipped_policy_until_its_one_run_config_is_evaluated(tmp_path):
+    # stage 1 ran past the checkpoint stage 2 started from (iterations 11-12): those rows are cut
+    stages = (_stage(tmp_path / "s1", range(1, 13)), _stage(tmp_path / "s2", range(11, 31)))
+    policy = tmp_path / "policy"
+    (policy / "evaluation").mkdir(parents=True)
+    evaluation = {"trials": 60, "seed": 0, "success_rate": 0.9, "success_rate_ci95": [0.8, 0.95],
+                  "intent_accuracy": 0.97, "task_success_rate": 0.88, "cells": {},
+                  "training": {"iteration": 25, "env_steps": 2500, "wall_time_s": 50.0}}
+    (policy / "evaluation" / "evaluation.json").write_text(json.dumps(evaluation))
+    (policy / "model.safetensors").write_bytes(b"weights")
+    staged = experiments.StagedArm(policy, stages)
+    rows = staged.metrics_rows()
+    assert [int(r["iteration"]) for r in rows] == list(range(1, 31))  # 1-10 from s1, then s2 from 11
+    docs = tmp_path / "docs"
+    assert experiments.publish_staged_arm("ppo_vae_d2", staged, docs)
+    report = json.loads((docs / "results" / "arms" / "ppo_vae_d2.json").read_text())
+    assert report["success_rate"] == 0.9 and report["demonstrations"] == 0
+    assert report["run_env_steps"] == 3000 and report["run_wall_time_s"] == 60.0
+    assert "2 warm-started runs" in report["trained_as"] and str(stages[0]) in report["trained_as"]
+    assert report["validation"]["first_iteration"] == 5 and report["validation"]["last_iteration"] == 30
+    assert report["validation"]["chosen_success_rate"] == 0.25 and report["validation"]["best_success_rate"] == 0.30
+    assert len(report["weights_sha256"]) == 64
+    with (docs / "results" / "curves" / "ppo_vae_d2.csv").open() as f:
+        assert len(f.read().strip().splitlines()) == 1 + 30
+    text = experiments.write_results(docs, {"ppo_vae_d2": Path("ppo_vae_d2.yaml")}).read_text()
+    assert "| VAE synergy | 83% | 90.0% [80.0, 95.0] (ppo_vae_d2) |" in text
+    assert "`ppo_vae_d2` is its recipe trained as 2 warm-started runs" in text
+    assert experiments._imitation_table({"ppo_vae_d2": report}) == []  # PPO alone: no imitation row
+    # once the one-run arm has its own report, the staged one never replaces it
+    (docs / "results" / "arms" / "ppo_vae_d2.json").write_text(json.dumps({**evaluation, "success_rate": 0.5}))
+    assert not experiments.publish_staged_arm("ppo_vae_d2", staged, docs)
+    assert json.loads((docs / "results" / "arms" / "ppo_vae_d2.json").read_text())["success_rate"] == 0.5
+
+
+def test_the_committed_staged_arm_is_the_shipped_policy():
+    staged = experiments.STAGED_ARMS["ppo_vae_d2"]
+    shipped = json.loads((staged.policy / "evaluation" / "evaluation.json").read_text())
+    committed = json.loads((experiments.DOCS_DIR / "results" / "arms" / "ppo_vae_d2.json").read_text())
+    assert committed["success_rate"] == shipped["success_rate"] and committed["trials"] == 6000
+    assert committed["training"]["iteration"] == shipped["training"]["iteration"]
+    rows = staged.metrics_rows()
+    assert int(rows[-1]["iteration"]) >= shipped["training"]["iteration"]
+    assert [int(r["iteration"]) for r in rows] == list(range(1, len(rows) + 1))  # no gap, no overlap
+    from tog_synergy.models import file_sha256
+
+    assert committed["weights_sha256"] == file_sha256(staged.policy / "model.safetensors")

@@ -227,15 +227,8 @@ def publish_arm(name: str, run_dir: Path, docs: Path, demonstrator: dict | None 
     (docs / "results" / "arms" / f"{name}.json").write_text(json.dumps(data, indent=2))
     curve = run_dir / "metrics.csv"
     if curve.is_file():
-        (docs / "results" / "curves").mkdir(parents=True, exist_ok=True)
         with curve.open() as f:
-            rows = list(csv.DictReader(f))
-        keep = ("env_steps", "episode_return", "success_rate", "val_success_rate")
-        with (docs / "results" / "curves" / f"{name}.csv").open("w", newline="") as f:
-            writer = csv.DictWriter(f, fieldnames=keep)
-            writer.writeheader()
-            for r in rows:
-                writer.writerow({k: r.get(k, "") for k in keep})
+            _write_curve(list(csv.DictReader(f)), docs / "results" / "curves" / f"{name}.csv")
 
 
 def _budget(run_dir: Path) -> dict[str, Any]:
@@ -294,18 +287,127 @@ def _imitation_and_validation(run_dir: Path, chosen_iteration: int | None) -> di
     metrics = run_dir / "metrics.csv"
     if metrics.is_file():
         with metrics.open() as f:
-            val = [(int(r["iteration"]), _float(r.get("val_success_rate")), _float(r.get("val_task_success_rate")))
-                   for r in csv.DictReader(f) if "iteration" in r and _float(r.get("val_success_rate")) is not None]
-        if val:
-            chosen = [v for it, v, _ in val if it == chosen_iteration]
-            tasks = [t for _, _, t in val if t is not None]
-            out["validation"] = {"first_iteration": val[0][0], "first_success_rate": val[0][1],
-                                 "best_success_rate": max(v for _, v, _ in val),
-                                 "chosen_success_rate": chosen[0] if chosen else None,
-                                 "last_iteration": val[-1][0], "last_success_rate": val[-1][1],
-                                 "first_task_success_rate": val[0][2], "last_task_success_rate": val[-1][2],
-                                 "best_task_success_rate": max(tasks) if tasks else None}
+            validation = _validation(list(csv.DictReader(f)), chosen_iteration)
+        if validation:
+            out["validation"] = validation
     return out
+
+
+def _validation(rows: list[dict], chosen_iteration: int | None) -> dict[str, Any] | None:
+    """First, best, chosen and last validation of a run's ``metrics.csv`` rows; None without any."""
+    val = [(int(r["iteration"]), _float(r.get("val_success_rate")), _float(r.get("val_task_success_rate")))
+           for r in rows if "iteration" in r and _float(r.get("val_success_rate")) is not None]
+    if not val:
+        return None
+    chosen = [v for it, v, _ in val if it == chosen_iteration]
+    tasks = [t for _, _, t in val if t is not None]
+    return {"first_iteration": val[0][0], "first_success_rate": val[0][1],
+            "best_success_rate": max(v for _, v, _ in val),
+            "chosen_success_rate": chosen[0] if chosen else None,
+            "last_iteration": val[-1][0], "last_success_rate": val[-1][1],
+            "first_task_success_rate": val[0][2], "last_task_success_rate": val[-1][2],
+            "best_task_success_rate": max(tasks) if tasks else None}
+
+
+CURVE_COLUMNS = ("env_steps", "episode_return", "success_rate", "val_success_rate")
+
+
+def _write_curve(rows: list[dict], path: Path) -> None:
+    path.parent.mkdir(parents=True, exist_ok=True)
+    with path.open("w", newline="") as f:
+        writer = csv.DictWriter(f, fieldnames=CURVE_COLUMNS)
+        writer.writeheader()
+        for r in rows:
+            writer.writerow({k: r.get(k, "") for k in CURVE_COLUMNS})
+
+
+# ---------------------------------------------------------------------------------------------
+# Arms trained in warm-started stages (before TrainConfig.stages existed)
+# ---------------------------------------------------------------------------------------------
+RUNS_SAVED = REPO / "training" / "runs_saved"
+SHIPPED_POLICY = REPO / "ros2_ws" / "src" / "tog_policy" / "tog_policy" / "policies" / "default"
+
+
+@dataclass(frozen=True)
+class StagedArm:
+    """An arm whose recipe was first trained as warm-started runs, one per stage, each starting
+    from the last one's checkpoint (``init_from``); its chosen checkpoint ships as ``policy``.
+    Until the arm's one-run config has been trained and evaluated (``make experiments ARMS=<arm>``,
+    whose report then takes the arm's place), the arm's row reports this policy, saying so."""
+
+    policy: Path
+    stages: tuple[Path, ...]  # run directories in order (metrics.csv, train.yaml each)
+
+    def metrics_rows(self) -> list[dict]:
+        """The stages' metrics.csv rows end to end: each stage up to the iteration the next began at
+        (a stage that ran past the checkpoint its successor started from keeps those rows in its own
+        file; they are not part of the path to the chosen checkpoint)."""
+        per_stage = []
+        for run in self.stages:
+            with (run / "metrics.csv").open() as f:
+                per_stage.append(list(csv.DictReader(f)))
+        rows = []
+        for k, stage in enumerate(per_stage):
+            stop = int(per_stage[k + 1][0]["iteration"]) if k + 1 < len(per_stage) else None
+            rows += [r for r in stage if stop is None or int(r["iteration"]) < stop]
+        return rows
+
+
+STAGED_ARMS: dict[str, StagedArm] = {
+    "ppo_vae_d2": StagedArm(SHIPPED_POLICY, tuple(RUNS_SAVED / n for n in (
+        "ppo_vae_d2", "ppo_vae_d2_stage2", "ppo_vae_d2_stage3", "ppo_vae_d2_stage4"))),
+}
+"""The shipped policy is ``ppo_vae_d2``'s recipe trained as four warm-started runs
+(``training/configs/ppo_vae_d2_stage{1,2,3,4}.yaml``, docs/training.md)."""
+
+
+def publish_staged_arm(name: str, staged: StagedArm, docs: Path) -> bool:
+    """Write ``docs/results/arms/<name>.json`` from the staged arm's shipped policy and stage runs,
+    unless the arm already has a report of its own one-run training. Returns whether it wrote."""
+    from training.config import load_train_config
+    from training.ppo import read_segments
+
+    path = docs / "results" / "arms" / f"{name}.json"
+    if path.is_file() and "trained_as" not in json.loads(path.read_text()):
+        return False  # the one-run arm's own report: never overwritten
+    evaluation = staged.policy / "evaluation" / "evaluation.json"
+    if not evaluation.is_file():
+        return False
+    data = json.loads(evaluation.read_text())
+    rows = staged.metrics_rows()
+    cfgs = [load_train_config(run / "train.yaml") for run in staged.stages]
+    rel = lambda p: str(p.relative_to(REPO)) if p.is_relative_to(REPO) else str(p)  # noqa: E731
+    data.update({
+        "arm": name,
+        "config": f"training/configs/experiments/{name}.yaml (its recipe; trained as the {len(cfgs)} stage runs below)",
+        "trained_as": (f"{len(cfgs)} warm-started runs, each from the last checkpoint of the one before: "
+                       + ", ".join(rel(run) for run in staged.stages)
+                       + "; the chosen checkpoint is the shipped policy"),
+        "checkpoint": rel(staged.policy),
+        "demonstrations": 0 if all(c.demos.source == "none" for c in cfgs) else sum(
+            c.demos.episodes for c in cfgs if c.demos.source != "none"),
+        "run_env_steps": int(float(rows[-1]["env_steps"])),
+        "run_wall_time_s": round(float(rows[-1]["wall_time_s"]), 1),
+    })
+    validation = _validation(rows, data.get("training", {}).get("iteration"))
+    if validation:
+        data["validation"] = validation
+    segments = [s for run in staged.stages for s in read_segments(run)]
+    if segments:
+        data["training_segments"] = segments
+    weights = staged.policy / "model.safetensors"
+    if weights.is_file():
+        from tog_synergy.models import file_sha256
+
+        data["weights_sha256"] = file_sha256(weights)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    path.write_text(json.dumps(data, indent=2))
+    figure = staged.policy / "evaluation" / "distance_to_targets.png"
+    if figure.is_file():
+        (docs / "results" / "figures").mkdir(parents=True, exist_ok=True)
+        shutil.copy2(figure, docs / "results" / "figures" / f"distance_{name}.png")
+    _write_curve(rows, docs / "results" / "curves" / f"{name}.csv")
+    return True
 
 
 # ---------------------------------------------------------------------------------------------
@@ -415,7 +517,8 @@ def _cells_table(reports: dict[str, dict]) -> list[str]:
 def _imitation_table(reports: dict[str, dict]) -> list[str]:
     from training.config import load_train_config
 
-    arms = [a for a in _ordered(reports) if "imitation" in reports[a] or "validation" in reports[a]]
+    arms = [a for a in _ordered(reports) if "imitation" in reports[a]
+            or ("validation" in reports[a] and reports[a].get("demonstrations") != 0)]  # PPO-only arms: no imitation
     if not arms:
         return []
     shipped = load_train_config(SHIPPED_CONFIG)  # the settings every arm inherits
@@ -572,7 +675,8 @@ def write_results(docs: Path = DOCS_DIR, arms: dict[str, Path] | None = None) ->
         "in the arm's own action space, behaviour cloning and DAgger, then PPO fine-tuning, with the",
         "checkpoint chosen on validation seeds. So those tables compare how well each action space and",
         "latent dimension carries that recipe, not PPO from scratch as in the paper. PPO alone now learns",
-        "the task here (the shipped policy, 17.4 M env steps, `docs/training.md`); its arms (`ppo_*`, 17.5",
+        "the task here (the shipped policy, 17.4 M env steps, `docs/training.md`, which is the VAE row of",
+        "the PPO-only tables until its one-run config is trained); the other arms (`ppo_*`, 17.5",
         "M env steps each, about 3 h here) fill the PPO-only table as they are run. Arms without a",
         "learned synergy (joint) clone the scripted grasp's hand-tuned joint postures directly; the",
         "synergy arms close the hand at the latent whose decoded posture is nearest to them.",
@@ -598,6 +702,13 @@ def write_results(docs: Path = DOCS_DIR, arms: dict[str, Path] | None = None) ->
             paper = f"{100 * row.paper_success:.0f}%" + (f" ({row.paper_note})" if row.paper_note else "")
             lines.append(f"| {row.label} | {paper} | " + " | ".join(cells) + " |")
         lines.append("")
+        for arm in dict.fromkeys(a for row in rows for a in row.arms if "trained_as" in reports.get(a, {})):
+            r = reports[arm]
+            t = r.get("training", {})
+            lines += [f"`{arm}` is its recipe trained as {r['trained_as']} (chosen at "
+                      f"{t.get('env_steps', 0) / 1e6:.2f} M env steps, {t.get('wall_time_s', 0) / 3600:.2f} h of "
+                      f"training wall time; {r.get('demonstrations')} demonstrations). Its one-run config has not "
+                      f"been trained yet: `make experiments ARMS={arm}`, whose report then takes this row.", ""]
         for metric in ("success_rate", "task_success_rate"):
             order = ordering(rows, reports, metric)
             if order:
@@ -677,6 +788,9 @@ def main(argv: list[str] | None = None) -> None:
                 publish_arm(name, run_dir, args.docs, demonstrator_check(arms[name], run_dir))
         bar.update(len(chosen), detail="reports")
         bar.close()
+    for name, staged in STAGED_ARMS.items():
+        if name in arms:
+            publish_staged_arm(name, staged, args.docs)
     path = write_results(args.docs, arms)
     reports = _load_reports(args.docs)
     print(json.dumps({"results": str(path), "arms_reported": sorted(reports),
