@@ -76,6 +76,21 @@ def pytest_make_collect_report(collector):
         _fail_skip(report, "module")
 
 
+@pytest.fixture()
+def rclpy_context(monkeypatch):
+    """rclpy initialised in this process on a fresh ROS domain (localhost discovery), shut down after."""
+    import rclpy
+    from rosutil import fresh_domain_id
+
+    monkeypatch.setenv("ROS_DOMAIN_ID", str(fresh_domain_id()))
+    monkeypatch.setenv("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
+    rclpy.init()
+    try:
+        yield
+    finally:
+        rclpy.try_shutdown()
+
+
 def _mujoco_log_size() -> int:
     log = REPO / MUJOCO_LOG
     return log.stat().st_size if log.exists() else -1

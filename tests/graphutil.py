@@ -13,6 +13,8 @@ import rclpy
 from rclpy.executors import MultiThreadedExecutor
 from rosutil import Process, fresh_domain_id, ros_env, wait_until
 
+from tog_sim.nodes.common import wait_matched
+
 
 class _ProbeSpin:
     """The probe's executor in a thread of its own, spun by ``spin_once`` in a loop that outlives
@@ -92,18 +94,12 @@ class Probe:
 
     def wait_matched(self, *endpoints, timeout_s: float = 30.0) -> None:
         """Wait until each of this probe's publishers has matched every subscription the graph
-        knows on its topic, and each subscription every publisher (endpoint discovery, which
-        takes over a second under load): what a fixed "sleep for discovery" only hoped for."""
-        def matched(endpoint) -> bool:
-            if hasattr(endpoint, "get_subscription_count"):  # a publisher
-                known = self.node.count_subscribers(endpoint.topic_name)
-                return known >= 1 and endpoint.get_subscription_count() >= known
-            known = self.node.count_publishers(endpoint.topic_name)
-            return known >= 1 and endpoint.get_publisher_count() >= known
-
-        for endpoint in endpoints:
-            wait_until(lambda endpoint=endpoint: matched(endpoint), timeout_s, lambda: time.sleep(0.02),
-                       f"{endpoint.topic_name} matched by the graph")
+        knows on its topic, and each subscription every publisher, at least one each (endpoint
+        discovery, which takes over a second under load): what a fixed "sleep for discovery" only
+        hoped for."""
+        missing = wait_matched(self.node, endpoints, timeout_s, need_peer=True)
+        if missing:
+            raise AssertionError(f"timed out after {timeout_s} s waiting for {', '.join(missing)} matched by the graph")
 
     def call(self, srv_type, name: str, request, timeout_s: float = 20.0):
         client = self.node.create_client(srv_type, name)

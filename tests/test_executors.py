@@ -20,19 +20,6 @@ from rosutil import Process, fresh_domain_id, ros_available, ros_env, wait_until
 pytestmark = pytest.mark.skipif(not ros_available(), reason="needs the sourced workspace (make test)")
 
 
-@pytest.fixture()
-def rclpy_context(monkeypatch):
-    import rclpy
-
-    monkeypatch.setenv("ROS_DOMAIN_ID", str(fresh_domain_id()))
-    monkeypatch.setenv("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
-    rclpy.init()
-    try:
-        yield
-    finally:
-        rclpy.try_shutdown()
-
-
 @pytest.mark.parametrize("name", ["events", "single", "multi"])
 def test_spin_thread_runs_timers_and_cross_thread_publishes_then_stops(rclpy_context, name):
     import rclpy

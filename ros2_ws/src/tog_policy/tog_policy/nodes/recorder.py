@@ -22,7 +22,7 @@ from rclpy.qos import QoSDurabilityPolicy, QoSHistoryPolicy, QoSProfile, QoSReli
 from rclpy.serialization import deserialize_message
 
 from tog_sim import bags
-from tog_sim.nodes.common import stamp_to_ns, steady_timer
+from tog_sim.nodes.common import stamp_to_ns, steady_timer, unmatched, wait_matched
 from tog_sim.topics import (
     CAMERA_IMAGE,
     CLOCK,
@@ -98,17 +98,12 @@ class EpisodeRecorder:
 
     def unmatched_topics(self) -> list[str]:
         """Recorded topics whose subscription has not yet matched every publisher the graph knows
-        for it (DDS matching lags discovery: a message sent before the match is not received)."""
-        return [t for t, sub in self.subscriptions.items()
-                if sub.get_publisher_count() < self.node.count_publishers(t)]
+        for it (``tog_sim.nodes.common.unmatched``)."""
+        return unmatched(self.node, list(self.subscriptions.values()))
 
     def wait_matched(self, timeout_s: float = 10.0) -> list[str]:
-        """Wait until ``unmatched_topics()`` is empty (at most ``timeout_s``); returns what is still
-        unmatched. Matching runs in the middleware's threads, so no spinning is needed here."""
-        deadline = time.monotonic() + timeout_s
-        while (missing := self.unmatched_topics()) and time.monotonic() < deadline:
-            time.sleep(0.02)
-        return missing
+        """Wait until ``unmatched_topics()`` is empty (at most ``timeout_s``); returns what is still unmatched."""
+        return wait_matched(self.node, list(self.subscriptions.values()), timeout_s)
 
     def _on_raw(self, topic: str, data: bytes) -> None:
         with self.lock:

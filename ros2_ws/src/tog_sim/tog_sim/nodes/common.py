@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import dataclasses
 import json
+import time
 import typing
 import weakref
 from collections import Counter
@@ -226,6 +227,32 @@ def warn_on_extra_publishers(node: Node, topics: tuple[str, ...], period_s: floa
                 warned[topic] = False
 
     return steady_timer(node, period_s, check)
+
+
+def unmatched(node: Node, endpoints, need_peer: bool = False) -> list[str]:
+    """Topics of ``endpoints`` (publishers and subscriptions of ``node``) not yet matched with every
+    peer the graph knows on them: a publisher with every subscription, a subscription with every
+    publisher. DDS matching lags discovery, and a message sent before the match is not received.
+    ``need_peer``: a topic with no peer known yet counts as unmatched too (a probe waiting for the
+    graph); without it, as matched (a recorder that takes what comes)."""
+    missing = []
+    for endpoint in endpoints:
+        if hasattr(endpoint, "get_subscription_count"):  # a publisher
+            known, have = node.count_subscribers(endpoint.topic_name), endpoint.get_subscription_count()
+        else:
+            known, have = node.count_publishers(endpoint.topic_name), endpoint.get_publisher_count()
+        if have < known or (need_peer and known < 1):
+            missing.append(endpoint.topic_name)
+    return missing
+
+
+def wait_matched(node: Node, endpoints, timeout_s: float, need_peer: bool = False) -> list[str]:
+    """Wait until ``unmatched(node, endpoints, need_peer)`` is empty, at most ``timeout_s``; returns
+    what is still unmatched. Matching runs in the middleware's threads: no spinning is needed."""
+    deadline = time.monotonic() + timeout_s
+    while (missing := unmatched(node, endpoints, need_peer)) and time.monotonic() < deadline:
+        time.sleep(0.02)
+    return missing
 
 
 def steady_timer(node: Node, period_s: float, callback):
