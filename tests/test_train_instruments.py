@@ -135,3 +135,26 @@ def test_a_resume_keeps_the_csv_header(tmp_path):
     after, lines = _read_csv(tmp_path / "metrics.csv")
     assert after == header and [int(r["iteration"]) for r in lines] == [1, 2, 3, 4]
     assert lines[3]["share_grasped"] != "" and lines[3]["val_success_rate"] != ""
+
+
+def test_the_initial_log_std_can_differ_per_action_group():
+    import dataclasses
+
+    from training.config import load_train_config
+
+    net = dataclasses.replace(CFG.network, init_log_std=-0.7, init_log_std_by_action={"hand_closure": -1.2})
+    trainer = Trainer(dataclasses.replace(CFG, network=net))
+    log_std = trainer.model.log_std.detach().numpy()
+    np.testing.assert_allclose(log_std, [-0.7, -0.7, -0.7, -1.2], rtol=0, atol=1e-7)  # toy layout: 3 arm, 1 hand
+    # unset, the net is drawn exactly as before (the option consumes no random numbers)
+    plain, again = Trainer(CFG), Trainer(dataclasses.replace(CFG, network=dataclasses.replace(
+        CFG.network, init_log_std_by_action={})))
+    for a, b in zip(plain.model.state_dict().values(), again.model.state_dict().values()):
+        assert torch.equal(a, b)
+    bad = dataclasses.replace(CFG.network, init_log_std_by_action={"synergy_latent": -1.0})
+    with pytest.raises(ValueError, match="synergy_latent, not in this env's action layout; its groups: "
+                                         "eef_displacement, hand_closure"):
+        Trainer(dataclasses.replace(CFG, network=bad))
+    # from YAML, as a probe writes it
+    cfg = load_train_config({"env_kind": "toy", "network": {"init_log_std_by_action": {"hand_closure": -1.0}}})
+    assert cfg.network.init_log_std_by_action == {"hand_closure": -1.0}

@@ -202,6 +202,9 @@ def rl_games_params(cfg: TrainConfig, vec_env: RlGamesVecEnv, run_dir: Path) -> 
     if ppo.horizon % seq_length or batch % ppo.num_minibatches or (batch // ppo.num_minibatches) % seq_length:
         raise ConfigError(f"rl_games needs horizon ({ppo.horizon}) divisible by the sequence length ({seq_length}) "
                           f"and num_envs x horizon / num_minibatches ({batch} / {ppo.num_minibatches}) a multiple of it")
+    if net.init_log_std_by_action:
+        raise ValueError("network.init_log_std_by_action is not supported under rl_games (its sigma starts at one "
+                         "constant, network.init_log_std); remove it for the library run")
     rnn = {"name": net.rnn_type, "units": net.rnn_hidden, "layers": net.rnn_layers, "before_mlp": False,
            "layer_norm": False}
     mlp = {"units": list(net.input_mlp), "activation": net.activation, "d2rl": False,

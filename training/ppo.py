@@ -73,7 +73,7 @@ from tog_policy.checkpoint import (
     save_checkpoint,
     save_tensors,
 )
-from tog_policy.network import RecurrentActorCritic, squash_action
+from tog_policy.network import RecurrentActorCritic, apply_init_log_std, squash_action
 from tog_policy.normalization import ObservationNormalizer, ReturnScaler
 from tog_sim.config import ConfigError, load_config, to_dict
 from training.config import TrainConfig
@@ -263,6 +263,7 @@ class Trainer:
         self.privileged_dim = self._privileged_dim()
         torch.manual_seed(config.seed)
         self.model = RecurrentActorCritic(obs_dim, action_dim, config.network, privileged_dim=self.privileged_dim)
+        apply_init_log_std(self.model, config.network, self.env.action_layout)
         self.optimizer = torch.optim.Adam(self.model.parameters(), lr=config.ppo.learning_rate, eps=1e-5)
         self.obs_normalizer = ObservationNormalizer(obs_dim, clip=config.ppo.observation_clip)
         self.privileged_normalizer = (ObservationNormalizer(self.privileged_dim, clip=config.ppo.observation_clip)

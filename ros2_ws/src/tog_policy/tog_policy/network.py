@@ -25,7 +25,7 @@ episode begins: in the rollout and in the BPTT replay alike.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Literal
 
 import numpy as np
@@ -51,6 +51,10 @@ class NetworkConfig:
     """Activation of every MLP layer (the paper: ELU)."""
     init_log_std: float = -0.5
     """Initial log standard deviation of the Gaussian action distribution (pre-squash units)."""
+    init_log_std_by_action: dict[str, float] = field(default_factory=dict)
+    """Initial log std per action group, by the env's action layout name (``{"synergy_latent":
+    -1.0}``: the hand's exploration noise apart from the arm's); groups not named start at
+    ``init_log_std``. Applied by the trainer, which knows the layout (``apply_init_log_std``)."""
     min_log_std: float = -5.0
     """Lower clamp of the log standard deviation."""
     max_log_std: float = 1.0
@@ -77,6 +81,19 @@ class NetworkConfig:
         if self.critic_inputs == "privileged" and self.critic != "separate":
             raise ValueError("network.critic_inputs: privileged needs network.critic: separate "
                              "(the shared trunk is the actor's, which must not see privileged state)")
+
+
+def apply_init_log_std(model: nn.Module, config: NetworkConfig, action_layout) -> None:
+    """Set ``model.log_std`` of each action group named in ``config.init_log_std_by_action``
+    (``action_layout``: (name, slice) pairs); an unknown name is refused with the layout's names."""
+    names = {name: sl for name, sl in action_layout}
+    unknown = sorted(set(config.init_log_std_by_action) - set(names))
+    if unknown:
+        raise ValueError(f"network.init_log_std_by_action names {', '.join(unknown)}, not in this env's action "
+                         f"layout; its groups: {', '.join(names)}")
+    with torch.no_grad():
+        for name, value in config.init_log_std_by_action.items():
+            model.log_std[names[name]] = float(value)
 
 
 _ACTIVATIONS = {"elu": nn.ELU, "relu": nn.ReLU, "tanh": nn.Tanh}
