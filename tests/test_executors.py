@@ -2,9 +2,10 @@
 
 In-process: what the events executor does in the installed rclpy when driven as the helper
 drives it (spin_once loop): steady timers fire, messages published from another thread arrive,
-a SpinThread stops and joins. Real processes: the lockstep graph on the events executor (one
-process per node, and composed) runs the scripted grasp step for step like the trainer's env,
-reports no MuJoCo warning in /sim/stats, and stops on Ctrl-C with exit code 0, no traceback.
+a SpinThread stops and joins. Real processes: the lockstep graph on the single-threaded executor
+(events, the default, runs every other graph test; one process per node, and composed) runs the
+scripted grasp step for step like the trainer's env, reports no MuJoCo warning in /sim/stats; the
+grasp CLI on events stops on Ctrl-C with exit code 130, no traceback.
 """
 
 from __future__ import annotations
@@ -46,6 +47,35 @@ def test_spin_thread_runs_timers_and_cross_thread_publishes_then_stops(rclpy_con
         node.destroy_node()
 
 
+@pytest.mark.parametrize("name", ["single", "multi", "events"])
+def test_a_spin_thread_stops_without_an_exception_in_its_thread(rclpy_context, monkeypatch, name):
+    """Stopped while it waits, over and over: no exception escapes the spinning thread. rclpy's
+    ``Executor.shutdown()`` from another thread destroys the guard conditions the spinning thread
+    waits on (AttributeError in ``_wait_for_ready_callbacks``: seen once in four runs of
+    ``grasp --executor single``; on that code this test failed 4 of 4 runs, by ``multi``'s
+    InvalidHandle). Now the spin_once loop ends first, then the executor is shut down."""
+    import threading
+
+    import rclpy
+
+    from tog_sim.nodes.common import steady_timer
+    from tog_sim.nodes.executors import SpinThread, make_executor
+
+    escaped = []
+    monkeypatch.setattr(threading, "excepthook", lambda args: escaped.append(repr(args.exc_value)))
+    node = rclpy.create_node(f"tog_test_spin_stop_{name}")
+    steady_timer(node, 0.005, lambda: None)
+    try:
+        for k in range(120):
+            spinner = SpinThread(make_executor(name), f"tog_test_stop_{k}")
+            spinner.executor.add_node(node)
+            time.sleep(0.002 * (k % 5))  # stop at various points of its wait and dispatch
+            assert spinner.stop(timeout_s=5.0), f"the {name} executor's thread did not stop (cycle {k})"
+    finally:
+        node.destroy_node()
+    assert escaped == []
+
+
 def test_unknown_executor_name_is_refused_with_the_valid_ones():
     from tog_sim.nodes.executors import make_executor
 
@@ -64,14 +94,14 @@ def test_node_refuses_an_unknown_executor_parameter():
 
 
 def test_the_default_executor_comes_from_tog_executor_and_a_bad_one_is_refused():
-    """single is the graph nodes' default and events the grasp CLI's, unless TOG_EXECUTOR names
+    """events is the graph nodes' default and the grasp CLI's, unless TOG_EXECUTOR names
     another; that name is validated like the ``executor`` parameter (exit 1, one line, no traceback)."""
     import os
     import subprocess
 
     from tog_sim.nodes.executors import DEFAULT_EXECUTOR, EXECUTOR_ENV, GRASP_DEFAULT_EXECUTOR
 
-    assert DEFAULT_EXECUTOR == os.environ.get(EXECUTOR_ENV, "single")
+    assert DEFAULT_EXECUTOR == os.environ.get(EXECUTOR_ENV, "events")
     assert GRASP_DEFAULT_EXECUTOR == os.environ.get(EXECUTOR_ENV, "events")
     env = ros_env(fresh_domain_id(), TOG_EXECUTOR="eventz")
     run = subprocess.run(["ros2", "run", "tog_sim", "osc"], capture_output=True, text=True, timeout=60, env=env)
@@ -81,7 +111,9 @@ def test_the_default_executor_comes_from_tog_executor_and_a_bad_one_is_refused()
 
 
 @pytest.mark.parametrize("composed", [False, True], ids=["processes", "composed"])
-def test_lockstep_graph_on_the_events_executor_matches_the_env_and_warns_nothing(monkeypatch, composed):
+def test_lockstep_graph_on_the_single_threaded_executor_matches_the_env_and_warns_nothing(monkeypatch, composed):
+    """The graph's default executor (events) runs every graph test; this one keeps the opt-in
+    ``single`` (the default until 2026-12-21) step for step equal to the env too."""
     from graphutil import Probe, start_episode
     from sensor_msgs.msg import JointState
     from std_srvs.srv import Trigger
@@ -92,7 +124,7 @@ def test_lockstep_graph_on_the_events_executor_matches_the_env_and_warns_nothing
     env = ros_env(domain)
     monkeypatch.setenv("ROS_DOMAIN_ID", str(domain))
     monkeypatch.setenv("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
-    argv = ["ros2", "run", "tog_bringup", "bringup", "--executor", "events"] + (["--composed"] if composed else [])
+    argv = ["ros2", "run", "tog_bringup", "bringup", "--executor", "single"] + (["--composed"] if composed else [])
     bringup = Process(argv, env=env)
     probe = Probe()
     try:
@@ -104,7 +136,7 @@ def test_lockstep_graph_on_the_events_executor_matches_the_env_and_warns_nothing
 
         run = subprocess.run(["ros2", "run", "tog_policy", "grasp", "--intention", "handoff", "--object",
                               "flashlight", "--scripted", "--seed", "9", "--intention-wait", "0",
-                              "--executor", "events"], capture_output=True, text=True, timeout=240, env=env)
+                              "--executor", "single"], capture_output=True, text=True, timeout=240, env=env)
         assert run.returncode in (0, 1) and "Traceback" not in run.stderr, run.stderr
         out = json.loads(run.stdout.strip().splitlines()[-1])
         ep = out["results"][0]

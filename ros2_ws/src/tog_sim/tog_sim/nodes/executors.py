@@ -2,8 +2,8 @@
 
 Executors by name (``EXECUTORS``):
 
-- ``events``: ``rclpy.experimental.EventsExecutor``, the grasp CLI's default
-  (``GRASP_DEFAULT_EXECUTOR``; opt-in for the graph nodes, see ``DEFAULT_EXECUTOR``). In the installed rclpy (7.1.6 wheels) its
+- ``events``: ``rclpy.experimental.EventsExecutor``, the default of the graph nodes
+  (``DEFAULT_EXECUTOR``) and of the grasp CLI (``GRASP_DEFAULT_EXECUTOR``). In the installed rclpy (7.1.6 wheels) its
   ``spin()`` is broken: a steady-clock timer never fires, a ROS-time timer fires once, and
   neither SIGINT, SIGTERM, ``executor.shutdown()`` nor ``rclpy.shutdown()`` from another
   thread ends it (the last two hang). Its ``spin_once()`` works (timers, subscriptions,
@@ -11,7 +11,7 @@ Executors by name (``EXECUTORS``):
   ``spin_once`` loop and never calls its ``spin()``. It refuses nodes with guard conditions
   (``RuntimeError: Guard conditions not supported``).
 - ``single``: ``rclpy.executors.SingleThreadedExecutor`` (rebuilds its wait set on every spin), the
-  graph nodes' default;
+  graph nodes' default until 2026-12-21;
 - ``multi``: ``MultiThreadedExecutor(num_threads)``; rclpy's version busy-spins on a node's
   traffic (issue 19), kept for nodes whose callbacks block (the Grasp action's execute).
 
@@ -39,30 +39,30 @@ EXECUTOR_ENV = "TOG_EXECUTOR"
 """Environment variable that overrides ``DEFAULT_EXECUTOR`` for every node and the composed
 bringup started with it (``TOG_EXECUTOR=events pytest tests/test_graph.py`` runs the graph tests
 on another executor); an explicit ``-p executor:=`` or ``--executor`` still wins."""
-DEFAULT_EXECUTOR = os.environ.get(EXECUTOR_ENV) or "single"
-"""The graph nodes' default (sim, osc, decoder, foxglove, the composed bringup). ``events``
+DEFAULT_EXECUTOR = os.environ.get(EXECUTOR_ENV) or "events"
+"""The graph nodes' default (sim, osc, decoder, foxglove, the composed bringup): ``events``, which
 measured fastest in lockstep (``bench_lockstep.py --executors events,single``, one run, loaded
 2-core machine: 78.0 vs 41.7 control steps/s with one process per node; realtime missed periods
-7.3% vs 46.7%), but it has passed the graph tests only once. The sim-restart hang first blamed on it
-was a StampJoin defect that hung ``single`` too (CI of 2026-12-18; fixed 2026-12-21, see
-``tog_sim.topics.StampJoin``). With that fixed, ``TOG_EXECUTOR=events pytest tests/test_graph.py``
-(2026-12-21, loaded machine) failed 2 of 24 in a first run, both on commands a second publisher
-sends to the OSC: the hold answer to a lone NaN twist never came within 10 s
-(test_bad_commands_are_refused_and_the_graph_holds: the test did not wait for its own
-subscriptions to match, a race of the test, since mended), and only 85 of 125 NaN twists were
-counted as rejected in the test after it. A second run, with the mended test, passed both (and
-each alone); its one failure was a Ctrl-C landing in setuptools' console-script wrapper, before
-any code of ours (scripts/grasp_start_stop.py now retries that case). One clean run is not
-enough to change the default on, so events stays opt-in for the graph nodes
-(``-p executor:=events``, ``bringup --executor events``, ``TOG_EXECUTOR=events``). Its steady
-timers do fire in use_sim_time nodes (a use_sim_time node on a spin_once loop with /clock at
-~400 Hz and 2 s pauses kept 0.1 s and 0.125 s steady timers at rate)."""
+7.3% vs 46.7%). ``single`` was the default until 2026-12-21, while events had not yet passed the
+graph tests more than once. The sim-restart hang first blamed on it was a StampJoin defect that
+hung ``single`` too (CI of 2026-12-18; fixed 2026-12-21, see ``tog_sim.topics.StampJoin``). With
+that fixed, ``TOG_EXECUTOR=events pytest tests/test_graph.py`` (loaded machine):
+- session 9, run 1: failed 2 of 24, both on commands a second publisher sends to the OSC (the
+  test did not wait for its own subscriptions to match: a race of the test, since mended);
+- session 9, run 2: passed both, failed once on a Ctrl-C landing in setuptools' console-script
+  wrapper, before any code of ours (scripts/grasp_start_stop.py now retries that case);
+- 2026-12-21, run 3: ``TOG_EXECUTOR=events pytest tests/test_graph.py tests/test_recording.py``,
+  33 passed in 967.87 s beside a training run; then the whole suite on it as the default.
+``TOG_EXECUTOR=single`` (or ``-p executor:=single``, ``bringup --executor single``) goes back.
+Its steady timers do fire in use_sim_time nodes (a use_sim_time node on a spin_once loop with
+/clock at ~400 Hz and 2 s pauses kept 0.1 s and 0.125 s steady timers at rate)."""
 GRASP_DEFAULT_EXECUTOR = os.environ.get(EXECUTOR_ENV) or "events"
 """The grasp CLI's state-answering node (its Grasp action node stays on ``multi``): events, 3.17 /
 3.40 CPU ms per step against 5.44 / 4.39 on single (back-to-back bench_lockstep runs); it heard
 the restarted sim and commanded again in the restart test above."""
 EVENTS_POLL_S = 0.1
-"""The events executor's ``spin_once`` timeout (s): how soon a stop request is noticed."""
+"""The ``spin_once`` timeout (s) of the spin loop (the events executor's, and every ``SpinThread``'s):
+how soon a stop request is noticed."""
 EXECUTOR_PARAMETER = "executor"
 
 
@@ -87,8 +87,14 @@ def is_events(executor) -> bool:
 
 
 def _spin(executor, stop: threading.Event | None) -> None:
-    """Spin until shutdown (or ``stop``); raises what the executor raises."""
-    if not is_events(executor):
+    """Spin until shutdown (or ``stop``); raises what the executor raises.
+
+    With a ``stop`` event (a ``SpinThread``) every executor runs a ``spin_once`` loop that ends on
+    it, so the executor is shut down only after its thread has left the wait: rclpy's
+    ``Executor.shutdown()`` from another thread destroys the guard conditions the spinning
+    thread's wait set is built from (``AttributeError: 'NoneType' object has no attribute
+    'handle'`` in ``_wait_for_ready_callbacks``, seen with ``grasp --executor single``)."""
+    if not is_events(executor) and stop is None:
         executor.spin()
         return
     context = executor.context if hasattr(executor, "context") else rclpy.get_default_context()
@@ -137,14 +143,10 @@ class SpinThread:
 
     def stop(self, timeout_s: float = 5.0) -> bool:
         """Stop the executor and join the thread; False if it is still running after ``timeout_s``."""
-        self._stop.set()
-        if is_events(self.executor):  # its shutdown() from another thread hangs: the loop ends on _stop
-            self.thread.join(timeout_s)
-            if not self.thread.is_alive():
-                self.executor.shutdown()
-        else:
-            self.executor.shutdown(timeout_sec=timeout_s)
-            self.thread.join(timeout_s)
+        self._stop.set()  # the spin_once loop ends on it (see _spin); then the executor goes
+        self.thread.join(timeout_s)
+        if not self.thread.is_alive():
+            self.executor.shutdown()
         return not self.thread.is_alive()
 
     def __enter__(self) -> SpinThread:
