@@ -45,6 +45,7 @@ object_position_noise_m: 0.02
 object_yaw_noise_rad: 0.3
 observe_object_category: true
 observe_intent_target: true
+observe_object_height_above_rest: false
 targets_path: package://tog_synergy/artifacts/targets.json
 lift_threshold_m: 0.245
 success_hold_s: 0.5
