@@ -37,12 +37,13 @@ import sys
 
 import numpy as np
 
-from tog_sim.constants import FINGER_JOINT_NAMES, FINGER_JOINTS
+from tog_sim.constants import FINGER_JOINT_NAMES
+from tog_sim.decoders import FINGER_LOWER_RAD as LOWER_RAD
+from tog_sim.decoders import FINGER_UPPER_RAD as UPPER_RAD
+from tog_sim.decoders import finger_targets_from_latent
 
 from .postures import nearest_posture_distance
 
-LOWER_RAD = np.array([j.lower_rad for j in FINGER_JOINTS])
-UPPER_RAD = np.array([j.upper_rad for j in FINGER_JOINTS])
 FLEXION = np.array([not n.endswith("_abduction") for n in FINGER_JOINT_NAMES])
 THUMB = np.array([n.startswith("rh8d_thumb") for n in FINGER_JOINT_NAMES])
 NEAR_HUMAN_RMSE_RAD = (0.10, 0.15, 0.25)
@@ -56,10 +57,10 @@ def action_grid(latent_dim: int, points_per_axis: int) -> np.ndarray:
 
 def decode_actions(model, actions: np.ndarray) -> np.ndarray:
     """Finger targets (N, 16) rad of actions in [-1, 1]^d: the env's linear map onto the latent box,
-    the decoder, the joint limits."""
+    then the env's and the decoder node's own decode step (``finger_targets_from_latent``)."""
     low, high = np.asarray(model.latent_low, float), np.asarray(model.latent_high, float)
     z = low + (np.asarray(actions, float) + 1.0) * 0.5 * (high - low)
-    return np.clip(np.asarray(model.decode_numpy(z), dtype=np.float64), LOWER_RAD, UPPER_RAD)
+    return finger_targets_from_latent(model, z)
 
 
 def action_space_geometry(model, points_per_axis: int | None = None, human_postures: np.ndarray | None = None) -> dict:
