@@ -486,10 +486,13 @@ def test_a_second_publishers_bad_commands_on_the_current_stamp_do_not_stop_the_e
     clean = summary(grasp(graph, "--intention", "use", "--object", "hammer", "--scripted", "--seed", "21"))
     twist_pub = probe.node.create_publisher(TwistStamped, "/arm/twist_cmd", RELIABLE)
     latent_pub = probe.node.create_publisher(SynergyCommand, "/hand/synergy_cmd", RELIABLE)
-    before_osc = sum(_rejections(probe, "/osc/rejections").values())
-    before_decoder = sum(_rejections(probe, "/synergy_decoder/rejections").values())
+    before_osc = _rejections(probe, "/osc/rejections").get("non_finite_twist", 0)
+    before_decoder = _rejections(probe, "/synergy_decoder/rejections").get("latent_outside_box", 0)
+
+    sent = []  # stamps sabotaged
 
     def sabotage(state):
+        sent.append(state.header.stamp)
         bad = TwistStamped()
         bad.header = state.header
         bad.twist.linear.x = float("nan")
@@ -499,9 +502,24 @@ def test_a_second_publishers_bad_commands_on_the_current_stamp_do_not_stop_the_e
         latent_pub.publish(latent)
 
     saboteur = probe.node.create_subscription(JointState, "/joint_states", sabotage, RELIABLE)
+    counts = {}
+
+    def all_counted() -> bool:
+        counts["osc"] = _rejections(probe, "/osc/rejections")
+        counts["decoder"] = _rejections(probe, "/synergy_decoder/rejections")
+        return (len(sent) >= EPISODE_STEPS
+                and counts["osc"].get("non_finite_twist", 0) - before_osc >= len(sent)
+                and counts["decoder"].get("latent_outside_box", 0) - before_decoder >= len(sent))
     try:
         probe.wait_matched(twist_pub, latent_pub, saboteur)  # else the first states go unsabotaged (CI: 112 of 125)
         attacked = summary(grasp(graph, "--intention", "use", "--object", "hammer", "--scripted", "--seed", "21"))
+        # The probe's callbacks can run behind a lockstep graph (CI: 91 of 125 counted when the
+        # episode ended), so keep sabotaging until every state of the episode has had its bad
+        # commands, and wait for both nodes to have counted each one the probe sent.
+        try:
+            wait_until(all_counted, 20.0, lambda: time.sleep(0.2), "every sabotage sent and counted by both nodes")
+        except AssertionError as exc:
+            raise AssertionError(f"{exc}: {len(sent)} states sabotaged, counted {counts}") from exc
     finally:
         probe.node.destroy_subscription(saboteur)
         probe.node.destroy_publisher(twist_pub)
@@ -509,9 +527,6 @@ def test_a_second_publishers_bad_commands_on_the_current_stamp_do_not_stop_the_e
     assert attacked["results"][0]["steps"] == EPISODE_STEPS
     assert attacked["results"][0]["success"] == clean["results"][0]["success"] is True
     assert attacked["results"][0]["lift_height_m"] == clean["results"][0]["lift_height_m"]
-    osc, decoder = _rejections(probe, "/osc/rejections"), _rejections(probe, "/synergy_decoder/rejections")
-    assert sum(osc.values()) - before_osc >= EPISODE_STEPS and osc["non_finite_twist"] >= EPISODE_STEPS
-    assert sum(decoder.values()) - before_decoder >= EPISODE_STEPS and decoder["latent_outside_box"] >= EPISODE_STEPS
     log = graph["bringup"].output
     assert "publishers on /arm/twist_cmd" in log and "publishers on /hand/synergy_cmd" in log, log[-3000:]
 
