@@ -43,6 +43,7 @@ import numpy as np
 
 from . import constants as C
 from .action_map import ActionMap
+from .arrays import nan_to_num
 from .curriculum import StartCurriculumConfig
 from .decoders import OPEN_HAND_RAD, LinearStandInDecoder
 from .grasp_geometry import INTENT_PART_AXIS_OBJ, palm_down_rotation
@@ -178,8 +179,9 @@ class EnvConfig:
 class StepResult(NamedTuple):
     """One control step of N envs (unpacks as ``obs, reward, reward_terms, done, info``)."""
 
-    obs: np.ndarray
-    """(N, obs_dim) float32: the next observation (the first of a new episode where one ended)."""
+    obs: np.ndarray | None
+    """(N, obs_dim) float32: the next observation (the first of a new episode where one ended);
+    None from ``step_commands(..., observe=False)``."""
     reward: np.ndarray
     """(N,) the step's reward."""
     reward_terms: dict[str, np.ndarray]
@@ -341,12 +343,14 @@ class BatchedGraspEnv:
         return self.step_commands(torques, self.action_map.finger_targets(cmd.hand), clean.invalid, clean.clipped)
 
     def step_commands(self, arm_torques: np.ndarray, finger_targets: np.ndarray,
-                      invalid: np.ndarray | None = None, clipped: np.ndarray | None = None) -> StepResult:
+                      invalid: np.ndarray | None = None, clipped: np.ndarray | None = None,
+                      observe: bool = True) -> StepResult:
         """Advance every env by one control step under explicit commands: arm torques (N, 7) N m
         (held over the substeps) and finger joint targets (N, 16) rad. Returns as ``step``.
 
         This is the whole of ``step`` after the action mapping; the ROS sim node calls it with
-        the commands it received.
+        the commands it received, and ``observe=False``: its policy builds the observation from
+        the messages, so the result's ``obs`` is None and the step skips building it.
         """
         if not self._has_reset:
             raise RuntimeError("call reset(seeds) before step_commands()")
@@ -384,27 +388,30 @@ class BatchedGraspEnv:
             "episode_step": self.episode_step.copy(),
             "object_index": self.object_index.copy(),
             "intent_index": self.intent_index.copy(),
-            "grasp_point_obj": np.nan_to_num(grasp_obj),
-            "dist_to_targets": np.nan_to_num(dist_to_targets, nan=np.inf),
-            "lift_height_m": np.nan_to_num(meas.lift_height_m),
+            "grasp_point_obj": nan_to_num(grasp_obj),
+            "dist_to_targets": nan_to_num(dist_to_targets, nan=np.inf),
+            "lift_height_m": nan_to_num(meas.lift_height_m),
             "touching": touching,
             "grasping": grasping,
             "pressing": touching & ~grasping,
             "hand_on_table": hand_on_table,
             "object_on_table": object_on_table,
             "pregrasp_start": self.pregrasp_start.copy(),
-            "penetration_m": np.nan_to_num(penetration, nan=np.inf),
-            "finger_qpos": np.nan_to_num(self._qpos[:, ix.finger_q]),
+            "penetration_m": nan_to_num(penetration, nan=np.inf),
+            "finger_qpos": nan_to_num(self._qpos[:, ix.finger_q]),
             "invalid_actions": invalid,
             "clipped_actions": clipped,
         }
         if self.keep_final_observation and out.done.any():
             self._final_obs[out.done] = observation_from_measurements(
                 meas, self.object_index, self.intent_index, **observation_switches(self.config))[out.done]
-        if self.auto_reset:
-            for i in np.flatnonzero(out.done):
-                self._reset_env(int(i))
-        return StepResult(self._observe(), out.reward, out.terms, out.done, info)
+        reset = np.flatnonzero(out.done) if self.auto_reset else ()
+        for i in reset:
+            self._reset_env(int(i))
+        # meas is the state now unless an env was reset since: measure again only then
+        self._last_measurements = self._measure() if len(reset) else meas
+        obs = self._observation(self._last_measurements) if observe else None
+        return StepResult(obs, out.reward, out.terms, out.done, info)
 
     def set_config(self, config: EnvConfig) -> None:
         """Swap in ``config`` mid-run (a training stage): it may differ from the current config only
@@ -442,7 +449,7 @@ class BatchedGraspEnv:
         palm = np.linalg.norm(meas.palm_pos - meas.target, axis=-1)
         out = np.concatenate([twist, contacts, self._grasping()[:, None], meas.lift_height_m[:, None], tips,
                               palm[:, None], self.physics_factors], axis=1)
-        return np.nan_to_num(out, nan=0.0, posinf=0.0, neginf=0.0).astype(np.float32)
+        return nan_to_num(out, nan=0.0, posinf=0.0, neginf=0.0).astype(np.float32)
 
     def final_observation(self) -> np.ndarray:
         """(N, obs_dim) float32: row i is env i's observation at the last step of its most recently
@@ -733,10 +740,13 @@ class BatchedGraspEnv:
                        self.targets)
 
     def _observe(self) -> np.ndarray:
-        cfg = self.config
         self._last_measurements = self._measure()
-        obs = observation_from_measurements(self._last_measurements, self.object_index, self.intent_index,
-                                            **observation_switches(cfg))
+        return self._observation(self._last_measurements)
+
+    def _observation(self, meas: Measurements) -> np.ndarray:
+        """The observation of measurements ``meas`` of the current state, with the training noise."""
+        cfg = self.config
+        obs = observation_from_measurements(meas, self.object_index, self.intent_index, **observation_switches(cfg))
         std = cfg.randomization.observation_noise_std
         if std > 0:  # training-only observation noise (the graph's observer never adds it)
             obs = obs + np.stack([r.normal(0.0, std, self.obs_dim) for r in self._rngs]).astype(np.float32)

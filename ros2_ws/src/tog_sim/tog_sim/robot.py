@@ -172,8 +172,7 @@ class Measurements:
 
 def _nan_to(x: np.ndarray, nan: float) -> np.ndarray:
     """``np.nan_to_num(x, nan=nan)`` with a fast path: an all-finite array comes back as it is
-    (the same values; callers only read it). nan_to_num costs ~30 us per call even on 4 values,
-    and a batch-1 step calls this several times (profile of the graph's sim, issue 19)."""
+    (the same values, not a copy: callers only read it; ``tog_sim.arrays.nan_to_num`` copies)."""
     return x if np.isfinite(x).all() else np.nan_to_num(x, nan=nan)
 
 

@@ -17,6 +17,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from .arrays import nan_to_num
 from .rewards import compute_reward, is_lifted
 from .robot import Measurements
 
@@ -59,7 +60,7 @@ class GraspTask:
             | ~np.isfinite(qpos).all(axis=1)
             | ~np.isfinite(qvel).all(axis=1)
             | (penetration_m > cfg.divergence_penetration_m)
-            | (np.abs(np.nan_to_num(qvel, nan=np.inf)).max(axis=1) > cfg.divergence_qvel)
+            | (np.abs(nan_to_num(qvel, nan=np.inf)).max(axis=1) > cfg.divergence_qvel)
         )
 
     def step(self, m: Measurements, touching: np.ndarray, grasping: np.ndarray, diverged: np.ndarray,
@@ -74,8 +75,8 @@ class GraspTask:
         reward, terms = compute_reward(cfg.reward, m.grasp_tips, m.palm_pos, m.palm_normal, m.target,
                                        m.lift_height_m, lifted_now, touching, grasping, clear_of_table,
                                        intent_correct)
-        reward = np.where(diverged, 0.0, np.nan_to_num(reward))
-        terms = {k: np.where(diverged, 0.0, np.nan_to_num(v)) for k, v in terms.items()}
+        reward = np.where(diverged, 0.0, nan_to_num(reward))
+        terms = {k: np.where(diverged, 0.0, nan_to_num(v)) for k, v in terms.items()}
         time_limit = (episode_step >= self.episode_steps) & ~diverged
         done = time_limit | diverged
         success = time_limit & (streak >= self.hold_steps)
