@@ -130,3 +130,45 @@ def test_layout_check_names_the_layout(trained):
     swapped = [("hand_pos", slice(0, 3)), ("object_pos", slice(3, 6))]
     with pytest.raises(FingerprintMismatch, match="observation_layout"):
         policy.check_layout(swapped, trainer.env.action_layout)
+
+
+
+def _threads_started_by_acting(policy: Policy, obs: np.ndarray) -> tuple[int, np.ndarray]:
+    """OS threads the process gained while ``policy`` acted (5 times) in a new thread, besides that
+    thread itself; and the last action."""
+    import os
+    import threading
+
+    out = []
+
+    def run() -> None:
+        before = len(os.listdir("/proc/self/task"))
+        for _ in range(5):
+            action = policy.act(obs)
+        out.append((len(os.listdir("/proc/self/task")) - before, action))
+
+    thread = threading.Thread(target=run)
+    thread.start()
+    thread.join()
+    return out[0]
+
+
+def test_torch_threads_apply_in_the_thread_that_acts():
+    """The grasp node acts in its spin thread, where the main thread's torch.set_num_threads(1)
+    (this module's, as the node's) does not hold: acting there started a worker thread that spun
+    on after each act (5.1-5.3 CPU ms per act of the shipped policy 4 ms apart, against 0.5-0.8
+    with it; issue 19). Policy(torch_threads=1) sets it in whichever thread acts, and acts the same."""
+    import os
+
+    if not os.path.isdir("/proc/self/task"):
+        pytest.skip("needs /proc/self/task to count threads")
+    from tog_policy.shipped import default_checkpoint_dir
+
+    path = default_checkpoint_dir()  # the node's network: a toy one is too small for a worker
+    obs = np.linspace(-1.0, 1.0, Policy.load(path).obs_dim, dtype=np.float32)
+    started, action = _threads_started_by_acting(Policy.load(path, batch_size=1, torch_threads=1), obs)
+    assert started == 0
+    np.testing.assert_array_equal(action, _threads_started_by_acting(Policy.load(path, batch_size=1), obs)[1])
+    if (os.cpu_count() or 1) > 1:  # the defect this mends shows only where there is a second core
+        assert _threads_started_by_acting(Policy.load(path, batch_size=1), obs)[0] >= 1, \
+            "acting in a thread without torch_threads started no worker: the test shows nothing here"

@@ -121,6 +121,8 @@ def _masked_rnn(rnn: nn.Module, config: NetworkConfig, x: torch.Tensor, episode_
                 state: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
     """The RNN over a sequence x (T, B, F), zeroing each env's state before its episode starts."""
     keep = (~episode_starts).to(x.dtype)
+    if x.shape[0] == 1:  # one step (acting): no cuts to look for (the graph's policy, ~50 us a step)
+        return _rnn_call(rnn, config, x, state * keep[0].view(1, -1, 1))
     # Cut the sequence only at steps where some env starts an episode; between cuts one
     # fused RNN call (envs stepped in lockstep start together, so there are few cuts).
     cuts = [0] + [int(t) for t in torch.nonzero(episode_starts[1:].any(dim=1)).flatten() + 1]

@@ -10,6 +10,7 @@ exactly as the evaluation measured it::
 
 from __future__ import annotations
 
+import threading
 from pathlib import Path
 from typing import Any
 
@@ -23,8 +24,15 @@ from tog_policy.network import squash_action
 class Policy:
     """Deterministic-by-default recurrent policy over a batch of envs (batch 1 for the ROS node)."""
 
-    def __init__(self, checkpoint: Checkpoint, batch_size: int = 1, seed: int = 0):
+    def __init__(self, checkpoint: Checkpoint, batch_size: int = 1, seed: int = 0, torch_threads: int | None = None):
+        """``torch_threads``: torch's intra-op threads, set in every thread that calls :meth:`act`
+        (None: leave torch's setting). A ``torch.set_num_threads`` of the main thread does not hold
+        in a node's spin thread: acting there started a worker thread that spun on after each act
+        (shipped policy, acts 4 ms apart as in the graph's lockstep: 5.1-5.3 CPU ms per act, against
+        0.5-0.8 with the setting made in that thread; issue 19)."""
         self.checkpoint = checkpoint
+        self.torch_threads = torch_threads
+        self._threads_set = threading.local()
         self.model = checkpoint.model.eval()
         self.normalizer = checkpoint.normalizer
         self.normalizer.training = False
@@ -35,9 +43,10 @@ class Policy:
 
     @classmethod
     def load(cls, path: str | Path, batch_size: int = 1, expected_fingerprint: dict[str, Any] | None = None,
-             seed: int = 0) -> Policy:
+             seed: int = 0, torch_threads: int | None = None) -> Policy:
         """Load a checkpoint directory's actor; refuses a fingerprint mismatch (naming the field) when one is given."""
-        return cls(load_checkpoint(path, expected_fingerprint, with_critic=False), batch_size=batch_size, seed=seed)
+        return cls(load_checkpoint(path, expected_fingerprint, with_critic=False), batch_size=batch_size, seed=seed,
+                   torch_threads=torch_threads)
 
     @property
     def obs_dim(self) -> int:
@@ -75,7 +84,7 @@ class Policy:
             mask = np.asarray(mask, dtype=bool).reshape(self.batch_size)
             self._starts |= torch.from_numpy(mask)
 
-    @torch.no_grad()
+    @torch.inference_mode()
     def act(self, obs: np.ndarray, deterministic: bool = True) -> np.ndarray:
         """Action in [-1, 1] for raw observations (obs_dim,) or (B, obs_dim); advances the recurrent state."""
         obs = np.asarray(obs, dtype=np.float32)
@@ -86,6 +95,9 @@ class Policy:
                              f"(batch_size, obs_dim), got {obs.shape}")
         if not np.all(np.isfinite(batch)):
             raise ValueError("observation contains NaN or inf; refusing to act on it")
+        if self.torch_threads is not None and not getattr(self._threads_set, "done", False):
+            torch.set_num_threads(self.torch_threads)
+            self._threads_set.done = True
         x = torch.from_numpy(self.normalizer(batch))
         mean, self._state = self.model.act(x, self._starts, self._state)
         self._starts[:] = False

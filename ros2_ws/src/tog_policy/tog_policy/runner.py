@@ -79,7 +79,8 @@ class PolicyRunner:
             from tog_policy.policy import Policy
 
             self.kind = "checkpoint"
-            self.policy = Policy.load(checkpoint, batch_size=1, expected_fingerprint=expected_fingerprint)
+            self.policy = Policy.load(checkpoint, batch_size=1, expected_fingerprint=expected_fingerprint,
+                                      torch_threads=1)  # batch size 1: one thread, in whichever thread acts
             self.policy.check_layout(self.observation_layout, self.action_layout)
 
     def new_episode(self, episode_id: int, object_name: str, intent: str) -> None:
