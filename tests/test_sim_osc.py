@@ -102,3 +102,28 @@ def test_axis_angle_round_trip():
     vec = rng.normal(size=(20, 3))
     vec *= (rng.uniform(0.0, 3.0, 20) / np.linalg.norm(vec, axis=1))[:, None]
     np.testing.assert_allclose(osc.matrix_to_axis_angle(osc.axis_angle_to_matrix(vec)), vec, atol=1e-9)
+
+
+def test_forward_for_osc_gathers_what_mj_forward_gathers_bit_for_bit(model):
+    """The OSC node forwards only what the controller reads (forward_for_osc): over random arm and
+    finger states, the gathered Jacobian, inertia, bias and state equal mj_forward's exactly (the
+    graph's lockstep parity with the trainer's env rests on it)."""
+    from tog_sim.env import EnvConfig
+
+    controller = osc.OperationalSpaceController(model, EnvConfig().osc)
+    hinges = [j for j in range(model.njnt) if model.jnt_type[j] == mujoco.mjtJoint.mjJNT_HINGE]
+    qpos_adr, dof_adr = model.jnt_qposadr[hinges], model.jnt_dofadr[hinges]
+    rng = np.random.default_rng(0)
+    full, part = mujoco.MjData(model), mujoco.MjData(model)
+    for _ in range(100):
+        q, v = rng.uniform(-1.5, 1.5, len(hinges)), rng.normal(0.0, 1.0, len(hinges))
+        gathered = []
+        for data, forward in ((full, mujoco.mj_forward), (part, osc.forward_for_osc)):
+            data.qpos[qpos_adr], data.qvel[dof_adr] = q, v
+            forward(model, data)
+            buffers = osc.OSCBuffers(1, len(controller.dof_index))
+            controller.gather(data, 0, buffers)
+            gathered.append(buffers)
+        for field in ("jacobian", "mass", "bias", "arm_qpos", "arm_qvel"):
+            np.testing.assert_array_equal(getattr(gathered[0], field), getattr(gathered[1], field), err_msg=field)
+        assert np.abs(gathered[0].bias).max() > 0.0

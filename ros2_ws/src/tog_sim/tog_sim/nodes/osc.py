@@ -46,7 +46,7 @@ from tog_sim.nodes.common import (
     steady_timer,
     warn_on_extra_publishers,
 )
-from tog_sim.osc import OperationalSpaceController, OSCConfig
+from tog_sim.osc import OperationalSpaceController, OSCConfig, forward_for_osc
 from tog_sim.scene import build_model
 from tog_sim.topics import ARM_EFFORT_CMD, ARM_TWIST_CMD, JOINT_STATES, StampJoin
 
@@ -141,7 +141,7 @@ class OSCNode(Node):
             self.get_logger().error("malformed /joint_states (names, positions, velocities differ in length)",
                                     throttle_duration_sec=1.0)
             return
-        mujoco.mj_forward(self.model, self.data)
+        forward_for_osc(self.model, self.data)  # what the controller reads, not a whole mj_forward
         torques = self.controller.torques_for_data(self.data, displacement)
         out = JointState(name=list(ARM_JOINT_NAMES), effort=[float(t) for t in torques])
         out.header.stamp = state.header.stamp
