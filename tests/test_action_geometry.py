@@ -3,7 +3,14 @@
 import numpy as np
 import pytest
 
-from tog_synergy.action_geometry import FLEXION, LOWER_RAD, UPPER_RAD, action_space_geometry, main
+from tog_synergy.action_geometry import (
+    FLEXION,
+    LOWER_RAD,
+    UPPER_RAD,
+    action_space_geometry,
+    human_posture_reach,
+    main,
+)
 from tog_synergy.models import PCASynergy
 
 
@@ -70,6 +77,26 @@ def test_human_postures_near_the_box():
     assert g["share_near_human_0.25_rad_rmse"] == 1.0
 
 
+def test_the_reach_of_a_box_to_each_cells_human_postures():
+    """One joint moved by the synergy within [-0.5, 0.5] rad of the mean: a cell of postures on
+    that line is reached exactly; a cell 0.8 rad off the mean on that joint is 0.3 rad beyond the
+    box's end (RMSE 0.3 / 4); a cell off on another joint by 0.4 rad, 0.1 rad RMSE."""
+    mean = 0.5 * (LOWER_RAD + UPPER_RAD)
+    comp = np.zeros((1, 16))
+    comp[0, 5] = 1.0
+    model = PCASynergy(mean, comp, np.array([-0.5]), np.array([0.5]))
+    on_line = mean + np.outer(np.linspace(-0.5, 0.5, 5), comp[0])
+    beyond, aside = mean.copy(), mean.copy()
+    beyond[5] += 0.8
+    aside[7] += 0.4
+    reach = human_posture_reach(model, {("hammer", "use"): on_line, ("hammer", "handoff"): beyond[None],
+                                        ("light_bulb", "use"): aside[None]}, points_per_axis=101)
+    assert list(reach) == ["hammer/handoff", "hammer/use", "light_bulb/use"]
+    assert reach["hammer/use"]["p90"] == pytest.approx(0.0, abs=1e-9)
+    assert reach["hammer/handoff"]["median"] == pytest.approx(0.3 / 4, abs=1e-6)
+    assert reach["light_bulb/use"]["median"] == pytest.approx(0.4 / 4, abs=1e-6)
+
+
 def test_the_cli_reports_every_committed_artifact(capsys):
     main(["--kinds", "pca", "--dims", "1", "2"])
     out = capsys.readouterr().out.strip().splitlines()
@@ -78,3 +105,5 @@ def test_the_cli_reports_every_committed_artifact(capsys):
 
     rows = json.loads(out[-1])
     assert set(rows) == {"pca_d1", "pca_d2"} and rows["pca_d2"]["closure_gradient_consistency"] == 1.0
+    assert set(rows["pca_d2"]["human_posture_reach"]) == {f"{o}/{i}" for o in ("flashlight", "hammer", "light_bulb")
+                                                            for i in ("handoff", "use")}

@@ -24,7 +24,9 @@ size compare directly:
   flexion (a grasp needs both);
 - ``flexion_range``: the least and most closed decoded hand in the box;
 - ``share_near_human_{0.10,0.15,0.25}_rad_rmse``: the share of the box whose decoded posture is
-  within that RMSE of a retargeted human posture (when postures are given).
+  within that RMSE of a retargeted human posture (when postures are given);
+- ``human_posture_reach`` (the CLI's second table): per object and intent, how close the box comes
+  to each retargeted human posture of that cell (median and 90th percentile RMSE).
 
     python -m tog_synergy.action_geometry            # every committed artifact, as a table and JSON
 """
@@ -108,6 +110,23 @@ def action_space_geometry(model, points_per_axis: int | None = None, human_postu
     return out
 
 
+def human_posture_reach(model, postures: dict[tuple[str, str], np.ndarray],
+                        points_per_axis: int | None = None) -> dict[str, dict[str, float]]:
+    """The other way round from ``share_near_human``: per (object, intent) cell of retargeted
+    human postures, how close the box comes to them: the RMSE (rad, over the 16 joints) from each
+    posture to the nearest decoded posture of the action grid, as its median and 90th percentile.
+    A cell whose grasps the synergy cannot shape stands out by a larger reach than the others'."""
+    k = int(model.latent_dim)
+    n = points_per_axis or {1: 401, 2: 121, 3: 31}.get(k, 11)
+    q = decode_actions(model, action_grid(k, n))
+    out = {}
+    for (obj, intent), human in sorted(postures.items()):
+        rmse = nearest_posture_distance(np.asarray(human, float), q) / np.sqrt(16)
+        out[f"{obj}/{intent}"] = {"median": round(float(np.median(rmse)), 4),
+                                  "p90": round(float(np.percentile(rmse, 90)), 4)}
+    return out
+
+
 def _fmt(x: float | None) -> str:
     return "n/a" if x is None else f"{x:.2f}"
 
@@ -123,15 +142,18 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument("--points-per-axis", type=int, default=None, help="grid points per latent axis "
                         "(default: 201, 81, 25, 9, 9 for latent dims 1 to 5)")
     args = parser.parse_args(argv)
-    human = np.concatenate(list(load_retargeted_postures(default_postures_path()).values()))
-    rows = {}
+    by_cell = load_retargeted_postures(default_postures_path())
+    human = np.concatenate(list(by_cell.values()))
+    rows, reach = {}, {}
     for kind in args.kinds:
         for d in args.dims:
             path = default_path(kind, d)
             if not path.is_file():
                 print(f"{path.name}: no such artifact; run `make synergy`", file=sys.stderr)
                 continue
-            rows[f"{kind}_d{d}"] = action_space_geometry(load_synergy(path), args.points_per_axis, human)
+            model = load_synergy(path)
+            rows[f"{kind}_d{d}"] = action_space_geometry(model, args.points_per_axis, human)
+            reach[f"{kind}_d{d}"] = human_posture_reach(model, by_cell)
     print("| synergy | closure gradient within 45 deg of the centre's | coherence | reversed | mean flexion per unit action "
           "| finger motion per unit action, per axis (rad) | thumb-finger flexion corr | flexion range "
           "| box within 0.15 rad RMSE of a human posture |")
@@ -142,6 +164,14 @@ def main(argv: list[str] | None = None) -> None:
               + ", ".join(f"{m:.2f}" for m in r["posture_rad_per_action_median"])
               + f" | {_fmt(r['thumb_finger_flexion_corr'])} | {r['flexion_range'][0]:.2f}-{r['flexion_range'][1]:.2f} | "
               f"{r['share_near_human_0.15_rad_rmse']:.2f} |")
+    cells = list(next(iter(reach.values()))) if reach else []
+    print()
+    print("| synergy | " + " | ".join(cells) + " |  (RMSE, rad, from each human posture of the cell to the box: median / p90)")
+    print("|" + "---|" * (len(cells) + 1))
+    for name, r in reach.items():
+        print(f"| {name} | " + " | ".join(f"{r[c]['median']:.3f} / {r[c]['p90']:.3f}" for c in cells) + " |")
+    for name in rows:
+        rows[name]["human_posture_reach"] = reach[name]
     print(json.dumps(rows))
 
 
