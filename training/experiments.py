@@ -361,6 +361,11 @@ STAGED_ARMS: dict[str, StagedArm] = {
 (``training/configs/ppo_vae_d2_stage{1,2,3,4}.yaml``, docs/training.md)."""
 
 
+def _repo_relative(path: Path) -> str:
+    """``path`` relative to the repository when it is inside it (reports name committed paths)."""
+    return str(path.relative_to(REPO)) if path.is_relative_to(REPO) else str(path)
+
+
 def publish_staged_arm(name: str, staged: StagedArm, docs: Path) -> bool:
     """Write ``docs/results/arms/<name>.json`` from the staged arm's shipped policy and stage runs,
     unless the arm already has a report of its own one-run training. Returns whether it wrote."""
@@ -376,14 +381,13 @@ def publish_staged_arm(name: str, staged: StagedArm, docs: Path) -> bool:
     data = json.loads(evaluation.read_text())
     rows = staged.metrics_rows()
     cfgs = [load_train_config(run / "train.yaml") for run in staged.stages]
-    rel = lambda p: str(p.relative_to(REPO)) if p.is_relative_to(REPO) else str(p)  # noqa: E731
     data.update({
         "arm": name,
         "config": f"training/configs/experiments/{name}.yaml (its recipe; trained as the {len(cfgs)} stage runs below)",
         "trained_as": (f"{len(cfgs)} warm-started runs, each from the last checkpoint of the one before: "
-                       + ", ".join(rel(run) for run in staged.stages)
+                       + ", ".join(_repo_relative(run) for run in staged.stages)
                        + "; the chosen checkpoint is the shipped policy"),
-        "checkpoint": rel(staged.policy),
+        "checkpoint": _repo_relative(staged.policy),
         "demonstrations": 0 if all(c.demos.source == "none" for c in cfgs) else sum(
             c.demos.episodes for c in cfgs if c.demos.source != "none"),
         "run_env_steps": int(float(rows[-1]["env_steps"])),

@@ -61,6 +61,7 @@ from training.ppo import (
     MetricsLog,
     StageSchedule,
     periodic_checkpoints,
+    record_row,
     record_segment,
     save_periodic_checkpoint,
     tensorboard_writer,
@@ -473,11 +474,7 @@ class LibraryTrainer:
                 row = self.iterate()
                 if cfg.validation_every and self.iteration % cfg.validation_every == 0:
                     row.update(self.validate())
-                log.write(row)
-                if board is not None:
-                    for key, value in row.items():
-                        if value is not None:
-                            board.add_scalar(key, value, self.env_steps)
+                record_row(log, board, row, self.env_steps)
                 rows.append(row)
                 if self.iteration % cfg.log_every == 0:
                     print(f"it {self.iteration} {self.env_steps} steps {row['env_steps_per_s']:.0f} steps/s | success "

@@ -855,11 +855,7 @@ class Trainer:
                     if best is None or score > best:
                         self.best_validation = score
                         self.save(self.run_dir / "best")
-                log.write(row)
-                if board is not None:
-                    for key, value in row.items():
-                        if value is not None:
-                            board.add_scalar(key, value, self.env_steps)
+                record_row(log, board, row, self.env_steps)
                 rows.append(row)
                 if self.iteration % cfg.log_every == 0:
                     bar.update(self.env_steps, self.wall_time_s, progress_line(row))
@@ -893,6 +889,16 @@ def save_periodic_checkpoint(save: Callable[[Path], Any], run_dir: Path, iterati
     save(Path(run_dir) / "checkpoints" / f"iter_{iteration:06d}")
     for old in periodic_checkpoints(run_dir, marker)[:-keep]:
         shutil.rmtree(old)
+
+
+def record_row(log: MetricsLog, board, row: dict, env_steps: int) -> None:
+    """One iteration's row into metrics.csv and, when there is a writer, TensorBoard (its set
+    values, at ``env_steps``): both trainers' way of logging an iteration."""
+    log.write(row)
+    if board is not None:
+        for key, value in row.items():
+            if value is not None:
+                board.add_scalar(key, value, env_steps)
 
 
 def tensorboard_writer(path: Path):
