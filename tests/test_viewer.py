@@ -16,7 +16,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from rosutil import Process, fresh_domain_id, ros_available, ros_env
+from rosutil import Process, fresh_domain_id, ros_available, ros_env, wait_until
 
 pytestmark = pytest.mark.skipif(not ros_available(), reason="needs the sourced workspace (make test)")
 
@@ -62,6 +62,14 @@ def changed_share(a: np.ndarray, b: np.ndarray) -> float:
     return float(np.mean(np.max(np.abs(a.astype(int) - b.astype(int)), axis=2) > 24))
 
 
+def _drawn_window(image: np.ndarray) -> bool:
+    """A window of a viewer's size on the screen, with a scene drawn in it."""
+    if not (image.max(axis=2) > 0).any():
+        return False
+    window = window_crop(image)
+    return window.shape[0] > 200 and window.shape[1] > 200 and window.std() > 20
+
+
 def window_crop(image: np.ndarray) -> np.ndarray:
     """The screenshot cut to the window (the rest of the Xvfb screen is black)."""
     rows, cols = np.nonzero(image.max(axis=2) > 0)
@@ -94,7 +102,10 @@ def test_the_viewer_shows_the_robot_and_leaves_the_physics_alone(xvfb, monkeypat
         probe.subscribe(EpisodeStatus, "/episode_status")
         bringup.wait_for_line("viewer open", timeout_s=60)
         start_episode(probe, "hammer", 0, seed=3)
-        time.sleep(1.5)  # a few viewer refreshes
+        # The window maps and draws in its own time (CI, beside training: a 19 x 149 crop 1.5 s
+        # after "viewer open"): wait for a drawn window, then for a few refreshes.
+        wait_until(lambda: _drawn_window(xvfb.screenshot()), 30.0, lambda: time.sleep(0.2), "a drawn viewer window")
+        time.sleep(1.0)
         start = xvfb.screenshot()
         time.sleep(0.5)
         start_again = xvfb.screenshot()
