@@ -39,6 +39,15 @@ def test_metrics_csv_has_the_instruments_and_one_header(tmp_path):
     assert "bc_loss" not in header  # plain PPO: no auxiliary loss columns
     # validation columns exist from the first row on; filled only where validation ran
     assert [bool(r["val_success_rate"]) for r in lines] == [False, True, False, True]
+    # and per object and intent, the task success of each validation (one trial per cell here)
+    from training.envs import intent_names, object_names
+
+    env = trainer._validation_env
+    cells = [k for k in header if k.startswith("val_task_success_") and k != "val_task_success_rate"]
+    assert sorted(cells) == sorted(f"val_task_success_{o}_{i}" for o in object_names(env) for i in intent_names(env))
+    assert len(cells) == CFG.validation_trials
+    for r in (r for r in lines if r["val_success_rate"]):
+        assert np.mean([float(r[c]) for c in cells]) == pytest.approx(float(r["val_task_success_rate"]))
     std = trainer.model.action_std().detach().numpy()
     assert rows[-1]["std/hand_closure"] == pytest.approx(std[3])
     assert rows[-1]["std/eef_displacement[1]"] == pytest.approx(std[1])

@@ -52,7 +52,7 @@ from safetensors.numpy import save_file as save_numpy
 from tog_policy.checkpoint import load_tensors, save_tensors
 from tog_sim.config import ConfigError, to_dict
 from training.config import TrainConfig, load_train_config, override_config
-from training.envs import intent_names, make_env, nominal_start, object_names
+from training.envs import make_env, nominal_start
 from training.gym_adapter import GraspVectorEnv
 from training.ppo import (
     EPISODE_FLAGS,
@@ -65,6 +65,7 @@ from training.ppo import (
     record_segment,
     save_periodic_checkpoint,
     tensorboard_writer,
+    validation_row,
 )
 from training.seeds import training_seeds, validation_seeds
 
@@ -360,7 +361,7 @@ class LibraryTrainer:
 
     def validate(self) -> dict[str, float]:
         """The deterministic policy on our validation seeds, from the nominal start, with our harness."""
-        from training.evaluate import run_trials, summarize
+        from training.evaluate import run_trials
 
         cfg = self.config
         if self._validation_env is None:
@@ -371,9 +372,7 @@ class LibraryTrainer:
         policy = RlGamesPolicy(self.agent.model, env.num_envs)
         with torch.random.fork_rng():  # rl_games' forward also samples: keep training's torch stream untouched
             records = run_trials(policy, env, validation_seeds(cfg.seed, cfg.validation_trials))
-        summary = summarize(records, None, object_names(env), intent_names(env), cells=False)
-        return {"val_success_rate": summary["success_rate"], "val_task_success_rate": summary["task_success_rate"],
-                "val_intent_accuracy": summary["intent_accuracy"], "val_episode_return": summary["mean_episode_return"]}
+        return validation_row(records, env)
 
     # --- checkpoints --------------------------------------------------------------------------
     def checkpoint_dirs(self) -> list[Path]:

@@ -788,7 +788,7 @@ class Trainer:
         """Deterministic policy on validation seeds (never the evaluation seeds), from the nominal
         start (a start-state curriculum is off there); success and task success."""
         from tog_policy.policy import Policy
-        from training.evaluate import run_trials, summarize
+        from training.evaluate import run_trials
         from training.seeds import validation_seeds
 
         if self._validation_env is None:
@@ -800,9 +800,7 @@ class Trainer:
         env = self._validation_env
         policy = Policy(self.policy_checkpoint(), batch_size=env.num_envs)
         records = run_trials(policy, env, validation_seeds(self.config.seed, self.config.validation_trials))
-        summary = summarize(records, None, object_names(env), intent_names(env), cells=False)
-        return {"val_success_rate": summary["success_rate"], "val_task_success_rate": summary["task_success_rate"],
-                "val_intent_accuracy": summary["intent_accuracy"], "val_episode_return": summary["mean_episode_return"]}
+        return validation_row(records, env)
 
     # --- the loop -----------------------------------------------------------------------------
     def checkpoint_dirs(self) -> list[Path]:
@@ -889,6 +887,21 @@ def save_periodic_checkpoint(save: Callable[[Path], Any], run_dir: Path, iterati
     save(Path(run_dir) / "checkpoints" / f"iter_{iteration:06d}")
     for old in periodic_checkpoints(run_dir, marker)[:-keep]:
         shutil.rmtree(old)
+
+
+def validation_row(records: dict, env) -> dict[str, float]:
+    """A validation's figures for metrics.csv from its trial records (``training.evaluate.run_trials``):
+    ``VALIDATION_COLUMNS`` and, per object and intent, ``val_task_success_<object>_<intent>`` (a
+    cell that one intent's part fails shows there during training, not only in the final
+    evaluation: the bulb's handoff under PCA d2, its use under joint)."""
+    from training.evaluate import summarize
+
+    summary = summarize(records, None, object_names(env), intent_names(env), cells=True)
+    row = {"val_success_rate": summary["success_rate"], "val_task_success_rate": summary["task_success_rate"],
+           "val_intent_accuracy": summary["intent_accuracy"], "val_episode_return": summary["mean_episode_return"]}
+    for cell, figures in summary["cells"].items():
+        row["val_task_success_" + cell.replace("/", "_")] = figures["task_success_rate"]
+    return row
 
 
 def record_row(log: MetricsLog, board, row: dict, env_steps: int) -> None:
