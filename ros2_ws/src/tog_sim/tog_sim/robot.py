@@ -25,6 +25,7 @@ import numpy as np
 import yaml
 
 from . import constants as C
+from .arrays import nan_to_num
 from .config import resolve_resource
 from .objects import OBJECT_NAMES, OBJECTS, get_object
 from .observation import build_observation, observation_layout, quat_to_matrix_batch, target_world
@@ -166,14 +167,8 @@ class Measurements:
 
     def grasp_point_in_object(self) -> np.ndarray:
         """(N, 3) mean of the grasp fingertips, in the object frame (the paper's grasp point)."""
-        rot = quat_to_matrix_batch(_nan_to(self.object_quat, nan=1.0))
+        rot = quat_to_matrix_batch(nan_to_num(self.object_quat, nan=1.0))
         return np.einsum("nji,nj->ni", rot, self.grasp_tips.mean(axis=1) - self.object_pos)
-
-
-def _nan_to(x: np.ndarray, nan: float) -> np.ndarray:
-    """``np.nan_to_num(x, nan=nan)`` with a fast path: an all-finite array comes back as it is
-    (the same values, not a copy: callers only read it; ``tog_sim.arrays.nan_to_num`` copies)."""
-    return x if np.isfinite(x).all() else np.nan_to_num(x, nan=nan)
 
 
 def measure(ix: RobotIndices, qpos: np.ndarray, qvel: np.ndarray, sensordata: np.ndarray,
@@ -185,7 +180,7 @@ def measure(ix: RobotIndices, qpos: np.ndarray, qvel: np.ndarray, sensordata: np
     object_pos = qpos[rows[:, None], q_adr[:, None] + np.arange(3)]
     object_quat = qpos[rows[:, None], q_adr[:, None] + 3 + np.arange(4)]
     palm_quat = sensordata[:, ix.palm_quat]
-    palm_rot = quat_to_matrix_batch(_nan_to(palm_quat, nan=1.0))
+    palm_rot = quat_to_matrix_batch(nan_to_num(palm_quat, nan=1.0))
     target_obj = targets[object_index, intent_index]
     return Measurements(
         arm_qpos=qpos[:, ix.arm_q],
@@ -197,7 +192,7 @@ def measure(ix: RobotIndices, qpos: np.ndarray, qvel: np.ndarray, sensordata: np
         palm_quat=palm_quat,
         palm_normal=palm_rot[:, :, 2],
         grasp_tips=sensordata[:, ix.grasp_tips],
-        target=target_world(object_pos, _nan_to(object_quat, nan=1.0), target_obj),
+        target=target_world(object_pos, nan_to_num(object_quat, nan=1.0), target_obj),
         target_in_object=target_obj,
         lift_height_m=object_pos[:, 2] - ix.rest_z[object_index],
     )
