@@ -140,7 +140,8 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument("--kinds", nargs="*", default=["pca", "vae"], choices=["pca", "vae"])
     parser.add_argument("--dims", nargs="*", type=int, default=[1, 2, 3, 4, 5])
     parser.add_argument("--points-per-axis", type=int, default=None, help="grid points per latent axis "
-                        "(default: 201, 81, 25, 9, 9 for latent dims 1 to 5)")
+                        "(default: 201, 81, 25, 9, 9 for latent dims 1 to 5; the reach table's "
+                        "finer 401, 121, 31, 11, 11)")
     args = parser.parse_args(argv)
     by_cell = load_retargeted_postures(default_postures_path())
     human = np.concatenate(list(by_cell.values()))
@@ -153,7 +154,7 @@ def main(argv: list[str] | None = None) -> None:
                 continue
             model = load_synergy(path)
             rows[f"{kind}_d{d}"] = action_space_geometry(model, args.points_per_axis, human)
-            reach[f"{kind}_d{d}"] = human_posture_reach(model, by_cell)
+            reach[f"{kind}_d{d}"] = human_posture_reach(model, by_cell, args.points_per_axis)
     print("| synergy | closure gradient within 45 deg of the centre's | coherence | reversed | mean flexion per unit action "
           "| finger motion per unit action, per axis (rad) | thumb-finger flexion corr | flexion range "
           "| box within 0.15 rad RMSE of a human posture |")
