@@ -3,7 +3,8 @@ the wall clock, not when commands arrive, and a scripted episode runs to its end
 
 One bringup for the module. The checks are conditions, not timings: with no policy running
 the sim's /clock still advances (in lockstep it would stand still, republishing one state);
-sim time per wall second is checked only loosely (0.5-1.5, the machine is shared)."""
+sim time per wall second, by the sim's own clock, is checked only loosely (0.5-1.5, the machine is
+shared)."""
 
 from __future__ import annotations
 
@@ -50,13 +51,6 @@ def _stats(probe) -> dict:
     return json.loads(probe.call(Trigger, "/sim/stats", Trigger.Request()).message)
 
 
-def _sim_per_wall_s(clock: list[tuple[float, int]], first_ns: int, last_ns: int) -> tuple[float, float]:
-    """Sim seconds and wall seconds (receipt times) between the /clock messages in [first_ns, last_ns]."""
-    window = [(t, ns) for t, ns in clock if first_ns <= ns <= last_ns]
-    assert len(window) >= 2, f"{len(window)} /clock messages in the window"
-    return (window[-1][1] - window[0][1]) * 1e-9, window[-1][0] - window[0][0]
-
-
 def test_the_clock_advances_at_about_wall_time_with_no_policy_running(realtime_graph):
     """A reset and no commands at all: the sim steps on its own, holding the arm (each period a
     missed one), so /clock passes the episode start by 2 s of sim time; lockstep would wait for
@@ -74,8 +68,8 @@ def test_the_clock_advances_at_about_wall_time_with_no_policy_running(realtime_g
     wait_until(lambda: any(ns >= start + 2_000_000_000 for _, ns in realtime_graph["clock"]()), 20.0,
                what="the sim's clock 2 s past the reset with no policy running")
     after = _stats(probe)
-    sim_s, wall_s = _sim_per_wall_s(realtime_graph["clock"](), start, start + 2_000_000_000)
-    assert sim_s >= 1.5 and 0.5 <= sim_s / wall_s <= 1.5, f"{sim_s:.2f} sim-s in {wall_s:.2f} wall-s"
+    # the pace by the sim's own clock (see the next test for why not by receipt times here)
+    assert after["episode_sim_s"] >= 2.0 and 0.5 <= after["episode_sim_s"] / after["episode_wall_s"] <= 1.5, after
     assert after["missed_periods"] - before["missed_periods"] >= 40, (before, after)  # 50 periods in 2 s
     assert after["held_arm"] - before["held_arm"] >= 40, (before, after)
 
@@ -99,6 +93,10 @@ def test_a_scripted_episode_runs_to_its_end_in_realtime(realtime_graph):
         return [m for m in probe.got("/episode_status") if m.episode_id == result["episode_id"]]
     wait_until(lambda: any(m.done for m in statuses()), 10.0, what="the episode's last status")
     stamps = [stamp_to_ns(m.header.stamp) for m in statuses()]
-    sim_s, wall_s = _sim_per_wall_s(realtime_graph["clock"](), min(stamps), max(stamps))
-    assert sim_s == pytest.approx(EPISODE_STEPS / 25.0, abs=0.05)
-    assert 0.5 <= sim_s / wall_s <= 1.5, f"{sim_s:.2f} sim-s in {wall_s:.2f} wall-s"
+    assert (max(stamps) - min(stamps)) * 1e-9 == pytest.approx(EPISODE_STEPS / 25.0, abs=0.05)
+    # The pace by the sim's own clock, reset to last step: the /clock receipt times of this
+    # process are not used here, since a stalled probe receives a whole episode in one burst
+    # (CI at d772c0d: 5 s of /clock in 0.12 s of receipt time).
+    stats = _stats(probe)
+    assert stats["episode_sim_s"] == pytest.approx(EPISODE_STEPS / 25.0, abs=0.05), stats
+    assert 0.5 <= stats["episode_sim_s"] / stats["episode_wall_s"] <= 1.5, stats

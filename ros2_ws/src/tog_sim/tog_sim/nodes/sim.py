@@ -10,7 +10,8 @@ only while someone subscribes: 33 frames cost ~1 ms of the sim's step), the latc
 (tog_msgs/ResetEpisode), ``/sim/pause`` (std_srvs/SetBool), ``/sim/step`` (std_srvs/Trigger,
 one control period while paused), ``/sim/stats`` (std_srvs/Trigger, JSON counters;
 ``mujoco_warnings`` counts MuJoCo's warnings in this process, each also logged by
-``tog_sim.mujoco_log``).
+``tog_sim.mujoco_log``; ``episode_sim_s`` / ``episode_wall_s`` are the sim time and this node's
+wall time from the current episode's reset to its latest step, the pace it actually kept).
 
 The physics is ``tog_sim.env.BatchedGraspEnv`` at batch size 1: the trainer's env itself,
 driven by commands instead of policy actions.
@@ -183,6 +184,9 @@ class SimNode(Node):
         self.episode_started = False
         self._pending_answers: dict[int, list] = {}  # stamp -> [published at, arm in, fingers in]
         self._wall_start = time.monotonic()
+        # (wall monotonic s, sim ns) at the current episode's reset and at its latest step: the
+        # episode's own pace, measured here rather than from where its messages are received
+        self._episode_clock: list[tuple[float, int]] = []
         self.arm_cmd: tuple[int, np.ndarray] | None = None  # (stamp ns, efforts)
         self.finger_cmd: tuple[int, np.ndarray] | None = None
         self.published_at = time.monotonic()
@@ -389,6 +393,8 @@ class SimNode(Node):
             targets = self.sim.finger_targets
         self.sim.step(efforts, targets)
         self.stats["steps"] += 1
+        if self._episode_clock:
+            self._episode_clock[1:] = [(time.monotonic(), self.sim.time_ns)]
         if self.sim.diverged:
             self.get_logger().error("the physics diverged: episode ended and flagged (reset to continue)")
         self.publish_state()
@@ -473,6 +479,7 @@ class SimNode(Node):
         self.arm_cmd = self.finger_cmd = None
         self.episode_counts_start = dict(self.counts.counts)
         self.episode_started = True
+        self._episode_clock = [(time.monotonic(), self.sim.time_ns)]
         response.success = True
         response.episode_id = int(self.sim.episode_id)
         response.message = f"episode {self.sim.episode_id}: {request.object_name}, {intent}, seed {request.seed}"
@@ -511,6 +518,9 @@ class SimNode(Node):
                    latency_samples=len(self.stats["command_latency_ms"]), rejected=dict(self.rejected),
                    sim_time_s=self.sim.time_ns * 1e-9, mujoco_warnings=mujoco_log.warning_count(),
                    wall_time_s=time.monotonic() - self._wall_start,
+                   episode_sim_s=(self._episode_clock[-1][1] - self._episode_clock[0][1]) * 1e-9
+                   if self._episode_clock else 0.0,
+                   episode_wall_s=self._episode_clock[-1][0] - self._episode_clock[0][0] if self._episode_clock else 0.0,
                    publish_counts=dict(self.counts.counts),
                    episode_publish_counts={t: n - self.episode_counts_start.get(t, 0)
                                            for t, n in self.counts.counts.items()})
