@@ -308,6 +308,28 @@ def test_the_annealed_share_follows_fraction_at_and_training_progress():
     assert constant.fraction_at(0) == constant.fraction_at(10**9) == 0.3
 
 
+def test_the_curriculum_can_aim_at_one_intent_of_an_object():
+    """cell_scale multiplies the share for one object and intent on top of object_scale (capped at
+    1): pre-grasp starts for the bulb's handoff only, every other cell nominal."""
+    cur = load_config(EnvConfig, {"start_curriculum": {
+        "pregrasp_fraction": 0.5, "object_scale": {"light_bulb": 1.5},
+        "cell_scale": {"light_bulb/handoff": 2.0, "light_bulb/use": 0.5}}}).start_curriculum
+    assert cur.fraction_at(0, "light_bulb", "handoff") == 1.0  # 0.5 x 1.5 x 2, capped
+    assert cur.fraction_at(0, "light_bulb", "use") == pytest.approx(0.375)
+    assert cur.fraction_at(0, "light_bulb") == pytest.approx(0.75) and cur.fraction_at(0, "hammer", "use") == 0.5
+    env = BatchedGraspEnv(override(EnvConfig(episode_s=0.4), {"start_curriculum": {
+        "pregrasp_fraction": 1.0, "cell_scale": {f"{o}/{i}": 0.0 for o in ("hammer", "flashlight", "light_bulb")
+                                                 for i in ("use", "handoff") if (o, i) != ("light_bulb", "handoff")}}}),
+                          4, num_threads=1)
+    aimed = 0
+    for batch in range(3):
+        env.reset(np.arange(4) + 100 * batch, objects=["light_bulb", "light_bulb", "hammer", "flashlight"],
+                  intents=["handoff", "use", "handoff", "handoff"])
+        assert not env.pregrasp_start[1:].any()  # factor 0: nominal starts
+        aimed += int(env.pregrasp_start[0])
+    assert aimed >= 2  # share 1 (IK rarely fails)
+
+
 def test_a_later_stage_restarts_the_schedule_and_aims_it_per_object():
     cur = load_config(EnvConfig, {"start_curriculum": {
         "pregrasp_fraction": 0.6, "anneal_env_steps": 1000, "anneal_start_env_steps": 5000,
@@ -325,6 +347,8 @@ def test_a_later_stage_restarts_the_schedule_and_aims_it_per_object():
         assert env.pregrasp_start[[1, 2, 4, 5]].sum() >= 3  # share 1 (IK rarely fails)
     for bad, match in (({"object_scale": {"spoon": 1.0}}, "unknown object 'spoon'"),
                        ({"object_scale": {"hammer": -1.0}}, "must be >= 0"),
+                       ({"cell_scale": {"light_bulb/throw": 1.0}}, "unknown cell 'light_bulb/throw'"),
+                       ({"cell_scale": {"hammer/use": float("nan")}}, "must be >= 0"),
                        ({"anneal_start_env_steps": -1}, "anneal_start_env_steps")):
         with pytest.raises(ConfigError, match=match):
             load_config(EnvConfig, {"start_curriculum": bad})

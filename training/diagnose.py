@@ -47,7 +47,8 @@ def diagnose(checkpoint: str | Path, episodes: int, pregrasp: bool = False, stoc
         curriculum = dict(cfg.env.get("start_curriculum", {}))
         if not curriculum:
             raise ValueError(f"{checkpoint} was trained without a start-state curriculum: --pregrasp has no pose to use")
-        curriculum.update(pregrasp_fraction=1.0, anneal_env_steps=0, anneal_start_env_steps=0, object_scale={})
+        curriculum.update(pregrasp_fraction=1.0, anneal_env_steps=0, anneal_start_env_steps=0, object_scale={},
+                          cell_scale={})
         env_overrides["start_curriculum"] = curriculum
     env, env_cfg, decoder = make_env(cfg.env_kind, env_overrides, episodes, 1, cfg.synergy_path)
     fingerprint = env_fingerprint(env, env_cfg, decoder)

@@ -15,6 +15,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 
+from .constants import INTENTS
 from .objects import OBJECT_NAMES
 
 
@@ -35,6 +36,11 @@ class StartCurriculumConfig:
     """Per target object, a factor on the share (capped at 1); objects not named keep factor 1.
     For a stage that aims the pre-grasp starts at the objects the policy fails on (the factors
     are chosen from a measured evaluation and stated in the run's config)."""
+    cell_scale: dict[str, float] = field(default_factory=dict)
+    """Per object and intent, keyed ``"<object>/<intent>"`` (e.g. ``"light_bulb/handoff"``), a
+    further factor on the share (after ``object_scale``, capped at 1); cells not named keep factor
+    1. For a stage aimed at one intent of an object: a policy that lifts the bulb by the same part
+    whatever the intent fails only one of its two cells (docs/training.md)."""
     height_range_m: tuple[float, float] = (0.04, 0.10)
     """Palm-site height above the target at the start, drawn uniformly (m)."""
     position_noise_m: float = 0.01
@@ -59,10 +65,16 @@ class StartCurriculumConfig:
                 raise ValueError(f"object_scale names unknown object {name!r}; valid: {', '.join(OBJECT_NAMES)}")
             if not factor >= 0.0:  # also rejects NaN
                 raise ValueError(f"object_scale[{name!r}] must be >= 0, got {factor}")
+        cells = [f"{o}/{i}" for o in OBJECT_NAMES for i in INTENTS]
+        for cell, factor in self.cell_scale.items():
+            if cell not in cells:
+                raise ValueError(f"cell_scale names unknown cell {cell!r}; valid: {', '.join(cells)}")
+            if not factor >= 0.0:
+                raise ValueError(f"cell_scale[{cell!r}] must be >= 0, got {factor}")
 
-    def fraction_at(self, env_steps: int, object_name: str | None = None) -> float:
+    def fraction_at(self, env_steps: int, object_name: str | None = None, intent: str | None = None) -> float:
         """The pre-grasp share after ``env_steps`` training env steps (for ``object_name``, with its
-        ``object_scale`` factor)."""
+        ``object_scale`` factor, and for its ``intent`` too, with the ``cell_scale`` factor)."""
         if self.pregrasp_fraction == 0.0:
             return 0.0
         share = self.pregrasp_fraction
@@ -70,5 +82,8 @@ class StartCurriculumConfig:
             elapsed = max(0, env_steps - self.anneal_start_env_steps)
             share *= max(0.0, 1.0 - elapsed / self.anneal_env_steps)
         if object_name is not None:
-            share = min(1.0, share * self.object_scale.get(object_name, 1.0))
+            share *= self.object_scale.get(object_name, 1.0)
+            if intent is not None:
+                share *= self.cell_scale.get(f"{object_name}/{intent}", 1.0)
+            share = min(1.0, share)
         return share

@@ -666,7 +666,8 @@ class BatchedGraspEnv:
                                                        rand.spawn_yaw_range_rad]
         self._place_objects(d, obj, rng, spawn, rand.spawn_xy_range_m > 0 or rand.spawn_yaw_range_rad > 0)
         self.pregrasp_start[i] = False
-        fraction = self.config.start_curriculum.fraction_at(self._training_env_steps, OBJECT_NAMES[obj])
+        fraction = self.config.start_curriculum.fraction_at(self._training_env_steps, OBJECT_NAMES[obj],
+                                                               C.INTENTS[intent])
         if fraction > 0.0:
             # A separate stream of the episode seed: curriculum-off episodes draw exactly as before.
             start_rng = np.random.default_rng([int(self._episode_seed[i]), 1])
