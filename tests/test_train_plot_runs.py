@@ -40,3 +40,17 @@ def test_a_missing_part_is_named(tmp_path, capsys):
         plot_runs.main(["--runs", f"{tmp_path / 'a'}+{tmp_path / 'nope'}", "--out", str(tmp_path / "f.png")])
     err = capsys.readouterr().err
     assert "no metrics.csv in" in err and "nope" in err
+
+
+def test_chosen_panels_are_drawn_and_an_absent_column_is_named(tmp_path, capsys):
+    _write(tmp_path / "a", [{"env_steps": s, "val_success_rate": 0.1 * s, "val_task_success_rate": 0.05 * s}
+                            for s in (1, 2, 3)])
+    out = tmp_path / "two.png"
+    plot_runs.main(["--runs", str(tmp_path / "a"), "--out", str(out), "--panels", "val_success_rate",
+                    "val_task_success_rate"])
+    assert out.stat().st_size > 5_000
+    with pytest.raises(SystemExit):
+        plot_runs.main(["--runs", str(tmp_path / "a"), "--out", str(tmp_path / "x.png"), "--panels", "val_nope"])
+    err = capsys.readouterr().err
+    assert "no run has the column(s) val_nope" in err and "val_task_success_rate" in err
+    assert not (tmp_path / "x.png").exists()

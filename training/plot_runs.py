@@ -28,6 +28,13 @@ PANELS = (
     ("explained_variance", "explained variance"),
     ("action_std", "mean policy std"),
 )
+TITLES = dict(PANELS) | {
+    "val_task_success_rate": "validation task success (lifted by the intent's part)",
+    "val_intent_accuracy": "validation intent accuracy",
+    "success_rate": "training episodes successful (rolling window)",
+    "grasped_rate": "training episodes grasped (rolling window)",
+}
+"""Titles of the columns ``--panels`` may name (any other metrics.csv column is titled by its name)."""
 
 
 def read_metrics(path: Path) -> dict[str, np.ndarray]:
@@ -53,20 +60,25 @@ def read_joined(spec: str | Path) -> dict[str, np.ndarray]:
     return {key: np.concatenate([c.get(key, np.full(len(c["env_steps"]), np.nan)) for c in kept]) for key in keys}
 
 
-def plot(runs: list[Path | str], labels: list[str], out: Path, max_env_steps: float | None = None) -> None:
-    """Write the figure (see the module docstring); ``max_env_steps``: cut every curve there (an equal budget)."""
+def plot(runs: list[Path | str], labels: list[str], out: Path, max_env_steps: float | None = None,
+         panels: list[str] | None = None) -> None:
+    """Write the figure (see the module docstring); ``max_env_steps``: cut every curve there (an equal
+    budget); ``panels``: the metrics.csv columns to draw, in order (default: PANELS)."""
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    fig, axes = plt.subplots(2, 3, figsize=(13, 6.5))
+    chosen = PANELS if panels is None else tuple((k, TITLES.get(k, k)) for k in panels)
+    ncols = min(3, len(chosen))
+    nrows = -(-len(chosen) // ncols)
+    fig, axes = plt.subplots(nrows, ncols, figsize=(13 * ncols / 3, 3.25 * nrows), squeeze=False)
     for run, label in zip(runs, labels):
         cols = read_joined(run)
         if max_env_steps is not None:
             cols = {k: v[cols["env_steps"] <= max_env_steps] for k, v in cols.items()}
         steps = cols["env_steps"] / 1e6
-        for ax, (key, title) in zip(axes.flat, PANELS):
+        for ax, (key, title) in zip(axes.flat, chosen):
             y = cols.get(key)
             if y is None or np.all(np.isnan(y)):
                 continue
@@ -90,6 +102,8 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument("--labels", nargs="*", default=None, help="one legend label per run (default: names)")
     parser.add_argument("--out", required=True, help="PNG to write")
     parser.add_argument("--max-env-steps", type=float, default=None, help="cut every curve at this many env steps")
+    parser.add_argument("--panels", nargs="+", default=None,
+                        help=f"metrics.csv columns to draw (default: {' '.join(k for k, _ in PANELS)})")
     args = parser.parse_args(argv)
     runs = list(args.runs)
     labels = args.labels or [Path(r.split("+")[0]).name for r in runs]
@@ -98,7 +112,12 @@ def main(argv: list[str] | None = None) -> None:
     missing = [p for r in runs for p in r.split("+") if not (Path(p) / "metrics.csv").is_file()]
     if missing:
         parser.error(f"no metrics.csv in {', '.join(missing)}")
-    plot(runs, labels, Path(args.out), args.max_env_steps)
+    if args.panels:
+        have = set().union(*(read_joined(r) for r in runs))
+        absent = [k for k in args.panels if k not in have]
+        if absent:
+            parser.error(f"no run has the column(s) {', '.join(absent)}; the runs have: {', '.join(sorted(have))}")
+    plot(runs, labels, Path(args.out), args.max_env_steps, args.panels)
     print(f"wrote {args.out}")
 
 
