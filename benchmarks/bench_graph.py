@@ -5,8 +5,7 @@ running episodes back to back, lets it run for ``--seconds`` (default 120), and 
 sim's own counters (``/sim/stats``). Prints, as its last line, JSON with the achieved
 control rate, the share of missed control periods (a period whose commands had not both
 arrived when the sim stepped: it then held the arm), the latency from the sim publishing a
-state's policy input (``/tog/step_state``) to its receipt of both commands answering it (median,
-p99), and the real-time factor.
+state to its receipt of both commands answering it (median, p99), and the real-time factor.
 ``--composed`` runs sim, osc and decoder in one process instead (the default is one process
 each); ``--both`` measures both, one after the other, in the same run. ``--foxglove`` adds the
 Foxglove WebSocket server (``bringup --foxglove``) with one client subscribed to every channel;

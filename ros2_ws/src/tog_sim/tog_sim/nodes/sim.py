@@ -185,7 +185,7 @@ class SimNode(Node):
         self.paused = False
         self.episode_counts_start: dict[str, int] = {}
         self.episode_started = False
-        self._pending_answers: dict[int, list] = {}  # stamp -> [policy input out at, arm in, fingers in]
+        self._pending_answers: dict[int, list] = {}  # stamp -> [published at, arm in, fingers in]
         self._wall_start = time.monotonic()
         # (wall monotonic s, sim ns) at the current episode's reset and at its latest step: the
         # episode's own pace, measured here rather than from where its messages are received
@@ -252,7 +252,6 @@ class SimNode(Node):
         status.header = joints.header
         self.counts.publish(self.pub_clock, clock)
         self.counts.publish(self.pub_step, StepState(joint_state=joints, objects=objects, status=status))
-        input_out_at = time.monotonic()  # command latency counts from here: the policy's input is out
         self.counts.publish(self.pub_joints, joints)
         self.counts.publish(self.pub_objects, objects)
         self.counts.publish(self.pub_status, status)
@@ -261,7 +260,7 @@ class SimNode(Node):
         if self.camera is not None and self.camera[1].get_subscription_count():
             self.publish_image(joints.header)
         self.published_at = time.monotonic()
-        self._pending_answers.setdefault(stamp_ns, [input_out_at, False, False])
+        self._pending_answers.setdefault(stamp_ns, [self.published_at, False, False])
         while len(self._pending_answers) > 16:
             del self._pending_answers[min(self._pending_answers)]
 
@@ -371,8 +370,7 @@ class SimNode(Node):
             self._maybe_step()
 
     def _note_answer(self, stamp: int, which: int) -> None:
-        """Latency from a state's (first) publication of the policy's input, /tog/step_state, to the receipt
-        of both commands answering it."""
+        """Latency from a state's (first) publication to the receipt of both commands answering it."""
         entry = self._pending_answers.get(stamp)
         if entry is None or (entry[1] and entry[2]):
             return
