@@ -16,15 +16,14 @@ warm-up:
 - ``real_time_factor``: simulated seconds per wall second (steps x control period / wall);
 - ``hop_ms_median``: per hop, from the DDS source timestamps (the publisher's clock at publish)
   of every message of a step, read by raw subscriptions of this process: ``sim_publish``
-  (/clock to /episode_status, the last of one state's messages), ``policy`` (/tog/step_state,
-  the policy's input, to /arm/twist_cmd: the policy's receipt, observation, network and publish;
-  from /episode_status for a graph without /tog/step_state), ``osc`` (/arm/twist_cmd to
+  (/clock to /episode_status of one state), ``policy`` (/episode_status to /arm/twist_cmd:
+  the policy's receipt, observation, network and publish), ``osc`` (/arm/twist_cmd to
   /arm/effort_cmd), ``decoder`` (/hand/synergy_cmd to /hand/joint_targets), ``sim_step``
   (the later of the two commands to the next state's /clock: receipt, physics, publish),
   ``step`` (/clock to the next /clock);
 - ``cpu_ms_per_step``: CPU time (user + system) of each process per control step.
 
-The hop probe is one more reader on seven topics (each publish to it costs the publisher a
+The hop probe is one more reader on six topics (each publish to it costs the publisher a
 shared-memory send and a wake-up of this process): ``--no-hops`` measures without it.
 
 Prints one line per run, then as its last line one JSON object ``{"processes": {...},
@@ -53,8 +52,8 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 from bench_graph import stats  # noqa: E402  (the sim's /sim/stats, with retries)
 from bench_soak import node_pids  # noqa: E402  (name -> pid from bringup's output)
 
-HOP_TOPICS = ("/clock", "/tog/step_state", "/episode_status", "/arm/twist_cmd", "/arm/effort_cmd",
-              "/hand/synergy_cmd", "/hand/joint_targets")
+HOP_TOPICS = ("/clock", "/episode_status", "/arm/twist_cmd", "/arm/effort_cmd", "/hand/synergy_cmd",
+              "/hand/joint_targets")
 """Topics whose messages start with a stamp (a header or builtin_interfaces/Time) and mark a hop."""
 HOPS = ("sim_publish", "policy", "osc", "decoder", "sim_step", "step")
 
@@ -113,8 +112,7 @@ class HopProbe:
             latent_at, targets_at = s["/hand/synergy_cmd"].get(stamp), s["/hand/joint_targets"].get(stamp)
             next_clock = s["/clock"].get(stamp + period_ns)
             add("sim_publish", clock_at, status_at)
-            step_at = s["/tog/step_state"].get(stamp)
-            add("policy", status_at if step_at is None else step_at, twist_at)
+            add("policy", status_at, twist_at)
             add("osc", twist_at, effort_at)
             add("decoder", latent_at, targets_at)
             if effort_at is not None and targets_at is not None:
@@ -234,7 +232,7 @@ def main(argv: list[str] | None = None) -> int:
                         help="';'-separated sets of extra bringup arguments to compare (an empty set: none), "
                              "e.g. \"=;-p use_sim_time:=false\" (a leading '=' marks the empty set)")
     parser.add_argument("--no-hops", action="store_true",
-                        help="no hop probe (one reader less on seven topics; hop medians are then null)")
+                        help="no hop probe (one reader less on six topics; hop medians are then null)")
     parser.add_argument("--modes", default="processes,composed", help="comma-separated: processes, composed")
     parser.add_argument("--timeout", type=float, default=1800.0, help="wall-clock limit per run (s)")
     parser.add_argument("--domain-id", type=int, default=None, help="ROS_DOMAIN_ID (default: a random one in 101..200)")

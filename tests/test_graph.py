@@ -130,40 +130,6 @@ def test_topics_types_and_frames(graph):
                10.0, what="graph config from every node")
 
 
-def test_the_step_state_is_the_three_state_topics_of_its_stamp_in_one_message(graph):
-    """/tog/step_state, the policy's one input per step, carries exactly the /joint_states,
-    /objects and /episode_status the sim published with its stamp; the grasp node subscribes to
-    it and to none of those three (one take per step instead of three)."""
-    from tog_msgs.msg import StepState
-
-    from tog_sim.nodes.common import stamp_to_ns
-    from tog_sim.topics import join_by_stamp
-
-    probe = graph["probe"]
-    probe.subscribe(StepState, "/tog/step_state")
-    for topic in ("/joint_states", "/objects", "/episode_status", "/tog/step_state"):
-        probe.clear(topic)
-    before = max((m.episode_id for m in probe.got("/episode_status")), default=-1)
-    run = Process(["ros2", "run", "tog_policy", "grasp", "--intention", "use", "--object", "flashlight",
-                   "--scripted", "--seed", "3", "--timeout", "120"], env=graph["env"])
-    with run:
-        run.wait_until(lambda: any(m.episode_id > before and m.step >= 10 for m in probe.got("/episode_status")),
-                       60.0, what="our episode under way")
-        readers = {topic: {i.node_name for i in probe.node.get_subscriptions_info_by_topic(topic)}
-                   for topic in ("/tog/step_state", "/joint_states", "/objects", "/episode_status")}
-        wait_until(lambda: run.proc.poll() is not None, 120.0, what="the episode to finish")
-    assert "grasp_policy" in readers["/tog/step_state"], readers
-    assert all("grasp_policy" not in readers[t] for t in ("/joint_states", "/objects", "/episode_status")), readers
-    steps = join_by_stamp({t: probe.got(t) for t in ("/joint_states", "/objects", "/episode_status")})
-    combined = [m for m in probe.got("/tog/step_state") if m.status.episode_id > before]
-    assert len(combined) >= EPISODE_STEPS, f"{len(combined)} step states of our episode"
-    for msg in combined:
-        parts = steps[stamp_to_ns(msg.joint_state.header.stamp)]
-        # field by field (message equality): serialized bytes differ in their padding
-        assert msg.joint_state == parts["/joint_states"] and msg.objects == parts["/objects"]
-        assert msg.status == parts["/episode_status"]
-
-
 def test_reset_and_bad_reset_requests(graph):
     from tog_msgs.srv import ResetEpisode
 

@@ -5,7 +5,6 @@ find_package(ament_cmake REQUIRED)
 find_package(rosidl_default_generators REQUIRED)
 find_package(std_msgs REQUIRED)
 find_package(geometry_msgs REQUIRED)
-find_package(sensor_msgs REQUIRED)
 find_package(builtin_interfaces REQUIRED)
 
 rosidl_generate_interfaces(${PROJECT_NAME}
@@ -13,10 +12,9 @@ rosidl_generate_interfaces(${PROJECT_NAME}
   "msg/SynergyCommand.msg"
   "msg/ObjectStates.msg"
   "msg/EpisodeStatus.msg"
-  "msg/StepState.msg"
   "srv/ResetEpisode.srv"
   "action/Grasp.action"
-  DEPENDENCIES builtin_interfaces std_msgs geometry_msgs sensor_msgs
+  DEPENDENCIES builtin_interfaces std_msgs geometry_msgs
 )
 
 ament_export_dependencies(rosidl_default_runtime)

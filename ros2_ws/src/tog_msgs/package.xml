@@ -3,7 +3,7 @@
 <package format="3">
   <name>tog_msgs</name>
   <version>0.1.0</version>
-  <description>Messages, services and actions of tog (task-oriented grasping): intention, synergy command, object states, episode status, step state, reset service, Grasp action.</description>
+  <description>Messages, services and actions of tog (task-oriented grasping): intention, synergy command, object states, episode status, reset service, Grasp action.</description>
   <maintainer email="dev@tog.invalid">tog developers</maintainer>
   <license>Apache-2.0</license>
 
@@ -13,7 +13,6 @@
   <depend>builtin_interfaces</depend>
   <depend>std_msgs</depend>
   <depend>geometry_msgs</depend>
-  <depend>sensor_msgs</depend>
 
   <exec_depend>rosidl_default_runtime</exec_depend>
 

@@ -21,9 +21,6 @@ TF_STATIC = "/tf_static"
 CAMERA_IMAGE = "/camera/image/compressed"
 GRAPH_CONFIG = "/tog/graph_config"
 ROBOT_DESCRIPTION = "/robot_description"
-STEP_STATE = "/tog/step_state"
-"""/joint_states, /objects and /episode_status of one step in one message (tog_msgs/StepState), for a
-policy: one take per step instead of three and no join. Not in RECORDED_TOPICS: it repeats them."""
 
 TOPIC_TYPES: dict[str, str] = {
     CLOCK: "rosgraph_msgs/msg/Clock",
@@ -40,7 +37,6 @@ TOPIC_TYPES: dict[str, str] = {
     CAMERA_IMAGE: "sensor_msgs/msg/CompressedImage",
     GRAPH_CONFIG: "std_msgs/msg/String",
     ROBOT_DESCRIPTION: "std_msgs/msg/String",
-    STEP_STATE: "tog_msgs/msg/StepState",
 }
 
 RECORDED_TOPICS: tuple[str, ...] = (

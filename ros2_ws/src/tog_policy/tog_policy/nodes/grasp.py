@@ -3,10 +3,9 @@
 Loads the checkpoint (``--checkpoint DIR``, default the shipped policy; ``--scripted`` runs the
 scripted grasp instead), checks it against the running graph (observation/action layout, and
 the configuration fingerprint every node publishes on ``/tog/graph_config``), then for each
-episode resets the sim (``/sim/reset``), answers every state of the episode
-(``/tog/step_state``: the sim's joint states, objects and status of one step in one message)
-with ``/arm/twist_cmd`` and ``/hand/synergy_cmd`` (or ``/hand/joint_targets`` in joint mode)
-stamped with the state's stamp.
+episode resets the sim (``/sim/reset``), answers every ``/joint_states`` + ``/objects`` pair of
+the episode with ``/arm/twist_cmd`` and ``/hand/synergy_cmd`` (or ``/hand/joint_targets`` in
+joint mode) stamped with the state's stamp.
 
 Results stream as they come: each episode, as it ends, prints one JSON line on stdout (its
 result; a readable line goes to stderr), and ``--results FILE`` appends the same line to FILE

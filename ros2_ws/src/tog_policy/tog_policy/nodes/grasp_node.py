@@ -18,7 +18,7 @@ from rclpy.node import Node
 from sensor_msgs.msg import JointState
 from std_msgs.msg import String
 from tog_msgs.action import Grasp
-from tog_msgs.msg import EpisodeStatus, GraspIntention, ObjectStates, StepState, SynergyCommand
+from tog_msgs.msg import EpisodeStatus, GraspIntention, ObjectStates, SynergyCommand
 from tog_msgs.srv import ResetEpisode
 
 from tog_policy.runner import PolicyRunner
@@ -36,11 +36,13 @@ from tog_sim.nodes.common import (
 from tog_sim.objects import OBJECT_NAMES
 from tog_sim.topics import (
     ARM_TWIST_CMD,
+    EPISODE_STATUS,
     GRAPH_CONFIG,
     HAND_JOINT_TARGETS,
     HAND_SYNERGY_CMD,
     INTENTION,
-    STEP_STATE,
+    JOINT_STATES,
+    OBJECTS,
     StampJoin,
 )
 
@@ -54,7 +56,7 @@ suite got no /tog/graph_config within 10 s on the 2-core machine at load average
 HOLD_STEPS_ON_CANCEL = 5
 """Control steps of hold commands after a cancel, before commanding stops."""
 WATCHDOG_PERIODS = 5
-"""Stop commanding after this many control periods without a state (/tog/step_state)."""
+"""Stop commanding after this many control periods without /joint_states."""
 LATCHED_QUIET_S = 0.5
 """``wait_for_latched_intention``: once an /intention message is heard, the later ones of a
 latched history are waited for until the topic has been quiet this long (s)."""
@@ -148,9 +150,9 @@ class GraspNode(Node):
         self.pub_synergy = self.create_publisher(SynergyCommand, HAND_SYNERGY_CMD, RELIABLE)
         self.pub_fingers = self.create_publisher(JointState, HAND_JOINT_TARGETS, RELIABLE)
         self.pub_intention = self.create_publisher(GraspIntention, INTENTION, LATCHED)
-        # One message per step (the sim's joint states, objects and status of one stamp), not the
-        # three topics joined here: each take costs this process about 85 us of CPU (issue 19).
-        self.create_subscription(StepState, STEP_STATE, self.on_step_state, RELIABLE, callback_group=fast)
+        self.create_subscription(JointState, JOINT_STATES, self.on_joint_state, RELIABLE, callback_group=fast)
+        self.create_subscription(ObjectStates, OBJECTS, self.on_objects, RELIABLE, callback_group=fast)
+        self.create_subscription(EpisodeStatus, EPISODE_STATUS, self.on_status, RELIABLE, callback_group=fast)
         self.create_subscription(GraspIntention, INTENTION, self.on_intention, LATCHED)
         self.create_subscription(String, GRAPH_CONFIG, self.on_graph_config, LATCHED)
         self.reset_client = self.create_client(ResetEpisode, "/sim/reset", callback_group=ReentrantCallbackGroup())
@@ -161,8 +163,8 @@ class GraspNode(Node):
         self._created_at = time.monotonic()
         self.goal_intent: str | None = None
         self.intent = args.intention
-        # the latest step states by stamp (the reset's may arrive before its episode id is known)
-        self._join = StampJoin((STEP_STATE,), keep=16)
+        # state, objects and status of one step share its stamp; a step is answered once all three are in
+        self._join = StampJoin((JOINT_STATES, OBJECTS, EPISODE_STATUS), keep=16)
         self._episode: int | None = None  # sim episode id we command
         self._current_object = args.object
         self._answered: tuple[int, tuple] | None = None  # (stamp, published messages) for republishing
@@ -233,9 +235,9 @@ class GraspNode(Node):
     def publish_intent(self) -> None:
         msg = GraspIntention(intention=INTENTS.index(self.intent), object_name=self._object)
         msg.header.frame_id = IN_FORCE_FRAME
-        latest = self._join.latest(STEP_STATE)
+        latest = self._join.latest(JOINT_STATES)
         if latest is not None:  # sim time: the latest state's stamp
-            msg.header.stamp = latest.joint_state.header.stamp
+            msg.header.stamp = latest.header.stamp
         self.counts.publish(self.pub_intention, msg)
 
     # ---------------------------------------------------------------- graph config
@@ -314,31 +316,38 @@ class GraspNode(Node):
 
     # ---------------------------------------------------------------- state -> commands
 
-    def on_step_state(self, msg: StepState) -> None:
-        """One step of the sim: note it for the watchdog and for a sim restart or a foreign reset,
-        end the episode on its final status, else answer it (a repeat of the answered stamp is
-        the sim republishing while it waits: it gets the same answer again)."""
+    def on_joint_state(self, msg: JointState) -> None:
         self.last_state_time = time.monotonic()
-        status = msg.status
-        stamp = stamp_to_ns(msg.joint_state.header.stamp)
+        stamp = stamp_to_ns(msg.header.stamp)
         if self._episode is not None and self._episode_stamp and stamp < self._episode_stamp - 1_000_000_000:
             self._expect_new_sim = True  # its /tog/graph_config may come later: the same restart
             self._interrupt("the sim's clock went back: the sim restarted")
-        if self._episode is not None and status.episode_id > self._episode and stamp >= self._episode_stamp:
-            self._interrupt(f"the sim started episode {status.episode_id}: another client reset it (/sim/reset)")
         self._episode_stamp = max(self._episode_stamp, stamp)
+        self._remember(JOINT_STATES, msg)
+
+    def on_objects(self, msg: ObjectStates) -> None:
+        self._remember(OBJECTS, msg)
+
+    def on_status(self, msg: EpisodeStatus) -> None:
+        if (self._episode is not None and msg.episode_id > self._episode
+                and stamp_to_ns(msg.header.stamp) >= self._episode_stamp):
+            self._interrupt(f"the sim started episode {msg.episode_id}: another client reset it (/sim/reset)")
         feedback = self._feedback
-        if feedback is not None and self._episode is not None and status.episode_id == self._episode:
-            self._last_status = status
-            feedback(status)
+        if feedback is not None and self._episode is not None and msg.episode_id == self._episode:
+            self._last_status = msg
+            feedback(msg)
         with self.lock:
-            if status.done:
-                if self._episode is not None and status.episode_id == self._episode:
-                    self._final = status
+            if msg.done:
+                if self._episode is not None and msg.episode_id == self._episode:
+                    self._final = msg
                     self._done.set()
                 return
-            self._join.add(STEP_STATE, msg, stamp)
-        self._try_answer(stamp, republish=True)
+        self._remember(EPISODE_STATUS, msg)
+
+    def _remember(self, topic: str, msg) -> None:
+        with self.lock:
+            stamp = self._join.add(topic, msg)
+        self._try_answer(stamp, republish=topic == JOINT_STATES)
 
     def _try_answer(self, stamp: int, republish: bool = False) -> None:
         """Answer the step at ``stamp`` once its state, objects and status are all in. A state the
@@ -354,9 +363,9 @@ class GraspNode(Node):
             if self._answered is not None and stamp < self._answered[0]:
                 return  # older than what we answered (stamped before the reset or reordered)
             step = self._join.complete(stamp)
-            if step is None or step[STEP_STATE].status.episode_id != self._episode:
+            if step is None or step[EPISODE_STATUS].episode_id != self._episode:
                 return
-            state, objects, status = step[STEP_STATE].joint_state, step[STEP_STATE].objects, step[STEP_STATE].status
+            state, objects, status = step[JOINT_STATES], step[OBJECTS], step[EPISODE_STATUS]
             try:
                 out = self._compute(state, objects, status)
             except (ValueError, IndexError, KeyError) as exc:
@@ -412,7 +421,7 @@ class GraspNode(Node):
             return
         silent = time.monotonic() - self.last_state_time
         if silent > WATCHDOG_PERIODS * self.period_s and not self.watchdog_tripped:
-            self.watchdog_tripped = f"no {STEP_STATE} for {silent:.2f} s: stopped commanding"
+            self.watchdog_tripped = f"no /joint_states for {silent:.2f} s: stopped commanding"
             self._watchdog_pauses += 1
             if self._watchdog_pauses == 1:  # once per episode; later pauses are counted in the result
                 self.get_logger().error(f"{self.watchdog_tripped} (is the sim running?)")
@@ -530,8 +539,7 @@ class GraspNode(Node):
             result.canceled = True
         elif self._interrupted:
             with self.lock:
-                latest = self._join.latest(STEP_STATE)
-                status = latest.status if latest is not None else None
+                status = self._join.latest(EPISODE_STATUS)
             steps = int(status.step) if status is not None and status.episode_id == episode_id else 0
             result = EpisodeResult(episode_id, object_name, self.intent, seed, False, False, float("nan"),
                                    float("nan"), float("nan"), steps,

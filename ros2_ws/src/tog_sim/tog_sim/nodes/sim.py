@@ -2,8 +2,7 @@
 
 Publishes ``/clock``, ``/joint_states`` (all 26 joints by model name: positions, velocities,
 actuator efforts), ``/objects`` (the three object frames in the robot base frame),
-``/episode_status``, ``/tog/step_state`` (tog_msgs/StepState: those three of one step in one
-message, for the policy, published first), ``/tf`` (every control step, or at ``tf_hz`` of sim time; built and published
+``/episode_status``, ``/tf`` (every control step, or at ``tf_hz`` of sim time; built and published
 only while someone subscribes: 33 frames cost ~1 ms of the sim's step), the latched
 ``/tog/graph_config`` and the latched ``/robot_description`` (URDF of the simulated robot, ``tog_sim.urdf``). Subscribes
 ``/arm/effort_cmd`` (efforts of the 7 arm joints, by name) and ``/hand/joint_targets``
@@ -60,7 +59,7 @@ from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 from std_msgs.msg import String
 from std_srvs.srv import SetBool, Trigger
-from tog_msgs.msg import EpisodeStatus, ObjectStates, StepState
+from tog_msgs.msg import EpisodeStatus, ObjectStates
 from tog_msgs.srv import ResetEpisode
 
 from tog_sim import constants as C
@@ -90,7 +89,6 @@ from tog_sim.topics import (
     JOINT_STATES,
     OBJECTS,
     ROBOT_DESCRIPTION,
-    STEP_STATE,
     TF,
     TF_STATIC,
 )
@@ -157,7 +155,6 @@ class SimNode(Node):
         self.pub_joints = self.create_publisher(JointState, JOINT_STATES, RELIABLE)
         self.pub_objects = self.create_publisher(ObjectStates, OBJECTS, RELIABLE)
         self.pub_status = self.create_publisher(EpisodeStatus, EPISODE_STATUS, RELIABLE)
-        self.pub_step = self.create_publisher(StepState, STEP_STATE, RELIABLE)
         self.create_subscription(JointState, ARM_EFFORT_CMD, self.on_effort, RELIABLE)
         self.create_subscription(JointState, HAND_JOINT_TARGETS, self.on_targets, RELIABLE)
         self.create_service(ResetEpisode, "/sim/reset", self.on_reset)
@@ -221,17 +218,18 @@ class SimNode(Node):
     # ---------------------------------------------------------------- publishing
 
     def publish_state(self) -> None:
-        """Publish clock, the step state (for the policy: its input first), joint states, objects,
-        status and frames of the current step."""
+        """Publish clock, joint states, objects, status and frames of the current step."""
         s = self.sim
         stamp_ns = s.time_ns
         clock = Clock()
         ns_to_stamp(stamp_ns, clock.clock)
+        self.counts.publish(self.pub_clock, clock)
         joints = JointState(name=list(C.ALL_JOINT_NAMES))
         ns_to_stamp(stamp_ns, joints.header.stamp)
         joints.header.frame_id = BASE_FRAME
         q, v, e = s.joint_state()
         joints.position, joints.velocity, joints.effort = q.tolist(), v.tolist(), e.tolist()
+        self.counts.publish(self.pub_joints, joints)
         objects = ObjectStates(names=list(OBJECT_NAMES))
         objects.header = joints.header
         for pos, quat, lin, ang in s.object_states():
@@ -243,6 +241,7 @@ class SimNode(Node):
             twist.angular.x, twist.angular.y, twist.angular.z = (float(x) for x in ang)
             objects.poses.append(pose)
             objects.twists.append(twist)
+        self.counts.publish(self.pub_objects, objects)
         st = s.status()
         status = EpisodeStatus(episode_id=st.episode_id, step=st.step, object_name=st.object_name,
                                intention=st.intent_index, lift_height_m=st.lift_height_m,
@@ -250,10 +249,6 @@ class SimNode(Node):
                                distance_to_other_target_m=st.distance_to_other_target_m, lifted=st.lifted,
                                done=st.done, success=st.success)
         status.header = joints.header
-        self.counts.publish(self.pub_clock, clock)
-        self.counts.publish(self.pub_step, StepState(joint_state=joints, objects=objects, status=status))
-        self.counts.publish(self.pub_joints, joints)
-        self.counts.publish(self.pub_objects, objects)
         self.counts.publish(self.pub_status, status)
         if self.tf is not None and st.step % self.tf_every == 0 and self.tf[1].get_subscription_count():
             self.counts.publish(self.tf[1], self.tf_message(joints.header.stamp))
