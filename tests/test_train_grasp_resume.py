@@ -13,6 +13,7 @@
 import dataclasses
 import json
 import shutil
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -145,6 +146,31 @@ def test_the_env_state_refuses_another_randomization_or_size():
     bigger = BatchedGraspEnv(load_config(EnvConfig, ENV), 3, num_threads=1)
     with pytest.raises(ValueError, match="num_envs 3"):
         bigger.load_state_dict(state)
+
+
+def test_the_env_state_of_a_run_saved_before_a_new_curriculum_field_still_loads():
+    """A committed run's env state (ppo_pca_d2's best/, saved before start_curriculum.cell_scale
+    existed) loads into an env built from that checkpoint's own configs/env.yaml: a new field at its
+    default leaves the resume hash alone (make experiments refused to resume ppo_joint until it did).
+    Set, the new field is a different curriculum, and the state is refused."""
+    from safetensors.numpy import load_file
+
+    from tog_sim.config import load_config, override
+    from tog_sim.env import BatchedGraspEnv, EnvConfig
+
+    best = Path(__file__).resolve().parents[1] / "training" / "runs_saved" / "ppo_pca_d2" / "best"
+    state = load_file(str(best / "training_state" / "env.safetensors"))
+    cfg = load_config(EnvConfig, best / "configs" / "env.yaml")
+    n = state["mj.state"].shape[0]
+    env = BatchedGraspEnv(cfg, n, num_threads=1)
+    env.load_state_dict(state)
+    assert env._training_env_steps == 9_625_600
+    env.close()
+    aimed = BatchedGraspEnv(override(cfg, {"start_curriculum": {"cell_scale": {"light_bulb/handoff": 1.5}}}), n,
+                            num_threads=1)
+    with pytest.raises(ValueError, match="randomization / start_curriculum"):
+        aimed.load_state_dict(state)
+    aimed.close()
 
 
 def test_a_randomized_checkpoint_loads_in_the_nominal_env_and_records_its_profile(straight):

@@ -521,6 +521,10 @@ class BatchedGraspEnv:
                                    "inc": (a[2] << 64) | a[3]}, "has_uint32": a[4], "uinteger": a[5]}
         return rng
 
+    _HASH_OMITTED_AT_DEFAULT: ClassVar[dict[str, object]] = {"cell_scale": {}}
+    """start_curriculum fields added after runs were saved: at their default they are left out of the
+    resume hash, so the env state of a run saved before them still loads (a set value still counts)."""
+
     def _resume_config_sha256(self) -> np.ndarray:
         """sha256 of the randomization and curriculum configs (not in the checkpoint fingerprint)."""
         import hashlib
@@ -528,8 +532,11 @@ class BatchedGraspEnv:
 
         from .config import to_dict
 
-        text = json.dumps([to_dict(self.config.randomization), to_dict(self.config.start_curriculum)],
-                          sort_keys=True)
+        curriculum = to_dict(self.config.start_curriculum)
+        for key, default in self._HASH_OMITTED_AT_DEFAULT.items():  # fields added after runs were saved
+            if curriculum.get(key) == default:
+                del curriculum[key]
+        text = json.dumps([to_dict(self.config.randomization), curriculum], sort_keys=True)
         return np.frombuffer(hashlib.sha256(text.encode()).digest(), dtype=np.uint8).copy()
 
     def state_dict(self) -> dict[str, np.ndarray]:
