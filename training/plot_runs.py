@@ -69,12 +69,17 @@ def plot(runs: list[Path | str], labels: list[str], out: Path, max_env_steps: fl
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
+    data = [read_joined(run) for run in runs]
+    if panels is not None:
+        have = set().union(*data)
+        absent = [k for k in panels if k not in have]
+        if absent:
+            raise ValueError(f"no run has the column(s) {', '.join(absent)}; the runs have: {', '.join(sorted(have))}")
     chosen = PANELS if panels is None else tuple((k, TITLES.get(k, k)) for k in panels)
     ncols = min(3, len(chosen))
     nrows = -(-len(chosen) // ncols)
     fig, axes = plt.subplots(nrows, ncols, figsize=(13 * ncols / 3, 3.25 * nrows), squeeze=False)
-    for run, label in zip(runs, labels):
-        cols = read_joined(run)
+    for cols, label in zip(data, labels):
         if max_env_steps is not None:
             cols = {k: v[cols["env_steps"] <= max_env_steps] for k, v in cols.items()}
         steps = cols["env_steps"] / 1e6
@@ -112,12 +117,10 @@ def main(argv: list[str] | None = None) -> None:
     missing = [p for r in runs for p in r.split("+") if not (Path(p) / "metrics.csv").is_file()]
     if missing:
         parser.error(f"no metrics.csv in {', '.join(missing)}")
-    if args.panels:
-        have = set().union(*(read_joined(r) for r in runs))
-        absent = [k for k in args.panels if k not in have]
-        if absent:
-            parser.error(f"no run has the column(s) {', '.join(absent)}; the runs have: {', '.join(sorted(have))}")
-    plot(runs, labels, Path(args.out), args.max_env_steps, args.panels)
+    try:
+        plot(runs, labels, Path(args.out), args.max_env_steps, args.panels)
+    except ValueError as exc:  # a --panels column no run has: said before anything is drawn
+        parser.error(str(exc))
     print(f"wrote {args.out}")
 
 

@@ -184,9 +184,10 @@ class SimNode(Node):
         self.episode_started = False
         self._pending_answers: dict[int, list] = {}  # stamp -> [published at, arm in, fingers in]
         self._wall_start = time.monotonic()
-        # (wall monotonic s, sim ns) at the current episode's reset and at its latest step: the
+        # (wall monotonic s, sim ns) at the current episode's reset, and at its latest step: the
         # episode's own pace, measured here rather than from where its messages are received
-        self._episode_clock: list[tuple[float, int]] = []
+        self._episode_start: tuple[float, int] | None = None
+        self._episode_last: tuple[float, int] | None = None
         self.arm_cmd: tuple[int, np.ndarray] | None = None  # (stamp ns, efforts)
         self.finger_cmd: tuple[int, np.ndarray] | None = None
         self.published_at = time.monotonic()
@@ -393,8 +394,8 @@ class SimNode(Node):
             targets = self.sim.finger_targets
         self.sim.step(efforts, targets)
         self.stats["steps"] += 1
-        if self._episode_clock:
-            self._episode_clock[1:] = [(time.monotonic(), self.sim.time_ns)]
+        if self._episode_start is not None:
+            self._episode_last = (time.monotonic(), self.sim.time_ns)
         if self.sim.diverged:
             self.get_logger().error("the physics diverged: episode ended and flagged (reset to continue)")
         self.publish_state()
@@ -479,7 +480,7 @@ class SimNode(Node):
         self.arm_cmd = self.finger_cmd = None
         self.episode_counts_start = dict(self.counts.counts)
         self.episode_started = True
-        self._episode_clock = [(time.monotonic(), self.sim.time_ns)]
+        self._episode_start = self._episode_last = (time.monotonic(), self.sim.time_ns)
         response.success = True
         response.episode_id = int(self.sim.episode_id)
         response.message = f"episode {self.sim.episode_id}: {request.object_name}, {intent}, seed {request.seed}"
@@ -518,9 +519,8 @@ class SimNode(Node):
                    latency_samples=len(self.stats["command_latency_ms"]), rejected=dict(self.rejected),
                    sim_time_s=self.sim.time_ns * 1e-9, mujoco_warnings=mujoco_log.warning_count(),
                    wall_time_s=time.monotonic() - self._wall_start,
-                   episode_sim_s=(self._episode_clock[-1][1] - self._episode_clock[0][1]) * 1e-9
-                   if self._episode_clock else 0.0,
-                   episode_wall_s=self._episode_clock[-1][0] - self._episode_clock[0][0] if self._episode_clock else 0.0,
+                   episode_sim_s=(self._episode_last[1] - self._episode_start[1]) * 1e-9 if self._episode_start else 0.0,
+                   episode_wall_s=self._episode_last[0] - self._episode_start[0] if self._episode_start else 0.0,
                    publish_counts=dict(self.counts.counts),
                    episode_publish_counts={t: n - self.episode_counts_start.get(t, 0)
                                            for t, n in self.counts.counts.items()})
