@@ -2,7 +2,9 @@
 
 Each node runs as its own process (default; a crash or kill of one leaves the others
 running, and bringup restarts it after ``--respawn-delay`` seconds), or all three composed in
-one process on one executor (``--composed``; ``--executor events|single|multi``). Every node gets the parameters
+one process on one executor (``--composed``; ``--executor events|single|multi``), a message between
+them handed over in the process where no other process listens (``tog_sim.nodes.intra``;
+``--no-intra-process``: through DDS). Every node gets the parameters
 YAML (``--params-file``, default this package's ``config/graph.yaml``) and ``use_sim_time``.
 ``--serve INTENT`` also starts the grasp policy serving the Grasp action (``ros2 run tog_policy
 grasp --serve --intention INTENT``), restarted like the others; ``--foxglove`` the Foxglove
@@ -101,20 +103,43 @@ def run_processes(params_file: Path, respawn_delay_s: float, extra: list[str], s
     return 0
 
 
-def run_composed(params_file: Path, extra: list[str], foxglove: bool = False, executor_name: str | None = None) -> int:
-    """All nodes in this process on one executor (``--executor``, default tog_sim's DEFAULT_EXECUTOR)."""
-    import rclpy
-
-    from tog_sim.nodes.executors import DEFAULT_EXECUTOR, make_executor, spin_until_shutdown
+def graph_nodes(cli_args: list[str] | None = None) -> list:
+    """The graph's sim, osc and decoder nodes, built in this process (``cli_args``: ROS arguments of
+    these nodes only, e.g. the parameters file and ``use_sim_time``; None: the process's own).
+    Enable an intra-process bus (``tog_sim.nodes.intra.enable``) before, for them to use it."""
+    from tog_sim.nodes import intra
     from tog_sim.nodes.osc import OSCNode
     from tog_sim.nodes.sim import SimNode
     from tog_synergy.nodes.decoder import SynergyDecoderNode
 
-    executor_name = executor_name or DEFAULT_EXECUTOR
-    rclpy.init(args=[sys.argv[0], *ros_args(params_file, extra)])
+    kwargs = {} if cli_args is None else {"cli_args": cli_args}
     nodes = []
     try:
-        nodes = [SimNode(), OSCNode(), SynergyDecoderNode()]
+        for make in (SimNode, OSCNode, SynergyDecoderNode):
+            nodes.append(make(**kwargs))
+            intra.attach_time_source(nodes[-1])  # /clock on the bus too, where the nodes run on sim time
+    except BaseException:
+        for node in nodes:
+            node.destroy_node()
+        raise
+    return nodes
+
+
+def run_composed(params_file: Path, extra: list[str], foxglove: bool = False, executor_name: str | None = None,
+                 intra_process: bool = True) -> int:
+    """All nodes in this process on one executor (``--executor``, default tog_sim's DEFAULT_EXECUTOR),
+    with intra-process delivery between them (``tog_sim.nodes.intra``) unless ``intra_process`` is off."""
+    import rclpy
+
+    from tog_sim.nodes import intra
+    from tog_sim.nodes.executors import DEFAULT_EXECUTOR, make_executor, spin_until_shutdown
+
+    executor_name = executor_name or DEFAULT_EXECUTOR
+    rclpy.init(args=[sys.argv[0], *ros_args(params_file, extra)])
+    bus = intra.enable() if intra_process else None
+    nodes = []
+    try:
+        nodes = graph_nodes()
         if foxglove:
             from tog_sim.nodes.foxglove import FoxgloveNode
 
@@ -122,8 +147,9 @@ def run_composed(params_file: Path, extra: list[str], foxglove: bool = False, ex
         executor = make_executor(executor_name, num_threads=4)
         for node in nodes:
             executor.add_node(node)
-        print(f"bringup: composed sim, osc, decoder in one process ({executor_name} executor)", flush=True)
-        spin_until_shutdown(executor)
+        print(f"bringup: composed sim, osc, decoder in one process ({executor_name} executor"
+              f"{', intra-process delivery' if bus is not None else ''})", flush=True)
+        spin_until_shutdown(executor, bus)
     except KeyboardInterrupt:  # during the nodes' construction
         pass
     finally:
@@ -141,6 +167,9 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--executor", choices=("events", "single", "multi"), default=None,
                         help="executor of the graph's nodes (composed: the one executor; processes: "
                              "-p executor:=NAME for each node); default: tog_sim's DEFAULT_EXECUTOR")
+    parser.add_argument("--no-intra-process", action="store_true",
+                        help="composed: every message through DDS, also between the composed nodes (default: "
+                             "handed over in the process where no one else listens; tog_sim.nodes.intra)")
     parser.add_argument("--respawn-delay", type=float, default=1.0,
                         help="seconds before a dead node is restarted (negative: never)")
     parser.add_argument("-p", "--param", action="append", default=[], metavar="NAME:=VALUE",
@@ -162,7 +191,7 @@ def main(argv: list[str] | None = None) -> int:
         parser.error("--serve runs the policy as its own process: leave out --composed")
     extra = [x for p in args.param for x in ("-p", p)] + (["-p", "sim:viewer:=true"] if args.viewer else [])
     if args.composed:
-        return run_composed(params_file, extra, args.foxglove, args.executor)
+        return run_composed(params_file, extra, args.foxglove, args.executor, not args.no_intra_process)
     if args.executor:
         extra += ["-p", f"executor:={args.executor}"]
     return run_processes(params_file, args.respawn_delay, extra, args.serve, args.foxglove)

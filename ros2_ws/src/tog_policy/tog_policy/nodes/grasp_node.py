@@ -32,6 +32,7 @@ from tog_sim.nodes.common import (
     quat_xyzw_to_wxyz,
     stamp_to_ns,
     steady_timer,
+    subscribe,
 )
 from tog_sim.objects import OBJECT_NAMES
 from tog_sim.topics import (
@@ -150,9 +151,9 @@ class GraspNode(Node):
         self.pub_synergy = self.create_publisher(SynergyCommand, HAND_SYNERGY_CMD, RELIABLE)
         self.pub_fingers = self.create_publisher(JointState, HAND_JOINT_TARGETS, RELIABLE)
         self.pub_intention = self.create_publisher(GraspIntention, INTENTION, LATCHED)
-        self.create_subscription(JointState, JOINT_STATES, self.on_joint_state, RELIABLE, callback_group=fast)
-        self.create_subscription(ObjectStates, OBJECTS, self.on_objects, RELIABLE, callback_group=fast)
-        self.create_subscription(EpisodeStatus, EPISODE_STATUS, self.on_status, RELIABLE, callback_group=fast)
+        subscribe(self, JointState, JOINT_STATES, self.on_joint_state, RELIABLE, callback_group=fast)
+        subscribe(self, ObjectStates, OBJECTS, self.on_objects, RELIABLE, callback_group=fast)
+        subscribe(self, EpisodeStatus, EPISODE_STATUS, self.on_status, RELIABLE, callback_group=fast)
         self.create_subscription(GraspIntention, INTENTION, self.on_intention, LATCHED)
         self.create_subscription(String, GRAPH_CONFIG, self.on_graph_config, LATCHED)
         self.reset_client = self.create_client(ResetEpisode, "/sim/reset", callback_group=ReentrantCallbackGroup())

@@ -15,13 +15,16 @@ import weakref
 from collections import Counter
 from collections.abc import Callable
 
+import numpy as np
 from rcl_interfaces.msg import ParameterDescriptor, SetParametersResult
 from rclpy.node import Node
 from rclpy.qos import QoSDurabilityPolicy, QoSHistoryPolicy, QoSProfile, QoSReliabilityPolicy
 from std_srvs.srv import Trigger
 
 from tog_sim.config import ConfigError, field_docs, from_dict, to_dict
+from tog_sim.nodes import intra
 from tog_sim.nodes.executors import SpinThread, run_node  # noqa: F401 (re-exported for the nodes)
+from tog_sim.nodes.intra import subscribe  # noqa: F401 (re-exported for the nodes)
 from tog_sim.topics import stamp_to_ns  # noqa: F401 (re-exported for the nodes)
 
 RELIABLE = QoSProfile(history=QoSHistoryPolicy.KEEP_LAST, depth=1000, reliability=QoSReliabilityPolicy.RELIABLE)
@@ -127,16 +130,44 @@ class ConfigParameters:
         return SetParametersResult(successful=True)
 
 
+class NameIndex:
+    """Where each of ``names`` sits in a message's name list, cached per list: a graph's commands
+    and states carry the same names every step, so the dict is built once, not per message."""
+
+    KEEP = 8
+    """Name lists remembered (a sender with names in another order is one more)."""
+
+    def __init__(self, names):
+        self.names = tuple(names)
+        self._cache: dict[tuple, tuple] = {}
+
+    def lookup(self, msg_names) -> tuple[np.ndarray | None, list[str]]:
+        """(positions in ``msg_names`` of ``names`` in order, []) or (None, the names missing)."""
+        key = tuple(msg_names)
+        hit = self._cache.get(key)
+        if hit is None:
+            index = {n: k for k, n in enumerate(key)}
+            missing = [n for n in self.names if n not in index]
+            hit = (None if missing else np.array([index[n] for n in self.names], dtype=np.intp), missing)
+            if len(self._cache) >= self.KEEP:
+                self._cache.clear()
+            self._cache[key] = hit
+        return hit
+
+
 class PublishCounts:
-    """Counts what a node publishes per topic, served as JSON by ``~/publish_counts`` (Trigger)."""
+    """Publishes for a node and counts what it publishes per topic, served as JSON by
+    ``~/publish_counts`` (Trigger). On a context with an intra-process bus (``tog_sim.nodes.intra``)
+    a message only bus subscribers listen to is handed to them without DDS."""
 
     def __init__(self, node: Node):
         self.counts: Counter[str] = Counter()
         self._topics: dict = {}  # publisher -> its topic name (a C call each time it is asked)
+        self._bus = intra.bus_of(node)
         node.create_service(Trigger, "~/publish_counts", self._serve)
 
     def publish(self, publisher, msg) -> None:
-        publisher.publish(msg)
+        intra.publish(publisher, msg, self._bus)
         topic = self._topics.get(publisher)
         if topic is None:
             topic = self._topics[publisher] = publisher.topic_name

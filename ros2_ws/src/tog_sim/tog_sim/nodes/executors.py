@@ -86,29 +86,44 @@ def is_events(executor) -> bool:
     return isinstance(executor, rclpy_implementation.EventsExecutor)
 
 
-def _spin(executor, stop: threading.Event | None) -> None:
+def _spin(executor, stop: threading.Event | None, bus=None) -> None:
     """Spin until shutdown (or ``stop``); raises what the executor raises.
 
     With a ``stop`` event (a ``SpinThread``) every executor runs a ``spin_once`` loop that ends on
     it, so the executor is shut down only after its thread has left the wait: rclpy's
     ``Executor.shutdown()`` from another thread destroys the guard conditions the spinning
     thread's wait set is built from (``AttributeError: 'NoneType' object has no attribute
-    'handle'`` in ``_wait_for_ready_callbacks``, seen with ``grasp --executor single``)."""
-    if not is_events(executor) and stop is None:
+    'handle'`` in ``_wait_for_ready_callbacks``, seen with ``grasp --executor single``).
+
+    With an intra-process ``bus`` (``tog_sim.nodes.intra``) this thread spins it: after each
+    ``spin_once`` it delivers what the callbacks queued on the bus for up to ``DRAIN_BUDGET_S``,
+    then gives the executor its turn again (without waiting while deliveries are queued)."""
+    if bus is None and not is_events(executor) and stop is None:
         executor.spin()
         return
     context = executor.context if hasattr(executor, "context") else rclpy.get_default_context()
-    while context.ok() and not (stop is not None and stop.is_set()):
-        executor.spin_once(timeout_sec=EVENTS_POLL_S)
+    if bus is not None:
+        from tog_sim.nodes.intra import DRAIN_BUDGET_S
+
+        bus.bind()
+    try:
+        while context.ok() and not (stop is not None and stop.is_set()):
+            executor.spin_once(timeout_sec=0.0 if bus is not None and bus.pending else EVENTS_POLL_S)
+            if bus is not None:
+                bus.drain(DRAIN_BUDGET_S)
+    finally:
+        if bus is not None:
+            bus.unbind()
 
 
-def spin_until_shutdown(executor) -> None:
+def spin_until_shutdown(executor, bus=None) -> None:
     """Spin in this thread until Ctrl-C, SIGTERM or a context shutdown; return quietly on each.
+    ``bus``: an intra-process bus this thread spins too (see ``_spin``).
 
     A callback that raises because a signal shut the context down while it was publishing is
     part of the shutdown too; any other exception propagates."""
     try:
-        _spin(executor, None)
+        _spin(executor, None, bus)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     except Exception:
@@ -125,15 +140,16 @@ class SpinThread:
     spin ends quietly on a context shutdown (Ctrl-C), and so does a callback that races it.
     """
 
-    def __init__(self, executor, name: str = "tog_spin"):
+    def __init__(self, executor, name: str = "tog_spin", bus=None):
         self.executor = executor
+        self.bus = bus  # an intra-process bus this thread spins too (see _spin)
         self._stop = threading.Event()
         self.thread = threading.Thread(target=self._run, name=name, daemon=True)
         self.thread.start()
 
     def _run(self) -> None:
         try:
-            _spin(self.executor, self._stop)
+            _spin(self.executor, self._stop, self.bus)
         except ExternalShutdownException:
             pass
         except Exception:

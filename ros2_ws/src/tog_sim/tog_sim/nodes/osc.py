@@ -44,6 +44,7 @@ from tog_sim.nodes.common import (
     run_node,
     stamp_to_ns,
     steady_timer,
+    subscribe,
     warn_on_extra_publishers,
 )
 from tog_sim.osc import OperationalSpaceController, OSCConfig, forward_for_osc
@@ -56,8 +57,8 @@ _PENDING = 8  # joint states / twists kept while waiting for their partner
 class OSCNode(Node):
     """Turns arm twists into joint torques (see the module docstring)."""
 
-    def __init__(self) -> None:
-        super().__init__("osc")
+    def __init__(self, **node_kwargs) -> None:
+        super().__init__("osc", **node_kwargs)
         config_path = self.declare_parameter(
             "env_config", "", ParameterDescriptor(description="EnvConfig YAML of the graph; empty = defaults")).value
         try:
@@ -77,6 +78,7 @@ class OSCNode(Node):
         self.controller = OperationalSpaceController(self.model, self.gains.config)
         self.joint_qpos = {n: self.model.jnt_qposadr[self.model.joint(n).id] for n in _robot_joints(self.model)}
         self.joint_dof = {n: self.model.jnt_dofadr[self.model.joint(n).id] for n in _robot_joints(self.model)}
+        self._layouts: dict[tuple, tuple] = {}  # joint-name list -> _state_layout
         self.join = StampJoin((JOINT_STATES, ARM_TWIST_CMD), keep=_PENDING)  # a state and its twist share a stamp
         self.counts = PublishCounts(self)
         hold_after_s = float(self.declare_parameter("reject_hold_after_s", 0.5, ParameterDescriptor(
@@ -87,8 +89,8 @@ class OSCNode(Node):
         steady_timer(self, max(0.01, hold_after_s / 4), self.on_fallback_timer)
         warn_on_extra_publishers(self, (ARM_TWIST_CMD,))
         self.publisher = self.create_publisher(JointState, ARM_EFFORT_CMD, RELIABLE)
-        self.create_subscription(JointState, JOINT_STATES, self.on_joint_state, RELIABLE)
-        self.create_subscription(TwistStamped, ARM_TWIST_CMD, self.on_twist, RELIABLE)
+        subscribe(self, JointState, JOINT_STATES, self.on_joint_state, RELIABLE)
+        subscribe(self, TwistStamped, ARM_TWIST_CMD, self.on_twist, RELIABLE)
         self._publish_config()
 
     def _set_gains(self, config: OSCConfig) -> None:
@@ -130,20 +132,32 @@ class OSCNode(Node):
                 self.fallbacks.settle(stamp)
                 self.answer(state, np.zeros(6))
 
+    def _state_layout(self, names) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(positions in ``names`` of this model's robot joints, their qpos and dof addresses),
+        cached per name list (the sim sends the same one every step); unknown names are skipped."""
+        key = tuple(names)
+        layout = self._layouts.get(key)
+        if layout is None:
+            src = [k for k, n in enumerate(key) if n in self.joint_qpos]
+            layout = (np.array(src, dtype=np.intp), np.array([self.joint_qpos[key[k]] for k in src], dtype=np.intp),
+                      np.array([self.joint_dof[key[k]] for k in src], dtype=np.intp))
+            if len(self._layouts) >= 8:
+                self._layouts.clear()
+            self._layouts[key] = layout
+        return layout
+
     def answer(self, state: JointState, displacement: np.ndarray) -> None:
         """Torques for ``displacement`` (one control period; zeros: hold) from ``state``, stamped like it."""
-        try:
-            for name, q, v in zip(state.name, state.position, state.velocity):
-                if name in self.joint_qpos:
-                    self.data.qpos[self.joint_qpos[name]] = q
-                    self.data.qvel[self.joint_dof[name]] = v
-        except (IndexError, TypeError):
+        if not len(state.name) == len(state.position) == len(state.velocity):
             self.get_logger().error("malformed /joint_states (names, positions, velocities differ in length)",
                                     throttle_duration_sec=1.0)
             return
+        src, qpos_adr, dof_adr = self._state_layout(state.name)
+        self.data.qpos[qpos_adr] = np.asarray(state.position, dtype=float)[src]
+        self.data.qvel[dof_adr] = np.asarray(state.velocity, dtype=float)[src]
         forward_for_osc(self.model, self.data)  # what the controller reads, not a whole mj_forward
         torques = self.controller.torques_for_data(self.data, displacement)
-        out = JointState(name=list(ARM_JOINT_NAMES), effort=[float(t) for t in torques])
+        out = JointState(name=list(ARM_JOINT_NAMES), effort=torques.tolist())
         out.header.stamp = state.header.stamp
         out.header.frame_id = state.header.frame_id
         self.counts.publish(self.publisher, out)

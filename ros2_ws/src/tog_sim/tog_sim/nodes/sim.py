@@ -70,6 +70,7 @@ from tog_sim.graph import GraphSimulation, graph_fingerprint
 from tog_sim.nodes.common import (
     LATCHED,
     RELIABLE,
+    NameIndex,
     PublishCounts,
     ns_to_stamp,
     publish_graph_config,
@@ -77,6 +78,7 @@ from tog_sim.nodes.common import (
     run_node,
     stamp_to_ns,
     steady_timer,
+    subscribe,
     warn_on_extra_publishers,
 )
 from tog_sim.objects import OBJECT_NAMES
@@ -121,8 +123,8 @@ def _locked(method):
 class SimNode(Node):
     """Steps the scene and speaks the graph's topics (see the module docstring)."""
 
-    def __init__(self) -> None:
-        super().__init__("sim")
+    def __init__(self, **node_kwargs) -> None:
+        super().__init__("sim", **node_kwargs)
         p = self.declare_parameter
         self.mode = p("mode", "lockstep", ParameterDescriptor(description="lockstep or realtime")).value
         if self.mode not in ("lockstep", "realtime"):
@@ -155,8 +157,8 @@ class SimNode(Node):
         self.pub_joints = self.create_publisher(JointState, JOINT_STATES, RELIABLE)
         self.pub_objects = self.create_publisher(ObjectStates, OBJECTS, RELIABLE)
         self.pub_status = self.create_publisher(EpisodeStatus, EPISODE_STATUS, RELIABLE)
-        self.create_subscription(JointState, ARM_EFFORT_CMD, self.on_effort, RELIABLE)
-        self.create_subscription(JointState, HAND_JOINT_TARGETS, self.on_targets, RELIABLE)
+        subscribe(self, JointState, ARM_EFFORT_CMD, self.on_effort, RELIABLE)
+        subscribe(self, JointState, HAND_JOINT_TARGETS, self.on_targets, RELIABLE)
         self.create_service(ResetEpisode, "/sim/reset", self.on_reset)
         self.create_service(SetBool, "/sim/pause", self.on_pause)
         self.create_service(Trigger, "/sim/step", self.on_single_step)
@@ -195,6 +197,7 @@ class SimNode(Node):
                       "command_latency_ms": collections.deque(maxlen=LATENCY_SAMPLES), "missed_periods": 0,
                       "overruns": 0}
         self.rejected: collections.Counter[str] = collections.Counter()  # rejected commands by reason
+        self._name_index = {names: NameIndex(names) for names in (C.ARM_JOINT_NAMES, C.FINGER_JOINT_NAMES)}
         # sim_instance tells a restarted sim from the one before it (the policy ends its episode)
         publish_graph_config(self, {**graph_fingerprint(config), "sim_instance": f"{os.getpid()}-{time.time_ns()}"})
         if self.tf is not None:
@@ -328,8 +331,7 @@ class SimNode(Node):
 
     def _parse(self, msg: JointState, names: tuple[str, ...], field: str) -> np.ndarray | None:
         values = getattr(msg, field)
-        index = {n: k for k, n in enumerate(msg.name)}
-        missing = [n for n in names if n not in index]
+        index, missing = self._name_index[names].lookup(msg.name)
         if missing:
             key = "missing_joints"
             reason = (f"missing joints {', '.join(missing[:3])}{'...' if len(missing) > 3 else ''} "
@@ -337,7 +339,7 @@ class SimNode(Node):
         elif len(values) != len(msg.name):
             key, reason = "length_mismatch", f"{len(msg.name)} names but {len(values)} {field} values"
         else:
-            out = np.array([values[index[n]] for n in names], dtype=float)
+            out = np.asarray(values, dtype=float)[index]
             key, reason = _range_rejection(names, field, out)
             if not key:
                 return out

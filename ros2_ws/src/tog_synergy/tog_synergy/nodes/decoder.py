@@ -39,6 +39,7 @@ from tog_sim.nodes.common import (
     run_node,
     stamp_to_ns,
     steady_timer,
+    subscribe,
     warn_on_extra_publishers,
 )
 from tog_sim.topics import HAND_JOINT_TARGETS, HAND_SYNERGY_CMD
@@ -55,8 +56,8 @@ def load_decoder(artifact: str, kind: str, latent_dim: int):
 class SynergyDecoderNode(Node):
     """Decodes latent commands into finger joint targets (see the module docstring)."""
 
-    def __init__(self) -> None:
-        super().__init__("synergy_decoder")
+    def __init__(self, **node_kwargs) -> None:
+        super().__init__("synergy_decoder", **node_kwargs)
         declare = self.declare_parameter
         artifact = declare("artifact", "", ParameterDescriptor(description="synergy artifact path; empty = default")).value
         kind = declare("kind", "vae", ParameterDescriptor(description="vae or pca")).value
@@ -85,7 +86,7 @@ class SynergyDecoderNode(Node):
         warn_on_extra_publishers(self, (HAND_SYNERGY_CMD,))
         self.last_good = self.decode_latent(np.zeros(latent_dim), np.zeros(self.condition_dim))
         self.publisher = self.create_publisher(JointState, HAND_JOINT_TARGETS, RELIABLE)
-        self.create_subscription(SynergyCommand, HAND_SYNERGY_CMD, self.on_command, RELIABLE)
+        subscribe(self, SynergyCommand, HAND_SYNERGY_CMD, self.on_command, RELIABLE)
         publish_graph_config(self, {"synergy_sha256": self.model.sha256, "synergy_kind": self.model.kind,
                                     "latent_dim": self.model.latent_dim})
         self.get_logger().info(f"decoding {self.model.kind} latent dim {latent_dim} (sha256 {self.model.sha256[:12]})")
