@@ -14,6 +14,10 @@ JSON summary, also when Ctrl-C ends the run: it then covers the episodes that co
 says ``"interrupted": true``. Exit code: 0 if every episode succeeded, 1 otherwise, 2 on bad
 arguments, 130 when interrupted (Ctrl-C) mid-run; ``--serve`` exits 0 on Ctrl-C.
 
+``--composed`` runs the graph's sim, osc and synergy decoder in this process too (no bringup; the
+same nodes and parameters), their messages handed over in the process wherever no other process
+listens (``tog_sim.nodes.intra``); the summary then counts them (``intra_process``).
+
 Intent precedence: a Grasp action goal's intent, then the latest ``/intention``, then
 ``--intention``. An intent that arrives mid-episode applies from the next episode, unless
 ``--allow-intent-switch`` (the policy was not trained on intent switches mid-episode). The
@@ -95,6 +99,15 @@ def parse_args(argv: list[str] | None):
                         "(default: reject it)")
     parser.add_argument("--release-on-cancel", action="store_true",
                         help="open the hand when a goal is canceled (default: keep the grasp)")
+    parser.add_argument("--composed", action="store_true",
+                        help="run the graph's sim, osc and synergy decoder in this process too, on the policy's "
+                             "executor, a message between them handed over in the process where no other process "
+                             "listens (tog_sim.nodes.intra): no bringup needed, lockstep episodes several times "
+                             "faster (make bench-lockstep)")
+    parser.add_argument("--no-intra-process", action="store_true",
+                        help="--composed: every message through DDS, also between the nodes of this process")
+    parser.add_argument("--params-file", default=None, metavar="YAML",
+                        help="--composed: the graph nodes' ROS parameters (default: tog_bringup's config/graph.yaml)")
     parser.add_argument("--executor", choices=("events", "single", "multi"), default=None,
                         help="executor of the node answering states (default events, or $TOG_EXECUTOR: "
                              "tog_sim.nodes.executors.GRASP_DEFAULT_EXECUTOR; the Grasp action's node always runs on a "
@@ -110,6 +123,11 @@ def parse_args(argv: list[str] | None):
         parser.error("--intention-wait must be in [0, 60] seconds")
     if args.scripted and args.checkpoint:
         parser.error("--scripted and --checkpoint exclude each other")
+    if (args.params_file is not None or args.no_intra_process) and not args.composed:
+        parser.error("--params-file and --no-intra-process are for --composed (a graph started by bringup has its own)")
+    if args.composed and args.executor == "multi":
+        parser.error("--composed needs a single-threaded executor (events or single): the graph's nodes "
+                     "are delivered their messages on the thread that spins them")
     unknown = [a for a in ros_args if not a.startswith("--ros-args")] if "--ros-args" not in ros_args else []
     if unknown:
         parser.error(f"unrecognized arguments: {' '.join(unknown)}")
@@ -149,7 +167,7 @@ class ResultStream:
             print(f"grasp: error: {self.file_error}", file=sys.stderr, flush=True)
             self.close()
 
-    def summary(self, node, interrupted: bool) -> dict:
+    def summary(self, node, interrupted: bool, bus=None) -> dict:
         results = self.results
         return {
             "episodes": len(results),
@@ -162,6 +180,7 @@ class ResultStream:
             "received_between_bags": ({t: n for t, n in node.recorder.outside.items() if n}
                                       if node is not None and node.recorder is not None else {}),
             **({"results_file_error": self.file_error} if self.file_error else {}),
+            **({"intra_process": bus.counts()} if bus is not None else {}),
             "results": [r.as_dict() for r in results],
         }
 
@@ -172,6 +191,29 @@ class ResultStream:
             except OSError:
                 pass
             self.file = None
+
+
+def compose_graph(params_file: str | None) -> list:
+    """``--composed``: the graph's sim, osc and decoder nodes, built in this process with the
+    bringup's parameters (``params_file``, default tog_bringup's config/graph.yaml) on sim time,
+    which this process's policy node does not use (it copies the stamps it answers)."""
+    from pathlib import Path
+
+    from rclpy.exceptions import ParameterException
+
+    from tog_policy.nodes.grasp_node import SetupError
+
+    try:  # tog_bringup runs this package's CLI (its dependency), so it is found at run time only
+        from tog_bringup.bringup import default_params_file, graph_nodes
+    except ImportError as exc:
+        raise SetupError(f"--composed needs the tog_bringup package ({exc}): build the workspace (make setup)") from exc
+    path = Path(params_file) if params_file else default_params_file()
+    if not path.is_file():
+        raise SetupError(f"--params-file {path} does not exist")
+    try:
+        return graph_nodes(["--ros-args", "--params-file", str(path), "-p", "use_sim_time:=true"])
+    except (ValueError, OSError, ParameterException) as exc:
+        raise SetupError(f"cannot start the composed graph: {exc}") from exc
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -192,13 +234,19 @@ def main(argv: list[str] | None = None) -> int:
     if _SIGINT_WHILE_LOADING:  # a library's import swallowed the exit (a broad except): honour the Ctrl-C now
         return 130
 
-    node = None
+    node = bus = None
+    graph: list = []  # --composed: the graph's nodes in this process
     spinners: list[SpinThread] = []
     code = 1
     signal.signal(signal.SIGINT, signal.default_int_handler)  # rclpy chains to it: KeyboardInterrupt
     try:
         rclpy.init(args=[sys.argv[0], *ros_args])  # inside: a Ctrl-C during it is an interrupt like any other
         try:
+            if args.composed:  # the bus first: nodes built after it publish and subscribe on it
+                from tog_sim.nodes import intra
+
+                bus = None if args.no_intra_process else intra.enable()
+                graph = compose_graph(args.params_file)
             node = GraspNode(args)
         except SetupError as exc:
             print(f"grasp: error: {exc}", file=sys.stderr)
@@ -209,10 +257,11 @@ def main(argv: list[str] | None = None) -> int:
         # slower). Blocking work (episodes, Grasp goals) runs on other threads and waits on
         # events the callbacks set.
         executor = make_executor(args.executor or GRASP_DEFAULT_EXECUTOR)
-        executor.add_node(node)
+        for each in (*graph, node):
+            executor.add_node(each)
         action_executor = make_executor("multi", num_threads=2)  # a goal's execute blocks: cancels need a thread
         action_executor.add_node(node.action_node)
-        spinners = [SpinThread(executor, "grasp_spin"), SpinThread(action_executor, "grasp_action_spin")]
+        spinners = [SpinThread(executor, "grasp_spin", bus), SpinThread(action_executor, "grasp_action_spin")]
         if args.serve:
             try:
                 node.serve()
@@ -225,12 +274,12 @@ def main(argv: list[str] | None = None) -> int:
         except SetupError as exc:
             print(f"grasp: error: {exc}", file=sys.stderr)
             return 1
-        stream.emit(json.dumps(stream.summary(node, interrupted=False)))
+        stream.emit(json.dumps(stream.summary(node, interrupted=False, bus=bus)))
         code = 0 if results and all(r.success for r in results) else 1
     except (KeyboardInterrupt, ExternalShutdownException):
         code = 0 if args.serve else 130  # serving ends on Ctrl-C; interrupted episodes report 130
         if not args.serve and node is not None:
-            stream.emit(json.dumps(stream.summary(node, interrupted=True)))
+            stream.emit(json.dumps(stream.summary(node, interrupted=True, bus=bus)))
     finally:
         # Order matters: end the episode a Grasp goal may be running, stop and join the spin
         # threads, and only then destroy the nodes (a thread still in rclpy's wait aborts the
@@ -242,6 +291,8 @@ def main(argv: list[str] | None = None) -> int:
         if node is not None:
             node.shutdown_recording()
             node.destroy_node()
+        for each in graph:
+            each.destroy_node()
         rclpy.try_shutdown()
         stream.close()
     return code

@@ -1,0 +1,194 @@
+"""``grasp --composed``: the graph's sim, osc and decoder in the policy's process, on the
+intra-process bus (tog_sim.nodes.intra), in a real process over Fast DDS on localhost.
+
+Step for step the trainer's env (a probe in this process listens to the states, so those go
+through DDS while the commands stay on the bus); with no one else listening every step's every
+message is on the bus, and the results equal those of the same process delivering everything
+through DDS (``--no-intra-process``) to the last bit; episodes recorded from it are complete;
+bad arguments are refused with what to do; Ctrl-C exits 130 without a traceback.
+"""
+
+from __future__ import annotations
+
+import json
+import signal
+import subprocess
+import time
+
+import numpy as np
+import pytest
+from rosutil import Process, fresh_domain_id, ros_available, ros_env, wait_until
+
+pytestmark = pytest.mark.skipif(not ros_available(), reason="needs the sourced workspace (make test)")
+
+EPISODE_STEPS = 125
+RESULT_FIELDS = ("success", "lifted", "lift_height_m", "distance_to_intent_target_m", "distance_to_other_target_m",
+                 "steps")
+
+
+def composed(env: dict, *args: str, timeout: float = 300.0) -> subprocess.CompletedProcess:
+    return subprocess.run(["ros2", "run", "tog_policy", "grasp", "--composed", "--intention-wait", "0", *args],
+                          capture_output=True, text=True, timeout=timeout, env=env)
+
+
+def summary(result: subprocess.CompletedProcess) -> dict:
+    assert result.stdout.strip(), result.stderr
+    return json.loads(result.stdout.strip().splitlines()[-1])
+
+
+def probed_run(probe, subscriptions, env: dict, *args: str) -> subprocess.CompletedProcess:
+    """A composed grasp run whose first episode starts only once ``probe``'s ``subscriptions`` are
+    matched with its publishers: the run waits for a latched /intention (``--intention-wait``),
+    which the probe publishes then. Without it the run's first episodes could end before
+    discovery has found the probe (they take about a second)."""
+    from tog_msgs.msg import GraspIntention
+
+    from tog_sim.constants import INTENTS
+    from tog_sim.nodes.common import LATCHED
+
+    proc = subprocess.Popen(["ros2", "run", "tog_policy", "grasp", "--composed", "--intention-wait", "60", *args],
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=env)
+    publisher = None
+    try:
+        probe.wait_matched(*subscriptions, timeout_s=60.0)
+        time.sleep(0.5)  # the sim's side of the match may land a little after the probe's
+        publisher = probe.node.create_publisher(GraspIntention, "/intention", LATCHED)
+        publisher.publish(GraspIntention(intention=INTENTS.index(args[args.index("--intention") + 1])))
+        stdout, stderr = proc.communicate(timeout=300)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.communicate()
+        if publisher is not None:
+            probe.node.destroy_publisher(publisher)  # the next run must not get this latched one
+    return subprocess.CompletedProcess(proc.args, proc.returncode, stdout, stderr)
+
+
+@pytest.fixture()
+def domain(monkeypatch):
+    """A fresh ROS domain for this test's process(es) and for a probe in this process."""
+    domain = fresh_domain_id()
+    monkeypatch.setenv("ROS_DOMAIN_ID", str(domain))
+    monkeypatch.setenv("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
+    return ros_env(domain)
+
+
+def test_the_composed_graph_runs_the_trainer_envs_episodes_step_for_step(domain, tmp_path):
+    """Scripted grasp, two cells x 2 seeds, and one recorded episode of the shipped policy: every
+    step's joint state equals the env's; the commands went on the bus, the probed states through
+    DDS; the bag holds every step."""
+    from graphutil import Probe
+    from sensor_msgs.msg import JointState
+    from test_graph import env_joint_states, episode_joint_states
+    from tog_msgs.msg import EpisodeStatus
+
+    from tog_policy.shipped import default_checkpoint_dir
+    from tog_sim import bags
+
+    probe = Probe("tog_test_composed_probe")
+    try:
+        subscriptions = (probe.subscribe(JointState, "/joint_states"), probe.subscribe(EpisodeStatus, "/episode_status"))
+        worst = 0.0
+        runs = [("hammer", "use", ("--scripted", "--episodes", "2", "--seed", "100")),
+                ("light_bulb", "handoff", ("--scripted", "--episodes", "2", "--seed", "100")),
+                ("flashlight", "handoff", ("--seed", "7", "--record", str(tmp_path)))]
+        for object_name, intent, args in runs:
+            probe.clear()
+            result = probed_run(probe, subscriptions, domain, "--intention", intent, "--object", object_name, *args)
+            out = summary(result)
+            assert result.returncode in (0, 1) and out["episodes"] == int(args[args.index("--episodes") + 1]
+                                                                         if "--episodes" in args else 1), result.stderr
+            bus = out["intra_process"]
+            episodes = out["episodes"]
+            if "--record" in args:  # the recorder listens to every topic: nothing goes on the bus
+                assert bus["local"] == {} and bus["dds"]["/arm/effort_cmd"] == EPISODE_STEPS, bus
+            else:  # commands: on the bus but for each episode's first answer (sent by the episode thread)
+                assert bus["local"].get("/arm/effort_cmd") == episodes * EPISODE_STEPS, (bus, result.stderr[-3000:])
+                assert bus["dds"].get("/arm/effort_cmd", 0) == 0 and bus["dds"]["/arm/twist_cmd"] == episodes, bus
+                assert bus["dds"]["/joint_states"] >= episodes * (EPISODE_STEPS + 1), "the probe listens: DDS"
+            states = episodes * (EPISODE_STEPS + 1)
+            wait_until(lambda n=states: len(probe.got("/episode_status")) >= n, 10.0,
+                       what="the probe's copies of every state")
+            checkpoint = None if "--scripted" in args else default_checkpoint_dir()
+            for ep in out["results"]:
+                graph_states = episode_joint_states(probe, ep["episode_id"])
+                env_states, env_success = env_joint_states(object_name, intent, ep["seed"], checkpoint)
+                assert sorted(graph_states) == list(range(EPISODE_STEPS + 1)), "lost or extra steps"
+                for step, q in env_states.items():
+                    worst = max(worst, float(np.max(np.abs(graph_states[step] - q))))
+                assert ep["success"] == env_success
+            if "--record" in args:
+                path = out["results"][0]["bag_path"]
+                mc, rb = bags.read_mcap(path), bags.read_rosbags(path)
+                assert mc.complete and mc.counts == rb.counts
+                assert mc.counts["/joint_states"] >= EPISODE_STEPS + 1 and mc.counts["/arm/effort_cmd"] == EPISODE_STEPS
+        assert worst <= 1e-9, f"largest joint deviation composed graph vs env: {worst:.3e} rad"
+    finally:
+        probe.close()
+
+
+def test_with_no_other_listener_every_step_is_on_the_bus_and_equals_dds_delivery(domain):
+    """The shipped policy, 3 episodes, nothing else on the domain: each step's 8 messages went on
+    the bus; the same run with every message through DDS gives the same results to the last bit."""
+    args = ("--intention", "handoff", "--object", "light_bulb", "--episodes", "3", "--seed", "40")
+    on_bus = summary(composed(domain, *args))
+    through_dds = summary(composed(domain, *args, "--no-intra-process"))
+    assert "intra_process" not in through_dds
+    bus = on_bus["intra_process"]
+    for topic in ("/clock", "/joint_states", "/objects", "/episode_status"):  # reset state + each step's
+        assert bus["local"][topic] == 3 * (EPISODE_STEPS + 1), (topic, bus)
+    for topic in ("/arm/effort_cmd", "/hand/joint_targets"):
+        assert bus["local"][topic] == 3 * EPISODE_STEPS, (topic, bus)
+    assert bus["dds"] == {"/arm/twist_cmd": 3, "/hand/synergy_cmd": 3}, bus  # each episode's first answer
+    for a, b in zip(on_bus["results"], through_dds["results"], strict=True):
+        assert {f: a[f] for f in RESULT_FIELDS} == {f: b[f] for f in RESULT_FIELDS}
+    assert on_bus["successes"] >= 2
+
+
+def test_composed_arguments_are_checked(domain, tmp_path):
+    for args, message in ((("--params-file", str(tmp_path / "graph.yaml")), "are for --composed"),
+                          (("--no-intra-process",), "are for --composed"),
+                          (("--composed", "--executor", "multi"), "single-threaded executor")):
+        bad = subprocess.run(["ros2", "run", "tog_policy", "grasp", "--intention", "use", *args],
+                             capture_output=True, text=True, timeout=60, env=domain)
+        assert bad.returncode == 2 and message in bad.stderr, bad.stderr
+    missing = composed(domain, "--intention", "use", "--params-file", str(tmp_path / "none.yaml"), timeout=120)
+    assert missing.returncode == 1 and "does not exist" in missing.stderr and "Traceback" not in missing.stderr
+    broken = tmp_path / "graph.yaml"
+    broken.write_text("sim:\n  ros__parameters:\n    mode: sideways\n")
+    refused = composed(domain, "--intention", "use", "--params-file", str(broken), timeout=120)
+    assert refused.returncode == 1 and "mode must be lockstep or realtime" in refused.stderr, refused.stderr
+    assert "Traceback" not in refused.stderr
+
+
+def test_ctrl_c_ends_a_composed_run_with_130_and_no_traceback(domain):
+    proc = Process(["ros2", "run", "tog_policy", "grasp", "--composed", "--intention", "use", "--episodes", "1000",
+                    "--intention-wait", "0"], env=domain)
+    try:
+        wait_until(lambda: any(line.startswith('{"episode_id"') for line in proc.lines), 120.0,
+                   what="the first episode's result")
+        time.sleep(0.3)
+    finally:
+        code = proc.stop(signal.SIGINT, timeout_s=20)
+    assert code == 130, proc.output
+    assert "Traceback" not in proc.output and "terminate called" not in proc.output, proc.output
+    assert json.loads(next(ln for ln in reversed(proc.lines) if ln.startswith("{")))["interrupted"] is True
+
+
+def test_a_composed_graph_serves_the_grasp_action(domain):
+    """One process, the whole graph: `grasp --composed --serve` answers Grasp goals from this
+    process (the HRI stack's client), each goal an episode; Ctrl-C exits 0."""
+    from tog_policy.client import GraspClient
+
+    server = Process(["ros2", "run", "tog_policy", "grasp", "--composed", "--serve", "--intention", "use"], env=domain)
+    try:
+        server.wait_for_line("serving the Grasp action", timeout_s=120.0)
+        with GraspClient(server_timeout_s=60.0) as robot:
+            results = [robot.grasp("hammer", intent) for intent in ("use", "handoff")]
+    finally:
+        code = server.stop(signal.SIGINT, timeout_s=20)
+    for result in results:
+        assert result.message in ("lifted and held", "not lifted and held"), result.message
+        assert result.distance_to_intent_target_m < result.distance_to_other_target_m or not result.success
+    assert sum(r.success for r in results) >= 1
+    assert code == 0 and "Traceback" not in server.output, server.output
