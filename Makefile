@@ -28,7 +28,7 @@ help:
 	@echo "make ship    evaluate RUN's validation-chosen best/ (TRIALS) and install it as the shipped policy"
 	@echo "make experiments  the paper's experiments: train missing arms (resumable), evaluate, docs/results.md (ARMS=...)"
 	@echo "make bench-sim / bench-train / bench-decode / bench-graph / bench-discovery   benchmarks (print JSON last; bench-sim RANDOMIZATION=robust)"
-	@echo "make bench-lockstep  EPISODES (default 20) lockstep episodes of the shipped policy, processes and composed (EXECUTORS=events,single compares; JSON last)"
+	@echo "make bench-lockstep  EPISODES (default 20) lockstep episodes of the shipped policy: processes, composed, one process (EXECUTORS=events,single compares; JSON last)"
 	@echo "make soak    EPISODES (default 1000) lockstep episodes with recording; RSS growth per node (JSON last)"
 	@echo "make clean   remove the venv and the workspace build"
 

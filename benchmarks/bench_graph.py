@@ -25,23 +25,41 @@ import threading
 import time
 
 
-def stats() -> dict:
-    import rclpy
-    from std_srvs.srv import Trigger
+class StatsClient:
+    """The sim's /sim/stats from one node of this process, discovered once (a fresh node per call
+    takes a discovery round each time: longer than a lockstep episode of the one-process graph)."""
 
-    node = rclpy.create_node(f"bench_graph_{os.getpid()}_{random.randrange(10**6)}")
-    try:
-        client = node.create_client(Trigger, "/sim/stats")
-        if not client.wait_for_service(timeout_sec=20):
+    def __init__(self):
+        import rclpy
+        from std_srvs.srv import Trigger
+
+        self.node = rclpy.create_node(f"bench_graph_{os.getpid()}_{random.randrange(10**6)}")
+        self.client = self.node.create_client(Trigger, "/sim/stats")
+        self._request = Trigger.Request
+
+    def __call__(self) -> dict:
+        import rclpy
+
+        if not self.client.wait_for_service(timeout_sec=20):
             raise RuntimeError("no /sim/stats service: the graph did not come up")
         for _attempt in range(3):
-            future = client.call_async(Trigger.Request())
-            rclpy.spin_until_future_complete(node, future, timeout_sec=30)
+            future = self.client.call_async(self._request())
+            rclpy.spin_until_future_complete(self.node, future, timeout_sec=30)
             if future.done() and future.result() is not None:
                 return json.loads(future.result().message)
         raise RuntimeError("/sim/stats did not answer")
+
+    def close(self) -> None:
+        self.node.destroy_node()
+
+
+def stats() -> dict:
+    """/sim/stats once, from a node of its own."""
+    client = StatsClient()
+    try:
+        return client()
     finally:
-        node.destroy_node()
+        client.close()
 
 
 def foxglove_client(port: int, stop: threading.Event, counts: dict) -> None:

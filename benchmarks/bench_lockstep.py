@@ -6,11 +6,12 @@
     python benchmarks/bench_lockstep.py --variants "=;-p use_sim_time:=false"  # bringup arguments compared
 
 For each mode (``processes``: sim, osc, decoder one process each; ``composed``: the three in
-one process), each executor named and each variant (extra bringup arguments), starts the graph
-(``ros2 run tog_bringup bringup``, lockstep, fresh ROS_DOMAIN_ID) and one ``grasp`` run of
-``--warmup`` + ``--episodes`` episodes of the shipped policy (no recording; the policy on
-``--grasp-executor``, default the grasp CLI's own), and measures the ``--episodes`` after the
-warm-up:
+one process, ``bringup --composed``, on its intra-process bus; ``one_process``: the three and the
+policy in the grasp process, ``grasp --composed``, no bringup), each executor named and each
+variant (extra bringup arguments; ``one_process`` has no bringup), starts the graph (lockstep,
+fresh ROS_DOMAIN_ID) and one ``grasp`` run of ``--warmup`` + ``--episodes`` episodes of the
+shipped policy (no recording; the policy on ``--grasp-executor``, default the grasp CLI's own),
+and measures the ``--episodes`` after the warm-up:
 
 - ``control_steps_per_s``: control steps per wall second (the sim's ``/sim/stats`` steps);
 - ``real_time_factor``: simulated seconds per wall second (steps x control period / wall);
@@ -24,10 +25,12 @@ warm-up:
 - ``cpu_ms_per_step``: CPU time (user + system) of each process per control step.
 
 The hop probe is one more reader on six topics (each publish to it costs the publisher a
-shared-memory send and a wake-up of this process): ``--no-hops`` measures without it.
+shared-memory send and a wake-up of this process, and takes those topics off the composed
+nodes' intra-process bus): ``--no-hops`` measures without it; ``one_process`` always does (with a
+reader in another process every hop would go through DDS again, so its hops are null).
 
 Prints one line per run, then as its last line one JSON object ``{"processes": {...},
-"composed": {...}}`` for the first executor named (the default's) and the first variant, with
+"composed": {...}, "one_process": {...}}`` for the first executor named (the default's) and the first variant, with
 ``by_executor`` (first variant) and ``by_variant`` (first executor) added when several were
 compared.
 """
@@ -49,7 +52,7 @@ import time
 from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from bench_graph import stats  # noqa: E402  (the sim's /sim/stats, with retries)
+from bench_graph import StatsClient  # noqa: E402  (the sim's /sim/stats, with retries)
 from bench_soak import node_pids  # noqa: E402  (name -> pid from bringup's output)
 
 HOP_TOPICS = ("/clock", "/episode_status", "/arm/twist_cmd", "/arm/effort_cmd", "/hand/synergy_cmd",
@@ -143,7 +146,13 @@ def _results(path: Path) -> list[dict]:
     return [r for r in (json.loads(ln) for ln in path.read_text().splitlines() if ln.strip()) if "episode_id" in r]
 
 
-def measure(composed: bool, executor: str, episodes: int, warmup: int, timeout_s: float,
+MODES = ("processes", "composed", "one_process")
+"""processes: sim, osc, decoder one process each, the policy a fourth; composed: the three in one
+process (bringup --composed), the policy its own; one_process: all four in the grasp process
+(grasp --composed, no bringup)."""
+
+
+def measure(mode: str, executor: str, episodes: int, warmup: int, timeout_s: float,
             domain_id: int | None = None, grasp_executor: str | None = None,
             bringup_args: tuple[str, ...] = (), hops: bool = True) -> dict:
     """One graph, one grasp run; figures of the episodes after the warm-up."""
@@ -157,25 +166,35 @@ def measure(composed: bool, executor: str, episodes: int, warmup: int, timeout_s
     period_ns = round(1e9 / EnvConfig().control_hz)
     work = Path(tempfile.mkdtemp(prefix="tog_bench_lockstep_"))
     log_path, results = work / "bringup.log", work / "results.jsonl"
-    cmd = (["ros2", "run", "tog_bringup", "bringup", "--executor", executor] + (["--composed"] if composed else [])
+    cmd = (["ros2", "run", "tog_bringup", "bringup", "--executor", executor] + (["--composed"] if mode == "composed" else [])
            + list(bringup_args))
     rclpy.init()
-    probe = grasp = None
-    with open(log_path, "w") as log:
-        bringup = subprocess.Popen(cmd, env=env, stdout=log, stderr=subprocess.STDOUT, start_new_session=True)
+    probe = grasp = bringup = stats = None
+    if mode != "one_process":
+        with open(log_path, "w") as log:
+            bringup = subprocess.Popen(cmd, env=env, stdout=log, stderr=subprocess.STDOUT, start_new_session=True)
     try:
         probe = HopProbe() if hops else None
-        stats()  # the graph is up
+        stats = StatsClient()
+        if bringup is not None:
+            stats()  # the graph is up
         grasp = subprocess.Popen(["ros2", "run", "tog_policy", "grasp", "--intention", "use", "--object", "hammer",
-                                  "--episodes", str(warmup + episodes), "--results", str(results),
+                                  # two episodes more than measured: the process (in one_process mode,
+                                  # the sim) is still up for the last /sim/stats
+                                  "--episodes", str(warmup + episodes + 2), "--results", str(results),
                                   "--intention-wait", "0"]
-                                 + (["--executor", grasp_executor] if grasp_executor else []),
+                                 + (["--executor", grasp_executor or executor] if grasp_executor or mode == "one_process"
+                                    else [])
+                                 + (["--composed"] if mode == "one_process" else [])
+                                 # the one bringup argument one_process has too: its own bus off
+                                 + (["--no-intra-process"] if mode == "one_process" and "--no-intra-process" in bringup_args
+                                    else []),
                                  env=env, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, start_new_session=True)
         deadline = time.monotonic() + timeout_s
         while len(_results(results)) < warmup and grasp.poll() is None and time.monotonic() < deadline:
             time.sleep(0.05)
-        pids = {**node_pids(log_path), "grasp": grasp.pid}
-        if composed:
+        pids = {**(node_pids(log_path) if bringup is not None else {}), "grasp": grasp.pid}
+        if mode == "composed":
             pids["composed"] = bringup.pid  # ros2 run execs: bringup is the composed process
         first, t0, cpu0 = stats(), time.monotonic(), {n: cpu_s(p) for n, p in pids.items()}
         if probe is not None:
@@ -192,6 +211,8 @@ def measure(composed: bool, executor: str, episodes: int, warmup: int, timeout_s
     finally:
         if probe is not None:
             probe.close()
+        if stats is not None:
+            stats.close()
         for proc in (grasp, bringup):
             if proc is not None and proc.poll() is None:
                 proc.send_signal(signal.SIGINT)
@@ -233,7 +254,7 @@ def main(argv: list[str] | None = None) -> int:
                              "e.g. \"=;-p use_sim_time:=false\" (a leading '=' marks the empty set)")
     parser.add_argument("--no-hops", action="store_true",
                         help="no hop probe (one reader less on six topics; hop medians are then null)")
-    parser.add_argument("--modes", default="processes,composed", help="comma-separated: processes, composed")
+    parser.add_argument("--modes", default=",".join(MODES), help=f"comma-separated: {', '.join(MODES)}")
     parser.add_argument("--timeout", type=float, default=1800.0, help="wall-clock limit per run (s)")
     parser.add_argument("--domain-id", type=int, default=None, help="ROS_DOMAIN_ID (default: a random one in 101..200)")
     args = parser.parse_args(argv)
@@ -245,15 +266,15 @@ def main(argv: list[str] | None = None) -> int:
         parser.error("--episodes and --warmup must be >= 1")
     if bad := [e for e in executors if e not in EXECUTORS]:
         parser.error(f"unknown executors {bad}; valid: {', '.join(EXECUTORS)}")
-    if bad := [m for m in modes if m not in ("processes", "composed")]:
-        parser.error(f"unknown modes {bad}; valid: processes, composed")
+    if bad := [m for m in modes if m not in MODES]:
+        parser.error(f"unknown modes {bad}; valid: {', '.join(MODES)}")
     variants = [tuple(v.lstrip("=").split()) for v in args.variants.split(";")] if args.variants else [()]
     runs: dict[tuple, dict[str, dict]] = {}
     for variant in variants:
         for executor in executors:
             for mode in modes:
-                r = measure(mode == "composed", executor, args.episodes, args.warmup, args.timeout, args.domain_id,
-                            args.grasp_executor, variant, hops=not args.no_hops)
+                r = measure(mode, executor, args.episodes, args.warmup, args.timeout, args.domain_id,
+                            args.grasp_executor, variant, hops=not args.no_hops and mode != "one_process")
                 runs.setdefault((executor, variant), {})[mode] = r
                 hops = ", ".join(f"{h} {v:.2f}" for h, v in r["hop_ms_median"].items() if v is not None)
                 cpu = ", ".join(f"{n} {v:.2f}" for n, v in r["cpu_ms_per_step"].items())

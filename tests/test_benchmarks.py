@@ -23,8 +23,9 @@ def test_bench_discovery_hears_the_latched_intention():
     assert set(out["share_over_s"]) == {"0.5", "1.5", "3.0", "5.0"}
 
 
-def test_bench_lockstep_prints_both_modes_with_positive_figures():
-    """A tiny bench-lockstep (one measured episode per mode): the last line's JSON shape, figures finite and > 0."""
+def test_bench_lockstep_prints_every_mode_with_positive_figures():
+    """A tiny bench-lockstep (one measured episode per mode): the last line's JSON shape, figures
+    finite and > 0; hops in the two modes with a bringup (one_process has no DDS hops to time)."""
     import math
 
     from rosutil import fresh_domain_id
@@ -34,12 +35,16 @@ def test_bench_lockstep_prints_both_modes_with_positive_figures():
                          capture_output=True, text=True, timeout=600, env=ros_env(0))
     assert run.returncode == 0, run.stdout + run.stderr
     out = json.loads(run.stdout.strip().splitlines()[-1])
-    assert set(out) == {"processes", "composed"}, out
+    assert set(out) == {"processes", "composed", "one_process"}, out
     for mode, r in out.items():
         assert r["episodes"] == 1 and r["control_steps"] > 0, (mode, r)
         for key in ("control_steps_per_s", "real_time_factor"):
             assert math.isfinite(r[key]) and r[key] > 0, (mode, key, r[key])
         assert set(r["hop_ms_median"]) == {"sim_publish", "policy", "osc", "decoder", "sim_step", "step"}
+        assert set(r["cpu_ms_per_step"]) >= {"grasp"} and all(v > 0 for v in r["cpu_ms_per_step"].values()), r
+        if mode == "one_process":
+            assert all(ms is None for ms in r["hop_ms_median"].values()), r["hop_ms_median"]
+            continue
         for hop, ms in r["hop_ms_median"].items():
             assert ms is not None and math.isfinite(ms) and ms > 0, (mode, hop, ms)
         # a control step is at least its hops in sequence (each measured on the same clock)
