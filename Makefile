@@ -127,7 +127,7 @@ bench-decode: setup
 	$(ENV) && python benchmarks/bench_decode.py
 
 bench-graph: setup
-	$(ENV) && python benchmarks/bench_graph.py --both
+	$(ENV) && python benchmarks/bench_graph.py --both --one-process
 
 bench-lockstep: setup
 	$(ENV) && python benchmarks/bench_lockstep.py $(if $(EPISODES),--episodes $(EPISODES),) $(if $(EXECUTORS),--executors $(EXECUTORS),)

@@ -9,7 +9,9 @@ state to its receipt of both commands answering it (median, p99), and the real-t
 ``--composed`` runs sim, osc and decoder in one process instead (the default is one process
 each); ``--both`` measures both, one after the other, in the same run. ``--foxglove`` adds the
 Foxglove WebSocket server (``bringup --foxglove``) with one client subscribed to every channel;
-``--foxglove-ab`` measures without it, then with it, in the same run.
+``--foxglove-ab`` measures without it, then with it, in the same run. ``--one-process`` also
+measures, last, the whole graph in the policy's process (``grasp --composed`` with graph.yaml's
+sim in realtime mode; its commands then reach the sim over the intra-process bus).
 """
 
 from __future__ import annotations
@@ -18,11 +20,14 @@ import argparse
 import json
 import os
 import random
+import shutil
 import signal
 import subprocess
 import sys
+import tempfile
 import threading
 import time
+from pathlib import Path
 
 
 class StatsClient:
@@ -96,7 +101,23 @@ def foxglove_client(port: int, stop: threading.Event, counts: dict) -> None:
                 counts["messages"] = counts.get("messages", 0) + 1
 
 
-def measure(seconds: float, composed: bool, policy_args: list[str], foxglove: bool = False) -> dict:
+def realtime_params_file(directory: Path) -> Path:
+    """The bringup's graph.yaml with the sim in realtime mode (for ``grasp --composed``, which takes
+    its graph's parameters from a file)."""
+    from tog_bringup.bringup import default_params_file
+
+    text = default_params_file().read_text()
+    if "mode: lockstep" not in text:
+        raise RuntimeError("graph.yaml has no 'mode: lockstep' line to turn into realtime")
+    path = directory / "graph_realtime.yaml"
+    path.write_text(text.replace("mode: lockstep", "mode: realtime", 1))
+    return path
+
+
+def measure(seconds: float, composed: bool, policy_args: list[str], foxglove: bool = False,
+            one_process: bool = False) -> dict:
+    """One realtime graph and a policy: processes, composed (``composed``), or the whole graph in
+    the policy's process (``one_process``: ``grasp --composed``, no bringup, no Foxglove)."""
     env = dict(os.environ, ROS_DOMAIN_ID=str(random.randint(101, 200)))
     os.environ["ROS_DOMAIN_ID"] = env["ROS_DOMAIN_ID"]
     import rclpy
@@ -107,14 +128,19 @@ def measure(seconds: float, composed: bool, policy_args: list[str], foxglove: bo
     if foxglove:
         bringup_cmd += ["--foxglove", "-p", f"foxglove:port:={port}"]
     stop_client, client_counts = threading.Event(), {}
-    bringup = subprocess.Popen(bringup_cmd, env=env, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
-                               start_new_session=True)
-    policy = None
+    work = Path(tempfile.mkdtemp(prefix="tog_bench_graph_"))
+    bringup = policy = None
+    if not one_process:
+        bringup = subprocess.Popen(bringup_cmd, env=env, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
+                                   start_new_session=True)
     try:
-        stats()  # the graph is up
+        if bringup is not None:
+            stats()  # the graph is up
         if foxglove:
             threading.Thread(target=foxglove_client, args=(port, stop_client, client_counts), daemon=True).start()
-        policy = subprocess.Popen(["ros2", "run", "tog_policy", "grasp", "--episodes", "100000", *policy_args],
+        composed_args = ["--composed", "--params-file", str(realtime_params_file(work))] if one_process else []
+        policy = subprocess.Popen(["ros2", "run", "tog_policy", "grasp", "--episodes", "100000", *composed_args,
+                                   *policy_args],
                                   env=env, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
                                   start_new_session=True)
         time.sleep(10.0)  # discovery and the first episode's start
@@ -133,12 +159,13 @@ def measure(seconds: float, composed: bool, policy_args: list[str], foxglove: bo
                 except subprocess.TimeoutExpired:
                     proc.kill()
         rclpy.try_shutdown()
+        shutil.rmtree(work, ignore_errors=True)
     wall = t1 - t0
     steps = last["steps"] - first["steps"]
     missed = last["missed_periods"] - first["missed_periods"]
     sim_s = last["sim_time_s"] - first["sim_time_s"]
     return {
-        "composed": composed, "wall_s": round(wall, 2), "control_steps": steps,
+        "composed": composed, "one_process": one_process, "wall_s": round(wall, 2), "control_steps": steps,
         "achieved_control_hz": steps / wall,
         "missed_period_share": missed / max(steps, 1),
         "latency_ms_median": last["latency_ms_median"], "latency_ms_p99": last["latency_ms_p99"],
@@ -153,6 +180,8 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--seconds", type=float, default=120.0)
     parser.add_argument("--composed", action="store_true")
     parser.add_argument("--both", action="store_true", help="measure processes, then composed")
+    parser.add_argument("--one-process", action="store_true",
+                        help="also measure the whole graph in the policy's process (grasp --composed), last")
     parser.add_argument("--foxglove", action="store_true", help="with the Foxglove server and one client")
     parser.add_argument("--foxglove-ab", action="store_true", help="measure without, then with the Foxglove server")
     parser.add_argument("--policy", nargs=argparse.REMAINDER,
@@ -164,8 +193,11 @@ def main(argv: list[str] | None = None) -> int:
     else:
         runs = [(composed, args.foxglove) for composed in ([False, True] if args.both else [args.composed])]
     results = [measure(args.seconds, composed, args.policy, fox) for composed, fox in runs]
+    if args.one_process:
+        results.append(measure(args.seconds, False, args.policy, one_process=True))
     for r in results:
-        print(f"{'composed' if r['composed'] else 'processes'}{' + foxglove' if r['foxglove'] else ''}: "
+        name = "one process" if r["one_process"] else "composed" if r["composed"] else "processes"
+        print(f"{name}{' + foxglove' if r['foxglove'] else ''}: "
               f"{r['achieved_control_hz']:.2f} Hz, missed "
               f"{100 * r['missed_period_share']:.2f}%, latency median {r['latency_ms_median']:.2f} ms, "
               f"p99 {r['latency_ms_p99']:.2f} ms, RTF {r['real_time_factor']:.3f}", flush=True)
@@ -178,6 +210,8 @@ def main(argv: list[str] | None = None) -> int:
     if args.foxglove_ab:
         out["foxglove_run"] = results[1]
         out["foxglove_added_latency_ms_median"] = results[1]["latency_ms_median"] - results[0]["latency_ms_median"]
+    if args.one_process:
+        out["one_process_run"] = results[-1]
     out["policy"] = " ".join(args.policy)
     print(json.dumps(out))
     return 0

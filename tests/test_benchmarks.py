@@ -49,3 +49,19 @@ def test_bench_lockstep_prints_every_mode_with_positive_figures():
             assert ms is not None and math.isfinite(ms) and ms > 0, (mode, hop, ms)
         # a control step is at least its hops in sequence (each measured on the same clock)
         assert r["hop_ms_median"]["step"] >= r["hop_ms_median"]["sim_step"]
+
+
+def test_bench_graph_measures_processes_and_the_one_process_graph():
+    """A short realtime bench-graph with --one-process: both runs report steps at sim pace from
+    the sim's own counters, and the one-process run's commands reached its sim."""
+    import math
+
+    run = subprocess.run([sys.executable, str(REPO / "benchmarks" / "bench_graph.py"), "--one-process", "--seconds", "3"],
+                         capture_output=True, text=True, timeout=600, env=ros_env(0))
+    assert run.returncode == 0, run.stdout + run.stderr
+    out = json.loads(run.stdout.strip().splitlines()[-1])
+    for r in (out, out["one_process_run"]):
+        assert r["control_steps"] > 0 and 0.0 <= r["missed_period_share"] <= 1.0, r
+        assert math.isfinite(r["latency_ms_median"]) and r["latency_ms_median"] > 0, r
+        assert r["held_arm_steps"] < r["control_steps"], r  # commands arrived: the arm was not held throughout
+    assert out["one_process_run"]["one_process"] and not out["one_process"]
