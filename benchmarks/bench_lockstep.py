@@ -152,6 +152,11 @@ process (bringup --composed), the policy its own; one_process: all four in the g
 (grasp --composed, no bringup)."""
 
 
+TAIL_EPISODES = 1000
+"""Episodes the grasp run has beyond the measured ones: on a loaded machine two one-process
+episodes (about a second) could end before this process had read the last /sim/stats."""
+
+
 def measure(mode: str, executor: str, episodes: int, warmup: int, timeout_s: float,
             domain_id: int | None = None, grasp_executor: str | None = None,
             bringup_args: tuple[str, ...] = (), hops: bool = True) -> dict:
@@ -179,9 +184,9 @@ def measure(mode: str, executor: str, episodes: int, warmup: int, timeout_s: flo
         if bringup is not None:
             stats()  # the graph is up
         grasp = subprocess.Popen(["ros2", "run", "tog_policy", "grasp", "--intention", "use", "--object", "hammer",
-                                  # two episodes more than measured: the process (in one_process mode,
-                                  # the sim) is still up for the last /sim/stats
-                                  "--episodes", str(warmup + episodes + 2), "--results", str(results),
+                                  # more episodes than measured: the process (in one_process mode, the
+                                  # sim) is still up for the last /sim/stats; stopped (SIGINT) after it
+                                  "--episodes", str(warmup + episodes + TAIL_EPISODES), "--results", str(results),
                                   "--intention-wait", "0"]
                                  + (["--executor", grasp_executor or executor] if grasp_executor or mode == "one_process"
                                     else [])

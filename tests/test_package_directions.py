@@ -88,7 +88,8 @@ def test_the_scan_sees_the_whole_house():
     assert tops == {"tog_sim", "tog_synergy", "tog_policy", "tog_bringup", "training"}
     assert len(MODULES) > 60, len(MODULES)
     assert "rclpy" in {n.split(".")[0] for n in IMPORTS["tog_sim.nodes.common"]}
-    assert "tog_sim.nodes.sim" in GRAPH["tog_bringup.bringup"]
+    assert "tog_sim.nodes.sim" in GRAPH["tog_policy.nodes.composition"]  # an import inside a function
+    assert "tog_policy.nodes.composition" in GRAPH["tog_bringup.bringup"]
 
 
 @pytest.mark.parametrize("package", sorted(FORBIDDEN))

@@ -37,9 +37,9 @@ FOXGLOVE = ("tog_sim", "foxglove")
 
 def default_params_file() -> Path:
     """This package's ``config/graph.yaml``, where colcon installed it (share/tog_bringup/config)."""
-    from ament_index_python.packages import get_package_share_directory
+    from tog_policy.nodes.composition import default_params_file as installed
 
-    return Path(get_package_share_directory("tog_bringup")) / "config" / "graph.yaml"
+    return installed()
 
 
 def executable(package: str, name: str) -> str:
@@ -103,34 +103,13 @@ def run_processes(params_file: Path, respawn_delay_s: float, extra: list[str], s
     return 0
 
 
-def graph_nodes(cli_args: list[str] | None = None) -> list:
-    """The graph's sim, osc and decoder nodes, built in this process (``cli_args``: ROS arguments of
-    these nodes only, e.g. the parameters file and ``use_sim_time``; None: the process's own).
-    Enable an intra-process bus (``tog_sim.nodes.intra.enable``) before, for them to use it."""
-    from tog_sim.nodes import intra
-    from tog_sim.nodes.osc import OSCNode
-    from tog_sim.nodes.sim import SimNode
-    from tog_synergy.nodes.decoder import SynergyDecoderNode
-
-    kwargs = {} if cli_args is None else {"cli_args": cli_args}
-    nodes = []
-    try:
-        for make in (SimNode, OSCNode, SynergyDecoderNode):
-            nodes.append(make(**kwargs))
-            intra.attach_time_source(nodes[-1])  # /clock on the bus too, where the nodes run on sim time
-    except BaseException:
-        for node in nodes:
-            node.destroy_node()
-        raise
-    return nodes
-
-
 def run_composed(params_file: Path, extra: list[str], foxglove: bool = False, executor_name: str | None = None,
                  intra_process: bool = True) -> int:
     """All nodes in this process on one executor (``--executor``, default tog_sim's DEFAULT_EXECUTOR),
     with intra-process delivery between them (``tog_sim.nodes.intra``) unless ``intra_process`` is off."""
     import rclpy
 
+    from tog_policy.nodes.composition import graph_nodes
     from tog_sim.nodes import intra
     from tog_sim.nodes.executors import DEFAULT_EXECUTOR, make_executor, spin_until_shutdown
 

@@ -102,8 +102,9 @@ def parse_args(argv: list[str] | None):
     parser.add_argument("--composed", action="store_true",
                         help="run the graph's sim, osc and synergy decoder in this process too, on the policy's "
                              "executor, a message between them handed over in the process where no other process "
-                             "listens (tog_sim.nodes.intra): no bringup needed, lockstep episodes several times "
-                             "faster (make bench-lockstep)")
+                             "listens (tog_sim.nodes.intra): no bringup needed (and none on this ROS domain: two "
+                             "sims would answer one /sim/reset), lockstep episodes several times faster "
+                             "(make bench-lockstep)")
     parser.add_argument("--no-intra-process", action="store_true",
                         help="--composed: every message through DDS, also between the nodes of this process")
     parser.add_argument("--params-file", default=None, metavar="YAML",
@@ -201,13 +202,13 @@ def compose_graph(params_file: str | None) -> list:
 
     from rclpy.exceptions import ParameterException
 
+    from tog_policy.nodes.composition import default_params_file, graph_nodes
     from tog_policy.nodes.grasp_node import SetupError
 
-    try:  # tog_bringup runs this package's CLI (its dependency), so it is found at run time only
-        from tog_bringup.bringup import default_params_file, graph_nodes
-    except ImportError as exc:
-        raise SetupError(f"--composed needs the tog_bringup package ({exc}): build the workspace (make setup)") from exc
-    path = Path(params_file) if params_file else default_params_file()
+    try:
+        path = Path(params_file) if params_file else default_params_file()
+    except FileNotFoundError as exc:
+        raise SetupError(str(exc)) from exc
     if not path.is_file():
         raise SetupError(f"--params-file {path} does not exist")
     try:

@@ -98,7 +98,9 @@ class IntraProcess:
         callbacks = self._callbacks.get(topic)
         if not callbacks:
             return False
-        if threading.get_ident() != self._thread or publisher.get_subscription_count() > len(callbacks):
+        # exactly the bus's subscribers: more is someone else listening; fewer, a bus subscription not
+        # matched yet or already destroyed with its node (DDS then decides who gets it, as without a bus)
+        if threading.get_ident() != self._thread or publisher.get_subscription_count() != len(callbacks):
             self.to_dds[topic] += 1
             return False
         self._queue.extend((callback, msg) for callback in callbacks)
