@@ -68,3 +68,23 @@ def test_the_demonstrator_is_privileged_when_the_policy_does_not_observe_the_tar
         actions = [policy.act(o) for policy, o in zip(policies, obs)]
         np.testing.assert_allclose(actions[1], actions[0], atol=1e-4)
         obs = [env.step(a)[0] for env, a in zip(envs, actions)]
+
+
+def test_close_latents_set_each_envs_closing_hand_action():
+    """Synergy mode: the hand action moves from the open latent to each env's given close latent
+    (reached once the closing phase ends); refused in joint mode and in the wrong shape."""
+    env = BatchedGraspEnv(override(EnvConfig(), {"hand_action_mode": "pca"}), 2, num_threads=1)
+    close = np.array([[0.5, -0.25], [-0.75, 0.1]])
+    policy = ScriptedGrasp(env, close_latents=close)
+    obs = env.reset(np.arange(2))
+    for _ in range(env.config.episode_steps):
+        actions = policy.act(obs)
+        if env.episode_step[0] / env.config.control_hz >= policy.timing.close_until_s:
+            break
+        obs, *_ = env.step(actions)
+    np.testing.assert_allclose(actions[:, 6:], close)
+    with pytest.raises(ValueError, match="close_latents must be"):
+        ScriptedGrasp(env, close_latents=close[:1])
+    joint = BatchedGraspEnv(EnvConfig(), 2, num_threads=1)
+    with pytest.raises(ValueError, match="in joint mode"):
+        ScriptedGrasp(joint, close_latents=np.zeros((2, joint.action_dim - 6)))

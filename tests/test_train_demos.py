@@ -181,3 +181,26 @@ def test_dagger_keep_best_restores_the_best_measured_policy(tmp_path):
     assert kept["balanced_success"] == max(r["balanced_success"] for r in rounds)
     assert rounds[kept["policy_of_round"]]["balanced_success"] == kept["balanced_success"]
     assert stats["env_steps"] == 125 * (4 + 3 * 6)
+
+
+def test_human_closures_tries_the_box_points_nearest_the_human_postures(tmp_path, capsys):
+    """--human-closures on one cell of a PCA d2 arm: candidates are distinct box points, listed
+    closest to their human posture first, each with a task success over its seeds."""
+    import json
+
+    import yaml
+
+    from training.sweep_scripted import main
+
+    config = tmp_path / "arm.yaml"
+    config.write_text(yaml.safe_dump({"env_kind": "grasp", "env": {**ENV, "hand_action_mode": "pca"},
+                                      "physics_threads": 1}))
+    main(["--config", str(config), "--cells", "light_bulb/handoff", "--human-closures", "3", "--seeds", "1"])
+    row = json.loads(capsys.readouterr().out)["light_bulb/handoff"]
+    assert row["human_postures"] > 0 and 3 <= row["distinct_nearest_points"] <= row["human_postures"]
+    latents = [tuple(c["latent"]) for c in row["candidates"]]
+    assert len(latents) == 3 == len(set(latents)) and all(max(map(abs, z)) <= 1.0 for z in latents)
+    rmse = [c["rmse_to_human_rad"] for c in row["candidates"]]
+    assert rmse == sorted(rmse) and rmse[0] > 0.0
+    assert all(c["task_success"] in (0.0, 1.0) for c in row["candidates"])
+    assert row["best_task_success"] == max(c["task_success"] for c in row["candidates"])

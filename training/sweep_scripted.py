@@ -3,6 +3,8 @@
     python -m training.sweep_scripted [--config training/configs/default.yaml] [--cells light_bulb/handoff]
         [--along -0.02 0 0.02] [--across ...] [--height ...] [--seeds 4] [--refine-below 0.75]
     python -m training.sweep_scripted --config training/configs/experiments/joint_s0.yaml --check 40
+    python -m training.sweep_scripted --config training/configs/experiments/ppo_pca_d2.yaml \
+        --cells light_bulb/handoff --human-closures 8 --seeds 10
 
 ``tog_sim.scripted.PART_GRASPS`` is tuned for the placeholder targets; a training config with
 other targets (the synergy pipeline's k-means targets) sets ``demos.scripted_offsets`` from this
@@ -12,6 +14,9 @@ along/across neighbours, so a lucky isolated point loses to a robust one. ``--re
 re-sweeps the cells scoring below S on a wide grid (how the shipped light_bulb/handoff offset was
 found; every experiment arm's offsets come from this procedure in its own action space).
 ``--check N`` runs the config's own offsets on N fresh seeds per cell instead of sweeping.
+``--human-closures N`` keeps the config's offsets and closes the hand on up to N box points nearest
+the cell's retargeted (synthetic) human postures instead: whether the synergy's box can hold the
+grasp humans make on that part at all.
 """
 
 from __future__ import annotations
@@ -96,9 +101,15 @@ def main(argv: list[str] | None = None) -> None:
                              f"(along/across {WIDE_ALONG_ACROSS}, height {WIDE_HEIGHT}); keep the better")
     parser.add_argument("--check", type=int, default=0, metavar="N",
                         help="instead of sweeping: run the config's own offsets on N fresh seeds per cell")
+    parser.add_argument("--human-closures", type=int, default=0, metavar="N",
+                        help="instead of sweeping: close the hand on the box points nearest the cell's human "
+                             "postures, N candidates per cell, --seeds each (synergy modes, latent dim <= 2)")
     args = parser.parse_args(argv)
     cfg = load_train_config(args.config)
     cells = [tuple(c.split("/")) for c in args.cells]
+    if args.human_closures:
+        print(json.dumps(human_closures(cfg, cells, args.human_closures, args.seeds)))
+        return
     if args.check:
         print(json.dumps(check(cfg, cells, args.check)))
         return
@@ -118,6 +129,54 @@ def main(argv: list[str] | None = None) -> None:
     for cell, row in out.items():
         print(f"    {cell}: {row['offsets']}   # {row['task_success']:.2f}, neighbourhood {row['neighbourhood']:.2f}"
               + (" (wide grid)" if row.get("grid") == "wide" else ""), file=sys.stderr)
+
+
+def human_closures(cfg, cells: list[tuple[str, str]], candidates: int, seeds: int, threads: int = 2,
+                   points_per_axis: int = 121) -> dict:
+    """The scripted grasp (the config's offsets and approach) closing the hand on the box points
+    nearest the cell's retargeted human postures, instead of the point nearest the hand-tuned
+    joint-mode posture: can the synergy's box hold the grasp humans make on this part?
+
+    Per cell: each human posture's nearest point of a ``points_per_axis`` grid over the action box
+    (synergy modes, latent dim <= 2), deduplicated; up to ``candidates`` of them, evenly spread in
+    the order of their RMSE to the human posture (closest first); each run on ``seeds`` seeds
+    (``CHECK_FIRST_SEED`` on). Returns per cell each candidate's latent, its RMSE (rad, over the
+    16 joints) to its human posture, and its task success, plus the best."""
+    from tog_synergy.artifacts import default_postures_path
+    from tog_synergy.postures import load_retargeted_postures
+    from training.envs import make_env
+
+    probe, _, _ = make_env(cfg.env_kind, cfg.env, 1, 1, cfg.synergy_path)
+    try:
+        dim = probe.action_dim - 6
+        if probe.config.hand_action_mode == "joint" or dim > 2:
+            raise SystemExit("--human-closures needs a synergy mode of latent dim 1 or 2")
+        axis = np.linspace(-1.0, 1.0, points_per_axis)
+        grid = np.stack(np.meshgrid(*([axis] * dim), indexing="ij"), axis=-1).reshape(-1, dim)
+        box = probe.hand_targets(grid)
+    finally:
+        probe.close()
+    human = load_retargeted_postures(default_postures_path())
+    out = {}
+    for cell in cells:
+        postures = human[cell]
+        rmse = np.sqrt(((postures[:, None, :] - box[None]) ** 2).mean(axis=2))  # (humans, grid)
+        nearest = rmse.argmin(axis=1)
+        picks: dict[int, float] = {}
+        for h in np.argsort(rmse[np.arange(len(postures)), nearest]):
+            picks.setdefault(int(nearest[h]), float(rmse[h, nearest[h]]))
+        order = list(picks)
+        chosen = [order[k] for k in np.unique(np.linspace(0, len(order) - 1, min(candidates, len(order))).round().astype(int))]
+        envs = [c for c in chosen for _ in range(seeds)]
+        ok = _scripted_task_success(cfg.env_kind, cfg.env, [cell] * len(envs), CHECK_FIRST_SEED, threads,
+                                    cfg.synergy_path, part_grasps=cfg.demos.part_grasps(),
+                                    close_latents=grid[envs]).reshape(len(chosen), seeds).mean(axis=1)
+        rows = [{"latent": [round(float(v), 4) for v in grid[c]], "rmse_to_human_rad": round(picks[c], 4),
+                 "task_success": float(v)} for c, v in zip(chosen, ok)]
+        out["/".join(cell)] = {"human_postures": len(postures), "distinct_nearest_points": len(order),
+                               "seeds": seeds, "candidates": rows,
+                               "best_task_success": max(r["task_success"] for r in rows)}
+    return out
 
 
 def check(cfg, cells: list[tuple[str, str]], n: int, threads: int = 2) -> dict:

@@ -93,11 +93,19 @@ class ScriptedGrasp:
     """Scripted grasp policy for a BatchedGraspEnv: ``actions = policy.act(obs)`` each step."""
 
     def __init__(self, env, timing: ScriptTiming | None = None, grasps: list[PartGrasp] | None = None,
-                 part_grasps: dict[tuple[str, str], PartGrasp] | None = None):
+                 part_grasps: dict[tuple[str, str], PartGrasp] | None = None, close_latents: np.ndarray | None = None):
         """``grasps`` (one per env) overrides the PART_GRASPS lookup, e.g. to sweep parameters;
-        ``part_grasps`` replaces entries of PART_GRASPS by (object, intent)."""
+        ``part_grasps`` replaces entries of PART_GRASPS by (object, intent); ``close_latents``
+        (num_envs, latent_dim), synergy modes only, the closing hand action of each env instead of
+        the one nearest its part's joint-mode posture (``training.sweep_scripted --human-closures``)."""
         if grasps is not None and len(grasps) != env.num_envs:
             raise ValueError(f"grasps must have one entry per env ({env.num_envs}), got {len(grasps)}")
+        if close_latents is not None:
+            close_latents = np.asarray(close_latents, dtype=float)
+            if env.config.hand_action_mode == "joint" or close_latents.shape != (env.num_envs, env.action_dim - 6):
+                raise ValueError(f"close_latents must be ({env.num_envs}, {env.action_dim - 6}) in a synergy mode, "
+                                 f"got {close_latents.shape} in {env.config.hand_action_mode} mode")
+        self.close_latents = close_latents
         self.grasps = grasps
         self.part_grasps = {**PART_GRASPS, **(part_grasps or {})}
         self.env = env
@@ -152,8 +160,8 @@ class ScriptedGrasp:
             posture = OPEN_HAND_RAD + first * (hook - OPEN_HAND_RAD) + second * (final - hook)
             actions[:, 6:] = 2 * (posture - FINGER_LOWER_RAD) / (FINGER_UPPER_RAD - FINGER_LOWER_RAD) - 1
         else:
-            close = np.array([self._close_latent[(OBJECT_NAMES[o], INTENTS[i])]
-                              for o, i in zip(env.object_index, env.intent_index)])
+            close = self.close_latents if self.close_latents is not None else np.array(
+                [self._close_latent[(OBJECT_NAMES[o], INTENTS[i])] for o, i in zip(env.object_index, env.intent_index)])
             actions[:, 6:] = self._open_latent + closure[:, None] * (close - self._open_latent)
         return np.clip(actions, -1.0, 1.0)
 
