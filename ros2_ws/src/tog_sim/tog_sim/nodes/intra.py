@@ -14,8 +14,9 @@ hands a message from one of our nodes to another's callback directly:
 - a node publishes with ``publish(publisher, msg)`` (``PublishCounts.publish`` calls it, and every
   tog node publishes through that): when every subscription the publisher is matched with is a
   bus subscription, the message is queued for them and nothing goes to DDS; when anyone else
-  listens (another process, a recorder, a probe, a ROS time source, a ``ros2 topic echo``), it is
-  published to DDS as before and the bus subscriptions get it from there too, so never twice;
+  listens (another process, a recorder, a probe, a ``ros2 topic echo``, any subscription made
+  outside the bus), it is published to DDS as before and the bus subscriptions get it from there
+  too, so never twice;
 - only a publish made in the thread that spins the bus (``executors._spin``) is queued; one from
   any other thread (the sim's realtime loop, the grasp CLI's episode thread) goes to DDS;
 - the spin loop delivers what is queued after each callback the executor ran, in publish order,
@@ -75,11 +76,6 @@ class IntraProcess:
     def add(self, topic: str, callback: Callable) -> None:
         """Deliver this fully qualified topic's bus messages to ``callback(msg)`` too."""
         self._callbacks.setdefault(topic, []).append(callback)
-
-    def remove(self, topic: str, callback: Callable) -> None:
-        callbacks = self._callbacks.get(topic, [])
-        if callback in callbacks:
-            callbacks.remove(callback)
 
     def bind(self) -> None:
         """The calling thread spins this bus: its publishes are queued, and it delivers them."""
