@@ -30,9 +30,10 @@ nodes' intra-process bus): ``--no-hops`` measures without it; ``one_process`` al
 reader in another process every hop would go through DDS again, so its hops are null).
 
 Prints one line per run, then as its last line one JSON object ``{"processes": {...},
-"composed": {...}, "one_process": {...}}`` for the first executor named (the default's) and the first variant, with
-``by_executor`` (first variant) and ``by_variant`` (first executor) added when several were
-compared.
+"composed": {...}, "one_process": {...}, "ratios": {...}}`` for the first executor named (the
+default's) and the first variant (``ratios``: each later mode's control steps/s over each earlier
+one's, e.g. ``one_process_over_composed``, from this one run), with ``by_executor`` (first
+variant) and ``by_variant`` (first executor) added when several were compared.
 """
 
 from __future__ import annotations
@@ -287,6 +288,10 @@ def main(argv: list[str] | None = None) -> int:
                       f"{r['control_steps_per_s']:.1f} steps/s, {r['real_time_factor']:.2f}x real time, success "
                       f"{r['success_rate']:.2f}; hop medians (ms): {hops}; CPU ms per step: {cpu}", flush=True)
     out: dict = dict(runs[(executors[0], variants[0])])
+    # ratios of the modes measured in this run (the host's speed moves all of them together)
+    rate = {m: r["control_steps_per_s"] for m, r in out.items()}
+    out["ratios"] = {f"{a}_over_{b}": rate[a] / rate[b] for a in MODES for b in MODES
+                     if MODES.index(a) > MODES.index(b) and a in rate and b in rate}
     if len(executors) > 1:
         out["by_executor"] = {e: runs[(e, variants[0])] for e in executors}
     if len(variants) > 1:

@@ -35,7 +35,11 @@ def test_bench_lockstep_prints_every_mode_with_positive_figures():
                          capture_output=True, text=True, timeout=600, env=ros_env(0))
     assert run.returncode == 0, run.stdout + run.stderr
     out = json.loads(run.stdout.strip().splitlines()[-1])
-    assert set(out) == {"processes", "composed", "one_process"}, out
+    assert set(out) == {"processes", "composed", "one_process", "ratios"}, out
+    ratios = out.pop("ratios")
+    assert set(ratios) == {"composed_over_processes", "one_process_over_processes", "one_process_over_composed"}
+    assert math.isclose(ratios["one_process_over_composed"],
+                        out["one_process"]["control_steps_per_s"] / out["composed"]["control_steps_per_s"])
     for mode, r in out.items():
         assert r["episodes"] == 1 and r["control_steps"] > 0, (mode, r)
         for key in ("control_steps_per_s", "real_time_factor"):
