@@ -13,7 +13,7 @@ ENV := source $(CURDIR)/scripts/env.sh
 WS_INPUTS := $(shell find $(WS)/src $(CURDIR)/compat -name package.xml -o -name setup.py -o -name setup.cfg \
 	-o -name CMakeLists.txt -o -name '*.msg' -o -name '*.srv' -o -name '*.action' | sort)
 
-.PHONY: help setup venv build test lint demo clean render synergy train eval eval-robust ship experiments bench-sim bench-train bench-decode bench-graph bench-lockstep bench-discovery soak
+.PHONY: help setup venv build test lint demo clean render synergy train eval eval-robust ship experiments bench-sim bench-train bench-decode bench-graph bench-lockstep bench-floor bench-discovery soak
 
 help:
 	@echo "make setup   venv (pinned requirements.txt), wheel CMake fix, ros2 shim, colcon build"
@@ -28,6 +28,7 @@ help:
 	@echo "make ship    evaluate RUN's validation-chosen best/ (TRIALS) and install it as the shipped policy"
 	@echo "make experiments  the paper's experiments: train missing arms (resumable), evaluate, docs/results.md (ARMS=...)"
 	@echo "make bench-sim / bench-train / bench-decode / bench-graph / bench-discovery   benchmarks (print JSON last; bench-sim RANDOMIZATION=robust)"
+	@echo "make bench-floor     the graph's lockstep message pattern with no work behind it, per placement (JSON last)"
 	@echo "make bench-lockstep  EPISODES (default 20) lockstep episodes of the shipped policy: processes, composed, one process (EXECUTORS=events,single compares; JSON last)"
 	@echo "make soak    EPISODES (default 1000) lockstep episodes with recording; RSS growth per node (JSON last)"
 	@echo "make clean   remove the venv and the workspace build"
@@ -134,6 +135,9 @@ bench-lockstep: setup
 
 soak: setup
 	$(ENV) && python benchmarks/bench_soak.py $(if $(EPISODES),--episodes $(EPISODES),)
+
+bench-floor: setup
+	$(ENV) && python benchmarks/bench_floor.py
 
 bench-discovery: setup
 	$(ENV) && python benchmarks/bench_discovery.py && python benchmarks/bench_discovery.py --unclean --trials 20

@@ -55,6 +55,33 @@ def test_bench_lockstep_prints_every_mode_with_positive_figures():
         assert r["hop_ms_median"]["step"] >= r["hop_ms_median"]["sim_step"]
 
 
+def test_bench_floor_runs_the_graphs_message_pattern_in_every_placement():
+    """A short bench-floor: every mode's timed steps all ran, figures finite and > 0, one CPU
+    figure per process of the placement; a bad mode is refused naming the valid ones."""
+    import math
+
+    from rosutil import fresh_domain_id
+
+    script = str(REPO / "benchmarks" / "bench_floor.py")
+    run = subprocess.run([sys.executable, script, "--steps", "40", "--timeout", "120",
+                          "--domain-id", str(fresh_domain_id())], capture_output=True, text=True, timeout=420,
+                         env=ros_env(0))
+    assert run.returncode == 0, run.stdout + run.stderr
+    out = json.loads(run.stdout.strip().splitlines()[-1])
+    processes = {"processes": {"sim", "policy", "osc", "decoder"}, "composed": {"sim+osc+decoder", "policy"},
+                 "one_process": {"sim+policy+osc+decoder"}}
+    assert set(out) == set(processes), out
+    for mode, r in out.items():
+        assert r["timed_steps"] == 40, (mode, r)
+        for key in ("control_steps_per_s", "real_time_factor", "step_ms_median", "step_ms_p99"):
+            assert math.isfinite(r[key]) and r[key] > 0, (mode, key, r[key])
+        assert r["step_ms_p99"] >= r["step_ms_median"]
+        assert set(r["cpu_ms_per_step_upper"]) == processes[mode], r
+    bad = subprocess.run([sys.executable, script, "--modes", "processes,warp"], capture_output=True, text=True,
+                         timeout=60, env=ros_env(0))
+    assert bad.returncode == 2 and "warp" in bad.stderr and "one_process" in bad.stderr, bad.stderr
+
+
 def test_bench_graph_measures_processes_and_the_one_process_graph():
     """A short realtime bench-graph with --one-process: both runs report steps at sim pace from
     the sim's own counters, and the one-process run's commands reached its sim."""
