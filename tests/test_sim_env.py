@@ -79,6 +79,35 @@ def test_same_seed_gives_the_same_trajectory():
         np.testing.assert_array_equal(x, y)
 
 
+def test_unscored_steps_give_the_scored_steps_verdicts_and_state_without_a_reward():
+    """step(score=False) (step_commands' as the graph's sim calls it): the same physics, verdicts and info, bit for
+    bit, as the scored step; zero reward and no terms. A run long enough to lift and succeed."""
+    from tog_sim.scripted import ScriptedGrasp
+
+    def rollout(score: bool):
+        env = BatchedGraspEnv(EnvConfig(), 2, num_threads=1)
+        obs = env.reset(np.array([4, 5]))
+        policy = ScriptedGrasp(env)
+        steps = []
+        for _ in range(env.config.episode_steps):
+            out = env.step(policy.act(obs), score=score)
+            obs = out.obs
+            steps.append(out)
+        return env, steps
+
+    scored_env, scored = rollout(True)
+    unscored_env, unscored = rollout(False)
+    assert any(s.info["success"].any() for s in scored), "the run never succeeded: the test checks nothing"
+    for a, b in zip(scored, unscored):
+        assert a.reward.any() and not b.reward.any() and a.reward_terms and b.reward_terms == {}
+        np.testing.assert_array_equal(a.done, b.done)
+        assert a.info.keys() == b.info.keys()
+        for key in a.info:
+            np.testing.assert_array_equal(a.info[key], b.info[key], err_msg=key)
+    for da, db in zip(scored_env.datas, unscored_env.datas):
+        np.testing.assert_array_equal(da.qpos, db.qpos)
+
+
 def test_different_seeds_randomize_the_object_pose():
     env = BatchedGraspEnv(EnvConfig(), 2, num_threads=1)
     obs = env.reset(np.array([1, 2]), objects=["hammer", "hammer"])

@@ -183,9 +183,9 @@ class StepResult(NamedTuple):
     """(N, obs_dim) float32: the next observation (the first of a new episode where one ended);
     None from ``step_commands(..., observe=False)``."""
     reward: np.ndarray
-    """(N,) the step's reward."""
+    """(N,) the step's reward (zeros from ``step_commands(..., score=False)``)."""
     reward_terms: dict[str, np.ndarray]
-    """Weighted reward terms (name -> (N,)), summing to the reward."""
+    """Weighted reward terms (name -> (N,)), summing to the reward (empty with ``score=False``)."""
     done: np.ndarray
     """(N,) bool: the episode ended at this step."""
     info: dict[str, np.ndarray]
@@ -324,9 +324,10 @@ class BatchedGraspEnv:
         self._has_reset = True
         return self._observe()
 
-    def step(self, actions: np.ndarray) -> StepResult:
+    def step(self, actions: np.ndarray, score: bool = True) -> StepResult:
         """Advance every env by one control step under policy actions (N, action_dim); see the
-        module docstring. Returns a StepResult (obs, reward, reward_terms, done, info)."""
+        module docstring. Returns a StepResult (obs, reward, reward_terms, done, info);
+        ``score=False`` skips the reward (see ``step_commands``)."""
         if not self._has_reset:
             raise RuntimeError("call reset(seeds) before step()")
         if np.shape(actions) != (self.num_envs, self.action_dim):
@@ -340,17 +341,20 @@ class BatchedGraspEnv:
         # The displacement and latent go through the graph's wire format (twist, float32), so the
         # ROS graph, which carries them as messages, applies bit-identical commands.
         torques = self._osc.torques(self._osc_buf, self.action_map.wire_displacement(cmd.displacement))
-        return self.step_commands(torques, self.action_map.finger_targets(cmd.hand), clean.invalid, clean.clipped)
+        return self.step_commands(torques, self.action_map.finger_targets(cmd.hand), clean.invalid, clean.clipped,
+                                  score=score)
 
     def step_commands(self, arm_torques: np.ndarray, finger_targets: np.ndarray,
                       invalid: np.ndarray | None = None, clipped: np.ndarray | None = None,
-                      observe: bool = True) -> StepResult:
+                      observe: bool = True, score: bool = True) -> StepResult:
         """Advance every env by one control step under explicit commands: arm torques (N, 7) N m
         (held over the substeps) and finger joint targets (N, 16) rad. Returns as ``step``.
 
         This is the whole of ``step`` after the action mapping; the ROS sim node calls it with
         the commands it received, and ``observe=False``: its policy builds the observation from
-        the messages, so the result's ``obs`` is None and the step skips building it.
+        the messages, so the result's ``obs`` is None and the step skips building it; and
+        ``score=False``: nothing in the graph reads the reward, so the step skips computing it
+        (reward zeros, no terms; success, lift, divergence and the info are computed as ever).
         """
         if not self._has_reset:
             raise RuntimeError("call reset(seeds) before step_commands()")
@@ -376,7 +380,8 @@ class BatchedGraspEnv:
         grasp_obj = meas.grasp_point_in_object()
         dist_to_targets = distances_to_targets(grasp_obj, self.targets, self.object_index)
         out = self.task.step(meas, touching, grasping, diverged, self._lift_streak, self.episode_step,
-                             ~(hand_on_table | object_on_table), intent_correct(dist_to_targets, self.intent_index))
+                             ~(hand_on_table | object_on_table), intent_correct(dist_to_targets, self.intent_index),
+                             score=score)
         self._lift_streak = out.lift_streak
         info = {
             "success": out.success,

@@ -116,7 +116,7 @@ class GraphSimulation:
             raise RuntimeError("the episode is over: reset first")
         self.finger_targets = np.asarray(finger_targets, dtype=float)
         out = self.env.step_commands(np.asarray(arm_torques, dtype=float)[None], self.finger_targets[None],
-                                     observe=False)
+                                     observe=False, score=False)
         self._last = out
         self.time_ns += self.control_period_ns
         self.done = bool(out.done[0])

@@ -65,18 +65,22 @@ class GraspTask:
 
     def step(self, m: Measurements, touching: np.ndarray, grasping: np.ndarray, diverged: np.ndarray,
              lift_streak: np.ndarray, episode_step: np.ndarray, clear_of_table: np.ndarray | None = None,
-             intent_correct: np.ndarray | None = None) -> TaskStep:
+             intent_correct: np.ndarray | None = None, score: bool = True) -> TaskStep:
         """Reward and episode verdict after a control step; ``lift_streak`` is the streak before it;
         ``clear_of_table``: neither the object nor the hand touches the table (for the clearance gate);
-        ``intent_correct``: the grasp point is nearest the commanded intent's target (for the intent gate)."""
+        ``intent_correct``: the grasp point is nearest the commanded intent's target (for the intent gate);
+        ``score=False``: the verdict only (reward zeros, no terms), for callers that read no reward."""
         cfg = self.config
         lifted_now = is_lifted(m.lift_height_m, touching, cfg.lift_threshold_m) & ~diverged
         streak = np.where(lifted_now, lift_streak + 1, 0)
-        reward, terms = compute_reward(cfg.reward, m.grasp_tips, m.palm_pos, m.palm_normal, m.target,
-                                       m.lift_height_m, lifted_now, touching, grasping, clear_of_table,
-                                       intent_correct)
-        reward = np.where(diverged, 0.0, nan_to_num(reward))
-        terms = {k: np.where(diverged, 0.0, nan_to_num(v)) for k, v in terms.items()}
+        if score:
+            reward, terms = compute_reward(cfg.reward, m.grasp_tips, m.palm_pos, m.palm_normal, m.target,
+                                           m.lift_height_m, lifted_now, touching, grasping, clear_of_table,
+                                           intent_correct)
+            reward = np.where(diverged, 0.0, nan_to_num(reward))
+            terms = {k: np.where(diverged, 0.0, nan_to_num(v)) for k, v in terms.items()}
+        else:
+            reward, terms = np.zeros(len(diverged)), {}
         time_limit = (episode_step >= self.episode_steps) & ~diverged
         done = time_limit | diverged
         success = time_limit & (streak >= self.hold_steps)
