@@ -73,6 +73,8 @@ _ROT_A = (np.array([2, 1, 1, 1, 1, 2, 1, 2, 1]), np.array([2, 2, 3, 2, 1, 3, 3, 
 _ROT_B = (np.array([3, 0, 0, 0, 3, 0, 0, 0, 2]), np.array([3, 3, 2, 3, 3, 1, 2, 1, 2]))
 _ROT_SIGN = np.array([1.0, -1.0, 1.0, 1.0, 1.0, -1.0, -1.0, 1.0, 1.0])
 _ROT_DIAGONAL = np.array([True, False, False, False, True, False, False, False, True])
+_ROT_GATHER = np.concatenate([_ROT_A[0], _ROT_A[1], _ROT_B[0], _ROT_B[1]])
+"""The four factor columns of every entry, gathered in one indexing call (then split as (N, 4, 9))."""
 
 
 def _unit(quat: np.ndarray) -> np.ndarray:
@@ -84,8 +86,8 @@ def _unit(quat: np.ndarray) -> np.ndarray:
 
 def quat_to_matrix_batch(quat: np.ndarray) -> np.ndarray:
     """Rotation matrices (N,3,3) of unit quaternions (N,4) in (w, x, y, z) order."""
-    q = _unit(quat)
-    twice = 2 * (q[:, _ROT_A[0]] * q[:, _ROT_A[1]] + _ROT_SIGN * (q[:, _ROT_B[0]] * q[:, _ROT_B[1]]))
+    f = _unit(quat)[:, _ROT_GATHER].reshape(-1, 4, 9)
+    twice = 2 * (f[:, 0] * f[:, 1] + _ROT_SIGN * (f[:, 2] * f[:, 3]))
     return np.where(_ROT_DIAGONAL, 1 - twice, twice).reshape(-1, 3, 3)
 
 
