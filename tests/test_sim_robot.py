@@ -7,6 +7,7 @@ say in a scripted grasp and in a push with the open hand.
 """
 
 import numpy as np
+import pytest
 
 from tog_sim import constants as C
 from tog_sim.action_map import ActionMap
@@ -57,6 +58,18 @@ def test_the_observer_gives_exactly_the_envs_observation_for_the_same_state():
         positions[C.ARM_JOINT_NAMES[0]] += 0.1
         moved = observer.observe(positions, velocities, poses, int(env.object_index[2]), int(env.intent_index[2]))
         assert not np.array_equal(moved, obs[2])
+
+
+def test_the_observer_refuses_a_joint_state_that_lacks_joints_naming_them():
+    env = BatchedGraspEnv(EnvConfig(), 1, num_threads=1)
+    env.reset(np.array([1]))
+    positions, velocities, poses = _joint_state(env, 0)
+    observer = Observer(EnvConfig())
+    for lacking in ({"positions": C.FINGER_JOINT_NAMES[0]}, {"velocities": C.ARM_JOINT_NAMES[2]}):
+        p, v = dict(positions), dict(velocities)
+        (p if "positions" in lacking else v).pop(next(iter(lacking.values())))
+        with pytest.raises(KeyError, match=next(iter(lacking.values()))):
+            observer.load(p, v, poses)
 
 
 def test_sanitize_counts_non_finite_and_out_of_range_entries_and_clips_once():

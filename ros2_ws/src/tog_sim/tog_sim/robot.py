@@ -276,6 +276,8 @@ class Observer:
         self.obs_dim = self.observation_layout[-1][1].stop
         self._joint_q = {n: int(self.model.jnt_qposadr[self.model.joint(n).id]) for n in C.ALL_JOINT_NAMES}
         self._joint_v = {n: int(self.model.jnt_dofadr[self.model.joint(n).id]) for n in C.ALL_JOINT_NAMES}
+        self._q_index = np.array([self._joint_q[n] for n in C.ALL_JOINT_NAMES])
+        self._v_index = np.array([self._joint_v[n] for n in C.ALL_JOINT_NAMES])
 
     def load(self, joint_positions: dict, joint_velocities: dict, object_poses) -> None:
         """Put a state into the observer's data and run forward kinematics + position sensors.
@@ -285,12 +287,14 @@ class Observer:
         order, (position (3,) m, quaternion w-x-y-z).
         """
         m, d, ix = self.model, self.data, self.indices
-        missing = [n for n in C.ALL_JOINT_NAMES if n not in joint_positions or n not in joint_velocities]
-        if missing:
-            raise KeyError(f"joint state lacks {', '.join(missing[:4])}{'...' if len(missing) > 4 else ''}")
-        for name in C.ALL_JOINT_NAMES:
-            d.qpos[self._joint_q[name]] = joint_positions[name]
-            d.qvel[self._joint_v[name]] = joint_velocities[name]
+        try:  # one indexed write each (a write per joint was ~4% of a one-process lockstep step)
+            positions = [joint_positions[n] for n in C.ALL_JOINT_NAMES]
+            velocities = [joint_velocities[n] for n in C.ALL_JOINT_NAMES]
+        except KeyError:
+            missing = [n for n in C.ALL_JOINT_NAMES if n not in joint_positions or n not in joint_velocities]
+            raise KeyError(f"joint state lacks {', '.join(missing[:4])}{'...' if len(missing) > 4 else ''}") from None
+        d.qpos[self._q_index] = positions
+        d.qvel[self._v_index] = velocities
         for k, (pos, quat) in enumerate(object_poses):
             a, v = ix.object_q[k], ix.object_v[k]
             d.qpos[a:a + 3] = pos
