@@ -90,6 +90,53 @@ def test_batched_torques_equal_single_env_torques(model):
         np.testing.assert_allclose(batched[k], controller.torques_for_data(data, displacement[k]), atol=1e-10)
 
 
+def _law_before_the_split(jacobian, mass, bias, qpos, qvel, displacement, kp, kd, kp_null, kd_null, home_qpos,
+                          torque_limit, regularization):
+    """osc_torques as one function, as it was before its state/command split (issue 19)."""
+    mass_inv = np.linalg.inv(mass)
+    jt = np.swapaxes(jacobian, 1, 2)
+    lam = np.linalg.inv(jacobian @ mass_inv @ jt + regularization * np.eye(6))
+    twist = np.einsum("nij,nj->ni", jacobian, qvel)
+    wrench = np.einsum("nij,nj->ni", lam, kp * displacement - kd * twist)
+    tau = np.einsum("nij,nj->ni", jt, wrench)
+    jbar = mass_inv @ jt @ lam
+    null_proj_t = np.eye(jacobian.shape[2]) - jt @ np.swapaxes(jbar, 1, 2)
+    posture = np.einsum("nij,nj->ni", mass, kp_null * (home_qpos - qpos) - kd_null * qvel)
+    tau = tau + np.einsum("nij,nj->ni", null_proj_t, posture) + bias
+    return np.clip(tau, -torque_limit, torque_limit)
+
+
+@pytest.mark.parametrize("num_envs", [1, 5])
+def test_the_state_terms_then_the_command_are_bit_for_bit_the_whole_law(model, num_envs):
+    """The OSC node computes a state's terms when it arrives and the command's part when the twist
+    follows: the same torques, bit for bit, as the law in one piece (the env's), and as before."""
+    controller = osc.OperationalSpaceController(model)
+    rng = np.random.default_rng(num_envs)
+    buffers = osc.OSCBuffers(num_envs)
+    datas = []
+    for k in range(num_envs):
+        data = _home_data(model)
+        data.qpos[controller.qpos_index] += rng.normal(0, 0.2, 7)
+        data.qvel[controller.dof_index] = rng.normal(0, 0.5, 7)
+        mujoco.mj_forward(model, data)
+        controller.gather(data, k, buffers)
+        datas.append(data)
+    for scale in (0.01, 0.05, 5.0):  # inside the limits and clipped
+        displacement = rng.uniform(-scale, scale, (num_envs, 6))
+        whole = controller.torques(buffers, displacement)
+        before = _law_before_the_split(buffers.jacobian, buffers.mass, buffers.bias, buffers.arm_qpos,
+                                       buffers.arm_qvel, displacement, controller.kp, controller.kd,
+                                       controller.config.kp_null, controller.kd_null, controller.home_qpos,
+                                       controller.torque_limit, controller.config.lambda_regularization)
+        assert np.array_equal(whole, before)
+        for k, data in enumerate(datas):
+            terms = controller.state_terms_for_data(data)
+            single = controller.torques_for_terms(terms, displacement[k])
+            assert np.array_equal(single, controller.torques_for_data(data, displacement[k]))
+            np.testing.assert_allclose(single, whole[k], rtol=0, atol=1e-10)
+        assert not np.array_equal(controller.torques(buffers, -displacement), whole)  # the check can fail
+
+
 def test_torques_respect_the_effort_limits(model):
     controller = osc.OperationalSpaceController(model)
     data = _home_data(model)

@@ -17,13 +17,15 @@ Controlled frame: ``constants.PALM_SITE`` (the grasp centre in front of the palm
 
 Use: ``gather(data, k, buffers)`` copies one env's Jacobian, arm mass matrix, bias and arm
 state into row k of an ``OSCBuffers``; ``torques(buffers, displacement)`` computes all envs
-at once. The env gathers inside its physics worker threads; the ROS OSC node uses
-``torques_for_data`` on its single MjData.
+at once. The env gathers inside its physics worker threads. The ROS OSC node computes a joint
+state's terms when the state arrives (``state_terms_for_data``, while the policy works on the
+same state) and only the command's part when the twist follows (``torques_for_terms``).
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import NamedTuple
 
 import mujoco
 import numpy as np
@@ -134,28 +136,38 @@ class OperationalSpaceController:
         The displacement is of the controlled site, in the base frame, relative to its
         current pose. ``rows`` selects a subset of the buffers' envs (default all).
         """
+        return command_torques(self.state_terms(buffers, rows), displacement, self.kp, self.kd, self.torque_limit)
+
+    def state_terms(self, buffers: OSCBuffers, rows: slice | None = None) -> OSCStateTerms:
+        """The law's terms that depend on the gathered state only (``osc_state_terms``): computed
+        once a state is known, they answer any displacement with ``command_torques``."""
         sel = slice(None) if rows is None else rows
-        return osc_torques(
+        return osc_state_terms(
             buffers.jacobian[sel],
             buffers.mass[sel],
             buffers.bias[sel],
             buffers.arm_qpos[sel],
             buffers.arm_qvel[sel],
-            displacement,
-            self.kp,
-            self.kd,
             self.config.kp_null,
             self.kd_null,
             self.home_qpos,
-            self.torque_limit,
             self.config.lambda_regularization,
         )
 
-    def torques_for_data(self, data: mujoco.MjData, displacement: np.ndarray) -> np.ndarray:
-        """Single-env convenience (ROS OSC node): torques (7,) for one displacement (6,)."""
+    def state_terms_for_data(self, data: mujoco.MjData) -> OSCStateTerms:
+        """Single-env (ROS OSC node): the state terms of ``data`` (forwarded, see ``gather``)."""
         buffers = OSCBuffers(1, len(self.dof_index))
         self.gather(data, 0, buffers)
-        return self.torques(buffers, np.asarray(displacement, dtype=float).reshape(1, 6))[0]
+        return self.state_terms(buffers)
+
+    def torques_for_terms(self, terms: OSCStateTerms, displacement: np.ndarray) -> np.ndarray:
+        """Single-env: torques (7,) for one displacement (6,) from ``state_terms_for_data``'s terms."""
+        return command_torques(terms, np.asarray(displacement, dtype=float).reshape(1, 6), self.kp, self.kd,
+                               self.torque_limit)[0]
+
+    def torques_for_data(self, data: mujoco.MjData, displacement: np.ndarray) -> np.ndarray:
+        """Single-env convenience: torques (7,) for one displacement (6,)."""
+        return self.torques_for_terms(self.state_terms_for_data(data), displacement)
 
 
 def forward_for_osc(model: mujoco.MjModel, data: mujoco.MjData) -> None:
@@ -169,6 +181,55 @@ def forward_for_osc(model: mujoco.MjModel, data: mujoco.MjData) -> None:
     mujoco.mj_makeM(model, data)
     mujoco.mj_comVel(model, data)
     mujoco.mj_rne(model, data, 0, data.qfrc_bias)
+
+
+class OSCStateTerms(NamedTuple):
+    """The OSC law's state-only terms of N envs (``osc_state_terms``)."""
+
+    lam: np.ndarray
+    """(N, 6, 6) operational-space inertia Lambda."""
+    jt: np.ndarray
+    """(N, J, 6) the Jacobian transposed."""
+    twist: np.ndarray
+    """(N, 6) the controlled site's twist J qd."""
+    null_torque: np.ndarray
+    """(N, J) the null-space posture torque N^T M (kp_null (q_home - q) - kd_null qd)."""
+    bias: np.ndarray
+    """(N, J) Coriolis + gravity."""
+
+
+def osc_state_terms(
+    jacobian: np.ndarray,
+    mass: np.ndarray,
+    bias: np.ndarray,
+    qpos: np.ndarray,
+    qvel: np.ndarray,
+    kp_null: float,
+    kd_null: float,
+    home_qpos: np.ndarray,
+    regularization: float = 1e-4,
+) -> OSCStateTerms:
+    """The part of the law (module docstring) that the state alone fixes: all of it but the
+    displacement's wrench. Shapes: jacobian (N,6,J), mass (N,J,J), rest (N,J)."""
+    mass_inv = np.linalg.inv(mass)
+    jt = np.swapaxes(jacobian, 1, 2)
+    lambda_inv = jacobian @ mass_inv @ jt + regularization * np.eye(6)
+    lam = np.linalg.inv(lambda_inv)
+    twist = np.einsum("nij,nj->ni", jacobian, qvel)
+    # Dynamically consistent null space: N^T = I - J^T Jbar^T, Jbar = M^-1 J^T Lambda.
+    jbar = mass_inv @ jt @ lam
+    null_proj_t = np.eye(jacobian.shape[2]) - jt @ np.swapaxes(jbar, 1, 2)
+    posture = np.einsum("nij,nj->ni", mass, kp_null * (home_qpos - qpos) - kd_null * qvel)
+    return OSCStateTerms(lam, jt, twist, np.einsum("nij,nj->ni", null_proj_t, posture), bias)
+
+
+def command_torques(terms: OSCStateTerms, displacement: np.ndarray, kp: np.ndarray, kd: np.ndarray,
+                    torque_limit: np.ndarray) -> np.ndarray:
+    """Torques (N, J) for displacements (N, 6) from the state's terms, clipped to the limits."""
+    wrench = np.einsum("nij,nj->ni", terms.lam, kp * displacement - kd * terms.twist)
+    tau = np.einsum("nij,nj->ni", terms.jt, wrench)
+    tau = tau + terms.null_torque + terms.bias
+    return np.clip(tau, -torque_limit, torque_limit)
 
 
 def osc_torques(
@@ -186,20 +247,10 @@ def osc_torques(
     torque_limit: np.ndarray,
     regularization: float = 1e-4,
 ) -> np.ndarray:
-    """Batched OSC law (see module docstring). Shapes: jacobian (N,6,J), mass (N,J,J), rest (N,J)."""
-    mass_inv = np.linalg.inv(mass)
-    jt = np.swapaxes(jacobian, 1, 2)
-    lambda_inv = jacobian @ mass_inv @ jt + regularization * np.eye(6)
-    lam = np.linalg.inv(lambda_inv)
-    twist = np.einsum("nij,nj->ni", jacobian, qvel)
-    wrench = np.einsum("nij,nj->ni", lam, kp * displacement - kd * twist)
-    tau = np.einsum("nij,nj->ni", jt, wrench)
-    # Dynamically consistent null space: N^T = I - J^T Jbar^T, Jbar = M^-1 J^T Lambda.
-    jbar = mass_inv @ jt @ lam
-    null_proj_t = np.eye(jacobian.shape[2]) - jt @ np.swapaxes(jbar, 1, 2)
-    posture = np.einsum("nij,nj->ni", mass, kp_null * (home_qpos - qpos) - kd_null * qvel)
-    tau = tau + np.einsum("nij,nj->ni", null_proj_t, posture) + bias
-    return np.clip(tau, -torque_limit, torque_limit)
+    """Batched OSC law (see module docstring). Shapes: jacobian (N,6,J), mass (N,J,J), rest (N,J).
+    ``command_torques`` of ``osc_state_terms``: the same operations in the same order."""
+    terms = osc_state_terms(jacobian, mass, bias, qpos, qvel, kp_null, kd_null, home_qpos, regularization)
+    return command_torques(terms, displacement, kp, kd, torque_limit)
 
 
 def rotation_error_axis_angle(desired_rot: np.ndarray, current_rot: np.ndarray) -> np.ndarray:

@@ -47,7 +47,7 @@ from tog_sim.nodes.common import (
     subscribe,
     warn_on_extra_publishers,
 )
-from tog_sim.osc import OperationalSpaceController, OSCConfig, forward_for_osc
+from tog_sim.osc import OperationalSpaceController, OSCConfig, OSCStateTerms, forward_for_osc
 from tog_sim.scene import build_model
 from tog_sim.topics import ARM_EFFORT_CMD, ARM_TWIST_CMD, JOINT_STATES, StampJoin
 
@@ -79,6 +79,9 @@ class OSCNode(Node):
         self.joint_qpos = {n: self.model.jnt_qposadr[self.model.joint(n).id] for n in _robot_joints(self.model)}
         self.joint_dof = {n: self.model.jnt_dofadr[self.model.joint(n).id] for n in _robot_joints(self.model)}
         self._layouts: dict[tuple, tuple] = {}  # joint-name list -> _state_layout
+        # stamp -> (the joint state, its OSC terms), computed on arrival: while the policy works on
+        # the same state, so a twist that follows costs only the command's part of the law
+        self._terms: dict[int, tuple[JointState, OSCStateTerms]] = {}
         self.join = StampJoin((JOINT_STATES, ARM_TWIST_CMD), keep=_PENDING)  # a state and its twist share a stamp
         self.counts = PublishCounts(self)
         hold_after_s = float(self.declare_parameter("reject_hold_after_s", 0.5, ParameterDescriptor(
@@ -95,6 +98,7 @@ class OSCNode(Node):
 
     def _set_gains(self, config: OSCConfig) -> None:
         self.controller = OperationalSpaceController(self.model, config)
+        self._terms.clear()  # computed with the old gains
         self._publish_config()
 
     def _publish_config(self) -> None:
@@ -103,7 +107,14 @@ class OSCNode(Node):
         publish_graph_config(self, fields)
 
     def on_joint_state(self, msg: JointState) -> None:
-        self._answer_when_joined(self.join.add(JOINT_STATES, msg))
+        stamp = self.join.add(JOINT_STATES, msg)
+        if self.join.complete(stamp) is None:  # its twist is still to come: the state's part now
+            terms = self._state_terms(msg)
+            if terms is not None:
+                self._terms[stamp] = (msg, terms)
+                while len(self._terms) > _PENDING:
+                    del self._terms[next(iter(self._terms))]
+        self._answer_when_joined(stamp)
 
     def on_twist(self, msg: TwistStamped) -> None:
         twist = commands.twist_array(msg.twist)
@@ -146,17 +157,26 @@ class OSCNode(Node):
             self._layouts[key] = layout
         return layout
 
-    def answer(self, state: JointState, displacement: np.ndarray) -> None:
-        """Torques for ``displacement`` (one control period; zeros: hold) from ``state``, stamped like it."""
+    def _state_terms(self, state: JointState) -> OSCStateTerms | None:
+        """The OSC law's terms of ``state`` (None, logged, for a malformed one)."""
         if not len(state.name) == len(state.position) == len(state.velocity):
             self.get_logger().error("malformed /joint_states (names, positions, velocities differ in length)",
                                     throttle_duration_sec=1.0)
-            return
+            return None
         src, qpos_adr, dof_adr = self._state_layout(state.name)
         self.data.qpos[qpos_adr] = np.asarray(state.position, dtype=float)[src]
         self.data.qvel[dof_adr] = np.asarray(state.velocity, dtype=float)[src]
         forward_for_osc(self.model, self.data)  # what the controller reads, not a whole mj_forward
-        torques = self.controller.torques_for_data(self.data, displacement)
+        return self.controller.state_terms_for_data(self.data)
+
+    def answer(self, state: JointState, displacement: np.ndarray) -> None:
+        """Torques for ``displacement`` (one control period; zeros: hold) from ``state``, stamped like it."""
+        cached = self._terms.pop(stamp_to_ns(state.header.stamp), None)
+        # the terms of this very message (a restarted sim may send another state under a stamp seen before)
+        terms = cached[1] if cached is not None and cached[0] is state else self._state_terms(state)
+        if terms is None:
+            return
+        torques = self.controller.torques_for_terms(terms, displacement)
         out = JointState(name=list(ARM_JOINT_NAMES), effort=torques.tolist())
         out.header.stamp = state.header.stamp
         out.header.frame_id = state.header.frame_id
