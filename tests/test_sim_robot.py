@@ -72,6 +72,27 @@ def test_the_observer_refuses_a_joint_state_that_lacks_joints_naming_them():
             observer.load(p, v, poses)
 
 
+def test_lazy_measurements_describe_the_measured_state_after_the_buffers_move_on():
+    """palm_normal and target are computed on first use: from the state that was measured, even
+    when the env's state buffers have been overwritten by later steps since."""
+    from tog_sim.observation import quat_to_matrix_batch, target_world
+    from tog_sim.robot import measure
+
+    env = BatchedGraspEnv(EnvConfig(), 2, num_threads=1)
+    env.reset(np.array([7, 8]))
+    ix = env.indices
+    qpos, qvel, sens = env._qpos.copy(), env._qvel.copy(), env._sens.copy()
+    want = measure(ix, qpos.copy(), qvel.copy(), sens.copy(), env.object_index, env.intent_index, env.targets)
+    normal, target = want.palm_normal.copy(), want.target.copy()
+    np.testing.assert_array_equal(normal, quat_to_matrix_batch(sens[:, ix.palm_quat])[:, :, 2])
+    np.testing.assert_array_equal(target, target_world(want.object_pos, want.object_quat, want.target_in_object))
+    lazy = measure(ix, qpos, qvel, sens, env.object_index, env.intent_index, env.targets)
+    qpos[:] = 0.0
+    sens[:] = np.nan  # the buffers move on before anyone asked
+    np.testing.assert_array_equal(lazy.palm_normal, normal)
+    np.testing.assert_array_equal(lazy.target, target)
+
+
 def test_sanitize_counts_non_finite_and_out_of_range_entries_and_clips_once():
     amap = ActionMap("joint")
     a = np.zeros((4, amap.action_dim))

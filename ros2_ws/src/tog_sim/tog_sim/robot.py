@@ -19,6 +19,7 @@ from __future__ import annotations
 
 import json
 from dataclasses import dataclass
+from functools import cached_property
 
 import mujoco
 import numpy as np
@@ -154,16 +155,24 @@ class Measurements:
     object_quat: np.ndarray
     palm_pos: np.ndarray
     palm_quat: np.ndarray
-    palm_normal: np.ndarray
-    """(N, 3) the palm site's +z axis (the palm normal) in the world."""
     grasp_tips: np.ndarray
     """(N, 3 fingertips, 3) thumb, index and middle fingertip positions."""
-    target: np.ndarray
-    """(N, 3) the commanded intent's grasp target in the world (moves with the object)."""
     target_in_object: np.ndarray
-    """(N, 3) the same target in the object frame."""
+    """(N, 3) the commanded intent's grasp target in the object frame."""
     lift_height_m: np.ndarray
     """(N,) the object's origin height above its resting height."""
+
+    # Computed on first use: only the reward and the start states read them, not the observation,
+    # the verdicts or the graph's unscored step (two rotations of N quaternions saved per step there).
+    @cached_property
+    def palm_normal(self) -> np.ndarray:
+        """(N, 3) the palm site's +z axis (the palm normal) in the world."""
+        return quat_to_matrix_batch(nan_to_num(self.palm_quat, nan=1.0))[:, :, 2]
+
+    @cached_property
+    def target(self) -> np.ndarray:
+        """(N, 3) the commanded intent's grasp target in the world (moves with the object)."""
+        return target_world(self.object_pos, nan_to_num(self.object_quat, nan=1.0), self.target_in_object)
 
     def grasp_point_in_object(self) -> np.ndarray:
         """(N, 3) mean of the grasp fingertips, in the object frame (the paper's grasp point)."""
@@ -179,8 +188,6 @@ def measure(ix: RobotIndices, qpos: np.ndarray, qvel: np.ndarray, sensordata: np
     q_adr = ix.object_q[object_index]
     object_pos = qpos[rows[:, None], q_adr[:, None] + np.arange(3)]
     object_quat = qpos[rows[:, None], q_adr[:, None] + 3 + np.arange(4)]
-    palm_quat = sensordata[:, ix.palm_quat]
-    palm_rot = quat_to_matrix_batch(nan_to_num(palm_quat, nan=1.0))
     target_obj = targets[object_index, intent_index]
     return Measurements(
         arm_qpos=qpos[:, ix.arm_q],
@@ -189,10 +196,8 @@ def measure(ix: RobotIndices, qpos: np.ndarray, qvel: np.ndarray, sensordata: np
         object_pos=object_pos,
         object_quat=object_quat,
         palm_pos=sensordata[:, ix.palm_pos],
-        palm_quat=palm_quat,
-        palm_normal=palm_rot[:, :, 2],
+        palm_quat=sensordata[:, ix.palm_quat].copy(),  # palm_normal reads it later: not a view of the live buffer
         grasp_tips=sensordata[:, ix.grasp_tips],
-        target=target_world(object_pos, nan_to_num(object_quat, nan=1.0), target_obj),
         target_in_object=target_obj,
         lift_height_m=object_pos[:, 2] - ix.rest_z[object_index],
     )
