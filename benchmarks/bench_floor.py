@@ -40,6 +40,9 @@ import sys
 import time
 from pathlib import Path
 
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from bench_lockstep import cpu_s  # noqa: E402  (a process's CPU seconds from /proc)
+
 ROLES = ("sim", "policy", "osc", "decoder")
 MODES = {
     "processes": (("sim",), ("policy",), ("osc",), ("decoder",)),
@@ -240,12 +243,6 @@ def run_roles(roles: list[str], steps: int, result_path: str, executor_name: str
             node.destroy_node()
         rclpy.try_shutdown()
     return 0
-
-
-def cpu_s(pid: int) -> float:
-    """User + system CPU seconds of a live process."""
-    fields = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()
-    return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
 
 
 def measure(mode: str, steps: int, executor: str, intra_process: bool, timeout_s: float, domain: int) -> dict:
