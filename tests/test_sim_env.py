@@ -108,6 +108,25 @@ def test_unscored_steps_give_the_scored_steps_verdicts_and_state_without_a_rewar
         np.testing.assert_array_equal(da.qpos, db.qpos)
 
 
+def test_an_env_without_its_own_osc_steps_commands_alone_and_the_same_physics():
+    """own_osc=False (the graph's sim: torques come from the OSC node): step() is refused naming
+    step_commands; under the same commands its state is bit for bit an own-OSC env's."""
+    rng = np.random.default_rng(3)
+    own, commanded = (BatchedGraspEnv(SHORT, 1, num_threads=1, auto_reset=False, own_osc=flag) for flag in (True, False))
+    for env in (own, commanded):
+        env.reset(np.array([21]))
+    with pytest.raises(RuntimeError, match="step_commands"):
+        commanded.step(np.zeros((1, commanded.action_dim)))
+    fingers = own.current_finger_targets(0)[None]
+    for _ in range(8):
+        torques = rng.uniform(-5.0, 5.0, (1, len(C.ARM_JOINT_NAMES)))
+        a, b = own.step_commands(torques, fingers), commanded.step_commands(torques, fingers)
+        np.testing.assert_array_equal(a.obs, b.obs)
+        np.testing.assert_array_equal(a.reward, b.reward)
+    np.testing.assert_array_equal(own.datas[0].qpos, commanded.datas[0].qpos)
+    np.testing.assert_array_equal(own.datas[0].qvel, commanded.datas[0].qvel)
+
+
 def test_different_seeds_randomize_the_object_pose():
     env = BatchedGraspEnv(EnvConfig(), 2, num_threads=1)
     obs = env.reset(np.array([1, 2]), objects=["hammer", "hammer"])

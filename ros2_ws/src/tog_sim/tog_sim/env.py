@@ -217,7 +217,7 @@ class BatchedGraspEnv:
     privileged_dim: int = 23
 
     def __init__(self, config: EnvConfig, num_envs: int, decoder=None, num_threads: int = 2,
-                 auto_reset: bool = True):
+                 auto_reset: bool = True, own_osc: bool = True):
         if num_envs < 1:
             raise ValueError(f"num_envs must be >= 1, got {num_envs}")
         if num_threads < 1:
@@ -226,6 +226,10 @@ class BatchedGraspEnv:
         self.num_envs = n = num_envs
         self.auto_reset = auto_reset
         """Reset done envs inside step (training); False leaves them at their final state (the graph)."""
+        self.own_osc = own_osc
+        """The env turns actions into arm torques with its own OSC (``step``); False: the torques come
+        from outside (``step_commands`` only: the graph's sim, whose OSC is a node), and the env's OSC
+        gathers nothing after each step."""
         self.model = m = build_model(config.physics)
         """The nominal model (shared by every env unless physics is randomized)."""
         if config.randomization.physics_randomized:
@@ -330,6 +334,9 @@ class BatchedGraspEnv:
         ``score=False`` skips the reward (see ``step_commands``)."""
         if not self._has_reset:
             raise RuntimeError("call reset(seeds) before step()")
+        if not self.own_osc:
+            raise RuntimeError("this env was built with own_osc=False (its arm torques come from outside): "
+                               "call step_commands(arm_torques, finger_targets)")
         if np.shape(actions) != (self.num_envs, self.action_dim):
             raise ValueError(f"actions must have shape ({self.num_envs}, {self.action_dim}), got {np.shape(actions)}")
         clean = self.action_map.sanitize(actions)
@@ -607,7 +614,8 @@ class BatchedGraspEnv:
             mujoco.mj_step1(mi, d)
             d.warning.number[:] = state["mj.warning_number"][i]
             d.sensordata[:] = self._sens[i]
-            self._osc.gather(d, i, self._osc_buf)
+            if self.own_osc:
+                self._osc.gather(d, i, self._osc_buf)
         self._has_reset = True
         self._last_measurements = self._measure()
 
@@ -642,7 +650,8 @@ class BatchedGraspEnv:
         self._physics_warning[i] = d.warning.number[_INSTABILITY_WARNINGS].any()
         hand_contacts(self.indices, d, self._hand_contacts[i])
         table_contacts(self.indices, d, self._table_contacts[i])
-        ctl.gather(d, i, self._osc_buf)
+        if self.own_osc:
+            ctl.gather(d, i, self._osc_buf)
 
     def _grasping(self) -> np.ndarray:
         """(N,) bool: thumb and at least one other finger touch each env's target object."""

@@ -71,7 +71,7 @@ class GraphSimulation:
 
     def __init__(self, config: EnvConfig):
         self.config = config
-        self.env = BatchedGraspEnv(config, 1, num_threads=1, auto_reset=False)
+        self.env = BatchedGraspEnv(config, 1, num_threads=1, auto_reset=False, own_osc=False)
         m = self.env.model
         self.model = m
         self.data = self.env.datas[0]
