@@ -24,7 +24,8 @@ most control steps per second rclpy lets the graph's message pattern run at on t
 in that placement, whatever the physics and the policy cost: the lockstep benchmark's
 (``bench_lockstep.py``) ceiling. Prints a line per mode, then one JSON object as the last line:
 ``{"<mode>": {"control_steps_per_s", "real_time_factor", "step_ms_median", "step_ms_p99",
-"cpu_ms_per_step": {process: ms}}, ...}``.
+"timed_steps", "republished", "cpu_ms_per_step_upper": {process: ms}}, ...}`` (the CPU figure counts
+the warm-up and part of the start-up too: an upper bound).
 """
 
 from __future__ import annotations
