@@ -232,27 +232,6 @@ def command_torques(terms: OSCStateTerms, displacement: np.ndarray, kp: np.ndarr
     return np.clip(tau, -torque_limit, torque_limit)
 
 
-def osc_torques(
-    jacobian: np.ndarray,
-    mass: np.ndarray,
-    bias: np.ndarray,
-    qpos: np.ndarray,
-    qvel: np.ndarray,
-    displacement: np.ndarray,
-    kp: np.ndarray,
-    kd: np.ndarray,
-    kp_null: float,
-    kd_null: float,
-    home_qpos: np.ndarray,
-    torque_limit: np.ndarray,
-    regularization: float = 1e-4,
-) -> np.ndarray:
-    """Batched OSC law (see module docstring). Shapes: jacobian (N,6,J), mass (N,J,J), rest (N,J).
-    ``command_torques`` of ``osc_state_terms``: the same operations in the same order."""
-    terms = osc_state_terms(jacobian, mass, bias, qpos, qvel, kp_null, kd_null, home_qpos, regularization)
-    return command_torques(terms, displacement, kp, kd, torque_limit)
-
-
 def rotation_error_axis_angle(desired_rot: np.ndarray, current_rot: np.ndarray) -> np.ndarray:
     """Axis-angle (N,3) rotating ``current_rot`` (N,3,3) onto ``desired_rot`` (N,3,3), world frame."""
     rel = desired_rot @ np.swapaxes(current_rot, 1, 2)

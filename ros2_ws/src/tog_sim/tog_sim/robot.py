@@ -279,10 +279,9 @@ class Observer:
         self.targets = targets if targets is not None else load_targets(config.targets_path)
         self.observation_layout = observation_layout(**observation_switches(config))
         self.obs_dim = self.observation_layout[-1][1].stop
-        self._joint_q = {n: int(self.model.jnt_qposadr[self.model.joint(n).id]) for n in C.ALL_JOINT_NAMES}
-        self._joint_v = {n: int(self.model.jnt_dofadr[self.model.joint(n).id]) for n in C.ALL_JOINT_NAMES}
-        self._q_index = np.array([self._joint_q[n] for n in C.ALL_JOINT_NAMES])
-        self._v_index = np.array([self._joint_v[n] for n in C.ALL_JOINT_NAMES])
+        joints = [self.model.joint(n).id for n in C.ALL_JOINT_NAMES]
+        self._q_index = self.model.jnt_qposadr[joints]  # ALL_JOINT_NAMES order
+        self._v_index = self.model.jnt_dofadr[joints]
 
     def load(self, joint_positions: dict, joint_velocities: dict, object_poses) -> None:
         """Put a state into the observer's data and run forward kinematics + position sensors.

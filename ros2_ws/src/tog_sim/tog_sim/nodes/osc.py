@@ -108,13 +108,14 @@ class OSCNode(Node):
 
     def on_joint_state(self, msg: JointState) -> None:
         stamp = self.join.add(JOINT_STATES, msg)
-        if self.join.complete(stamp) is None:  # its twist is still to come: the state's part now
-            terms = self._state_terms(msg)
-            if terms is not None:
-                self._terms[stamp] = (msg, terms)
-                while len(self._terms) > _PENDING:
-                    del self._terms[next(iter(self._terms))]
-        self._answer_when_joined(stamp)
+        if self.join.complete(stamp) is not None:  # its twist came first
+            self._answer_when_joined(stamp)
+            return
+        terms = self._state_terms(msg)  # the twist is still to come: the state's part now
+        if terms is not None:
+            self._terms[stamp] = (msg, terms)
+            while len(self._terms) > _PENDING:
+                del self._terms[next(iter(self._terms))]
 
     def on_twist(self, msg: TwistStamped) -> None:
         twist = commands.twist_array(msg.twist)
