@@ -77,27 +77,25 @@ def _nodes(roles: list[str], steps: int, result_path: str):
         HAND_SYNERGY_CMD,
         JOINT_STATES,
         OBJECTS,
+        StampJoin,
     )
 
     period_ns = round(1e9 / CONTROL_HZ)
     sim_time = [Parameter("use_sim_time", value=True)]
 
-    def key(msg) -> int:
-        return msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec
-
     class Joiner:
-        """Calls ``done(stamp, msgs)`` once every one of ``count`` inputs has a message of one stamp."""
+        """The graph nodes' own StampJoin, calling ``done(stamp, msgs)`` (in ``streams`` order) once
+        every stream has a message of one stamp."""
 
-        def __init__(self, count: int, done):
-            self.count, self.done, self.pending = count, done, {}
+        def __init__(self, streams: tuple[str, ...], done):
+            self.streams, self.done, self.join = streams, done, StampJoin(streams, keep=8)
 
-        def put(self, index: int, msg) -> None:
-            stamp = key(msg)
-            slots = self.pending.setdefault(stamp, [None] * self.count)
-            slots[index] = msg
-            if all(m is not None for m in slots):
-                del self.pending[stamp]
-                self.done(stamp, slots)
+        def put(self, stream: str, msg) -> None:
+            stamp = self.join.add(stream, msg)
+            step = self.join.complete(stamp)
+            if step is not None:
+                self.join.pop(stamp)
+                self.done(stamp, [step[k] for k in self.streams])
 
     class Sim(Node):
         def __init__(self):
@@ -105,9 +103,9 @@ def _nodes(roles: list[str], steps: int, result_path: str):
             self.counts = PublishCounts(self)
             self.pubs = {t: self.create_publisher(m, t, RELIABLE) for t, m in (
                 (CLOCK, Clock), (JOINT_STATES, JointState), (OBJECTS, ObjectStates), (EPISODE_STATUS, EpisodeStatus))}
-            self.join = Joiner(2, self.on_commands)
-            intra.subscribe(self, JointState, ARM_EFFORT_CMD, lambda m: self.join.put(0, m), RELIABLE)
-            intra.subscribe(self, JointState, HAND_JOINT_TARGETS, lambda m: self.join.put(1, m), RELIABLE)
+            self.join = Joiner((ARM_EFFORT_CMD, HAND_JOINT_TARGETS), self.on_commands)
+            for topic in self.join.streams:
+                intra.subscribe(self, JointState, topic, lambda m, t=topic: self.join.put(t, m), RELIABLE)
             self.stamp_ns, self.step, self.times = 0, 0, []
             self.started, self.republished, self.published_at = False, 0, time.monotonic()
             self.create_timer(0.05, self.maybe_start)
@@ -177,10 +175,9 @@ def _nodes(roles: list[str], steps: int, result_path: str):
             self.counts = PublishCounts(self)
             self.twist = self.create_publisher(TwistStamped, ARM_TWIST_CMD, RELIABLE)
             self.synergy = self.create_publisher(SynergyCommand, HAND_SYNERGY_CMD, RELIABLE)
-            self.join = Joiner(3, self.answer)
-            for i, (t, m) in enumerate(((JOINT_STATES, JointState), (OBJECTS, ObjectStates),
-                                        (EPISODE_STATUS, EpisodeStatus))):
-                intra.subscribe(self, m, t, lambda msg, i=i: self.join.put(i, msg), RELIABLE)
+            self.join = Joiner((JOINT_STATES, OBJECTS, EPISODE_STATUS), self.answer)
+            for t, m in ((JOINT_STATES, JointState), (OBJECTS, ObjectStates), (EPISODE_STATUS, EpisodeStatus)):
+                intra.subscribe(self, m, t, lambda msg, t=t: self.join.put(t, msg), RELIABLE)
 
         def answer(self, _stamp: int, msgs) -> None:
             header = msgs[0].header
@@ -198,9 +195,9 @@ def _nodes(roles: list[str], steps: int, result_path: str):
             intra.attach_time_source(self)
             self.counts = PublishCounts(self)
             self.pub = self.create_publisher(JointState, ARM_EFFORT_CMD, RELIABLE)
-            self.join = Joiner(2, self.answer)
-            intra.subscribe(self, JointState, JOINT_STATES, lambda m: self.join.put(0, m), RELIABLE)
-            intra.subscribe(self, TwistStamped, ARM_TWIST_CMD, lambda m: self.join.put(1, m), RELIABLE)
+            self.join = Joiner((JOINT_STATES, ARM_TWIST_CMD), self.answer)
+            intra.subscribe(self, JointState, JOINT_STATES, lambda m: self.join.put(JOINT_STATES, m), RELIABLE)
+            intra.subscribe(self, TwistStamped, ARM_TWIST_CMD, lambda m: self.join.put(ARM_TWIST_CMD, m), RELIABLE)
 
         def answer(self, _stamp: int, msgs) -> None:
             out = JointState(name=list(C.ARM_JOINT_NAMES), effort=[0.0] * len(C.ARM_JOINT_NAMES))
