@@ -77,3 +77,47 @@ def test_staggered_starts_put_the_envs_out_of_phase_and_keep_time_limits():
     trainer.collect()
     # every env ends its first episode at the time limit, i.e. after 20 - start steps
     np.testing.assert_array_equal(trainer.env.episode_step, (start + 8) % 20)
+
+
+@pytest.mark.parametrize("rnn_type,activation,layers", [("gru", "elu", 1), ("lstm", "tanh", 2), ("gru", "relu", 2)])
+@pytest.mark.parametrize("batch", [1, 5])
+def test_functional_actor_step_is_act_bit_for_bit(rnn_type, activation, layers, batch):
+    """ActorStep (the policy's fast path) gives model.act's mean and state to the bit, over an
+    episode with starts at the first step and mid-way for some envs; a sign that it would not
+    be is any change of kernel or order, which the equality catches."""
+    from tog_policy.network import ActorStep
+
+    torch.manual_seed(1)
+    cfg = NetworkConfig(rnn_type=rnn_type, rnn_hidden=16, rnn_layers=layers, input_mlp=(32, 24), mlp=(16,),
+                        activation=activation, critic="separate")
+    net = RecurrentActorCritic(7, 3, cfg, with_critic=False).eval()
+    step = ActorStep(net)
+    state_a = state_b = torch.randn(layers, batch, net.actor_state_size)
+    with torch.inference_mode():
+        for t in range(12):
+            obs = torch.randn(batch, 7)
+            starts = torch.zeros(batch, dtype=torch.bool)
+            if t == 0 or t == 6:
+                starts[:: 2 if t == 6 else 1] = True
+            mean_a, state_a = net.act(obs, starts, state_a)
+            mean_b, state_b = step(obs, starts, state_b)
+            assert torch.equal(mean_a, mean_b), t
+            assert torch.equal(state_a, state_b), t
+
+
+def test_shipped_policy_acts_as_its_model_bit_for_bit():
+    """Policy.act (ActorStep inside) equals the module path on the shipped checkpoint."""
+    from tog_policy.network import squash_action
+    from tog_policy.nodes.grasp_node import _default_checkpoint
+    from tog_policy.policy import Policy
+
+    policy = Policy.load(_default_checkpoint())
+    model, rng = policy.model, np.random.default_rng(0)
+    state, starts = model.initial_actor_state(1), torch.ones(1, dtype=torch.bool)
+    with torch.inference_mode():
+        for _ in range(20):
+            obs = rng.normal(size=(1, policy.obs_dim)).astype(np.float32)
+            mean, state = model.act(torch.from_numpy(policy.normalizer(obs)), starts, state)
+            starts[:] = False
+            expected = squash_action(mean, policy.checkpoint.action_squash).numpy()
+            np.testing.assert_array_equal(policy.act(obs), expected)

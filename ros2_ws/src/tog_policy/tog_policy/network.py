@@ -327,6 +327,55 @@ class RecurrentActorCritic(nn.Module):
         return torch.distributions.Normal(mean, self.action_std().expand_as(mean))
 
 
+_FUNCTIONAL_ACTIVATIONS = {"elu": torch.nn.functional.elu, "relu": torch.nn.functional.relu, "tanh": torch.tanh}
+
+
+class ActorStep:
+    """One step of a model's actor with functional torch calls: bit for bit
+    ``RecurrentActorCritic.act``, without the modules' per-call overhead.
+
+    ``act`` runs the actor's modules (input MLP, RNN, MLP, mean head) through ``nn.Module.__call__``
+    and the sequence wrappers: at the graph's batch size 1 that overhead was about half of the
+    network's time (issue 19: model.act 275 us against 136 us for the same kernels called alone).
+    This calls the same kernels (``F.linear``, ``torch.gru`` / ``torch.lstm`` on the module's own
+    flat weights, the same activation) in the same order, and zeroes a state only where an
+    episode starts (a multiply by 1 is the identity, so skipping it elsewhere changes no bit).
+    Holds references to the model's parameters, not copies: a later ``load_state_dict`` shows."""
+
+    def __init__(self, model: RecurrentActorCritic):
+        config = model.config
+        self.config = config
+        self._activation = _FUNCTIONAL_ACTIVATIONS[config.activation]
+        self._input = [(m.weight, m.bias) for m in model.input_mlp if isinstance(m, nn.Linear)]
+        self._mlp = [(m.weight, m.bias) for m in model.mlp if isinstance(m, nn.Linear)]
+        self._head = (model.action_mean.weight, model.action_mean.bias)
+        self._rnn = model.rnn
+        self._lstm = config.rnn_type == "lstm"
+
+    def __call__(self, obs: torch.Tensor, episode_starts: torch.Tensor,
+                 actor_state: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        """obs (B, obs_dim) normalized, episode_starts (B,) bool, actor_state (layers, B, size) ->
+        action mean (B, A) and the new actor state (as ``RecurrentActorCritic.act``)."""
+        linear, activation = torch.nn.functional.linear, self._activation
+        x = obs[None]
+        for weight, bias in self._input:
+            x = activation(linear(x, weight, bias))
+        if bool(episode_starts.any()):
+            actor_state = actor_state * (~episode_starts).to(x.dtype).view(1, -1, 1)
+        rnn, hidden = self._rnn, self.config.rnn_hidden
+        if self._lstm:
+            h, c = actor_state.split(hidden, dim=-1)
+            x, h, c = torch.lstm(x, (h.contiguous(), c.contiguous()), rnn._flat_weights, rnn.bias,
+                                   rnn.num_layers, 0.0, False, False, False)
+            actor_state = torch.cat([h, c], dim=-1)
+        else:
+            x, actor_state = torch.gru(x, actor_state.contiguous(), rnn._flat_weights, rnn.bias, rnn.num_layers,
+                                       0.0, False, False, False)
+        for weight, bias in self._mlp:
+            x = activation(linear(x, weight, bias))
+        return linear(x, *self._head)[0], actor_state
+
+
 def squash_action(raw: torch.Tensor | np.ndarray, mode: str) -> torch.Tensor | np.ndarray:
     """Map a pre-squash action into [-1, 1]: ``clip`` (CleanRL) or ``tanh``; works on numpy and torch."""
     if mode == "tanh":

@@ -18,7 +18,7 @@ import numpy as np
 import torch
 
 from tog_policy.checkpoint import Checkpoint, Layout, check_fingerprint, layout_to_json, load_checkpoint
-from tog_policy.network import squash_action
+from tog_policy.network import ActorStep, squash_action
 
 
 class Policy:
@@ -34,6 +34,7 @@ class Policy:
         self.torch_threads = torch_threads
         self._threads_set = threading.local()
         self.model = checkpoint.model.eval()
+        self._actor = ActorStep(self.model)  # model.act bit for bit, without the modules' overhead
         self.normalizer = checkpoint.normalizer
         self.normalizer.training = False
         self.batch_size = int(batch_size)
@@ -93,13 +94,13 @@ class Policy:
         if batch.shape != (self.batch_size, self.obs_dim):
             raise ValueError(f"expected observations of shape ({self.batch_size}, {self.obs_dim}) "
                              f"(batch_size, obs_dim), got {obs.shape}")
-        if not np.all(np.isfinite(batch)):
+        if not np.isfinite(batch).all():
             raise ValueError("observation contains NaN or inf; refusing to act on it")
         if self.torch_threads is not None and not getattr(self._threads_set, "done", False):
             torch.set_num_threads(self.torch_threads)
             self._threads_set.done = True
         x = torch.from_numpy(self.normalizer(batch))
-        mean, self._state = self.model.act(x, self._starts, self._state)
+        mean, self._state = self._actor(x, self._starts, self._state)
         self._starts[:] = False
         if deterministic:
             raw = mean
