@@ -54,6 +54,10 @@ def test_the_observer_gives_exactly_the_envs_observation_for_the_same_state():
             seen = observer.observe(positions, velocities, poses, int(env.object_index[i]), int(env.intent_index[i]))
             assert seen.dtype == np.float32
             np.testing.assert_array_equal(seen, obs[i])
+            # and the measurements bag summaries read (fingertips, palm), from kinematics alone
+            mine, envs = observer.measurements(int(env.object_index[i]), int(env.intent_index[i])), env.measurements()
+            for field in ("grasp_tips", "palm_pos", "palm_quat", "object_pos", "lift_height_m"):
+                np.testing.assert_array_equal(getattr(mine, field)[0], getattr(envs, field)[i], err_msg=field)
         # A different state gives a different observation (the comparison can fail).
         positions[C.ARM_JOINT_NAMES[0]] += 0.1
         moved = observer.observe(positions, velocities, poses, int(env.object_index[2]), int(env.intent_index[2]))

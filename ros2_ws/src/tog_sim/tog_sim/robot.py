@@ -304,7 +304,11 @@ class Observer:
             d.qpos[a:a + 3] = pos
             d.qpos[a + 3:a + 7] = quat
             d.qvel[v:v + 6] = 0.0
-        mujoco.mj_fwdPosition(m, d)
+        # Kinematics alone: the frame sensors the measurements read (palm, fingertips) need nothing
+        # more, and their values are those of a whole mj_fwdPosition to the bit; collision, which
+        # that adds, was 40 of its 47 us (issue 19). The contact sensors, which nothing here reads,
+        # then count no contacts.
+        mujoco.mj_kinematics(m, d)
         mujoco.mj_sensorPos(m, d)
 
     def measurements(self, object_index: int, intent_index: int) -> Measurements:
