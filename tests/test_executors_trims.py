@@ -3,7 +3,8 @@
 - ``quat_to_matrix_batch`` and ``canonical_quat`` (one ufunc call per operation over all entries)
   give bit for bit what the per-column formula and ``np.linalg.norm`` gave, and agree with
   MuJoCo's ``mju_quat2Mat``;
-- the sim builds and publishes ``/tf`` only while someone subscribes (a real sim process).
+- the sim builds and publishes ``/tf`` only while someone subscribes (a real sim process);
+- the bus spin loop's thread runs with a 1 ns timer slack, and only that thread.
 """
 
 from __future__ import annotations
@@ -100,3 +101,28 @@ def test_the_sim_publishes_tf_only_while_someone_subscribes(monkeypatch):
             probe.close()
         assert sim.stop(signal.SIGINT, timeout_s=20) == 0, sim.output
     assert "Traceback" not in sim.output, sim.output
+
+
+@pytest.mark.skipif(not __import__("sys").platform.startswith("linux"), reason="PR_SET_TIMERSLACK is Linux's")
+def test_fine_timer_slack_sets_the_calling_threads_slack_only():
+    """The bus spin loop's thread gets a 1 ns timer slack (its zero-timeout spin_once turns would
+    otherwise wait out the default 50 us); other threads keep theirs."""
+    import ctypes
+    import threading
+
+    from tog_sim.nodes.executors import fine_timer_slack
+
+    libc = ctypes.CDLL(None)
+    pr_get_timerslack = 30
+    before = libc.prctl(pr_get_timerslack, 0, 0, 0, 0)
+    seen = {}
+
+    def worker():
+        seen["ok"] = fine_timer_slack()
+        seen["slack"] = libc.prctl(pr_get_timerslack, 0, 0, 0, 0)
+
+    thread = threading.Thread(target=worker)
+    thread.start()
+    thread.join()
+    assert seen == {"ok": True, "slack": 1}
+    assert libc.prctl(pr_get_timerslack, 0, 0, 0, 0) == before != 1

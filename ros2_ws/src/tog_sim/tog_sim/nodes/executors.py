@@ -86,6 +86,25 @@ def is_events(executor) -> bool:
     return isinstance(executor, rclpy_implementation.EventsExecutor)
 
 
+_PR_SET_TIMERSLACK = 29
+
+
+def fine_timer_slack() -> bool:
+    """Set the calling thread's timer slack to 1 ns (Linux ``prctl(PR_SET_TIMERSLACK)``; False
+    where that is not available). A zero-timeout ``spin_once`` still waits on a timed condition,
+    which the kernel lets expire up to the thread's slack (50 us by default) late: in a spin loop
+    between bus drains that was 0.30 ms per turn against 0.053 ms with the slack at 1 ns
+    (``grasp --composed``, 8 episodes each, beside a training run; issue 19)."""
+    if not sys.platform.startswith("linux"):
+        return False
+    try:
+        import ctypes
+
+        return ctypes.CDLL(None, use_errno=True).prctl(_PR_SET_TIMERSLACK, 1, 0, 0, 0) == 0
+    except (OSError, AttributeError):
+        return False
+
+
 def _spin(executor, stop: threading.Event | None, bus=None) -> None:
     """Spin until shutdown (or ``stop``); raises what the executor raises.
 
@@ -106,6 +125,7 @@ def _spin(executor, stop: threading.Event | None, bus=None) -> None:
         from tog_sim.nodes.intra import DRAIN_BUDGET_S
 
         bus.bind()
+        fine_timer_slack()  # its spin_once(0.0) turns wait out the kernel's timer slack otherwise
     try:
         while context.ok() and not (stop is not None and stop.is_set()):
             executor.spin_once(timeout_sec=0.0 if bus is not None and bus.pending else EVENTS_POLL_S)
