@@ -24,10 +24,15 @@ and measures the ``--episodes`` after the warm-up:
   ``step`` (/clock to the next /clock);
 - ``cpu_ms_per_step``: CPU time (user + system) of each process per control step.
 
-The hop probe is one more reader on six topics (each publish to it costs the publisher a
+The hop probe is one more reader on six topics: each publish to it costs the publisher a
 shared-memory send and a wake-up of this process, and takes those topics off the composed
-nodes' intra-process bus): ``--no-hops`` measures without it; ``one_process`` always does (with a
-reader in another process every hop would go through DDS again, so its hops are null).
+nodes' intra-process bus. It slows what it measures (processes mode, 2026-12-22: 198 control
+steps/s with it, 310-349 without, same code), so each mode with a bringup runs twice: first
+without the probe, for every figure above but the hops, then with it, for ``hop_ms_median``
+alone; that run's own rate is kept as ``hop_run`` (``control_steps_per_s``,
+``real_time_factor``), to show what the probe costs. ``--no-hops`` skips the probed run (hops
+null); ``one_process`` never has one (with a reader in another process every hop would go
+through DDS again, so its hops are null).
 
 Prints one line per run, then as its last line one JSON object ``{"processes": {...},
 "composed": {...}, "one_process": {...}, "ratios": {...}}`` for the first executor named (the
@@ -259,7 +264,7 @@ def main(argv: list[str] | None = None) -> int:
                         help="';'-separated sets of extra bringup arguments to compare (an empty set: none), "
                              "e.g. \"=;-p use_sim_time:=false\" (a leading '=' marks the empty set)")
     parser.add_argument("--no-hops", action="store_true",
-                        help="no hop probe (one reader less on six topics; hop medians are then null)")
+                        help="no probed run for the hops (half the time; hop medians are then null)")
     parser.add_argument("--modes", default=",".join(MODES), help=f"comma-separated: {', '.join(MODES)}")
     parser.add_argument("--timeout", type=float, default=1800.0, help="wall-clock limit per run (s)")
     parser.add_argument("--domain-id", type=int, default=None, help="ROS_DOMAIN_ID (default: a random one in 101..200)")
@@ -280,13 +285,20 @@ def main(argv: list[str] | None = None) -> int:
         for executor in executors:
             for mode in modes:
                 r = measure(mode, executor, args.episodes, args.warmup, args.timeout, args.domain_id,
-                            args.grasp_executor, variant, hops=not args.no_hops and mode != "one_process")
+                            args.grasp_executor, variant, hops=False)
+                if not args.no_hops and mode != "one_process":  # the hops from a probed run of their own
+                    probed = measure(mode, executor, args.episodes, args.warmup, args.timeout, args.domain_id,
+                                     args.grasp_executor, variant, hops=True)
+                    r["hop_ms_median"], r["hop_samples"] = probed["hop_ms_median"], probed["hop_samples"]
+                    r["hop_run"] = {k: probed[k] for k in ("episodes", "control_steps_per_s", "real_time_factor")}
                 runs.setdefault((executor, variant), {})[mode] = r
                 hops = ", ".join(f"{h} {v:.2f}" for h, v in r["hop_ms_median"].items() if v is not None)
                 cpu = ", ".join(f"{n} {v:.2f}" for n, v in r["cpu_ms_per_step"].items())
+                probed = (f" (probed run: {r['hop_run']['control_steps_per_s']:.1f} steps/s)" if "hop_run" in r
+                          else "")
                 print(f"{mode} ({executor}{', ' + ' '.join(variant) if variant else ''}): "
                       f"{r['control_steps_per_s']:.1f} steps/s, {r['real_time_factor']:.2f}x real time, success "
-                      f"{r['success_rate']:.2f}; hop medians (ms): {hops}; CPU ms per step: {cpu}", flush=True)
+                      f"{r['success_rate']:.2f}; CPU ms per step: {cpu}; hop medians (ms): {hops}{probed}", flush=True)
     out: dict = dict(runs[(executors[0], variants[0])])
     # ratios of the modes measured in this run (the host's speed moves all of them together)
     rate = {m: r["control_steps_per_s"] for m, r in out.items()}

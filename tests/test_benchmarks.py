@@ -25,7 +25,8 @@ def test_bench_discovery_hears_the_latched_intention():
 
 def test_bench_lockstep_prints_every_mode_with_positive_figures():
     """A tiny bench-lockstep (one measured episode per mode): the last line's JSON shape, figures
-    finite and > 0; hops in the two modes with a bringup (one_process has no DDS hops to time)."""
+    finite and > 0; hops, from a probed run of their own, in the two modes with a bringup
+    (one_process has no DDS hops to time)."""
     import math
 
     from rosutil import fresh_domain_id
@@ -48,7 +49,10 @@ def test_bench_lockstep_prints_every_mode_with_positive_figures():
         assert set(r["cpu_ms_per_step"]) >= {"grasp"} and all(v > 0 for v in r["cpu_ms_per_step"].values()), r
         if mode == "one_process":
             assert all(ms is None for ms in r["hop_ms_median"].values()), r["hop_ms_median"]
+            assert "hop_run" not in r
             continue
+        # the hops come from a probed run of their own, whose rate is reported beside
+        assert r["hop_run"]["episodes"] == 1 and r["hop_run"]["control_steps_per_s"] > 0, r["hop_run"]
         for hop, ms in r["hop_ms_median"].items():
             assert ms is not None and math.isfinite(ms) and ms > 0, (mode, hop, ms)
         # a control step is at least its hops in sequence (each measured on the same clock)
