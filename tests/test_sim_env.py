@@ -127,6 +127,42 @@ def test_an_env_without_its_own_osc_steps_commands_alone_and_the_same_physics():
     np.testing.assert_array_equal(own.datas[0].qvel, commanded.datas[0].qvel)
 
 
+def test_a_step_in_two_halves_is_the_step_and_the_halves_come_in_order():
+    """advance_commands then conclude_step (the graph's sim publishes the joint states in between)
+    is step_commands to the bit; each half out of turn is refused, and a reset ends a half step."""
+    from tog_sim.graph import GraphSimulation
+
+    rng = np.random.default_rng(4)
+    whole, halves = (BatchedGraspEnv(SHORT, 1, num_threads=1, auto_reset=False) for _ in range(2))
+    for env in (whole, halves):
+        env.reset(np.array([22]))
+    fingers = whole.current_finger_targets(0)[None]
+    for _ in range(6):
+        torques = rng.uniform(-5.0, 5.0, (1, len(C.ARM_JOINT_NAMES)))
+        a = whole.step_commands(torques, fingers)
+        halves.advance_commands(torques, fingers)
+        np.testing.assert_array_equal(halves.datas[0].qpos, whole.datas[0].qpos)  # the new state, before the verdicts
+        b = halves.conclude_step()
+        np.testing.assert_array_equal(a.obs, b.obs)
+        np.testing.assert_array_equal(a.reward, b.reward)
+        assert a.info.keys() == b.info.keys() and all(np.array_equal(a.info[k], b.info[k]) for k in a.info)
+    with pytest.raises(RuntimeError, match="advance first"):
+        halves.conclude_step()
+    halves.advance_commands(torques, fingers)
+    with pytest.raises(RuntimeError, match="conclude the step first"):
+        halves.advance_commands(torques, fingers)
+    halves.reset(np.array([22]))  # a reset ends the half step: advancing works again
+    halves.advance_commands(torques, fingers)
+    sim = GraphSimulation(SHORT)
+    sim.reset("hammer", "use", 0)
+    sim.advance(np.zeros(7), sim.finger_targets)
+    with pytest.raises(RuntimeError, match="conclude the step first"):
+        sim.advance(np.zeros(7), sim.finger_targets)
+    sim.conclude()
+    with pytest.raises(RuntimeError, match="without advance"):
+        sim.conclude()
+
+
 def test_different_seeds_randomize_the_object_pose():
     env = BatchedGraspEnv(EnvConfig(), 2, num_threads=1)
     obs = env.reset(np.array([1, 2]), objects=["hammer", "hammer"])

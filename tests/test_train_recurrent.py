@@ -121,3 +121,28 @@ def test_shipped_policy_acts_as_its_model_bit_for_bit():
             starts[:] = False
             expected = squash_action(mean, policy.checkpoint.action_squash).numpy()
             np.testing.assert_array_equal(policy.act(obs), expected)
+
+
+def test_an_uncommitted_act_changes_nothing_until_committed():
+    """act(commit=False) (the graph's act ahead of a step's status) leaves the policy as it was:
+    acting again gives the same action; commit() then makes it count exactly as a committed act;
+    a reset drops it; commit without one, and a stochastic uncommitted act, are refused."""
+    from tog_policy.nodes.grasp_node import _default_checkpoint
+    from tog_policy.policy import Policy
+
+    ahead, plain = Policy.load(_default_checkpoint()), Policy.load(_default_checkpoint())
+    rng = np.random.default_rng(3)
+    observations = rng.normal(size=(6, ahead.obs_dim)).astype(np.float32)
+    for obs in observations:
+        first = ahead.act(obs, commit=False)
+        np.testing.assert_array_equal(ahead.act(obs, commit=False), first)  # nothing moved
+        ahead.commit()
+        np.testing.assert_array_equal(first, plain.act(obs))
+    # a different next step shows the committed state mattered (the comparison can fail)
+    assert not np.array_equal(ahead.act(observations[0], commit=False), Policy.load(_default_checkpoint()).act(
+        observations[0]))
+    ahead.reset()
+    with pytest.raises(RuntimeError, match="nothing to commit"):
+        ahead.commit()
+    with pytest.raises(ValueError, match="deterministic only"):
+        ahead.act(observations[0], deterministic=False, commit=False)

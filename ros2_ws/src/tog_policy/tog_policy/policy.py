@@ -41,6 +41,7 @@ class Policy:
         self._generator = torch.Generator().manual_seed(int(seed))
         self._state = self.model.initial_actor_state(self.batch_size)  # the actor's only: no critic runs here
         self._starts = torch.ones(self.batch_size, dtype=torch.bool)
+        self._pending: torch.Tensor | None = None  # the state after an act(..., commit=False)
 
     @classmethod
     def load(cls, path: str | Path, batch_size: int = 1, expected_fingerprint: dict[str, Any] | None = None,
@@ -79,6 +80,7 @@ class Policy:
 
     def reset(self, mask: np.ndarray | None = None) -> None:
         """Start a new episode for the envs in ``mask`` (bool (B,)); all envs when None."""
+        self._pending = None
         if mask is None:
             self._starts[:] = True
         else:
@@ -86,8 +88,15 @@ class Policy:
             self._starts |= torch.from_numpy(mask)
 
     @torch.inference_mode()
-    def act(self, obs: np.ndarray, deterministic: bool = True) -> np.ndarray:
-        """Action in [-1, 1] for raw observations (obs_dim,) or (B, obs_dim); advances the recurrent state."""
+    def act(self, obs: np.ndarray, deterministic: bool = True, commit: bool = True) -> np.ndarray:
+        """Action in [-1, 1] for raw observations (obs_dim,) or (B, obs_dim); advances the recurrent state.
+
+        ``commit=False`` (deterministic only) leaves the policy as it was: the state this act would
+        advance to waits for ``commit()``, and a later act or reset drops it. The graph's policy
+        node acts so on a step's joint and object states before the step's status confirms the
+        step is to be answered (issue 19)."""
+        if not commit and not deterministic:
+            raise ValueError("act(commit=False) is deterministic only: a stochastic act draws noise, which commits")
         obs = np.asarray(obs, dtype=np.float32)
         single = obs.ndim == 1
         batch = obs[None] if single else obs
@@ -100,11 +109,22 @@ class Policy:
             torch.set_num_threads(self.torch_threads)
             self._threads_set.done = True
         x = torch.from_numpy(self.normalizer(batch))
-        mean, self._state = self._actor(x, self._starts, self._state)
-        self._starts[:] = False
+        mean, state = self._actor(x, self._starts, self._state)
+        if commit:
+            self._state, self._pending = state, None
+            self._starts[:] = False
+        else:
+            self._pending = state
         if deterministic:
             raw = mean
         else:
             raw = mean + self.model.action_std() * torch.randn(mean.shape, generator=self._generator)
         action = squash_action(raw, self.checkpoint.action_squash).numpy()
         return action[0] if single else action
+
+    def commit(self) -> None:
+        """Make the last ``act(..., commit=False)`` count, as if it had committed."""
+        if self._pending is None:
+            raise RuntimeError("nothing to commit: act(obs, commit=False) first (a reset or act since drops it)")
+        self._state, self._pending = self._pending, None
+        self._starts[:] = False

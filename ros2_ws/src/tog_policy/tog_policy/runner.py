@@ -97,21 +97,38 @@ class PolicyRunner:
         phase) is kept: the episode goes on, only what the policy is asked for changes."""
         self._inputs.intent_index[0] = INTENTS.index(intent)
 
-    def observe(self, joint_names, positions, velocities, object_poses, episode_step: int) -> np.ndarray:
+    def observe(self, joint_names, positions, velocities, object_poses, episode_step: int | None) -> np.ndarray:
         """Observation (obs_dim,) float32 from decoded messages.
 
-        ``object_poses``: per object in OBJECT_NAMES order, (position (3,), quaternion w-x-y-z).
+        ``object_poses``: per object in OBJECT_NAMES order, (position (3,), quaternion w-x-y-z);
+        ``episode_step``: the step's number (the scripted grasp's clock; None: not known yet, which
+        only a checkpoint can act without).
         """
         v = self._inputs
-        v.episode_step[0] = episode_step
+        if episode_step is None and self.policy is None:
+            raise ValueError("the scripted grasp needs the episode step to act on")
+        if episode_step is not None:
+            v.episode_step[0] = episode_step
         return self.observer.observe(dict(zip(joint_names, positions)), dict(zip(joint_names, velocities)),
                                      object_poses, int(v.object_index[0]), int(v.intent_index[0]))
 
-    def act(self, obs: np.ndarray) -> np.ndarray:
-        """Action (action_dim,) in [-1, 1], deterministic."""
+    def act(self, obs: np.ndarray, commit: bool = True) -> np.ndarray:
+        """Action (action_dim,) in [-1, 1], deterministic. ``commit=False``: a checkpoint's act that
+        changes nothing until ``commit()`` (``Policy.act``); the scripted grasp always commits."""
         if self.policy is not None:
-            return np.asarray(self.policy.act(obs[None], deterministic=True), dtype=float).reshape(-1)
+            return np.asarray(self.policy.act(obs[None], deterministic=True, commit=commit), dtype=float).reshape(-1)
+        if not commit:
+            raise ValueError("the scripted grasp cannot act without committing")
         return self._scripted.act(obs[None])[0]
+
+    def commit(self) -> None:
+        """Make the last ``act(obs, commit=False)`` count."""
+        self.policy.commit()
+
+    @property
+    def can_act_ahead(self) -> bool:
+        """Whether ``act(commit=False)`` works (a checkpoint; not the scripted grasp)."""
+        return self.policy is not None
 
     def commands(self, action: np.ndarray) -> Commands:
         """The graph's commands for an action, mapped exactly as the trainer's env maps it."""

@@ -295,6 +295,7 @@ class BatchedGraspEnv:
         self._chunks = [(c, self._osc.copy_for_thread()) for c in chunks if len(c)]
         self._pool = ThreadPoolExecutor(self._num_threads) if self._num_threads > 1 else None
         self._has_reset = False
+        self._advanced = False  # advance_commands ran and conclude_step has not yet
         self.keep_final_observation = False
         """Keep each finished episode's last observation for :meth:`final_observation` (the Gymnasium
         adapter sets it; off, step does no extra work)."""
@@ -326,6 +327,7 @@ class BatchedGraspEnv:
             self.episode_id[i] = -1
             self._reset_env(i)
         self._has_reset = True
+        self._advanced = False
         return self._observe()
 
     def step(self, actions: np.ndarray, score: bool = True) -> StepResult:
@@ -363,19 +365,39 @@ class BatchedGraspEnv:
         ``score=False``: nothing in the graph reads the reward, so the step skips computing it
         (reward zeros, no terms; success, lift, divergence and the info are computed as ever).
         """
+        self.advance_commands(arm_torques, finger_targets)
+        return self.conclude_step(invalid, clipped, observe=observe, score=score)
+
+    def advance_commands(self, arm_torques: np.ndarray, finger_targets: np.ndarray) -> None:
+        """The physics half of ``step_commands``: apply the commands and run the substeps. The
+        state buffers (and each env's MjData) then hold the new state; its verdicts, reward and
+        info come from ``conclude_step``, which must follow before the next advance. The graph's
+        sim publishes the new joint states in between, so its policy works on them while the
+        sim computes the verdicts (issue 19)."""
         if not self._has_reset:
             raise RuntimeError("call reset(seeds) before step_commands()")
+        if self._advanced:
+            raise RuntimeError("advance_commands() twice without conclude_step(): conclude the step first")
         ix = self.indices
-        zeros = np.zeros(self.num_envs, dtype=int)
-        invalid = zeros if invalid is None else invalid
-        clipped = zeros if clipped is None else clipped
         self._ctrl[:, ix.arm_act] = arm_torques
         self._ctrl[:, ix.wrist_act] = 0.0
         self._ctrl[:, ix.finger_act] = finger_targets
         self._parallel(self._advance_chunk)
         self.episode_step += 1
         self._training_env_steps += self.num_envs
+        self._advanced = True
 
+    def conclude_step(self, invalid: np.ndarray | None = None, clipped: np.ndarray | None = None,
+                      observe: bool = True, score: bool = True) -> StepResult:
+        """The verdicts half of ``step_commands`` (after ``advance_commands``): measurements,
+        success, divergence, reward, info, resets and the observation. Returns as ``step``."""
+        if not self._advanced:
+            raise RuntimeError("conclude_step() without advance_commands(): advance first")
+        self._advanced = False
+        ix = self.indices
+        zeros = np.zeros(self.num_envs, dtype=int)
+        invalid = zeros if invalid is None else invalid
+        clipped = zeros if clipped is None else clipped
         meas = self._measure()
         touching = self._sens[np.arange(self.num_envs), ix.touch[self.object_index]] > 0
         penetration = np.maximum(0.0, -self._sens[:, ix.deepest_contact])
@@ -617,6 +639,7 @@ class BatchedGraspEnv:
             if self.own_osc:
                 self._osc.gather(d, i, self._osc_buf)
         self._has_reset = True
+        self._advanced = False
         self._last_measurements = self._measure()
 
     # ------------------------------------------------------------------ internals

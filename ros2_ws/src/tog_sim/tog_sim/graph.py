@@ -91,6 +91,8 @@ class GraphSimulation:
         self._last = None
         self.done = True
         self.diverged = False
+        self.concluding = False
+        """``advance`` ran and ``conclude`` has not yet (the status is the step before's until it does)."""
 
     def reset(self, object_name: str, intent: str, seed: int) -> tuple[np.ndarray, np.ndarray]:
         """New episode (same path as the trainer's ``GraspEnv.reset(seed, object, intent)``).
@@ -105,20 +107,36 @@ class GraphSimulation:
         self.time_ns += self.control_period_ns  # every state of the graph has its own stamp
         self._last = None
         self._hold_q = None
-        self.done = self.diverged = False
+        self.done = self.diverged = self.concluding = False
         self.finger_targets = self.env.current_finger_targets(0)
         a = self._obj_q[self.env.object_index[0]]
         return self.data.qpos[a:a + 3].copy(), self.data.qpos[a + 3:a + 7].copy()
 
     def step(self, arm_torques: np.ndarray, finger_targets: np.ndarray) -> None:
-        """One control period with these commands (torques N m, targets rad)."""
+        """One control period with these commands (torques N m, targets rad): ``advance`` then
+        ``conclude``."""
+        self.advance(arm_torques, finger_targets)
+        self.conclude()
+
+    def advance(self, arm_torques: np.ndarray, finger_targets: np.ndarray) -> None:
+        """The physics of one control period: the new stamp's joint and object states are readable
+        after it; its status (``done``, ``diverged``, ``status()``) after ``conclude``."""
         if self.done:
             raise RuntimeError("the episode is over: reset first")
+        if self.concluding:
+            raise RuntimeError("advance() twice without conclude(): conclude the step first")
         self.finger_targets = np.asarray(finger_targets, dtype=float)
-        out = self.env.step_commands(np.asarray(arm_torques, dtype=float)[None], self.finger_targets[None],
-                                     observe=False, score=False)
-        self._last = out
+        self.env.advance_commands(np.asarray(arm_torques, dtype=float)[None], self.finger_targets[None])
         self.time_ns += self.control_period_ns
+        self.concluding = True
+
+    def conclude(self) -> None:
+        """The verdicts of the period ``advance`` ran (the trainer's, unscored: nothing here reads a reward)."""
+        if not self.concluding:
+            raise RuntimeError("conclude() without advance()")
+        self.concluding = False
+        out = self.env.conclude_step(observe=False, score=False)
+        self._last = out
         self.done = bool(out.done[0])
         self.diverged = bool(out.info["diverged"][0])
 

@@ -169,6 +169,9 @@ class GraspNode(Node):
         self._episode: int | None = None  # sim episode id we command
         self._current_object = args.object
         self._answered: tuple[int, tuple] | None = None  # (stamp, published messages) for republishing
+        # (stamp, state msg, objects msg, Commands): the commands of a step acted on, uncommitted,
+        # from its state and objects before its status came (see _act_ahead)
+        self._ahead: tuple[int, JointState, ObjectStates, object] | None = None
         self._final: EpisodeStatus | None = None
         self._done = threading.Event()
         self.last_state_time = time.monotonic()
@@ -364,7 +367,10 @@ class GraspNode(Node):
             if self._answered is not None and stamp < self._answered[0]:
                 return  # older than what we answered (stamped before the reset or reordered)
             step = self._join.complete(stamp)
-            if step is None or step[EPISODE_STATUS].episode_id != self._episode:
+            if step is None:
+                self._act_ahead(stamp)
+                return
+            if step[EPISODE_STATUS].episode_id != self._episode:
                 return
             state, objects, status = step[JOINT_STATES], step[OBJECTS], step[EPISODE_STATUS]
             try:
@@ -377,9 +383,27 @@ class GraspNode(Node):
             for pub, msg in out:
                 self.counts.publish(pub, msg)
 
-    def _compute(self, state: JointState, objects: ObjectStates, status: EpisodeStatus):
-        if self._holding:
-            return self._hold_commands(state)
+    def _act_ahead(self, stamp: int) -> None:
+        """With the lock held: once a step's state and objects are in but not its status, act on
+        them without committing (the sim publishes its status after concluding the step's verdicts,
+        which this overlaps: issue 19). Its status then commits the act and sends the commands
+        (``_compute``), or, if the step is not to be answered (the episode ended, another episode),
+        the act is dropped and the policy is as it was. A checkpoint only: the scripted grasp
+        reads the step number, which comes with the status."""
+        if (self._holding or not self.runner.can_act_ahead or stamp < self._episode_stamp
+                or (self._ahead is not None and self._ahead[0] == stamp)):
+            return
+        state, objects = self._join.get(JOINT_STATES, stamp), self._join.get(OBJECTS, stamp)
+        if state is None or objects is None:
+            return
+        try:
+            cmd = self._commands(state, objects, None, commit=False)
+        except (ValueError, IndexError, KeyError):
+            return  # not logged here: the answer, if one is due, computes again and says why
+        self._ahead = (stamp, state, objects, cmd)
+
+    def _commands(self, state: JointState, objects: ObjectStates, step: int | None, commit: bool = True):
+        """The policy's commands (``runner.Commands``) for a step's state and objects."""
         poses = {n: p for n, p in zip(objects.names, objects.poses)}
         object_poses = [
             (np.array([poses[o].position.x, poses[o].position.y, poses[o].position.z]),
@@ -387,8 +411,18 @@ class GraspNode(Node):
                                          poses[o].orientation.z, poses[o].orientation.w))))
             for o in OBJECT_NAMES
         ]
-        obs = self.runner.observe(state.name, state.position, state.velocity, object_poses, status.step)
-        cmd = self.runner.commands(self.runner.act(obs))
+        obs = self.runner.observe(state.name, state.position, state.velocity, object_poses, step)
+        return self.runner.commands(self.runner.act(obs, commit=commit))
+
+    def _compute(self, state: JointState, objects: ObjectStates, status: EpisodeStatus):
+        ahead, self._ahead = self._ahead, None
+        if self._holding:
+            return self._hold_commands(state)
+        if ahead is not None and ahead[1] is state and ahead[2] is objects:  # acted on these very messages
+            self.runner.commit()
+            cmd = ahead[3]
+        else:
+            cmd = self._commands(state, objects, status.step)
         twist = TwistStamped()
         twist.header = state.header
         (twist.twist.linear.x, twist.twist.linear.y, twist.twist.linear.z,
@@ -481,6 +515,7 @@ class GraspNode(Node):
         with self.lock:
             self._episode = None
             self._answered = None
+            self._ahead = None
             self._final = None
             self._done.clear()
             self._join.clear()

@@ -223,6 +223,11 @@ class SimNode(Node):
 
     def publish_state(self) -> None:
         """Publish clock, joint states, objects, status and frames of the current step."""
+        self._publish_verdicts(self._publish_motion())
+
+    def _publish_motion(self):
+        """Clock, joint states and objects of the current step (what a step's physics alone fixes);
+        returns their header, for ``_publish_verdicts``."""
         s = self.sim
         stamp_ns = s.time_ns
         clock = Clock()
@@ -246,18 +251,24 @@ class SimNode(Node):
             objects.poses.append(pose)
             objects.twists.append(twist)
         self.counts.publish(self.pub_objects, objects)
+        return joints.header
+
+    def _publish_verdicts(self, header) -> None:
+        """Status and frames of the current step (its verdicts concluded), under ``header``."""
+        s = self.sim
+        stamp_ns = s.time_ns
         st = s.status()
         status = EpisodeStatus(episode_id=st.episode_id, step=st.step, object_name=st.object_name,
                                intention=st.intent_index, lift_height_m=st.lift_height_m,
                                distance_to_target_m=st.distance_to_target_m,
                                distance_to_other_target_m=st.distance_to_other_target_m, lifted=st.lifted,
                                done=st.done, success=st.success)
-        status.header = joints.header
+        status.header = header
         self.counts.publish(self.pub_status, status)
         if self.tf is not None and st.step % self.tf_every == 0 and self.tf[1].get_subscription_count():
-            self.counts.publish(self.tf[1], self.tf_message(joints.header.stamp))
+            self.counts.publish(self.tf[1], self.tf_message(header.stamp))
         if self.camera is not None and self.camera[1].get_subscription_count():
-            self.publish_image(joints.header)
+            self.publish_image(header)
         self.published_at = time.monotonic()
         self._pending_answers.setdefault(stamp_ns, [self.published_at, False, False])
         while len(self._pending_answers) > 16:
@@ -394,13 +405,19 @@ class SimNode(Node):
         if targets is None:
             self.stats["held_fingers"] += 1
             targets = self.sim.finger_targets
-        self.sim.step(efforts, targets)
+        # The physics, then the new joint and object states out at once: the policy (and the OSC's
+        # state terms) work on them while the verdicts are concluded and the status follows.
+        self.sim.advance(efforts, targets)
+        try:
+            header = self._publish_motion()
+        finally:
+            self.sim.conclude()
         self.stats["steps"] += 1
         if self._episode_start is not None:
             self._episode_last = (time.monotonic(), self.sim.time_ns)
         if self.sim.diverged:
             self.get_logger().error("the physics diverged: episode ended and flagged (reset to continue)")
-        self.publish_state()
+        self._publish_verdicts(header)
 
     # ---------------------------------------------------------------- timers
 
