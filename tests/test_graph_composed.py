@@ -140,6 +140,10 @@ def test_with_no_other_listener_every_step_is_on_the_bus_and_equals_dds_delivery
     for topic in ("/arm/effort_cmd", "/hand/joint_targets"):
         assert bus["local"][topic] == 3 * EPISODE_STEPS, (topic, bus)
     assert bus["dds"] == {"/arm/twist_cmd": 3, "/hand/synergy_cmd": 3}, bus  # each episode's first answer
+    # every answer but each episode's first (its state comes with the reset) was acted on ahead of
+    # its status, and committed: the results below equal those through DDS
+    assert on_bus["answers"] == {"computed": 3 * EPISODE_STEPS, "acted_ahead": 3 * (EPISODE_STEPS - 1)}, on_bus
+    assert through_dds["answers"]["computed"] == 3 * EPISODE_STEPS and through_dds["answers"]["acted_ahead"] > 0
     for a, b in zip(on_bus["results"], through_dds["results"], strict=True):
         assert {f: a[f] for f in RESULT_FIELDS} == {f: b[f] for f in RESULT_FIELDS}
     assert on_bus["successes"] >= 2

@@ -113,21 +113,22 @@ class PolicyRunner:
                                      object_poses, int(v.object_index[0]), int(v.intent_index[0]))
 
     def act(self, obs: np.ndarray, commit: bool = True) -> np.ndarray:
-        """Action (action_dim,) in [-1, 1], deterministic. ``commit=False``: a checkpoint's act that
-        changes nothing until ``commit()`` (``Policy.act``); the scripted grasp always commits."""
+        """Action (action_dim,) in [-1, 1], deterministic. ``commit=False``: an act that changes
+        nothing until ``commit()``: a checkpoint keeps its recurrent state (``Policy.act``); the
+        scripted grasp has nothing to keep (its only state, the target it fixes at an episode's
+        first act, comes out the same from a repeated act on the same observation)."""
         if self.policy is not None:
             return np.asarray(self.policy.act(obs[None], deterministic=True, commit=commit), dtype=float).reshape(-1)
-        if not commit:
-            raise ValueError("the scripted grasp cannot act without committing")
         return self._scripted.act(obs[None])[0]
 
     def commit(self) -> None:
         """Make the last ``act(obs, commit=False)`` count."""
-        self.policy.commit()
+        if self.policy is not None:
+            self.policy.commit()
 
     @property
-    def can_act_ahead(self) -> bool:
-        """Whether ``act(commit=False)`` works (a checkpoint; not the scripted grasp)."""
+    def can_act_ahead_without_step(self) -> bool:
+        """Whether an act needs no episode step (a checkpoint; the scripted grasp's clock is the step)."""
         return self.policy is not None
 
     def commands(self, action: np.ndarray) -> Commands:

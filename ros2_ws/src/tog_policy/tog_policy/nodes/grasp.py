@@ -178,6 +178,7 @@ class ResultStream:
             "interrupted": interrupted,
             "policy": node.runner.kind if node is not None else "",
             "published": dict(node.counts.counts) if node is not None else {},
+            "answers": dict(node.answers) if node is not None else {},
             "received_between_bags": ({t: n for t, n in node.recorder.outside.items() if n}
                                       if node is not None and node.recorder is not None else {}),
             **({"results_file_error": self.file_error} if self.file_error else {}),

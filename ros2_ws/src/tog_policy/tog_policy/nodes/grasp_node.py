@@ -169,9 +169,10 @@ class GraspNode(Node):
         self._episode: int | None = None  # sim episode id we command
         self._current_object = args.object
         self._answered: tuple[int, tuple] | None = None  # (stamp, published messages) for republishing
-        # (stamp, state msg, objects msg, Commands): the commands of a step acted on, uncommitted,
-        # from its state and objects before its status came (see _act_ahead)
-        self._ahead: tuple[int, JointState, ObjectStates, object] | None = None
+        # (stamp, state msg, objects msg, Commands, step number taken): the commands of a step acted
+        # on, uncommitted, from its state and objects before its status came (see _act_ahead)
+        self._ahead: tuple[int, JointState, ObjectStates, object, int | None] | None = None
+        self.answers = {"computed": 0, "acted_ahead": 0}  # steps answered by the policy; of them, acted on ahead
         self._final: EpisodeStatus | None = None
         self._done = threading.Event()
         self.last_state_time = time.monotonic()
@@ -186,6 +187,8 @@ class GraspNode(Node):
         self._stopping = threading.Event()  # set by stop(): a running episode ends, serve() returns
         self._interrupted = ""  # why the sim left the running episode (external reset, restart)
         self._episode_stamp = 0  # newest state stamp of the running episode (ns)
+        self._episode_start = 0  # stamp of the running episode's first state (ns): step k is k periods on
+        self._period_ns = round(1e9 / self.env_config.control_hz)  # the sim's control period (fingerprinted)
         self._watchdog_pauses = 0  # watchdog trips in the running episode (logged once, counted after)
         self._sim_instance = ""
         self._expect_new_sim = False  # a restart was seen by the clock; the new sim's announcement may follow
@@ -388,19 +391,24 @@ class GraspNode(Node):
         them without committing (the sim publishes its status after concluding the step's verdicts,
         which this overlaps: issue 19). Its status then commits the act and sends the commands
         (``_compute``), or, if the step is not to be answered (the episode ended, another episode),
-        the act is dropped and the policy is as it was. A checkpoint only: the scripted grasp
-        reads the step number, which comes with the status."""
-        if (self._holding or not self.runner.can_act_ahead or stamp < self._episode_stamp
-                or (self._ahead is not None and self._ahead[0] == stamp)):
+        the act is dropped and the policy is as it was. The step's number, which the scripted grasp
+        reads and the status brings, is taken as the stamp's periods since the episode's first
+        state (the sim's clock advances one period a step); the status confirms it, or the step is
+        computed again."""
+        if self._holding or stamp < self._episode_stamp or (self._ahead is not None and self._ahead[0] == stamp):
             return
         state, objects = self._join.get(JOINT_STATES, stamp), self._join.get(OBJECTS, stamp)
         if state is None or objects is None:
             return
+        periods, rest = divmod(stamp - self._episode_start, self._period_ns)
+        step = periods if rest == 0 and periods >= 0 else None
+        if step is None and not self.runner.can_act_ahead_without_step:
+            return
         try:
-            cmd = self._commands(state, objects, None, commit=False)
+            cmd = self._commands(state, objects, step, commit=False)
         except (ValueError, IndexError, KeyError):
             return  # not logged here: the answer, if one is due, computes again and says why
-        self._ahead = (stamp, state, objects, cmd)
+        self._ahead = (stamp, state, objects, cmd, step)
 
     def _commands(self, state: JointState, objects: ObjectStates, step: int | None, commit: bool = True):
         """The policy's commands (``runner.Commands``) for a step's state and objects."""
@@ -418,11 +426,14 @@ class GraspNode(Node):
         ahead, self._ahead = self._ahead, None
         if self._holding:
             return self._hold_commands(state)
-        if ahead is not None and ahead[1] is state and ahead[2] is objects:  # acted on these very messages
+        if (ahead is not None and ahead[1] is state and ahead[2] is objects  # acted on these very messages
+                and ahead[4] in (None, status.step)):  # at this step (a checkpoint does not read it)
             self.runner.commit()
             cmd = ahead[3]
+            self.answers["acted_ahead"] += 1
         else:
             cmd = self._commands(state, objects, status.step)
+        self.answers["computed"] += 1
         twist = TwistStamped()
         twist.header = state.header
         (twist.twist.linear.x, twist.twist.linear.y, twist.twist.linear.z,
@@ -520,7 +531,7 @@ class GraspNode(Node):
             self._done.clear()
             self._join.clear()
             self._interrupted = ""
-            self._episode_stamp = 0
+            self._episode_stamp = self._episode_start = 0
             self._watchdog_pauses = 0
         bag = None
         self._holding = 0
@@ -545,7 +556,7 @@ class GraspNode(Node):
         self.publish_intent()
         with self.lock:
             self._episode = episode_id
-            self._episode_stamp = stamp_to_ns(response.start_stamp)
+            self._episode_stamp = self._episode_start = stamp_to_ns(response.start_stamp)
         self.last_state_time = time.monotonic()
         # the state of the reset may have arrived before we knew the episode id
         with self.lock:
