@@ -26,13 +26,13 @@ and measures the ``--episodes`` after the warm-up:
 
 The hop probe is one more reader on six topics: each publish to it costs the publisher a
 shared-memory send and a wake-up of this process, and takes those topics off the composed
-nodes' intra-process bus. It slows what it measures (processes mode, 2026-12-22: 198 control
-steps/s with it, 310-349 without, same code), so each mode with a bringup runs twice: first
-without the probe, for every figure above but the hops, then with it, for ``hop_ms_median``
-alone; that run's own rate is kept as ``hop_run`` (``control_steps_per_s``,
-``real_time_factor``), to show what the probe costs. ``--no-hops`` skips the probed run (hops
-null); ``one_process`` never has one (with a reader in another process every hop would go
-through DDS again, so its hops are null).
+nodes' intra-process bus. It slows what it measures (one run of 20 episodes, 2026-12-22:
+processes 300.7 control steps/s without it, 236.4 with it; composed 365.5 and 235.8), so each
+mode with a bringup runs twice: first without the probe, for every figure above but the hops,
+then with it, for ``hop_ms_median`` alone; that run's own rate is kept as ``hop_run``
+(``control_steps_per_s``, ``real_time_factor``), to show what the probe costs. ``--no-hops``
+skips the probed run (hops null); ``one_process`` never has one (with a reader in another
+process every hop would go through DDS again, so its hops are null).
 
 Prints one line per run, then as its last line one JSON object ``{"processes": {...},
 "composed": {...}, "one_process": {...}, "ratios": {...}}`` for the first executor named (the
