@@ -5,9 +5,10 @@ serialized, handed to Fast DDS, picked up by its listener thread, queued as an e
 taken and deserialized. rclcpp skips that for composed nodes (``use_intra_process_comms``); rclpy
 has no such path. In a lockstep step every hop is such a round, and the step is their chain.
 What the rounds themselves cost, with no work behind them (``make bench-floor``, the graph's
-topics and messages): 0.24 ms a step on this bus, 1.0 ms composed (the policy in another
-process), 1.7 ms with one process per node (2026-12-22); the real graph's 2.6 / 7 / 5.3 ms
-steps are mostly the nodes' own Python work.
+topics and messages): 0.13-0.24 ms a step on this bus, 0.7-1.0 ms composed (the policy in
+another process), 1.2-1.7 ms with one process per node (2026-12-22); the real graph's 2.2 /
+2.7 / 3.3 ms steps (unprobed ``make bench-lockstep``, the same day) are mostly the nodes' own
+Python work.
 
 An ``IntraProcess`` bus, enabled on an rclpy context before its nodes are built (``enable``),
 hands a message from one of our nodes to another's callback directly:
