@@ -5,7 +5,10 @@ scripted grasp instead), checks it against the running graph (observation/action
 the configuration fingerprint every node publishes on ``/tog/graph_config``), then for each
 episode resets the sim (``/sim/reset``), answers every ``/joint_states`` + ``/objects`` pair of
 the episode with ``/arm/twist_cmd`` and ``/hand/synergy_cmd`` (or ``/hand/joint_targets`` in
-joint mode) stamped with the state's stamp.
+joint mode) stamped with the state's stamp. It acts on a step's state and objects as soon as
+both are in, without committing, and the step's ``/episode_status`` then commits the act and
+sends the commands (or drops it: the episode ended); the summary counts ``answers``
+(``computed``, ``acted_ahead``).
 
 Results stream as they come: each episode, as it ends, prints one JSON line on stdout (its
 result; a readable line goes to stderr), and ``--results FILE`` appends the same line to FILE
