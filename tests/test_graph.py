@@ -719,25 +719,39 @@ def _in_force(probe) -> list:
     return [m for m in probe.got("/intention") if m.header.frame_id == IN_FORCE_FRAME]
 
 
-def _publish_mid_episode(graph, intention: int, then) -> None:
-    """Pause the sim at step 10 of the run's first episode, publish ``intention`` latched on
-    /intention, wait for ``then()``, resume. The caller clears /episode_status before it starts
-    the run (episode ids start again at 0 after the sim restart test: no "id > before")."""
-    from std_srvs.srv import SetBool
+def _run_with_intent_mid_episode(graph, argv: list[str], intention: int, then) -> Process:
+    """Start the grasp run ``argv`` with the sim paused, step its first episode to step 10 with
+    /sim/step, publish ``intention`` latched on /intention, wait for ``then(run)``, resume; returns
+    the run (the caller's ``with`` stops it). The sim stays paused from before the run's reset to
+    the intent's arrival, so the intent lands mid-episode however fast the graph runs: with the sim
+    running, an episode (125 lockstep steps, ~0.4 s) could end between the probe seeing step 10
+    and the pause reaching the sim (CI of 97595ac). The caller clears /episode_status first."""
+    from std_srvs.srv import SetBool, Trigger
     from tog_msgs.msg import GraspIntention
 
     from tog_sim.nodes.common import LATCHED
 
     probe = graph["probe"]
-    wait_until(lambda: any(m.step >= 10 for m in probe.got("/episode_status")), 90.0, what="our episode under way")
     assert probe.call(SetBool, "/sim/pause", SetBool.Request(data=True)).success
     pub = probe.node.create_publisher(GraspIntention, "/intention", LATCHED)
+    run = None
     try:
+        run = Process(argv, env=graph["env"])
+        run.wait_until(lambda: any(m.step == 0 for m in probe.got("/episode_status")), 90.0,
+                       what="the run's first episode reset")
+        for _ in range(10):
+            assert probe.call(Trigger, "/sim/step", Trigger.Request()).success
+        assert max(m.step for m in probe.got("/episode_status")) <= 10
         pub.publish(GraspIntention(intention=intention, object_name=""))
-        wait_until(then, 30.0, what="the policy hearing the intent mid-episode")
+        run.wait_until(lambda: then(run), 30.0, what="the policy hearing the intent mid-episode")
+    except BaseException:
+        if run is not None:
+            run.stop()
+        raise
     finally:
         assert probe.call(SetBool, "/sim/pause", SetBool.Request(data=False)).success
         probe.node.destroy_publisher(pub)
+    return run
 
 
 def _episode_intentions(probe, episode_ids) -> dict[int, set]:
@@ -759,12 +773,11 @@ def test_an_intent_published_mid_episode_applies_from_the_next_episode(graph):
     probe = graph["probe"]
     probe.subscribe(GraspIntention, "/intention", LATCHED)
     probe.clear("/episode_status")
-    run = Process(["ros2", "run", "tog_policy", "grasp", "--intention", "use", "--object", "light_bulb",
-                   "--scripted", "--episodes", "2", "--seed", "60", "--intention-wait", "0", "--timeout", "120"],
-                  env=graph["env"])
+    run = _run_with_intent_mid_episode(
+        graph, ["ros2", "run", "tog_policy", "grasp", "--intention", "use", "--object", "light_bulb", "--scripted",
+                "--episodes", "2", "--seed", "60", "--intention-wait", "0", "--timeout", "120"],
+        GraspIntention.HANDOFF, lambda r: any("intent handoff applies from the next episode" in ln for ln in r.lines))
     with run:
-        _publish_mid_episode(graph, GraspIntention.HANDOFF,
-                             lambda: any("intent handoff applies from the next episode" in ln for ln in run.lines))
         wait_until(lambda: run.proc.poll() is not None, 150.0, what="the run to finish")
     results = last_json(run)["results"]
     assert [r["intent"] for r in results] == ["use", "handoff"], run.output
@@ -785,12 +798,11 @@ def test_allow_intent_switch_applies_a_mid_episode_intent_at_once(graph):
     probe.subscribe(GraspIntention, "/intention", LATCHED)
     probe.clear("/intention")
     probe.clear("/episode_status")
-    run = Process(["ros2", "run", "tog_policy", "grasp", "--intention", "use", "--object", "light_bulb",
-                   "--scripted", "--seed", "61", "--intention-wait", "0", "--allow-intent-switch",
-                   "--timeout", "120"], env=graph["env"])
+    run = _run_with_intent_mid_episode(
+        graph, ["ros2", "run", "tog_policy", "grasp", "--intention", "use", "--object", "light_bulb", "--scripted",
+                "--seed", "61", "--intention-wait", "0", "--allow-intent-switch", "--timeout", "120"],
+        GraspIntention.HANDOFF, lambda _r: any(m.intention == GraspIntention.HANDOFF for m in _in_force(probe)))
     with run:
-        _publish_mid_episode(graph, GraspIntention.HANDOFF,
-                             lambda: any(m.intention == GraspIntention.HANDOFF for m in _in_force(probe)))
         wait_until(lambda: run.proc.poll() is not None, 150.0, what="the run to finish")
     (result,) = last_json(run)["results"]
     assert result["intent"] == "handoff" and result["steps"] == EPISODE_STEPS, run.output
