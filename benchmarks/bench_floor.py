@@ -1,7 +1,7 @@
 """The message-passing floor of a lockstep step: the graph's topics and messages with no work behind them.
 
     python benchmarks/bench_floor.py [--steps 1500] [--modes processes,composed,one_process]
-                                     [--executor events] [--no-intra-process]
+                                     [--executor events] [--no-intra-process] [--period-ms 40]
 
 Four stand-in nodes exchange, per control step, exactly what the graph's nodes exchange in
 lockstep (same topics, message types, names, array sizes and QoS; ``use_sim_time`` nodes on the
@@ -9,7 +9,8 @@ sim's /clock), and compute nothing:
 
 - ``sim``: publishes /clock, /joint_states (23 joints), /objects (3 poses and twists) and
   /episode_status, then waits for /arm/effort_cmd and /hand/joint_targets of that stamp, then
-  publishes the next stamp's state;
+  publishes the next stamp's state (with ``--period-ms``, not before a period has passed since
+  the last one: the realtime graph's rhythm, every process idle between the steps);
 - ``policy``: on /joint_states, /objects and /episode_status of one stamp, publishes
   /arm/twist_cmd and /hand/synergy_cmd (latent of 2) with it;
 - ``osc``: on /joint_states and /arm/twist_cmd of one stamp, publishes /arm/effort_cmd (7 joints);
@@ -24,8 +25,11 @@ most control steps per second rclpy lets the graph's message pattern run at on t
 in that placement, whatever the physics and the policy cost: the lockstep benchmark's
 (``bench_lockstep.py``) ceiling. Prints a line per mode, then one JSON object as the last line:
 ``{"<mode>": {"control_steps_per_s", "real_time_factor", "step_ms_median", "step_ms_p99",
-"timed_steps", "republished", "cpu_ms_per_step_upper": {process: ms}}, ...}`` (the CPU figure counts
-the warm-up and part of the start-up too: an upper bound).
+"answer_ms_median", "answer_ms_p99", "timed_steps", "republished", "cpu_ms_per_step_upper": {process:
+ms}}, ...}``. ``answer_ms`` is the real sim's command latency (``/sim/stats``): from the end of a
+state's publishing to the receipt of both commands answering it; with ``--period-ms 40`` it is the
+floor under ``make bench-graph``'s latency. The CPU figure counts the warm-up and part of the
+start-up too: an upper bound.
 """
 
 from __future__ import annotations
@@ -55,7 +59,7 @@ CONTROL_HZ = 25.0
 WARMUP_STEPS = 100
 
 
-def _nodes(roles: list[str], steps: int, result_path: str):
+def _nodes(roles: list[str], steps: int, result_path: str, period_s: float = 0.0):
     """The stand-in nodes of ``roles`` (run in a role process, after rclpy.init)."""
     from geometry_msgs.msg import Pose, Twist, TwistStamped
     from rclpy.node import Node
@@ -106,7 +110,8 @@ def _nodes(roles: list[str], steps: int, result_path: str):
             self.join = Joiner((ARM_EFFORT_CMD, HAND_JOINT_TARGETS), self.on_commands)
             for topic in self.join.streams:
                 intra.subscribe(self, JointState, topic, lambda m, t=topic: self.join.put(t, m), RELIABLE)
-            self.stamp_ns, self.step, self.times = 0, 0, []
+            self.stamp_ns, self.step, self.times, self.answers = 0, 0, [], []
+            self.next_at = 0.0  # with a period: when the next state may go out (monotonic s)
             self.started, self.republished, self.published_at = False, 0, time.monotonic()
             self.create_timer(0.05, self.maybe_start)
 
@@ -130,6 +135,7 @@ def _nodes(roles: list[str], steps: int, result_path: str):
 
         def publish_state(self) -> None:
             self.stamp_ns += period_ns
+            self.next_at = time.monotonic() + period_s
             clock = Clock()
             ns_to_stamp(self.stamp_ns, clock.clock)
             self.counts.publish(self.pubs[CLOCK], clock)
@@ -162,10 +168,14 @@ def _nodes(roles: list[str], steps: int, result_path: str):
                 self.republished = 0  # those of the warm-up do not count
             if self.step > WARMUP_STEPS:
                 self.times.append(time.perf_counter())
+                self.answers.append(time.monotonic() - self.published_at)
             if self.step >= WARMUP_STEPS + steps + 1:
                 with open(result_path, "w") as f:
-                    json.dump({"times": self.times, "republished": self.republished}, f)
+                    json.dump({"times": self.times, "answers": self.answers, "republished": self.republished}, f)
                 return  # the chain ends here
+            wait = self.next_at - time.monotonic()
+            if wait > 0:  # a stand-in: nothing else of this process needs the thread meanwhile
+                time.sleep(wait)
             self.publish_state()
 
     class Policy(Node):
@@ -221,7 +231,8 @@ def _nodes(roles: list[str], steps: int, result_path: str):
     return [kinds[r]() for r in roles]
 
 
-def run_roles(roles: list[str], steps: int, result_path: str, executor_name: str, intra_process: bool) -> int:
+def run_roles(roles: list[str], steps: int, result_path: str, executor_name: str, intra_process: bool,
+              period_s: float = 0.0) -> int:
     """A role process: its stand-in nodes on one executor until SIGINT/SIGTERM."""
     import rclpy
 
@@ -230,7 +241,7 @@ def run_roles(roles: list[str], steps: int, result_path: str, executor_name: str
 
     rclpy.init()
     bus = intra.enable() if intra_process and len(roles) > 1 else None
-    nodes = _nodes(roles, steps, result_path)
+    nodes = _nodes(roles, steps, result_path, period_s)
     executor = make_executor(executor_name)
     for node in nodes:
         executor.add_node(node)
@@ -243,7 +254,8 @@ def run_roles(roles: list[str], steps: int, result_path: str, executor_name: str
     return 0
 
 
-def measure(mode: str, steps: int, executor: str, intra_process: bool, timeout_s: float, domain: int) -> dict:
+def measure(mode: str, steps: int, executor: str, intra_process: bool, timeout_s: float, domain: int,
+            period_ms: float = 0.0) -> dict:
     """One mode: start its processes on ``domain``, wait for the sim's timed steps."""
     domain = str(domain)
     env = dict(os.environ, ROS_DOMAIN_ID=domain, ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST", PYTHONUNBUFFERED="1")
@@ -253,7 +265,8 @@ def measure(mode: str, steps: int, executor: str, intra_process: bool, timeout_s
     try:
         for roles in MODES[mode]:
             argv = [sys.executable, __file__, "--role", ",".join(roles), "--steps", str(steps), "--result",
-                    str(result), "--executor", executor] + ([] if intra_process else ["--no-intra-process"])
+                    str(result), "--executor", executor, "--period-ms", str(period_ms)] + (
+                        [] if intra_process else ["--no-intra-process"])
             procs["+".join(roles)] = subprocess.Popen(argv, env=env, start_new_session=True)
         deadline = time.monotonic() + timeout_s
         cpu0 = None
@@ -279,12 +292,15 @@ def measure(mode: str, steps: int, executor: str, intra_process: bool, timeout_s
                 os.killpg(p.pid, signal.SIGKILL)
         result.unlink(missing_ok=True)
     gaps = sorted(b - a for a, b in zip(times, times[1:]))
+    answers = sorted(done["answers"])
     rate = (len(times) - 1) / (times[-1] - times[0])
     return {
         "control_steps_per_s": rate,
         "real_time_factor": rate / CONTROL_HZ,
         "step_ms_median": 1e3 * statistics.median(gaps),
         "step_ms_p99": 1e3 * gaps[int(0.99 * (len(gaps) - 1))],
+        "answer_ms_median": 1e3 * statistics.median(answers),
+        "answer_ms_p99": 1e3 * answers[int(0.99 * (len(answers) - 1))],
         "timed_steps": len(times) - 1,
         "republished": done["republished"],  # states nobody answered in 0.5 s, within the timed steps
         # whole-process CPU from the first poll to the result: start-up after the first poll and the
@@ -301,23 +317,30 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--no-intra-process", action="store_true", help="composed processes without the bus (DDS)")
     parser.add_argument("--timeout", type=float, default=300.0, help="seconds per mode")
     parser.add_argument("--domain-id", type=int, default=None, help="ROS_DOMAIN_ID (default: random in 100-200)")
+    parser.add_argument("--period-ms", type=float, default=0.0,
+                        help="a state at most every this many ms (the realtime rhythm, e.g. 40); 0: lockstep")
     parser.add_argument("--role", help=argparse.SUPPRESS)
     parser.add_argument("--result", help=argparse.SUPPRESS)
     args = parser.parse_args(argv)
     if args.role:
-        return run_roles(args.role.split(","), args.steps, args.result, args.executor, not args.no_intra_process)
+        return run_roles(args.role.split(","), args.steps, args.result, args.executor, not args.no_intra_process,
+                         args.period_ms * 1e-3)
     modes = [m.strip() for m in args.modes.split(",") if m.strip()]
     unknown = [m for m in modes if m not in MODES]
     if unknown or not modes:
         parser.error(f"unknown mode(s) {', '.join(unknown) or '(none)'}; valid: {', '.join(MODES)}")
     if args.steps < 10:
         parser.error("--steps must be at least 10")
+    if not 0.0 <= args.period_ms <= 1000.0:
+        parser.error("--period-ms must be in [0, 1000]")
     out = {}
     for mode in modes:
         domain = args.domain_id if args.domain_id is not None else random.randint(100, 200)
-        r = out[mode] = measure(mode, args.steps, args.executor, not args.no_intra_process, args.timeout, domain)
+        r = out[mode] = measure(mode, args.steps, args.executor, not args.no_intra_process, args.timeout, domain,
+                                args.period_ms)
         print(f"{mode:12s} {r['control_steps_per_s']:7.1f} steps/s ({r['real_time_factor']:.1f}x real time), "
-              f"step median {r['step_ms_median']:.2f} ms, p99 {r['step_ms_p99']:.2f} ms", flush=True)
+              f"step median {r['step_ms_median']:.2f} ms, p99 {r['step_ms_p99']:.2f} ms; answer median "
+              f"{r['answer_ms_median']:.2f} ms, p99 {r['answer_ms_p99']:.2f} ms", flush=True)
     print(json.dumps(out))
     return 0
 

@@ -61,7 +61,8 @@ def test_bench_lockstep_prints_every_mode_with_positive_figures():
 
 def test_bench_floor_runs_the_graphs_message_pattern_in_every_placement():
     """A short bench-floor: every mode's timed steps all ran, figures finite and > 0, one CPU
-    figure per process of the placement; a bad mode is refused naming the valid ones."""
+    figure per process of the placement; with --period-ms the steps keep that period; a bad mode
+    is refused naming the valid ones."""
     import math
 
     from rosutil import fresh_domain_id
@@ -77,10 +78,19 @@ def test_bench_floor_runs_the_graphs_message_pattern_in_every_placement():
     assert set(out) == set(processes), out
     for mode, r in out.items():
         assert r["timed_steps"] == 40, (mode, r)
-        for key in ("control_steps_per_s", "real_time_factor", "step_ms_median", "step_ms_p99"):
+        for key in ("control_steps_per_s", "real_time_factor", "step_ms_median", "step_ms_p99", "answer_ms_median"):
             assert math.isfinite(r[key]) and r[key] > 0, (mode, key, r[key])
-        assert r["step_ms_p99"] >= r["step_ms_median"]
+        assert r["step_ms_p99"] >= r["step_ms_median"] and r["answer_ms_p99"] >= r["answer_ms_median"]
+        assert r["answer_ms_median"] < r["step_ms_median"]  # the answer is part of the step
         assert set(r["cpu_ms_per_step_upper"]) == processes[mode], r
+    # the realtime rhythm: a state every 20 ms at most, so the steps come at that period
+    paced = subprocess.run([sys.executable, script, "--steps", "20", "--modes", "processes", "--period-ms", "20",
+                            "--timeout", "120", "--domain-id", str(fresh_domain_id())], capture_output=True,
+                           text=True, timeout=300, env=ros_env(0))
+    assert paced.returncode == 0, paced.stdout + paced.stderr
+    r = json.loads(paced.stdout.strip().splitlines()[-1])["processes"]
+    assert r["timed_steps"] == 20 and 19.0 <= r["step_ms_median"] < 30.0, r
+    assert 0 < r["answer_ms_median"] < 20.0, r
     bad = subprocess.run([sys.executable, script, "--modes", "processes,warp"], capture_output=True, text=True,
                          timeout=60, env=ros_env(0))
     assert bad.returncode == 2 and "warp" in bad.stderr and "one_process" in bad.stderr, bad.stderr
