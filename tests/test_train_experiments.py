@@ -193,15 +193,20 @@ def test_a_staged_arm_reports_its_shipped_policy_until_its_one_run_config_is_eva
     assert json.loads((docs / "results" / "arms" / "ppo_vae_d2.json").read_text())["success_rate"] == 0.5
 
 
-def test_the_committed_staged_arm_is_the_shipped_policy():
+def test_the_committed_vae_arm_report_is_its_one_run_and_the_staged_runs_are_whole():
+    """The arm's one run (trained 2026-12-22, saved in training/runs_saved/ppo_vae_d2_one_run) has
+    taken the staged arm's place in docs/results: the committed report is of its best/ weights;
+    the shipped policy's four stage runs still chain without a gap (their curves, its evaluation)."""
+    from tog_synergy.models import file_sha256
+
     staged = experiments.STAGED_ARMS["ppo_vae_d2"]
     shipped = json.loads((staged.policy / "evaluation" / "evaluation.json").read_text())
     committed = json.loads((experiments.DOCS_DIR / "results" / "arms" / "ppo_vae_d2.json").read_text())
-    assert committed["success_rate"] == shipped["success_rate"] and committed["trials"] == 6000
-    assert committed["training"]["iteration"] == shipped["training"]["iteration"]
+    one_run = experiments.RUNS_SAVED / "ppo_vae_d2_one_run" / "best"
+    assert "trained_as" not in committed and committed["trials"] == 6000  # its own report, not the staged one
+    assert committed["weights_sha256"] == file_sha256(one_run / "model.safetensors")
+    assert committed["training"]["iteration"] == json.loads((one_run / "meta.json").read_text())["training"]["iteration"]
+    assert committed["weights_sha256"] != file_sha256(staged.policy / "model.safetensors")
     rows = staged.metrics_rows()
     assert int(rows[-1]["iteration"]) >= shipped["training"]["iteration"]
     assert [int(r["iteration"]) for r in rows] == list(range(1, len(rows) + 1))  # no gap, no overlap
-    from tog_synergy.models import file_sha256
-
-    assert committed["weights_sha256"] == file_sha256(staged.policy / "model.safetensors")

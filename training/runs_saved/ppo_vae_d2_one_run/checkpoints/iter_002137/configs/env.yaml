@@ -35,7 +35,7 @@ reward:
   height_requires_touch: true
   height_requires_grasp: true
   height_requires_clearance: true
-  lift_requires_intent: false
+  lift_requires_intent: true
   grasp: 2.0
 hand_action_mode: vae
 stand_in_latent_dim: 2
@@ -75,12 +75,15 @@ randomization:
   action_noise_std: 0.05
 start_curriculum:
   pregrasp_fraction: 0.6
-  anneal_env_steps: 10000000
-  anneal_start_env_steps: 0
-  object_scale: {}
+  anneal_env_steps: 3000000
+  anneal_start_env_steps: 12083200
+  object_scale:
+    hammer: 0.3
+    flashlight: 1.5
+    light_bulb: 1.0
   cell_scale: {}
   height_range_m:
-  - 0.04
-  - 0.1
+  - 0.005
+  - 0.05
   position_noise_m: 0.01
   yaw_noise_rad: 0.15
