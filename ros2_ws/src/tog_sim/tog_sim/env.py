@@ -33,6 +33,7 @@ exactly like a single env reset with the same seed.
 from __future__ import annotations
 
 import copy
+import dataclasses
 import math
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, field, fields
@@ -52,7 +53,9 @@ from .objects import OBJECT_NAMES, get_object
 from .observation import observation_layout, quat_to_matrix_batch, target_world
 from .osc import OperationalSpaceController, OSCBuffers, OSCConfig
 from .randomization import (
+    PERCEPTION,
     ModelRandomizer,
+    PerceptionModel,
     RandomizationConfig,
     draw_physics,
     footprint_radius_m,
@@ -115,6 +118,12 @@ class EnvConfig:
     """Std of the Gaussian noise added to the target object's spawn x and y (m)."""
     object_yaw_noise_rad: float = 0.3
     """Std of the Gaussian noise added to the target object's spawn yaw (rad)."""
+    observation: Literal["point", "paper"] = "point"
+    """Observation profile. ``paper``: the paper's observation (robot state, palm pose, object pose,
+    the object in the palm frame, category and intent one-hots) without the grasp point, so only the
+    intent tells the policy where to grasp; sets ``observe_intent_target`` False (the critic still
+    reads the point through ``privileged_observation``). ``point``: the grasp point observed too
+    (the retired point-observing policy's layout), or whatever ``observe_intent_target`` says."""
     observe_object_category: bool = True
     """Include the object one-hot in the observation (the paper's ablation removes it)."""
     observe_intent_target: bool = True
@@ -152,6 +161,10 @@ class EnvConfig:
     ``stages``): every other field shapes the model, the spaces or the checkpoint's fingerprint."""
 
     def __post_init__(self) -> None:
+        if self.observation not in ("point", "paper"):
+            raise ValueError(f"unknown observation profile {self.observation!r}; valid: point, paper")
+        if self.observation == "paper":
+            object.__setattr__(self, "observe_intent_target", False)
         if not 0.0 < self.control_hz <= 60.0:
             raise ValueError(f"control_hz must be in (0, 60], got {self.control_hz}")
         ratio = 1.0 / (self.control_hz * self.physics.timestep_s)
@@ -215,6 +228,10 @@ class BatchedGraspEnv:
     the lift height (m), the grasp fingertips' and the palm site's distances to the intent's target
     (m), and the episode's drawn physics factors (``randomization.PhysicsDraw``; 1 = nominal)."""
     privileged_dim: int = 23
+    privileged_target_layout: list[tuple[str, slice]] = [("target_pos", slice(23, 26)),
+                                                         ("target_rel_palm", slice(26, 29))]
+    """Appended to the privileged state when the actor does not observe the grasp point (the
+    ``paper`` observation): the critic, a training-only network, still reads it (privileged_dim 29)."""
 
     def __init__(self, config: EnvConfig, num_envs: int, decoder=None, num_threads: int = 2,
                  auto_reset: bool = True, own_osc: bool = True):
@@ -240,7 +257,7 @@ class BatchedGraspEnv:
             self.models = [m] * n
         """Env i's model: its own copy when physics is randomized (per-env masses, frictions, gains)."""
         self.datas = [mujoco.MjData(m) for _ in range(n)]
-        self.indices = RobotIndices.from_model(m)
+        self.indices = RobotIndices.from_model(m, config.physics.objects_at_rest)
         self.targets = load_targets(config.targets_path)
         """Grasp targets (objects, intents, 3) in object frames (m)."""
         if config.hand_action_mode != "joint" and decoder is None:
@@ -252,10 +269,17 @@ class BatchedGraspEnv:
         self.observation_layout = observation_layout(**observation_switches(config))
         self.obs_dim = self.observation_layout[-1][1].stop
         self.task = GraspTask(config)
+        if not config.observe_intent_target:
+            self.privileged_layout = BatchedGraspEnv.privileged_layout + BatchedGraspEnv.privileged_target_layout
+            self.privileged_dim = self.privileged_layout[-1][1].stop
+        self._perception = PerceptionModel(config.randomization, n, config.episode_steps) if config.randomization.perception_enabled else None
+        """The camera-grade object pose estimate the observation reads (None: the true pose)."""
         self._spawn_limits = np.array([
             spawn_offset_limit_m(o, OBJECT_SLOTS_XY_M[0], TABLE_CENTER_XY_M, TABLE_HALF_SIZE_M) for o in OBJECT_NAMES])
         """(objects, 2): largest x/y offsets from the centre slot that keep each object on the table (m)."""
         self._footprint_m = np.array([footprint_radius_m(o) for o in OBJECT_NAMES])
+        self._objects_tilted = bool((self.indices.rest_quat[:, 1:] != 0.0).any())
+        """Some object spawns tilted (``PhysicsConfig.objects_at_rest``): its yaw composes with the tilt."""
 
         self._osc = OperationalSpaceController(m, config.osc)
         self._osc_buf = OSCBuffers(n)
@@ -481,8 +505,11 @@ class BatchedGraspEnv:
         contacts = self._hand_contacts[rows, :, self.object_index]
         tips = np.linalg.norm(meas.grasp_tips - meas.target[:, None, :], axis=-1)
         palm = np.linalg.norm(meas.palm_pos - meas.target, axis=-1)
-        out = np.concatenate([twist, contacts, self._grasping()[:, None], meas.lift_height_m[:, None], tips,
-                              palm[:, None], self.physics_factors], axis=1)
+        parts = [twist, contacts, self._grasping()[:, None], meas.lift_height_m[:, None], tips, palm[:, None],
+                 self.physics_factors]
+        if self.privileged_dim > BatchedGraspEnv.privileged_dim:
+            parts += [meas.target, meas.target - meas.palm_pos]
+        out = np.concatenate(parts, axis=1)
         return nan_to_num(out, nan=0.0, posinf=0.0, neginf=0.0).astype(np.float32)
 
     def final_observation(self) -> np.ndarray:
@@ -570,7 +597,11 @@ class BatchedGraspEnv:
         for key, default in self._HASH_OMITTED_AT_DEFAULT.items():  # fields added after runs were saved
             if curriculum.get(key) == default:
                 del curriculum[key]
-        text = json.dumps([to_dict(self.config.randomization), curriculum], sort_keys=True)
+        randomization = to_dict(self.config.randomization)
+        for key in PERCEPTION:  # added after runs were saved: omitted at nominal, like the curriculum's
+            if not getattr(self.config.randomization, key):
+                del randomization[key]
+        text = json.dumps([randomization, curriculum], sort_keys=True)
         return np.frombuffer(hashlib.sha256(text.encode()).digest(), dtype=np.uint8).copy()
 
     def state_dict(self) -> dict[str, np.ndarray]:
@@ -594,6 +625,8 @@ class BatchedGraspEnv:
             "env.resume_config_sha256": self._resume_config_sha256(),
         })
         state.update({f"mj.{k}": np.stack([getattr(d, k).copy() for d in self.datas]) for k in self._SLEEP_ARRAYS})
+        if self._perception is not None:
+            state.update({f"perception.{k}": v for k, v in self._perception.state_dict().items()})
         return state
 
     def load_state_dict(self, state: dict[str, np.ndarray]) -> None:
@@ -617,6 +650,9 @@ class BatchedGraspEnv:
         self._fixed_object = [None if k < 0 else int(k) for k in state["env.fixed_object"]]
         self._fixed_intent = [None if k < 0 else int(k) for k in state["env.fixed_intent"]]
         self._training_env_steps = int(state["env.training_env_steps"][0])
+        if self._perception is not None:
+            self._perception.load_state_dict({k.split(".", 1)[1]: v for k, v in state.items()
+                                              if k.startswith("perception.")})
         for i, d in enumerate(self.datas):
             mi = self.models[i]
             if self._randomizer is not None:
@@ -709,6 +745,8 @@ class BatchedGraspEnv:
             spawn = rand_rng.uniform(-1.0, 1.0, 3) * [rand.spawn_xy_range_m, rand.spawn_xy_range_m,
                                                        rand.spawn_yaw_range_rad]
         self._place_objects(d, obj, rng, spawn, rand.spawn_xy_range_m > 0 or rand.spawn_yaw_range_rad > 0)
+        if self._perception is not None:  # its own stream of the episode seed
+            self._perception.reset_env(i, np.random.default_rng([int(self._episode_seed[i]), 3]))
         self.pregrasp_start[i] = False
         fraction = self.config.start_curriculum.fraction_at(self._training_env_steps, OBJECT_NAMES[obj],
                                                                C.INTENTS[intent])
@@ -754,7 +792,11 @@ class BatchedGraspEnv:
                 y = float(np.sign(y) * max(abs(y), min(abs(y) + abs(shift_y), y_max)))
             a = ix.object_q[k]
             d.qpos[a : a + 3] = (x, y, ix.rest_z[k] + 0.001)
-            d.qpos[a + 3 : a + 7] = (math.cos(yaw / 2), 0.0, 0.0, math.sin(yaw / 2))
+            if self._objects_tilted:
+                mujoco.mju_mulQuat(d.qpos[a + 3 : a + 7], np.array([math.cos(yaw / 2), 0.0, 0.0, math.sin(yaw / 2)]),
+                                   ix.rest_quat[k])
+            else:
+                d.qpos[a + 3 : a + 7] = (math.cos(yaw / 2), 0.0, 0.0, math.sin(yaw / 2))
 
     def _place_at_pregrasp(self, i: int, obj: int, intent: int, rng: np.random.Generator) -> bool:
         """Put env i's arm at a pre-grasp pose above the intent's target by IK (objects placed,
@@ -789,8 +831,15 @@ class BatchedGraspEnv:
         return self._observation(self._last_measurements)
 
     def _observation(self, meas: Measurements) -> np.ndarray:
-        """The observation of measurements ``meas`` of the current state, with the training noise."""
+        """The observation of measurements ``meas`` of the current state, with the training noise and,
+        where the randomization has a perception model, the object pose as a camera would estimate it
+        (every object-derived field from the estimate; the reward, the verdicts and the privileged
+        state keep the true pose)."""
         cfg = self.config
+        if self._perception is not None:
+            pos, quat = self._perception.observe(meas.object_pos, meas.object_quat)
+            meas = dataclasses.replace(meas, object_pos=pos, object_quat=quat,
+                                       lift_height_m=meas.lift_height_m + (pos[:, 2] - meas.object_pos[:, 2]))
         obs = observation_from_measurements(meas, self.object_index, self.intent_index, **observation_switches(cfg))
         std = cfg.randomization.observation_noise_std
         if std > 0:  # training-only observation noise (the graph's observer never adds it)

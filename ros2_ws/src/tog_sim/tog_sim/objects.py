@@ -15,6 +15,7 @@ Primitive sizes follow MuJoCo's convention: sphere (radius,), capsule and cylind
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -67,12 +68,30 @@ class ObjectModel:
 
     @property
     def rest_height_m(self) -> float:
-        """Height of the object-frame origin above the table when resting in spawn orientation.
-
-        The lowest point of any primitive touches the table; objects whose parts differ in
-        radius tilt a little after spawn and settle under gravity.
-        """
+        """Height of the object-frame origin above the table lying in the object frame's orientation
+        (+z up), the lowest point of any primitive on the table. Objects whose parts differ in radius
+        are not at rest there: they tip onto the narrower part (``rest_pose``)."""
         return float(max(-_lowest_z(p) for p in self.primitives))
+
+    @property
+    def center_of_mass(self) -> np.ndarray:
+        """(3,) centre of mass in the object frame (m): the primitives' centroids weighted by mass."""
+        masses = np.array([p.mass_kg for p in self.primitives])
+        return masses @ np.array([p.pos for p in self.primitives]) / masses.sum()
+
+    def resting_height_at_tilt(self, tilt_rad: float) -> float:
+        """Height (m) of the object-frame origin above the table with the object turned by
+        ``tilt_rad`` about its x axis (across the long axis) and lowered onto the table."""
+        rot = _x_rotation(tilt_rad)
+        return float(max(-_lowest_z(p, rot) for p in self.primitives))
+
+    @property
+    def rest_pose(self) -> RestPose:
+        """The pose the object settles in on the table (before the spawn yaw): the tilt about its x
+        axis that puts its centre of mass lowest with its lowest points on the table, found by a
+        grid then golden-section search over +-45 deg (the objects lie along +y, so they tip end
+        over end, never about the long axis: a body of revolution rolls neutrally about it)."""
+        return _rest_pose(self)
 
     def surface_distance(self, points: np.ndarray) -> np.ndarray:
         """Signed distance (m) from object-frame points (..., 3) to the surface; < 0 inside."""
@@ -95,9 +114,64 @@ def quat_to_matrix(quat) -> np.ndarray:
     )
 
 
-def _lowest_z(p: Primitive) -> float:
-    """Lowest z (object frame) reached by a primitive."""
+@dataclass(frozen=True)
+class RestPose:
+    """An object's settled pose on the table, before the spawn yaw."""
+
+    tilt_rad: float
+    """Rotation about the object's x axis (rad)."""
+    height_m: float
+    """Height of the object-frame origin above the table top (m)."""
+
+    @property
+    def quat(self) -> tuple[float, float, float, float]:
+        """The tilt as a quaternion (w, x, y, z)."""
+        return (math.cos(self.tilt_rad / 2), math.sin(self.tilt_rad / 2), 0.0, 0.0)
+
+
+def _x_rotation(angle_rad: float) -> np.ndarray:
+    c, s = math.cos(angle_rad), math.sin(angle_rad)
+    return np.array([[1.0, 0.0, 0.0], [0.0, c, -s], [0.0, s, c]])
+
+
+_REST_CACHE: dict[str, RestPose] = {}
+
+
+def _rest_pose(obj: ObjectModel) -> RestPose:
+    if obj.name in _REST_CACHE:
+        return _REST_CACHE[obj.name]
+    com = obj.center_of_mass
+
+    def com_height(tilt: float) -> float:
+        return obj.resting_height_at_tilt(tilt) + float((_x_rotation(tilt) @ com)[2])
+
+    grid = np.radians(np.linspace(-45.0, 45.0, 181))
+    k = int(np.argmin([com_height(t) for t in grid]))
+    lo, hi = grid[max(k - 1, 0)], grid[min(k + 1, len(grid) - 1)]
+    ratio = (math.sqrt(5.0) - 1.0) / 2.0
+    for _ in range(60):  # golden section: the bracket shrinks to ~1e-14 rad
+        a, b = hi - ratio * (hi - lo), lo + ratio * (hi - lo)
+        if com_height(a) < com_height(b):
+            hi = b
+        else:
+            lo = a
+    tilt = 0.5 * (lo + hi)
+    # A body lying flat on a line or face is at rest untilted: keep 0 where it is as low.
+    if com_height(0.0) <= com_height(tilt) + 1e-9:
+        tilt = 0.0
+    pose = RestPose(tilt_rad=float(tilt), height_m=obj.resting_height_at_tilt(tilt))
+    _REST_CACHE[obj.name] = pose
+    return pose
+
+
+def _lowest_z(p: Primitive, frame_rot: np.ndarray | None = None) -> float:
+    """Lowest z reached by a primitive, in the object frame or (``frame_rot``) after turning the
+    object by that rotation about its origin."""
     rot = quat_to_matrix(p.quat)
+    pos = np.asarray(p.pos, dtype=float)
+    if frame_rot is not None:
+        rot = frame_rot @ rot
+        pos = frame_rot @ pos
     axis_z = abs(rot[2, 2])  # z-component of the primitive's local z axis
     if p.kind == "sphere":
         extent = p.size[0]
@@ -110,7 +184,7 @@ def _lowest_z(p: Primitive) -> float:
         extent = float(np.abs(rot[2, :]) @ np.asarray(p.size))
     else:
         raise ValueError(f"unknown primitive kind {p.kind!r}")
-    return p.pos[2] - extent
+    return float(pos[2] - extent)
 
 
 def primitive_sdf(p: Primitive, points: np.ndarray) -> np.ndarray:

@@ -16,6 +16,17 @@ randomization runs in the nominal graph. What it changes, per env and per episod
 | arm_start_noise_rad | each arm joint's start angle + U(0, noise) (the authors' +0.05 U(0, 1)) | 0 |
 | observation_noise_std | Gaussian noise on every observation entry, every step | 0 |
 | action_noise_std | Gaussian noise on the clipped actions, every step | 0 |
+| perception_* | the object pose the policy observes, as a camera's pose estimator gives it (below) | exact |
+
+The perception fields model a camera-based pose estimator (``PerceptionModel``): a per-episode
+bias (position std ``perception_position_bias_m`` per axis, rotation std
+``perception_rotation_bias_rad`` per axis), per-step noise (``perception_position_noise_m``,
+``perception_rotation_noise_rad``), a per-episode latency of 0..``perception_max_latency_steps``
+control steps (uniform), and dropouts: each step starts, with probability
+``perception_dropout_rate``, a hold of the last estimate for 1..``perception_dropout_max_steps``
+steps. Only the actor's observation sees the estimate; every object-derived field of it (the pose,
+the pose in the palm frame) is computed from it. ``PERCEPTION`` holds camera-grade values (5 mm /
+2 deg bias, 5 mm / 3 deg noise, 0-160 ms at 25 Hz, 2% dropouts of 1-5 steps).
 
 Scale factors are drawn log-uniformly in [low, high] (so x0.5..x2 is symmetric around 1).
 Spawn offsets add to the env's Gaussian spawn noise (``object_position_noise_m``); side
@@ -75,6 +86,18 @@ PROFILES: dict[str, dict[str, object]] = {
         "action_noise_std": 0.05,
     },
 }
+PERCEPTION: dict[str, object] = {
+    "perception_position_bias_m": 0.005,
+    "perception_rotation_bias_rad": math.radians(2.0),
+    "perception_position_noise_m": 0.005,
+    "perception_rotation_noise_rad": math.radians(3.0),
+    "perception_max_latency_steps": 4,
+    "perception_dropout_rate": 0.02,
+    "perception_dropout_max_steps": 5,
+}
+"""A camera-grade pose estimate (the ``perception`` robustness condition and the
+``robust_perception`` profile)."""
+PROFILES["robust_perception"] = {**PROFILES["robust"], **PERCEPTION}
 """Named ranges. ``robust`` is wider than every ``make eval-robust`` condition (mass x0.7-x1.5,
 friction x0.6-x1.4, spawn +-12.5 cm / +-0.2 rad, the authors' noise); ``paper``'s friction
 range (x0.2-x1.2) does not reach x1.4."""
@@ -84,7 +107,7 @@ range (x0.2-x1.2) does not reach x1.4."""
 class RandomizationConfig:
     """Per-env domain randomization ranges (see the module docstring); defaults = nominal."""
 
-    profile: Literal["off", "paper", "robust", "custom"] = "off"
+    profile: Literal["off", "paper", "robust", "robust_perception", "custom"] = "off"
     """Named ranges filling every field left nominal: off, paper (the authors'), robust (covers
     make eval-robust), custom (only the fields given)."""
     object_mass_scale: ScaleRange = (1.0, 1.0)
@@ -107,6 +130,20 @@ class RandomizationConfig:
     """Std of Gaussian noise on every observation entry (training observation only)."""
     action_noise_std: float = 0.0
     """Std of Gaussian noise on the clipped actions, before they are applied."""
+    perception_position_bias_m: float = 0.0
+    """Std (m, per axis) of the observed object position's per-episode bias."""
+    perception_rotation_bias_rad: float = 0.0
+    """Std (rad, per axis of a rotation vector) of the observed object orientation's per-episode bias."""
+    perception_position_noise_m: float = 0.0
+    """Std (m, per axis) of the observed object position's per-step noise."""
+    perception_rotation_noise_rad: float = 0.0
+    """Std (rad, per axis of a rotation vector) of the observed object orientation's per-step noise."""
+    perception_max_latency_steps: int = 0
+    """The observed object pose is 0..this many control steps old, drawn once per episode."""
+    perception_dropout_rate: float = 0.0
+    """Probability that a step starts a dropout (the last estimate held)."""
+    perception_dropout_max_steps: int = 0
+    """A dropout holds the last estimate for 1..this many steps."""
 
     def __post_init__(self) -> None:
         if self.profile not in PROFILES and self.profile != "custom":
@@ -120,9 +157,18 @@ class RandomizationConfig:
             if not 0.0 < low <= high:
                 raise ValueError(f"{name} must satisfy 0 < low <= high, got {(low, high)}")
         for name in ("spawn_xy_range_m", "spawn_yaw_range_rad", "arm_start_noise_rad", "observation_noise_std",
-                     "action_noise_std"):
+                     "action_noise_std", "perception_position_bias_m", "perception_rotation_bias_rad",
+                     "perception_position_noise_m", "perception_rotation_noise_rad"):
             if not getattr(self, name) >= 0.0:
                 raise ValueError(f"{name} must be >= 0, got {getattr(self, name)}")
+        for name in ("perception_max_latency_steps", "perception_dropout_max_steps"):
+            value = getattr(self, name)
+            if isinstance(value, bool) or not isinstance(value, int) or value < 0:
+                raise ValueError(f"{name} must be a whole number >= 0, got {value!r}")
+        if not 0.0 <= self.perception_dropout_rate <= 1.0:
+            raise ValueError(f"perception_dropout_rate must be in [0, 1], got {self.perception_dropout_rate}")
+        if self.perception_dropout_rate > 0 and self.perception_dropout_max_steps < 1:
+            raise ValueError("perception_dropout_rate > 0 needs perception_dropout_max_steps >= 1")
 
     @property
     def physics_randomized(self) -> bool:
@@ -130,6 +176,11 @@ class RandomizationConfig:
         return any(getattr(self, n) != (1.0, 1.0) for n in
                    ("object_mass_scale", "friction_scale", "finger_kp_scale", "finger_damping_scale",
                     "arm_damping_scale"))
+
+    @property
+    def perception_enabled(self) -> bool:
+        """The observed object pose differs from the true one (``PerceptionModel``)."""
+        return any(getattr(self, n) != _NOMINAL[n] for n in PERCEPTION)
 
     @property
     def enabled(self) -> bool:
@@ -230,3 +281,105 @@ def spawn_offset_limit_m(object_name: str, slot_xy: tuple[float, float], table_c
         hi = table_center_xy[k] + table_half_size[k] - r
         out.append(max(0.0, min(slot_xy[k] - lo, hi - slot_xy[k])))
     return np.array(out)
+
+
+def _rotvec_quat(rotvec: np.ndarray) -> np.ndarray:
+    """Unit quaternions (N, 4) w-first of rotation vectors (N, 3) (rad)."""
+    angle = np.linalg.norm(rotvec, axis=-1, keepdims=True)
+    half = 0.5 * angle
+    scale = np.where(angle > 1e-12, np.sin(half) / np.maximum(angle, 1e-12), 0.5)
+    return np.concatenate([np.cos(half), rotvec * scale], axis=-1)
+
+
+def _quat_mul(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Hamilton products a * b of quaternion rows (N, 4), w-first."""
+    aw, ax, ay, az = np.moveaxis(a, -1, 0)
+    bw, bx, by, bz = np.moveaxis(b, -1, 0)
+    return np.stack([aw * bw - ax * bx - ay * by - az * bz,
+                     aw * bx + ax * bw + ay * bz - az * by,
+                     aw * by - ax * bz + ay * bw + az * bx,
+                     aw * bz + ax * by - ay * bx + az * bw], axis=-1)
+
+
+class PerceptionModel:
+    """The object pose a camera-based estimator reports, for N envs (the ``perception_*`` fields).
+
+    Each episode's draws (bias, latency, per-step noise, dropout holds) are made at its reset from
+    the generator it is given, ``episode_steps + 1`` steps ahead, so a step costs array indexing only.
+    ``observe`` is called once per control step with the true poses and returns the estimates.
+    """
+
+    def __init__(self, config: RandomizationConfig, num_envs: int, episode_steps: int):
+        self.config = c = config
+        n, self._steps = num_envs, episode_steps + 1
+        self._depth = c.perception_max_latency_steps + 1
+        self._history = np.zeros((n, self._depth, 7))  # true poses of the last steps (ring)
+        self._t = np.zeros(n, dtype=int)  # observations made this episode
+        self._fresh = np.ones(n, dtype=bool)  # reset since the last observation: fill the history
+        self._latency = np.zeros(n, dtype=int)
+        self._bias_pos = np.zeros((n, 3))
+        self._bias_quat = np.tile([1.0, 0.0, 0.0, 0.0], (n, 1))
+        self._noise_pos = np.zeros((n, self._steps, 3))
+        self._noise_quat = np.tile([1.0, 0.0, 0.0, 0.0], (n, self._steps, 1))
+        self._held = np.zeros((n, self._steps), dtype=bool)
+        self._estimate = np.zeros((n, 7))
+
+    def reset_env(self, i: int, rng: np.random.Generator) -> None:
+        """Draw env i's episode (a fixed number of draws in a fixed order)."""
+        c, steps = self.config, self._steps
+        self._latency[i] = rng.integers(0, c.perception_max_latency_steps + 1)
+        self._bias_pos[i] = rng.normal(0.0, 1.0, 3) * c.perception_position_bias_m
+        self._bias_quat[i] = _rotvec_quat(rng.normal(0.0, 1.0, (1, 3)) * c.perception_rotation_bias_rad)[0]
+        self._noise_pos[i] = rng.normal(0.0, 1.0, (steps, 3)) * c.perception_position_noise_m
+        self._noise_quat[i] = _rotvec_quat(rng.normal(0.0, 1.0, (steps, 3)) * c.perception_rotation_noise_rad)
+        starts = rng.random(steps) < c.perception_dropout_rate
+        lengths = rng.integers(1, max(c.perception_dropout_max_steps, 1) + 1, steps)
+        held = np.zeros(steps, dtype=bool)
+        t = 1  # the episode's first observation has no estimate to hold
+        while t < steps:
+            if starts[t]:
+                held[t:t + lengths[t]] = True
+                t += int(lengths[t])
+            else:
+                t += 1
+        self._held[i] = held
+        self._t[i] = 0
+        self._fresh[i] = True
+
+    _STATE = ("_history", "_t", "_fresh", "_latency", "_bias_pos", "_bias_quat", "_noise_pos", "_noise_quat",
+              "_held", "_estimate")
+
+    def state_dict(self) -> dict[str, np.ndarray]:
+        """Every array of the model's state (exact resume)."""
+        return {k.lstrip("_"): getattr(self, k).copy() for k in self._STATE}
+
+    def load_state_dict(self, state: dict[str, np.ndarray]) -> None:
+        """Restore :meth:`state_dict` (same envs, episode length and config); ValueError if it does not fit."""
+        for k in self._STATE:
+            key = k.lstrip("_")
+            if key not in state or np.shape(state[key]) != getattr(self, k).shape:
+                raise ValueError(f"perception state lacks {key!r} or has another shape: resume with the run's config")
+            getattr(self, k)[...] = state[key]
+
+    def observe(self, object_pos: np.ndarray, object_quat: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Estimates (N, 3) positions and (N, 4) unit quaternions (w >= 0) of the true poses now."""
+        n = object_pos.shape[0]
+        rows = np.arange(n)
+        pose = np.concatenate([object_pos, object_quat], axis=1)
+        fresh = self._fresh
+        if fresh.any():
+            self._history[fresh] = pose[fresh, None, :]
+            self._fresh[:] = False
+        t = np.minimum(self._t, self._steps - 1)
+        self._history[rows, self._t % self._depth] = pose
+        seen = self._history[rows, (self._t - np.minimum(self._latency, self._t)) % self._depth]
+        pos = seen[:, :3] + self._bias_pos + self._noise_pos[rows, t]
+        quat = _quat_mul(self._noise_quat[rows, t], _quat_mul(self._bias_quat, seen[:, 3:]))
+        quat /= np.linalg.norm(quat, axis=1, keepdims=True)
+        quat = np.where(quat[:, :1] < 0, -quat, quat)
+        estimate = np.concatenate([pos, quat], axis=1)
+        held = self._held[rows, t]
+        estimate[held] = self._estimate[held]
+        self._estimate = estimate
+        self._t += 1
+        return estimate[:, :3].copy(), estimate[:, 3:].copy()

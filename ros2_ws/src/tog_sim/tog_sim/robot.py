@@ -30,7 +30,7 @@ from .arrays import nan_to_num
 from .config import resolve_resource
 from .objects import OBJECT_NAMES, OBJECTS, get_object
 from .observation import build_observation, observation_layout, quat_to_matrix_batch, target_world
-from .scene import build_model, object_spawn_height_m
+from .scene import build_model, object_spawn_height_m, object_spawn_tilt_quat
 
 HAND_PARTS: tuple[str, ...] = C.FINGERS + ("palm",)
 """Hand parts whose contacts with the objects are tracked, in this order (fingers, then the palm)."""
@@ -88,12 +88,15 @@ class RobotIndices:
     """(ngeom,) object index, -1 for geoms not on an object."""
     rest_z: np.ndarray
     """Per object, the world z (m) of its origin resting on the table."""
+    rest_quat: np.ndarray
+    """(objects, 4): each object's orientation on the table before its spawn yaw (w, x, y, z)."""
     table_geom: int
     """The table top's geom id."""
 
     @classmethod
-    def from_model(cls, m: mujoco.MjModel) -> RobotIndices:
-        """Look every address up by the names in ``tog_sim.constants``."""
+    def from_model(cls, m: mujoco.MjModel, objects_at_rest: bool = False) -> RobotIndices:
+        """Look every address up by the names in ``tog_sim.constants``; ``objects_at_rest``: the
+        model's ``PhysicsConfig.objects_at_rest`` (the objects' spawn heights and tilts)."""
 
         def qadr(name: str) -> int:
             return int(m.jnt_qposadr[m.joint(name).id])
@@ -138,7 +141,8 @@ class RobotIndices:
             deepest_contact=sensor(C.DEEPEST_CONTACT_SENSOR).start,
             geom_hand_part=geom_part,
             geom_object=geom_object,
-            rest_z=np.array([object_spawn_height_m(OBJECTS[o]) for o in OBJECT_NAMES]),
+            rest_z=np.array([object_spawn_height_m(OBJECTS[o], objects_at_rest) for o in OBJECT_NAMES]),
+            rest_quat=np.array([object_spawn_tilt_quat(OBJECTS[o], objects_at_rest) for o in OBJECT_NAMES]),
             table_geom=int(m.geom(C.TABLE_GEOM).id),
         )
 
@@ -275,7 +279,7 @@ class Observer:
         self.config = config
         self.model = model if model is not None else build_model(config.physics)
         self.data = mujoco.MjData(self.model)
-        self.indices = RobotIndices.from_model(self.model)
+        self.indices = RobotIndices.from_model(self.model, config.physics.objects_at_rest)
         self.targets = targets if targets is not None else load_targets(config.targets_path)
         self.observation_layout = observation_layout(**observation_switches(config))
         self.obs_dim = self.observation_layout[-1][1].stop

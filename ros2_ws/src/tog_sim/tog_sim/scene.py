@@ -90,6 +90,11 @@ class PhysicsConfig:
     """Contact softness: solref time constant (s, >= 2 timesteps); smaller = stiffer, less penetration."""
     contact_impedance: tuple[float, float, float] = (0.95, 0.99, 0.001)
     """Contact solimp (dmin, dmax, width m): how much of the constraint force builds up with depth."""
+    objects_at_rest: bool = False
+    """Spawn each object in the pose it settles in (``ObjectModel.rest_pose``: the flashlight tipped
+    1.7 deg onto its body, the light bulb 17 deg onto its base) instead of lying in its object frame's
+    orientation, where those two tip over in the first second. It changes the MJCF, so a checkpoint
+    is bound to one setting; the point-observing policy was trained with False."""
 
     def __post_init__(self) -> None:
         if not 0.0005 <= self.timestep_s <= 0.02:
@@ -337,14 +342,22 @@ def _hand_xml(indent: str, friction: float) -> str:
     return xml
 
 
-def object_spawn_height_m(obj: ObjectModel) -> float:
-    """World z (m) of the object-frame origin when resting on the table in spawn orientation."""
-    return TABLE_TOP_Z_M + obj.rest_height_m
+def object_spawn_height_m(obj: ObjectModel, at_rest: bool = False) -> float:
+    """World z (m) of the object-frame origin resting on the table in its spawn tilt
+    (``object_spawn_tilt_quat``)."""
+    return TABLE_TOP_Z_M + (obj.rest_pose.height_m if at_rest else obj.rest_height_m)
 
 
-def _object_xml(obj: ObjectModel, slot_xy: tuple[float, float], friction: float) -> str:
-    z = object_spawn_height_m(obj)
-    xml = f'    <body name="{obj.name}" pos="{slot_xy[0]:.6g} {slot_xy[1]:.6g} {z:.6g}">\n'
+def object_spawn_tilt_quat(obj: ObjectModel, at_rest: bool = False) -> tuple[float, float, float, float]:
+    """The object's orientation on the table before the spawn yaw (w, x, y, z): its settled tilt
+    with ``at_rest`` (``PhysicsConfig.objects_at_rest``), else the identity."""
+    return obj.rest_pose.quat if at_rest else (1.0, 0.0, 0.0, 0.0)
+
+
+def _object_xml(obj: ObjectModel, slot_xy: tuple[float, float], friction: float, at_rest: bool) -> str:
+    z = object_spawn_height_m(obj, at_rest)
+    quat = f' quat="{_f(object_spawn_tilt_quat(obj, at_rest))}"' if at_rest else ""
+    xml = f'    <body name="{obj.name}" pos="{slot_xy[0]:.6g} {slot_xy[1]:.6g} {z:.6g}"{quat}>\n'
     xml += f'      <freejoint name="{obj.name}_free"/>\n'
     colors = ("0.80 0.45 0.15 1", "0.55 0.55 0.60 1", "0.95 0.90 0.55 1")
     for k, prim in enumerate(obj.primitives):
@@ -367,7 +380,7 @@ def scene_xml(physics: PhysicsConfig | None = None) -> str:
     hx, hy = TABLE_HALF_SIZE_M
     half_h = TABLE_TOP_Z_M / 2
     objects = "".join(
-        _object_xml(OBJECTS[name], OBJECT_SLOTS_XY_M[k], friction) for k, name in enumerate(OBJECT_NAMES)
+        _object_xml(OBJECTS[name], OBJECT_SLOTS_XY_M[k], friction, p.objects_at_rest) for k, name in enumerate(OBJECT_NAMES)
     )
     arm_actuators = "".join(
         f'    <motor name="{a}" joint="{j.name}" ctrllimited="true" ctrlrange="{-j.effort_limit_nm:g} '
