@@ -221,7 +221,10 @@ class TrainConfig:
     physics_threads: int = 2
     """Threads the env steps physics on."""
     torch_threads: int = 1
-    """torch intra-op threads (1: physics gets the other core)."""
+    """torch intra-op threads while collecting (1: physics gets the other core)."""
+    update_torch_threads: int = 0
+    """torch intra-op threads during the PPO update, when the physics threads idle (0: torch_threads).
+    bench_train on the arms' config, 2 cores: 2 threads give 1.12-1.19x env steps/s (the update ~1.25x)."""
     total_env_steps: int = 30_000_000
     """Stop after this many env (control) steps."""
     max_wall_time_s: float = 0.0

@@ -604,7 +604,12 @@ class Trainer:
         t0 = time.perf_counter()
         rollout = self.collect()
         t1 = time.perf_counter()
-        losses = self.update()
+        if cfg.update_torch_threads:
+            torch.set_num_threads(cfg.update_torch_threads)
+        try:
+            losses = self.update()
+        finally:
+            torch.set_num_threads(cfg.torch_threads)
         t2 = time.perf_counter()
         steps = cfg.num_envs * cfg.ppo.horizon
         self.iteration += 1

@@ -13,7 +13,8 @@ Every condition starts from the checkpoint's own env with nominal physics and th
 | friction_x0.6, friction_x1.4 | object and hand geom sliding friction x0.6 / x1.4 |
 | spawn_paper | the authors' spawn range: target object x/y uniform +-12.5 cm, yaw +-0.2 rad (on top of the env's Gaussian spread) |
 | noise_paper | the authors' observation noise (std 0.002) and action noise (std 0.05) |
-| all_at_once | mass x1.3, friction x0.7, the authors' spawn range and noise |
+| perception | the object pose a camera-based estimator reports (``tog_sim.randomization.PERCEPTION``: bias 5 mm / 2 deg, noise 5 mm / 3 deg, 0-160 ms latency, 2% dropouts of 1-5 steps) |
+| all_at_once | mass x1.3, friction x0.7, the authors' spawn range and noise, and the perception model |
 
 Trials per condition spread evenly over the object x intent cells on evaluation seeds, as in
 ``make eval`` (the same seeds in every condition). The JSON report (the LAST stdout line) has,
@@ -33,6 +34,8 @@ from typing import Any
 
 import numpy as np
 
+from tog_sim.randomization import PERCEPTION  # the camera model, defined once
+
 PAPER_SPAWN = {"spawn_xy_range_m": 0.125, "spawn_yaw_range_rad": 0.2}
 PAPER_NOISE = {"observation_noise_std": 0.002, "action_noise_std": 0.05}
 
@@ -50,7 +53,9 @@ CONDITIONS: dict[str, dict] = {
     "friction_x1.4": _custom(friction_scale=[1.4, 1.4]),
     "spawn_paper": _custom(**PAPER_SPAWN),
     "noise_paper": _custom(**PAPER_NOISE),
-    "all_at_once": _custom(object_mass_scale=[1.3, 1.3], friction_scale=[0.7, 0.7], **PAPER_SPAWN, **PAPER_NOISE),
+    "perception": _custom(**PERCEPTION),
+    "all_at_once": _custom(object_mass_scale=[1.3, 1.3], friction_scale=[0.7, 0.7], **PAPER_SPAWN, **PAPER_NOISE,
+                           **PERCEPTION),
 }
 """Condition name -> env overrides applied over the nominal env (see the module docstring)."""
 
