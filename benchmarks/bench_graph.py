@@ -202,7 +202,7 @@ def main(argv: list[str] | None = None) -> int:
               f"{100 * r['missed_period_share']:.2f}%, latency median {r['latency_ms_median']:.2f} ms, "
               f"p99 {r['latency_ms_p99']:.2f} ms, RTF {r['real_time_factor']:.3f}", flush=True)
     out = dict(results[0])
-    from tog_sim.env import EnvConfig
+    from tog_sim.env_config import EnvConfig
 
     out["target_control_hz"] = EnvConfig().control_hz
     if args.both:

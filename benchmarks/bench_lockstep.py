@@ -169,7 +169,7 @@ def measure(mode: str, executor: str, episodes: int, warmup: int, timeout_s: flo
     """One graph, one grasp run; figures of the episodes after the warm-up."""
     import rclpy
 
-    from tog_sim.env import EnvConfig
+    from tog_sim.env_config import EnvConfig
 
     domain = str(domain_id if domain_id is not None else random.SystemRandom().randint(101, 200))
     env = dict(os.environ, ROS_DOMAIN_ID=domain, ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST", PYTHONUNBUFFERED="1")

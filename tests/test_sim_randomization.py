@@ -187,7 +187,7 @@ def test_every_range_is_respected_and_covered_over_200_episodes():
 
 def test_wide_spawn_ranges_stay_on_the_table_and_move_side_objects_aside():
     wide = BatchedGraspEnv(_robust(spawn_xy_range_m=0.3), 8, num_threads=1)  # beyond the table: clipped
-    limits = wide._spawn_limits
+    limits = wide._placer._spawn_limits
     reached = np.zeros((len(OBJECT_NAMES), 2))
     for batch in range(12):
         wide.reset(np.arange(8) + 500 * batch)

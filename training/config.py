@@ -198,7 +198,7 @@ def runtime_env_fields(env_kind: str) -> tuple[str, ...]:
     """The env config fields a running env of ``env_kind`` can swap (``BatchedGraspEnv.set_config``);
     () for an env without ``set_config`` (the toy env)."""
     if env_kind == "grasp":
-        from tog_sim.env import EnvConfig
+        from tog_sim.env_config import EnvConfig
 
         return tuple(EnvConfig.runtime_fields)
     return ()

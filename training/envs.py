@@ -155,7 +155,7 @@ def nominal_start(env_kind: str, env_overrides: dict) -> dict:
         return dict(env_overrides)
     from dataclasses import fields
 
-    from tog_sim.env import EnvConfig
+    from tog_sim.env_config import EnvConfig
 
     if "start_curriculum" not in {f.name for f in fields(EnvConfig)}:
         return dict(env_overrides)

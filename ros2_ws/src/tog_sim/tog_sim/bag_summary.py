@@ -37,7 +37,7 @@ def grasp_point(observer, joint_state, objects, object_name: str, intent: str) -
 
 def summarize(folder: Path) -> list[dict]:
     """One row per bag directory under ``folder`` (sorted by name)."""
-    from tog_sim.env import EnvConfig
+    from tog_sim.env_config import EnvConfig
     from tog_sim.robot import Observer
 
     observer = None

@@ -34,34 +34,25 @@ from __future__ import annotations
 
 import copy
 import dataclasses
-import math
 from concurrent.futures import ThreadPoolExecutor
-from dataclasses import dataclass, field, fields
-from typing import ClassVar, Literal, NamedTuple
+from dataclasses import fields
+from typing import NamedTuple
 
 import mujoco
 import numpy as np
 
 from . import constants as C
+from . import env_state
 from .action_map import ActionMap
 from .arrays import nan_to_num
-from .curriculum import StartCurriculumConfig
 from .decoders import OPEN_HAND_RAD, LinearStandInDecoder
-from .grasp_geometry import INTENT_PART_AXIS_OBJ, palm_down_rotation
-from .ik import solve_palm_pose
+from .env_config import EnvConfig
 from .objects import OBJECT_NAMES, get_object
-from .observation import observation_layout, quat_to_matrix_batch, target_world
-from .osc import OperationalSpaceController, OSCBuffers, OSCConfig
-from .randomization import (
-    PERCEPTION,
-    ModelRandomizer,
-    PerceptionModel,
-    RandomizationConfig,
-    draw_physics,
-    footprint_radius_m,
-    spawn_offset_limit_m,
-)
-from .rewards import RewardScales, is_grasping
+from .observation import observation_layout
+from .osc import OperationalSpaceController, OSCBuffers
+from .placement import OBJECT_NOMINAL_YAW_RAD, ObjectPlacer
+from .randomization import ModelRandomizer, PerceptionModel, draw_physics
+from .rewards import is_grasping
 from .robot import (
     HAND_PARTS,
     Measurements,
@@ -75,7 +66,7 @@ from .robot import (
     observation_switches,
     table_contacts,
 )
-from .scene import OBJECT_SLOTS_XY_M, TABLE_CENTER_XY_M, TABLE_HALF_SIZE_M, PhysicsConfig, build_model
+from .scene import build_model
 from .task import GraspTask
 
 __all__ = ["BatchedGraspEnv", "EnvConfig", "GraspEnv", "StepResult", "load_targets", "OBJECT_NOMINAL_YAW_RAD"]
@@ -85,108 +76,6 @@ _INSTABILITY_WARNINGS = np.array(
 )
 
 _CHUNKS_PER_THREAD = 4
-
-OBJECT_NOMINAL_YAW_RAD: dict[str, float] = {"hammer": -math.pi / 4, "flashlight": 0.0, "light_bulb": 0.0}
-"""Spawn yaw (rad, about world z) before noise. The hammer lies diagonally so that both its
-handle (long axis +y) and its head (long axis +x) can be grasped palm-down without a 90 deg
-turn of the whole arm."""
-
-
-@dataclass(frozen=True)
-class EnvConfig:
-    """Configuration of the batched grasp env (defaults chosen by measurement, see issue 3)."""
-
-    control_hz: float = 25.0
-    """Policy / OSC rate (Hz, at most 60); the physics substeps = 1 / (control_hz * timestep_s)."""
-    episode_s: float = 5.0
-    """Episode length in simulated seconds (the paper authors: 5 s)."""
-    physics: PhysicsConfig = field(default_factory=PhysicsConfig)
-    """MuJoCo solver settings and hand servo gains."""
-    osc: OSCConfig = field(default_factory=OSCConfig)
-    """Operational space controller gains."""
-    reward: RewardScales = field(default_factory=RewardScales)
-    """Reward term weights."""
-    hand_action_mode: Literal["joint", "pca", "vae"] = "joint"
-    """Hand action space: 16 finger joint targets, or a synergy latent decoded by a decoder."""
-    stand_in_latent_dim: int = 2
-    """Latent size of LinearStandInDecoder, used when mode is pca/vae and no decoder is given."""
-    action_position_scale_m: float = 0.05
-    """Palm position displacement for an action of 1 (m per control step)."""
-    action_rotation_scale_rad: float = 0.25
-    """Palm rotation displacement for an action of 1 (rad per control step)."""
-    object_position_noise_m: float = 0.02
-    """Std of the Gaussian noise added to the target object's spawn x and y (m)."""
-    object_yaw_noise_rad: float = 0.3
-    """Std of the Gaussian noise added to the target object's spawn yaw (rad)."""
-    observation: Literal["point", "paper"] = "point"
-    """Observation profile. ``paper``: the paper's observation (robot state, palm pose, object pose,
-    the object in the palm frame, category and intent one-hots) without the grasp point, so only the
-    intent tells the policy where to grasp; sets ``observe_intent_target`` False (the critic still
-    reads the point through ``privileged_observation``). ``point``: the grasp point observed too
-    (the retired point-observing policy's layout), or whatever ``observe_intent_target`` says."""
-    observe_object_category: bool = True
-    """Include the object one-hot in the observation (the paper's ablation removes it)."""
-    observe_intent_target: bool = True
-    """Include the intent's grasp target point (target_pos, target_rel_palm) in the observation.
-    The paper's policy does not observe it; without it, only the category and the intent tell the
-    policy where to grasp (the ablation arm vae_d2_no_category_no_target). A checkpoint's
-    fingerprint holds it through its observation layout."""
-    observe_object_height_above_rest: bool = False
-    """Measure the observed object z from the object's own resting height, not the table frame's
-    origin (``tog_sim.observation``): at rest every category then reads z = 0, so the pose does
-    not give away the category that the no-category arm hides (with observe_object_category
-    off). The fields are renamed, so a checkpoint's fingerprint tells the layouts apart."""
-    targets_path: str = ""
-    """Grasp targets file (JSON/YAML: {object: {intent: [x, y, z]}}, object frame, m), a path or
-    package://<package>/<path> (e.g. package://tog_synergy/artifacts/targets.json, the synergy
-    pipeline's k-means targets); "" = the geometric placeholder targets of tog_sim.objects."""
-    lift_threshold_m: float = 0.245
-    """Lift above the resting height that counts as lifted (m; authors: z > 0.45 from 0.205)."""
-    success_hold_s: float = 0.5
-    """The object must stay lifted over this final stretch of the episode (s)."""
-    divergence_penetration_m: float = 0.02
-    """A contact deeper than this marks the env diverged (m)."""
-    divergence_qvel: float = 100.0
-    """A joint speed above this marks the env diverged (rad/s or m/s)."""
-    randomization: RandomizationConfig = field(default_factory=RandomizationConfig)
-    """Per-env domain randomization drawn at every reset (training and robustness evaluation
-    only; off by default; ``tog_sim.randomization``). Not in a checkpoint's fingerprint: a policy
-    trained with it runs in the nominal graph."""
-    start_curriculum: StartCurriculumConfig = field(default_factory=StartCurriculumConfig)
-    """Start-state curriculum (training only; off by default): a share of episodes starts with the
-    open hand above the target (``tog_sim.curriculum``). Evaluation always starts nominal."""
-
-    runtime_fields: ClassVar[tuple[str, ...]] = ("reward", "start_curriculum")
-    """The fields a running env can swap (``BatchedGraspEnv.set_config``; a training config's
-    ``stages``): every other field shapes the model, the spaces or the checkpoint's fingerprint."""
-
-    def __post_init__(self) -> None:
-        if self.observation not in ("point", "paper"):
-            raise ValueError(f"unknown observation profile {self.observation!r}; valid: point, paper")
-        if self.observation == "paper":
-            object.__setattr__(self, "observe_intent_target", False)
-        if not 0.0 < self.control_hz <= 60.0:
-            raise ValueError(f"control_hz must be in (0, 60], got {self.control_hz}")
-        ratio = 1.0 / (self.control_hz * self.physics.timestep_s)
-        if abs(ratio - round(ratio)) > 1e-6 or round(ratio) < 1:
-            raise ValueError(
-                f"1 / (control_hz * timestep_s) = {ratio:.4f} must be a whole number of substeps; "
-                f"pick e.g. control_hz {1.0 / (10 * self.physics.timestep_s):g} for 10 substeps"
-            )
-        if self.episode_s * self.control_hz < 1:
-            raise ValueError("episode_s must cover at least one control step")
-        if self.stand_in_latent_dim < 1:
-            raise ValueError("stand_in_latent_dim must be >= 1")
-
-    @property
-    def substeps(self) -> int:
-        """Physics steps per control step."""
-        return int(round(1.0 / (self.control_hz * self.physics.timestep_s)))
-
-    @property
-    def episode_steps(self) -> int:
-        """Control steps per episode."""
-        return int(round(self.episode_s * self.control_hz))
 
 
 class StepResult(NamedTuple):
@@ -274,12 +163,8 @@ class BatchedGraspEnv:
             self.privileged_dim = self.privileged_layout[-1][1].stop
         self._perception = PerceptionModel(config.randomization, n, config.episode_steps) if config.randomization.perception_enabled else None
         """The camera-grade object pose estimate the observation reads (None: the true pose)."""
-        self._spawn_limits = np.array([
-            spawn_offset_limit_m(o, OBJECT_SLOTS_XY_M[0], TABLE_CENTER_XY_M, TABLE_HALF_SIZE_M) for o in OBJECT_NAMES])
-        """(objects, 2): largest x/y offsets from the centre slot that keep each object on the table (m)."""
-        self._footprint_m = np.array([footprint_radius_m(o) for o in OBJECT_NAMES])
-        self._objects_tilted = bool((self.indices.rest_quat[:, 1:] != 0.0).any())
-        """Some object spawns tilted (``PhysicsConfig.objects_at_rest``): its yaw composes with the tilt."""
+        self._placer = ObjectPlacer(config, self.indices, self.targets)
+        """Places the objects and, for the curriculum, the arm at each reset (``tog_sim.placement``)."""
 
         self._osc = OperationalSpaceController(m, config.osc)
         self._osc_buf = OSCBuffers(n)
@@ -484,6 +369,7 @@ class BatchedGraspEnv:
             raise ValueError(f"set_config can change only {', '.join(EnvConfig.runtime_fields)} of a running env; "
                              f"{', '.join(fixed)} differ: build a new env for those")
         self.config = config
+        self._placer.config = config
         self.task = GraspTask(config)  # the task keeps its config (reward scales and gates)
 
     def set_training_progress(self, env_steps: int) -> None:
@@ -549,134 +435,16 @@ class BatchedGraspEnv:
             self._pool = None
 
     # ------------------------------------------------------------------ exact resume
-    # Everything a later step reads, as numpy arrays (the trainer saves them with safetensors; no
-    # pickle): per env the MuJoCo integration state (mj_getState: time, qpos, qvel, act, warm start,
-    # ctrl, applied forces, ...), MuJoCo's sleep arrays (island sleeping is not in mj_getState) and
-    # warning counters, the RNG streams, the episode bookkeeping and the state buffers. Per-env
-    # model parameters are re-derived from the stored physics factors (the randomizer's draw
-    # re-applied, then mj_setConst), which reproduces them bit for bit.
-
-    _STATE_SIGNATURE = mujoco.mjtState.mjSTATE_INTEGRATION
-    _SLEEP_ARRAYS = ("tree_asleep", "tree_awake", "body_awake", "body_awake_ind", "parent_awake_ind",
-                     "dof_awake_ind")
-    _SLEEP_COUNTS = ("ntree_awake", "nbody_awake", "nparent_awake", "nv_awake")
-    _STATE_FIELDS = ("object_index", "intent_index", "episode_step", "episode_id", "pregrasp_start",
-                     "physics_factors", "_lift_streak", "_episode_seed", "_qpos", "_qvel", "_sens",
-                     "_physics_warning", "_hand_contacts", "_table_contacts", "_ctrl")
-
-    @staticmethod
-    def _generator_to_array(rng: np.random.Generator) -> np.ndarray:
-        """(6,) uint64 of a PCG64 generator's state (128-bit state and increment split in halves)."""
-        st = rng.bit_generator.state
-        if st["bit_generator"] != "PCG64":
-            raise TypeError(f"env RNG streams are PCG64, got {st['bit_generator']}")
-        s, inc, low = st["state"]["state"], st["state"]["inc"], (1 << 64) - 1
-        return np.array([s >> 64, s & low, inc >> 64, inc & low, st["has_uint32"], st["uinteger"]], dtype=np.uint64)
-
-    @staticmethod
-    def _generator_from_array(a: np.ndarray) -> np.random.Generator:
-        """The generator of :meth:`_generator_to_array`."""
-        a = [int(x) for x in a]
-        rng = np.random.Generator(np.random.PCG64())
-        rng.bit_generator.state = {"bit_generator": "PCG64", "state": {"state": (a[0] << 64) | a[1],
-                                   "inc": (a[2] << 64) | a[3]}, "has_uint32": a[4], "uinteger": a[5]}
-        return rng
-
-    _HASH_OMITTED_AT_DEFAULT: ClassVar[dict[str, object]] = {"cell_scale": {}}
-    """start_curriculum fields added after runs were saved: at their default they are left out of the
-    resume hash, so the env state of a run saved before them still loads (a set value still counts)."""
-
-    def _resume_config_sha256(self) -> np.ndarray:
-        """sha256 of the randomization and curriculum configs (not in the checkpoint fingerprint)."""
-        import hashlib
-        import json
-
-        from .config import to_dict
-
-        curriculum = to_dict(self.config.start_curriculum)
-        for key, default in self._HASH_OMITTED_AT_DEFAULT.items():  # fields added after runs were saved
-            if curriculum.get(key) == default:
-                del curriculum[key]
-        randomization = to_dict(self.config.randomization)
-        for key in PERCEPTION:  # added after runs were saved: omitted at nominal, like the curriculum's
-            if not getattr(self.config.randomization, key):
-                del randomization[key]
-        text = json.dumps([randomization, curriculum], sort_keys=True)
-        return np.frombuffer(hashlib.sha256(text.encode()).digest(), dtype=np.uint8).copy()
 
     def state_dict(self) -> dict[str, np.ndarray]:
-        """The full env state as numpy arrays (no pickle), for exact resume with :meth:`load_state_dict`."""
-        if not self._has_reset:
-            raise RuntimeError("call reset(seeds) before state_dict()")
-        m, sig = self.model, self._STATE_SIGNATURE
-        mj_state = np.zeros((self.num_envs, mujoco.mj_stateSize(m, sig)))
-        for i, d in enumerate(self.datas):
-            mujoco.mj_getState(self.models[i], d, mj_state[i], sig)
-        state = {f"env.{k}": np.array(getattr(self, k)) for k in self._STATE_FIELDS}
-        state.update({
-            "mj.state": mj_state,
-            "mj.warning_number": np.stack([d.warning.number.copy() for d in self.datas]),
-            "mj.sleep_counts": np.array([[getattr(d, k) for k in self._SLEEP_COUNTS] for d in self.datas],
-                                        dtype=np.int64),
-            "rng.pcg64": np.stack([self._generator_to_array(r) for r in self._rngs]),
-            "env.fixed_object": np.array([-1 if k is None else k for k in self._fixed_object], dtype=np.int64),
-            "env.fixed_intent": np.array([-1 if k is None else k for k in self._fixed_intent], dtype=np.int64),
-            "env.training_env_steps": np.array([self._training_env_steps], dtype=np.int64),
-            "env.resume_config_sha256": self._resume_config_sha256(),
-        })
-        state.update({f"mj.{k}": np.stack([getattr(d, k).copy() for d in self.datas]) for k in self._SLEEP_ARRAYS})
-        if self._perception is not None:
-            state.update({f"perception.{k}": v for k, v in self._perception.state_dict().items()})
-        return state
+        """The full env state as numpy arrays (no pickle), for exact resume with :meth:`load_state_dict`
+        (``tog_sim.env_state``)."""
+        return env_state.state_dict(self)
 
     def load_state_dict(self, state: dict[str, np.ndarray]) -> None:
         """Restore :meth:`state_dict` (this env must have the same size, model and randomization and
         curriculum configs); the next ``step`` then continues bit-identically."""
-        m, sig = self.model, self._STATE_SIGNATURE
-        expected = {"mj.state": (self.num_envs, mujoco.mj_stateSize(m, sig)), "env._qpos": (self.num_envs, m.nq),
-                    "env._sens": (self.num_envs, m.nsensordata), "env.episode_id": (self.num_envs,)}
-        for key, shape in expected.items():
-            if key not in state:
-                raise ValueError(f"env state lacks {key!r}: not a BatchedGraspEnv.state_dict()")
-            if tuple(np.shape(state[key])) != shape:
-                raise ValueError(f"env state {key!r} has shape {np.shape(state[key])}, this env needs {shape} "
-                                 f"(num_envs {self.num_envs}, the same scene): resume with the run's own config")
-        if not np.array_equal(state["env.resume_config_sha256"], self._resume_config_sha256()):
-            raise ValueError("env state was saved under other randomization / start_curriculum settings: resume "
-                             "with the checkpoint's configs/env.yaml, or start a new run")
-        for k in self._STATE_FIELDS:
-            getattr(self, k)[...] = state[f"env.{k}"]
-        self._rngs = [self._generator_from_array(a) for a in state["rng.pcg64"]]
-        self._fixed_object = [None if k < 0 else int(k) for k in state["env.fixed_object"]]
-        self._fixed_intent = [None if k < 0 else int(k) for k in state["env.fixed_intent"]]
-        self._training_env_steps = int(state["env.training_env_steps"][0])
-        if self._perception is not None:
-            self._perception.load_state_dict({k.split(".", 1)[1]: v for k, v in state.items()
-                                              if k.startswith("perception.")})
-        for i, d in enumerate(self.datas):
-            mi = self.models[i]
-            if self._randomizer is not None:
-                from .randomization import PhysicsDraw
-
-                self._randomizer.apply(mi, PhysicsDraw(*(float(x) for x in self.physics_factors[i])))
-                mujoco.mj_setConst(mi, d)
-            mujoco.mj_setState(mi, d, np.asarray(state["mj.state"][i], dtype=np.float64), sig)
-            # Derived quantities of every body (sleeping ones are not recomputed by mj_step1), then
-            # the sleep arrays, then exactly what the env's last mj_step1 left behind.
-            mujoco.mj_forward(mi, d)
-            mujoco.mj_setState(mi, d, np.asarray(state["mj.state"][i], dtype=np.float64), sig)
-            for k in self._SLEEP_ARRAYS:
-                getattr(d, k)[:] = state[f"mj.{k}"][i]
-            for k, v in zip(self._SLEEP_COUNTS, state["mj.sleep_counts"][i]):
-                setattr(d, k, int(v))
-            mujoco.mj_step1(mi, d)
-            d.warning.number[:] = state["mj.warning_number"][i]
-            d.sensordata[:] = self._sens[i]
-            if self.own_osc:
-                self._osc.gather(d, i, self._osc_buf)
-        self._has_reset = True
-        self._advanced = False
-        self._last_measurements = self._measure()
+        env_state.load_state_dict(self, state)
 
     # ------------------------------------------------------------------ internals
 
@@ -744,7 +512,7 @@ class BatchedGraspEnv:
         if rand_rng is not None:
             spawn = rand_rng.uniform(-1.0, 1.0, 3) * [rand.spawn_xy_range_m, rand.spawn_xy_range_m,
                                                        rand.spawn_yaw_range_rad]
-        self._place_objects(d, obj, rng, spawn, rand.spawn_xy_range_m > 0 or rand.spawn_yaw_range_rad > 0)
+        self._placer.place_objects(d, obj, rng, spawn, rand.spawn_xy_range_m > 0 or rand.spawn_yaw_range_rad > 0)
         if self._perception is not None:  # its own stream of the episode seed
             self._perception.reset_env(i, np.random.default_rng([int(self._episode_seed[i]), 3]))
         self.pregrasp_start[i] = False
@@ -754,7 +522,7 @@ class BatchedGraspEnv:
             # A separate stream of the episode seed: curriculum-off episodes draw exactly as before.
             start_rng = np.random.default_rng([int(self._episode_seed[i]), 1])
             if start_rng.random() < fraction:
-                self.pregrasp_start[i] = self._place_at_pregrasp(i, obj, intent, start_rng)
+                self.pregrasp_start[i] = self._placer.place_at_pregrasp(m, d, obj, intent, start_rng)
         d.ctrl[:] = 0.0
         d.ctrl[ix.finger_act] = OPEN_HAND_RAD
         self._ctrl[i] = d.ctrl
@@ -765,62 +533,6 @@ class BatchedGraspEnv:
         self.episode_id[i] += 1
         self._lift_streak[i] = 0
         self._read_state(i, d, self._osc)
-
-    def _place_objects(self, d: mujoco.MjData, obj: int, rng: np.random.Generator, spawn: np.ndarray,
-                       randomized_spawn: bool) -> None:
-        """The target object in the centre slot (Gaussian spread, plus the randomization's uniform
-        offsets, kept on the table), the others in the side slots, moved outwards where the target
-        object reaches towards them."""
-        cfg, ix = self.config, self.indices
-        centre = OBJECT_SLOTS_XY_M[0]
-        others = [k for k in range(len(OBJECT_NAMES)) if k != obj]
-        shift_y = 0.0
-        for slot, k in enumerate([obj] + others):
-            x, y = OBJECT_SLOTS_XY_M[slot]
-            yaw = OBJECT_NOMINAL_YAW_RAD[OBJECT_NAMES[k]]
-            if slot == 0:
-                x, y = (x, y) + rng.normal(0.0, cfg.object_position_noise_m, 2)
-                yaw += rng.normal(0.0, cfg.object_yaw_noise_rad)
-                if randomized_spawn:
-                    limit = self._spawn_limits[k]
-                    x = centre[0] + np.clip(x - centre[0] + spawn[0], -limit[0], limit[0])
-                    y = centre[1] + np.clip(y - centre[1] + spawn[1], -limit[1], limit[1])
-                    yaw += spawn[2]
-                    shift_y = y - centre[1]
-            elif shift_y * y > 0:  # the target object moved towards this side slot: move it aside
-                y_max = TABLE_CENTER_XY_M[1] + TABLE_HALF_SIZE_M[1] - self._footprint_m[k]
-                y = float(np.sign(y) * max(abs(y), min(abs(y) + abs(shift_y), y_max)))
-            a = ix.object_q[k]
-            d.qpos[a : a + 3] = (x, y, ix.rest_z[k] + 0.001)
-            if self._objects_tilted:
-                mujoco.mju_mulQuat(d.qpos[a + 3 : a + 7], np.array([math.cos(yaw / 2), 0.0, 0.0, math.sin(yaw / 2)]),
-                                   ix.rest_quat[k])
-            else:
-                d.qpos[a + 3 : a + 7] = (math.cos(yaw / 2), 0.0, 0.0, math.sin(yaw / 2))
-
-    def _place_at_pregrasp(self, i: int, obj: int, intent: int, rng: np.random.Generator) -> bool:
-        """Put env i's arm at a pre-grasp pose above the intent's target by IK (objects placed,
-        hand open). Returns False (arm back at home) if IK does not converge or the hand would
-        start in contact with anything."""
-        cur, ix = self.config.start_curriculum, self.indices
-        m, d = self.models[i], self.datas[i]
-        a = ix.object_q[obj]
-        obj_pos, obj_quat = d.qpos[a:a + 3].copy(), d.qpos[a + 3:a + 7].copy()
-        target = target_world(obj_pos[None], obj_quat[None], self.targets[obj, intent][None])[0]
-        axis = np.asarray(INTENT_PART_AXIS_OBJ[(OBJECT_NAMES[obj], C.INTENTS[intent])], dtype=float)
-        goal_rot = palm_down_rotation(quat_to_matrix_batch(obj_quat[None]), axis[None])[0]
-        yaw = rng.normal(0.0, cur.yaw_noise_rad)
-        c, s = math.cos(yaw), math.sin(yaw)
-        goal_rot = np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]]) @ goal_rot
-        goal = target + np.array([*rng.normal(0.0, cur.position_noise_m, 2), rng.uniform(*cur.height_range_m)])
-        home = d.qpos[ix.arm_q].copy()
-        result = solve_palm_pose(m, d, ix.arm_q, ix.arm_v, goal, goal_rot)
-        mujoco.mj_forward(m, d)
-        geoms = d.contact.geom[: d.ncon]
-        if result.converged and not (ix.geom_hand_part[geoms] >= 0).any():
-            return True
-        d.qpos[ix.arm_q] = home
-        return False
 
     def _measure(self) -> Measurements:
         return measure(self.indices, self._qpos, self._qvel, self._sens, self.object_index, self.intent_index,

@@ -26,7 +26,7 @@ import numpy as np
 from tog_sim import constants as C
 from tog_sim.bags import BagError, read_rosbags
 from tog_sim.config import ConfigError, load_config
-from tog_sim.env import EnvConfig
+from tog_sim.env_config import EnvConfig
 from tog_sim.graph import GraphSimulation, mjcf_sha256
 from tog_sim.topics import stamp_to_ns
 

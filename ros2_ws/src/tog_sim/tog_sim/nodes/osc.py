@@ -33,7 +33,7 @@ from sensor_msgs.msg import JointState
 from tog_sim import commands
 from tog_sim.config import ConfigError, load_config
 from tog_sim.constants import ARM_JOINT_NAMES
-from tog_sim.env import EnvConfig
+from tog_sim.env_config import EnvConfig
 from tog_sim.nodes.common import (
     RELIABLE,
     ConfigParameters,
