@@ -34,7 +34,6 @@ from __future__ import annotations
 
 import copy
 import dataclasses
-from concurrent.futures import ThreadPoolExecutor
 from dataclasses import fields
 from typing import NamedTuple
 
@@ -42,7 +41,7 @@ import mujoco
 import numpy as np
 
 from . import constants as C
-from . import env_state
+from . import env_state, privileged
 from .action_map import ActionMap
 from .arrays import nan_to_num
 from .decoders import OPEN_HAND_RAD, LinearStandInDecoder
@@ -68,6 +67,7 @@ from .robot import (
 )
 from .scene import build_model
 from .task import GraspTask
+from .workers import ChunkPool
 
 __all__ = ["BatchedGraspEnv", "EnvConfig", "GraspEnv", "StepResult", "load_targets", "OBJECT_NOMINAL_YAW_RAD"]
 
@@ -75,7 +75,6 @@ _INSTABILITY_WARNINGS = np.array(
     [int(mujoco.mjtWarning.mjWARN_BADQPOS), int(mujoco.mjtWarning.mjWARN_BADQVEL), int(mujoco.mjtWarning.mjWARN_BADQACC)]
 )
 
-_CHUNKS_PER_THREAD = 4
 
 
 class StepResult(NamedTuple):
@@ -101,26 +100,6 @@ class BatchedGraspEnv:
     (actions -> commands), ``tog_sim.task`` (reward, success, divergence), ``tog_sim.osc``
     (torques); the env owns the physics, the resets (randomization, curriculum) and the threads.
     """
-
-    privileged_layout: list[tuple[str, slice]] = [
-        ("object_linear_velocity", slice(0, 3)),
-        ("object_angular_velocity", slice(3, 6)),
-        ("hand_part_contacts", slice(6, 12)),
-        ("grasping", slice(12, 13)),
-        ("lift_height_m", slice(13, 14)),
-        ("fingertip_distances_to_target_m", slice(14, 17)),
-        ("palm_distance_to_target_m", slice(17, 18)),
-        ("physics_factors", slice(18, 23)),
-    ]
-    """Privileged state for a critic (never the actor): object twist (m/s, rad/s, world frame),
-    contacts of thumb, index, middle, ring, little and palm with the target object, the grasp flag,
-    the lift height (m), the grasp fingertips' and the palm site's distances to the intent's target
-    (m), and the episode's drawn physics factors (``randomization.PhysicsDraw``; 1 = nominal)."""
-    privileged_dim: int = 23
-    privileged_target_layout: list[tuple[str, slice]] = [("target_pos", slice(23, 26)),
-                                                         ("target_rel_palm", slice(26, 29))]
-    """Appended to the privileged state when the actor does not observe the grasp point (the
-    ``paper`` observation): the critic, a training-only network, still reads it (privileged_dim 29)."""
 
     def __init__(self, config: EnvConfig, num_envs: int, decoder=None, num_threads: int = 2,
                  auto_reset: bool = True, own_osc: bool = True):
@@ -158,9 +137,9 @@ class BatchedGraspEnv:
         self.observation_layout = observation_layout(**observation_switches(config))
         self.obs_dim = self.observation_layout[-1][1].stop
         self.task = GraspTask(config)
-        if not config.observe_intent_target:
-            self.privileged_layout = BatchedGraspEnv.privileged_layout + BatchedGraspEnv.privileged_target_layout
-            self.privileged_dim = self.privileged_layout[-1][1].stop
+        self.privileged_layout = privileged.privileged_layout(config.observe_intent_target)
+        """Privileged state for a critic (``tog_sim.privileged``): with the grasp point where the actor lacks it."""
+        self.privileged_dim = self.privileged_layout[-1][1].stop
         self._perception = PerceptionModel(config.randomization, n, config.episode_steps) if config.randomization.perception_enabled else None
         """The camera-grade object pose estimate the observation reads (None: the true pose)."""
         self._placer = ObjectPlacer(config, self.indices, self.targets)
@@ -196,13 +175,7 @@ class BatchedGraspEnv:
         self._rngs = [np.random.default_rng(0) for _ in range(n)]
         self._episode_seed = np.zeros(n, dtype=np.int64)
 
-        self._num_threads = min(num_threads, n)
-        # More chunks than threads, handed out as threads free up: envs that are grasping cost
-        # more than envs in free motion, so equal static halves would leave a core idle.
-        num_chunks = 1 if self._num_threads == 1 else min(n, self._num_threads * _CHUNKS_PER_THREAD)
-        chunks = np.array_split(np.arange(n), num_chunks)
-        self._chunks = [(c, self._osc.copy_for_thread()) for c in chunks if len(c)]
-        self._pool = ThreadPoolExecutor(self._num_threads) if self._num_threads > 1 else None
+        self._workers = ChunkPool(n, num_threads, self._osc.copy_for_thread)
         self._has_reset = False
         self._advanced = False  # advance_commands ran and conclude_step has not yet
         self.keep_final_observation = False
@@ -224,13 +197,7 @@ class BatchedGraspEnv:
         seeds = np.asarray(seeds).reshape(-1)
         if seeds.shape[0] != self.num_envs:
             raise ValueError(f"need {self.num_envs} seeds, got {seeds.shape[0]}")
-        for name, values in (("objects", objects), ("intents", intents)):
-            if values is not None and len(values) != self.num_envs:
-                raise ValueError(f"{name} must have {self.num_envs} entries, got {len(values)}")
-        self._fixed_object = [None] * self.num_envs if objects is None else [
-            OBJECT_NAMES.index(get_object(o).name) for o in objects
-        ]
-        self._fixed_intent = [None] * self.num_envs if intents is None else [C.intent_index(i) for i in intents]
+        self._fixed_object, self._fixed_intent = _pinned_cells(objects, intents, self.num_envs)
         for i in range(self.num_envs):
             self._rngs[i] = np.random.default_rng(int(seeds[i]))
             self.episode_id[i] = -1
@@ -291,7 +258,7 @@ class BatchedGraspEnv:
         self._ctrl[:, ix.arm_act] = arm_torques
         self._ctrl[:, ix.wrist_act] = 0.0
         self._ctrl[:, ix.finger_act] = finger_targets
-        self._parallel(self._advance_chunk)
+        self._workers.run(self._advance_chunk)
         self.episode_step += 1
         self._training_env_steps += self.num_envs
         self._advanced = True
@@ -321,30 +288,8 @@ class BatchedGraspEnv:
                              ~(hand_on_table | object_on_table), intent_correct(dist_to_targets, self.intent_index),
                              score=score)
         self._lift_streak = out.lift_streak
-        info = {
-            "success": out.success,
-            "lifted": out.lifted,
-            "time_limit": out.time_limit,
-            "diverged": diverged,
-            "episode_id": self.episode_id.copy(),
-            "episode_seed": self._episode_seed.copy(),
-            "episode_step": self.episode_step.copy(),
-            "object_index": self.object_index.copy(),
-            "intent_index": self.intent_index.copy(),
-            "grasp_point_obj": nan_to_num(grasp_obj),
-            "dist_to_targets": nan_to_num(dist_to_targets, nan=np.inf),
-            "lift_height_m": nan_to_num(meas.lift_height_m),
-            "touching": touching,
-            "grasping": grasping,
-            "pressing": touching & ~grasping,
-            "hand_on_table": hand_on_table,
-            "object_on_table": object_on_table,
-            "pregrasp_start": self.pregrasp_start.copy(),
-            "penetration_m": nan_to_num(penetration, nan=np.inf),
-            "finger_qpos": nan_to_num(self._qpos[:, ix.finger_q]),
-            "invalid_actions": invalid,
-            "clipped_actions": clipped,
-        }
+        info = _step_info(out, diverged, self, grasp_obj, dist_to_targets, meas, touching, grasping,
+                          hand_on_table, object_on_table, penetration, self._qpos[:, ix.finger_q], invalid, clipped)
         if self.keep_final_observation and out.done.any():
             self._final_obs[out.done] = observation_from_measurements(
                 meas, self.object_index, self.intent_index, **observation_switches(self.config))[out.done]
@@ -385,18 +330,11 @@ class BatchedGraspEnv:
     def privileged_observation(self) -> np.ndarray:
         """(N, privileged_dim) float32 of the current state (aligned with the last observation)."""
         rows = np.arange(self.num_envs)
-        meas = self._last_measurements  # the state the last observation was built from
         v_adr = self.indices.object_v[self.object_index]
         twist = self._qvel[rows[:, None], v_adr[:, None] + np.arange(6)]
-        contacts = self._hand_contacts[rows, :, self.object_index]
-        tips = np.linalg.norm(meas.grasp_tips - meas.target[:, None, :], axis=-1)
-        palm = np.linalg.norm(meas.palm_pos - meas.target, axis=-1)
-        parts = [twist, contacts, self._grasping()[:, None], meas.lift_height_m[:, None], tips, palm[:, None],
-                 self.physics_factors]
-        if self.privileged_dim > BatchedGraspEnv.privileged_dim:
-            parts += [meas.target, meas.target - meas.palm_pos]
-        out = np.concatenate(parts, axis=1)
-        return nan_to_num(out, nan=0.0, posinf=0.0, neginf=0.0).astype(np.float32)
+        return privileged.privileged_state(self._last_measurements, twist, self._hand_contacts[rows, :, self.object_index],
+                                           self._grasping(), self.physics_factors,
+                                           with_target=not self.config.observe_intent_target)
 
     def final_observation(self) -> np.ndarray:
         """(N, obs_dim) float32: row i is env i's observation at the last step of its most recently
@@ -430,9 +368,7 @@ class BatchedGraspEnv:
 
     def close(self) -> None:
         """Stop the worker threads."""
-        if self._pool is not None:
-            self._pool.shutdown(wait=True)
-            self._pool = None
+        self._workers.close()
 
     # ------------------------------------------------------------------ exact resume
 
@@ -448,13 +384,6 @@ class BatchedGraspEnv:
 
     # ------------------------------------------------------------------ internals
 
-    def _parallel(self, fn) -> None:
-        if self._pool is None:
-            for rows, ctl in self._chunks:
-                fn(rows, ctl)
-        else:
-            for future in [self._pool.submit(fn, rows, ctl) for rows, ctl in self._chunks]:
-                future.result()
 
     def _advance_chunk(self, rows: np.ndarray, ctl: OperationalSpaceController) -> None:
         """Physics for some envs: mj_step2 + (substeps-1) mj_step + mj_step1 (= substeps mj_step,
@@ -559,9 +488,51 @@ class BatchedGraspEnv:
         return obs
 
     def __del__(self) -> None:
-        pool = getattr(self, "_pool", None)
-        if pool is not None:
-            pool.shutdown(wait=False)
+        workers = getattr(self, "_workers", None)
+        if workers is not None:
+            workers.close(wait=False)
+
+
+def _pinned_cells(objects: list[str] | None, intents: list[str] | None,
+                  n: int) -> tuple[list[int | None], list[int | None]]:
+    """Per env, the pinned object and intent indices (None: drawn each episode); ValueError names the
+    valid objects / intents or the length expected."""
+    for name, values in (("objects", objects), ("intents", intents)):
+        if values is not None and len(values) != n:
+            raise ValueError(f"{name} must have {n} entries, got {len(values)}")
+    fixed_object = [None] * n if objects is None else [OBJECT_NAMES.index(get_object(o).name) for o in objects]
+    fixed_intent = [None] * n if intents is None else [C.intent_index(i) for i in intents]
+    return fixed_object, fixed_intent
+
+
+def _step_info(out, diverged, env: BatchedGraspEnv, grasp_obj, dist_to_targets, meas, touching, grasping, hand_on_table,
+               object_on_table, penetration, finger_qpos, invalid, clipped) -> dict[str, np.ndarray]:
+    """A step's info (``StepResult.info``): the task's verdicts, copies of ``env``'s episode
+    bookkeeping and what the grasp looked like, non-finite values made finite."""
+    return {
+        "success": out.success,
+        "lifted": out.lifted,
+        "time_limit": out.time_limit,
+        "diverged": diverged,
+        "episode_id": env.episode_id.copy(),
+        "episode_seed": env._episode_seed.copy(),
+        "episode_step": env.episode_step.copy(),
+        "object_index": env.object_index.copy(),
+        "intent_index": env.intent_index.copy(),
+        "grasp_point_obj": nan_to_num(grasp_obj),
+        "dist_to_targets": nan_to_num(dist_to_targets, nan=np.inf),
+        "lift_height_m": nan_to_num(meas.lift_height_m),
+        "touching": touching,
+        "grasping": grasping,
+        "pressing": touching & ~grasping,
+        "hand_on_table": hand_on_table,
+        "object_on_table": object_on_table,
+        "pregrasp_start": env.pregrasp_start.copy(),
+        "penetration_m": nan_to_num(penetration, nan=np.inf),
+        "finger_qpos": nan_to_num(finger_qpos),
+        "invalid_actions": invalid,
+        "clipped_actions": clipped,
+    }
 
 
 class GraspEnv:
