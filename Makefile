@@ -23,8 +23,8 @@ help:
 	@echo "make render  PNG of the scene (docs/scene.png; installs Debian's libosmesa6 if missing)"
 	@echo "make synergy the human-grasp pipeline: synthetic grasps, retargeting, targets, VAE/PCA artifacts"
 	@echo "make train   train the shipped policy's config (CONFIG=..., RUN=runs/<name>; resumes)"
-	@echo "make eval    evaluate a checkpoint (CHECKPOINT=DIR TRIALS=6000 SEED=0; OUT=DIR, default runs/eval/<name>-<seed>-<trials>)"
-	@echo "make eval-robust  a checkpoint under the named robustness conditions (CHECKPOINT=DIR TRIALS=600 SEED=0: trials per condition; OUT=DIR)"
+	@echo "make eval    evaluate a checkpoint (CHECKPOINT=DIR TRIALS=6000 SEED=1000, the reporting seed; OUT=DIR, default runs/eval/<name>-<seed>-<trials>)"
+	@echo "make eval-robust  a checkpoint under the named robustness conditions (CHECKPOINT=DIR TRIALS=600 SEED=1000: trials per condition; OUT=DIR)"
 	@echo "make ship    evaluate RUN's validation-chosen best/ (TRIALS) and install it as the shipped policy"
 	@echo "make experiments  the paper's experiments: train missing arms (resumable), evaluate, docs/results.md (ARMS=...)"
 	@echo "make bench-sim / bench-train / bench-decode / bench-graph / bench-discovery   benchmarks (print JSON last; bench-sim RANDOMIZATION=robust)"
@@ -94,7 +94,7 @@ CONFIG ?= training/configs/default.yaml
 RUN ?= runs/default
 CHECKPOINT ?= ros2_ws/src/tog_policy/tog_policy/policies/default
 TRIALS ?= 6000
-SEED ?= 0
+SEED ?= 1000
 
 render: setup
 	$(ENV) && MUJOCO_GL=osmesa PYOPENGL_PLATFORM=osmesa python scripts/render_scene.py --out docs/scene.png

@@ -13,6 +13,11 @@ from __future__ import annotations
 
 import numpy as np
 
+REPORTING_SEED = 1000
+"""The evaluation run seed of every published report (``make eval``, ``make eval-robust``, a shipped
+policy's ``evaluation/``, the README): no design or diagnosis step reads its trials. Development
+uses evaluation run seeds below 1000 (``docs/evaluation.md``)."""
+
 VALIDATION_BASE = 2**30
 EVALUATION_BASE = 2**31
 _MAX_TRIALS = 1_000_000
