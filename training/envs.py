@@ -30,7 +30,7 @@ def make_env(env_kind: str, env_overrides: dict, num_envs: int, num_threads: int
         try:
             from tog_sim.env import BatchedGraspEnv, EnvConfig
         except ImportError as exc:
-            raise RuntimeError("env_kind 'grasp' needs tog_sim.env (issue 3), which is not importable: "
+            raise RuntimeError("env_kind 'grasp' needs tog_sim.env, which is not importable: "
                                f"{exc}. Use env_kind: toy for the test env.") from exc
         overrides = dict(env_overrides)
         targets = overrides.get("targets_path")

@@ -336,7 +336,7 @@ class ActorStep:
 
     ``act`` runs the actor's modules (input MLP, RNN, MLP, mean head) through ``nn.Module.__call__``
     and the sequence wrappers: at the graph's batch size 1 that overhead was about half of the
-    network's time (issue 19: model.act 275 us against 136 us for the same kernels called alone).
+    network's time (model.act 275 us against 136 us for the same kernels called alone).
     This calls the same kernels (``F.linear``, ``torch.gru`` / ``torch.lstm`` on the module's own
     flat weights, the same activation) in the same order, and zeroes a state only where an
     episode starts (a multiply by 1 is the identity, so skipping it elsewhere changes no bit).

@@ -29,7 +29,7 @@ class Policy:
         (None: leave torch's setting). A ``torch.set_num_threads`` of the main thread does not hold
         in a node's spin thread: acting there started a worker thread that spun on after each act
         (shipped policy, acts 4 ms apart as in the graph's lockstep: 5.1-5.3 CPU ms per act, against
-        0.5-0.8 with the setting made in that thread; issue 19)."""
+        0.5-0.8 with the setting made in that thread)."""
         self.checkpoint = checkpoint
         self.torch_threads = torch_threads
         self._threads_set = threading.local()
@@ -94,7 +94,7 @@ class Policy:
         ``commit=False`` (deterministic only) leaves the policy as it was: the state this act would
         advance to waits for ``commit()``, and a later act or reset drops it. The graph's policy
         node acts so on a step's joint and object states before the step's status confirms the
-        step is to be answered (issue 19)."""
+        step is to be answered."""
         if not commit and not deterministic:
             raise ValueError("act(commit=False) is deterministic only: a stochastic act draws noise, which commits")
         obs = np.asarray(obs, dtype=np.float32)

@@ -2,7 +2,7 @@
 
 The graph's sim steps the trainer's env one control step at a time (``tog_sim.graph``), so
 per-call overheads of numpy functions built for large arrays show up in every lockstep step
-(issue 19: ``np.nan_to_num`` costs ~15-30 us per call on a handful of values, and a step called
+(``np.nan_to_num`` costs ~15-30 us per call on a handful of values, and a step called
 it 13 times, and measure() three more). ROS-free.
 """
 

@@ -249,7 +249,7 @@ class BatchedGraspEnv:
         state buffers (and each env's MjData) then hold the new state; its verdicts, reward and
         info come from ``conclude_step``, which must follow before the next advance. The graph's
         sim publishes the new joint states in between, so its policy works on them while the
-        sim computes the verdicts (issue 19)."""
+        sim computes the verdicts."""
         if not self._has_reset:
             raise RuntimeError("call reset(seeds) before step_commands()")
         if self._advanced:

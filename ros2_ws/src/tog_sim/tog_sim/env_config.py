@@ -20,7 +20,7 @@ __all__ = ["EnvConfig"]
 
 @dataclass(frozen=True)
 class EnvConfig:
-    """Configuration of the batched grasp env (defaults chosen by measurement, see issue 3)."""
+    """Configuration of the batched grasp env (defaults chosen by measurement: ``benchmarks/bench_sim.py``)."""
 
     control_hz: float = 25.0
     """Policy / OSC rate (Hz, at most 60); the physics substeps = 1 / (control_hz * timestep_s)."""

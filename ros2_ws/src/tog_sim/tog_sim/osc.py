@@ -174,7 +174,7 @@ def forward_for_osc(model: mujoco.MjModel, data: mujoco.MjData) -> None:
     """The part of ``mj_forward`` that ``OperationalSpaceController.gather`` reads: kinematics and
     the Jacobian's frames, the joint-space inertia and the bias forces of the positions and
     velocities in ``data``, without collision detection, constraints or accelerations. The OSC
-    node runs it on every joint state it answers: 15.5 us against mj_forward's 48.7 (issue 19),
+    node runs it on every joint state it answers: 15.5 us against mj_forward's 48.7,
     and what it gathers is bit for bit mj_forward's (``tests/test_sim_osc.py``)."""
     mujoco.mj_kinematics(model, data)
     mujoco.mj_comPos(model, data)

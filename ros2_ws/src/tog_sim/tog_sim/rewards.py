@@ -53,17 +53,17 @@ class RewardScales:
     height_requires_grasp: bool = False
     """Pay object_height only while the hand grasps the object (thumb and at least one other
     finger in contact): stricter than height_requires_touch, so pressing or tipping the object
-    with the palm earns no height reward (issue 16's grasp gate)."""
+    with the palm earns no height reward."""
     height_requires_clearance: bool = False
     """Pay object_height only while neither the target object nor the hand touches the table, so
     that tipping the object up against the table or holding it in a claw pressed on the table
-    earns no height reward; only a lift does (issue 16: a PPO run got stuck there)."""
+    earns no height reward; only a lift does (a PPO run got stuck there)."""
     lift_requires_intent: bool = False
     """Pay object_height and lifted only while the grasp point is nearer the commanded intent's
     target than any other intent's target (the evaluation's intent criterion), so that a lift by
     the other intent's part earns only the reach and grasp terms. Without it a lift pays ~20 per
     step whichever part is held, against under 1 per step that the reach terms tell the two
-    targets of the light bulb (4 cm apart) apart by (issue 16: a PPO run lifted the bulb by its
+    targets of the light bulb (4 cm apart) apart by (a PPO run lifted the bulb by its
     use part for either intent)."""
     grasp: float = 0.0
     """Weight of the grasp indicator (thumb and at least one other finger touch the target

@@ -310,7 +310,7 @@ class Observer:
             d.qvel[v:v + 6] = 0.0
         # Kinematics alone: the frame sensors the measurements read (palm, fingertips) need nothing
         # more, and their values are those of a whole mj_fwdPosition to the bit; collision, which
-        # that adds, was 40 of its 47 us (issue 19). The contact sensors, which nothing here reads,
+        # that adds, was 40 of its 47 us. The contact sensors, which nothing here reads,
         # then count no contacts.
         mujoco.mj_kinematics(m, d)
         mujoco.mj_sensorPos(m, d)
