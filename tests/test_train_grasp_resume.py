@@ -20,6 +20,7 @@ import pytest
 import torch
 import yaml
 
+from tog_policy.checkpoint import seal
 from tog_policy.network import NetworkConfig
 from training.config import PPOConfig, TrainConfig, TrainStage
 from training.ppo import Trainer
@@ -125,6 +126,7 @@ def test_without_the_env_state_a_grasp_resume_differs(straight, tmp_path):
     shutil.copytree(checkpoint, copy)
     info["env_state_saved"] = False
     (copy / "training_state" / "trainer.json").write_text(json.dumps(info))
+    seal(copy)  # the edited trainer.json vouched for, as training.export --reseal does
     resumed.load(copy)
     resumed.train()
     assert resumed.iteration == 5

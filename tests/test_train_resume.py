@@ -58,12 +58,15 @@ def test_resume_flag_picks_latest_and_refuses_changed_ppo(tmp_path):
 def test_resume_without_env_state_starts_fresh_episodes(tmp_path, capsys):
     import json
 
+    from tog_policy.checkpoint import seal
+
     trainer = Trainer(CFG, tmp_path / "c")
     trainer.train(max_iterations=2)
     ckpt = tmp_path / "c" / "checkpoints" / "iter_000002"
     info = json.loads((ckpt / "training_state" / "trainer.json").read_text())
     info["env_state_saved"] = False  # as for an env without state_dict()
     (ckpt / "training_state" / "trainer.json").write_text(json.dumps(info))
+    seal(ckpt)  # the edited trainer.json vouched for, as training.export --reseal does
     resumed = Trainer(CFG, tmp_path / "c")
     resumed.load(ckpt)
     assert "fresh episodes" in capsys.readouterr().out

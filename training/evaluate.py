@@ -288,6 +288,7 @@ def evaluate_checkpoint(checkpoint: str | Path, trials: int, seed: int, num_envs
     ``progress``: a progress bar with ETA on stderr."""
     import torch
 
+    from tog_policy.checkpoint import read_meta, verify_files
     from tog_policy.policy import Policy
     from training.config import checkpoint_train_config
     from training.envs import (
@@ -304,6 +305,7 @@ def evaluate_checkpoint(checkpoint: str | Path, trials: int, seed: int, num_envs
     torch.set_num_threads(1)
     checkpoint = Path(checkpoint)
     out = check_output_dir(out_dir if out_dir is not None else checkpoint / "evaluation")
+    verify_files(checkpoint, read_meta(checkpoint))  # whole, before its configs build anything
     train_cfg = checkpoint_train_config(checkpoint)  # the stage in force when it was saved
     num_envs = min(num_envs, trials)
     env, env_cfg, decoder = make_env(train_cfg.env_kind, nominal_start(train_cfg.env_kind, train_cfg.env), num_envs,
@@ -353,7 +355,10 @@ def main(argv: list[str] | None = None) -> None:
         check_output_dir(out)
     except ValueError as exc:
         parser.exit(2, f"error: {exc}\n")
-    report = evaluate_checkpoint(args.checkpoint, args.trials, args.seed, args.num_envs, out, progress=True)
+    from tog_policy.checkpoint import refuse_bad_checkpoint
+
+    with refuse_bad_checkpoint("evaluate"):
+        report = evaluate_checkpoint(args.checkpoint, args.trials, args.seed, args.num_envs, out, progress=True)
     print(f"evaluation written to {out}", file=sys.stderr)
     print(json.dumps(report))
 

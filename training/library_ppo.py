@@ -16,7 +16,9 @@ This module only drives it one iteration at a time (``agent.train_epoch()``, the
 ``metrics.csv`` with our trainer's column names (``training.plot_runs`` draws both runs in one
 figure), validation on our validation seeds with ``training.evaluate.run_trials`` from the
 nominal start, and checkpoints in safetensors (the optimizer as torch.save, loaded with
-``weights_only=True``, as our trainer does) with an exact resume. A config's ``stages`` apply here
+``weights_only=True``, as our trainer does) with an exact resume; ``trainer.json``, written last,
+records the sha256 of every other file of the checkpoint, and a resume refuses one that differs
+or is not recorded (one line naming the file, exit 2). A config's ``stages`` apply here
 as in our trainer (``training.ppo.StageSchedule``, at iteration boundaries, recomputed on resume).
 
 Settings (:func:`rl_games_params`): our arm's wherever rl_games has the knob (num_envs, horizon,
@@ -46,10 +48,18 @@ import gymnasium as gym
 import numpy as np
 import torch
 import yaml
-from safetensors.numpy import load_file as load_numpy
 from safetensors.numpy import save_file as save_numpy
 
-from tog_policy.checkpoint import load_tensors, save_tensors
+from tog_policy.checkpoint import (
+    CheckpointError,
+    check_hashes,
+    file_sha256,
+    load_arrays,
+    load_state_dict,
+    load_tensors,
+    load_torch_state,
+    save_tensors,
+)
 from tog_sim.config import ConfigError, to_dict
 from training.config import TrainConfig, load_train_config, override_config
 from training.envs import make_env, nominal_start
@@ -407,45 +417,65 @@ class LibraryTrainer:
         save_numpy({k: np.ascontiguousarray(v) for k, v in self.vec_env.env.env.state_dict().items()},
                    str(tmp / "env.safetensors"))
         (tmp / "train.yaml").write_text(yaml.safe_dump(to_dict(self.config), sort_keys=False))
-        (tmp / "trainer.json").write_text(json.dumps({
+        (tmp / TRAINER_FILE).write_text(json.dumps({
             "library": "rl-games", "iteration": self.iteration, "env_steps": self.env_steps,
             "wall_time_s": self.wall_time_s, "epoch_num": agent.epoch_num, "last_lr": float(agent.last_lr),
-            "stage": self.stages.stage, "demonstrations": 0}))
+            "stage": self.stages.stage, "demonstrations": 0,
+            "sha256": {name: file_sha256(tmp / name) for name in library_checkpoint_files(tmp)}}))
         if path.exists():
             shutil.rmtree(path)
         os.replace(tmp, path)
         return path
 
     def load(self, path: Path) -> None:
-        """Restore :meth:`save` (same config); the next iteration continues where that run stopped."""
+        """Restore :meth:`save` (same config); the next iteration continues where that run stopped. A
+        checkpoint that cannot be restored whole is a CheckpointError or ConfigError naming the file."""
         from safetensors.torch import load_file
 
+        info = read_library_checkpoint(path)
         saved = load_train_config(path / "train.yaml")
         for name in ("network", "ppo", "num_envs", "seed", "env_kind", "env"):
             if getattr(saved, name) != getattr(self.config, name):
                 raise ConfigError(f"cannot resume {path}: config field {name!r} differs (checkpoint "
                                   f"{getattr(saved, name)!r}, now {getattr(self.config, name)!r}); start a new run dir")
         agent = self.agent
-        info = json.loads((path / "trainer.json").read_text())
-        agent.model.load_state_dict(load_file(str(path / "model.safetensors")))
-        agent.optimizer.load_state_dict(torch.load(path / "optimizer.pt", weights_only=True))
+
+        def weights(name: str) -> dict:
+            try:
+                return load_file(str(path / name))
+            except Exception as exc:  # noqa: BLE001 - safetensors raises its own SafetensorError (no public base)
+                raise CheckpointError(f"{path / name} cannot be read as safetensors ({exc}); "
+                                      "restore the checkpoint") from exc
+
+        load_state_dict(agent.model, weights("model.safetensors"), path / "model.safetensors")
+        load_state_dict(agent.optimizer, load_torch_state(path / "optimizer.pt"), path / "optimizer.pt")
         t = load_tensors(path / "rollout.safetensors")
-        obs = {k[4:]: v for k, v in t.items() if k.startswith("obs.")}
-        agent.obs = obs
-        agent.rnn_states = [t[f"rnn_state.{i}"].clone() for i in range(len(agent.rnn_states))]
-        agent.dones = t["dones"].clone()
-        torch.set_rng_state(t["torch_rng"])
-        for key in ("current_rewards", "current_shaped_rewards", "current_lengths"):
-            getattr(agent, key)[...] = t[key]
+        try:
+            obs = {k[4:]: v for k, v in t.items() if k.startswith("obs.")}
+            agent.obs = obs
+            agent.rnn_states = [t[f"rnn_state.{i}"].clone() for i in range(len(agent.rnn_states))]
+            agent.dones = t["dones"].clone()
+            torch.set_rng_state(t["torch_rng"])
+            for key in ("current_rewards", "current_shaped_rewards", "current_lengths"):
+                getattr(agent, key)[...] = t[key]
+        except (KeyError, RuntimeError, TypeError, ValueError) as exc:
+            raise CheckpointError(f"{path / 'rollout.safetensors'} does not fit this run ({type(exc).__name__}: "
+                                  f"{str(exc).splitlines()[0][:200] if str(exc) else ''}); restore the checkpoint") from exc
         if agent.has_central_value:
             cv = agent.central_value_net
-            cv.load_state_dict(load_file(str(path / "central_value.safetensors")))
-            cv.optimizer.load_state_dict(torch.load(path / "central_value_optimizer.pt", weights_only=True))
+            load_state_dict(cv, weights("central_value.safetensors"), path / "central_value.safetensors")
+            load_state_dict(cv.optimizer, load_torch_state(path / "central_value_optimizer.pt"),
+                            path / "central_value_optimizer.pt")
             if cv.rnn_states is not None:
                 cv.rnn_states = [t[f"cv_rnn_state.{i}"].clone() for i in range(len(cv.rnn_states))]
-        self.vec_env.load_state_arrays(load_numpy(str(path / "counters.safetensors")))
+        counters = load_arrays(path / "counters.safetensors")
+        try:
+            self.vec_env.load_state_arrays(counters)
+        except (KeyError, ValueError, TypeError) as exc:
+            raise CheckpointError(f"{path / 'counters.safetensors'} does not fit this run ({type(exc).__name__}: "
+                                  f"{exc}); restore the checkpoint") from exc
         self._apply_stage(info["env_steps"])  # before the env state: it was saved in this stage's curriculum
-        self.vec_env.env.env.load_state_dict(load_numpy(str(path / "env.safetensors")))
+        load_state_dict(self.vec_env.env.env, load_arrays(path / "env.safetensors"), path / "env.safetensors")
         agent.epoch_num, agent.frame = info["epoch_num"], info["env_steps"]
         agent.last_lr = info["last_lr"]
         agent.update_lr(agent.last_lr)
@@ -493,6 +523,53 @@ class LibraryTrainer:
         save_periodic_checkpoint(self.save, self.run_dir, self.iteration, self.config.keep_checkpoints, "trainer.json")
 
 
+TRAINER_FILE = "trainer.json"
+"""A library checkpoint's marker, written last: the counters and the sha256 of every other file."""
+_TRAINER_KEYS = ("iteration", "env_steps", "wall_time_s", "epoch_num", "last_lr")
+
+
+def library_checkpoint_files(path: Path) -> list[str]:
+    """The files of a library checkpoint whose sha256 ``trainer.json`` records (all but itself)."""
+    return sorted(p.relative_to(path).as_posix() for p in Path(path).rglob("*")
+                  if p.is_file() and p.name != TRAINER_FILE)
+
+
+def read_library_checkpoint(path: Path) -> dict[str, Any]:
+    """A library checkpoint's ``trainer.json``, once every file it records matches its sha256 and every
+    file of the checkpoint is recorded; a CheckpointError naming the file otherwise."""
+    path = Path(path)
+    marker = path / TRAINER_FILE
+    try:
+        info = json.loads(marker.read_text())
+    except (OSError, UnicodeDecodeError, ValueError) as exc:
+        raise CheckpointError(f"{marker} is unreadable ({exc}); restore the checkpoint") from exc
+    if not isinstance(info, dict) or info.get("library") != "rl-games":
+        raise CheckpointError(f"{marker} is not a library checkpoint's (no \"library\": \"rl-games\"); "
+                              "pass a checkpoint written by training.library_ppo")
+    missing = [key for key in _TRAINER_KEYS if not isinstance(info.get(key), (int, float))]
+    if missing:
+        raise CheckpointError(f"{marker} lacks {', '.join(missing)}; restore the checkpoint")
+    check_hashes(path, info.get("sha256"), library_checkpoint_files(path), marker)
+    return info
+
+
+def seal_library_checkpoint(path: Path) -> dict[str, str]:
+    """Record in ``trainer.json`` the sha256 of every other file of a library checkpoint as it is now."""
+    path = Path(path)
+    marker = path / TRAINER_FILE
+    try:
+        info = json.loads(marker.read_text())
+    except (OSError, UnicodeDecodeError, ValueError) as exc:
+        raise CheckpointError(f"{marker} is unreadable ({exc}); restore the checkpoint") from exc
+    if not isinstance(info, dict):
+        raise CheckpointError(f"{marker} holds no JSON object; restore the checkpoint")
+    info["sha256"] = {name: file_sha256(path / name) for name in library_checkpoint_files(path)}
+    tmp = path / f".{TRAINER_FILE}.tmp"
+    tmp.write_text(json.dumps(info))
+    tmp.replace(marker)
+    return info["sha256"]
+
+
 def main(argv: list[str] | None = None) -> None:
     """CLI: train rl_games' recurrent PPO on a training config's env (see the module docstring)."""
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
@@ -510,8 +587,11 @@ def main(argv: list[str] | None = None) -> None:
                                  ("max_wall_time_s", args.max_wall_time_s)) if v is not None}
     if changes:
         cfg = override_config(cfg, **changes)
-    trainer = LibraryTrainer(cfg, args.run_dir)
-    rows = trainer.train(resume=args.resume)
+    from tog_policy.checkpoint import refuse_bad_checkpoint
+
+    with refuse_bad_checkpoint("library_ppo"):
+        trainer = LibraryTrainer(cfg, args.run_dir)
+        rows = trainer.train(resume=args.resume)
     last = rows[-1] if rows else {}
     print(json.dumps({"iterations": trainer.iteration, "env_steps": trainer.env_steps,
                       "wall_time_s": round(trainer.wall_time_s, 1),

@@ -62,16 +62,22 @@ from typing import Any, Protocol
 import numpy as np
 import torch
 import yaml
-from safetensors.numpy import load_file as load_numpy
 from safetensors.numpy import save_file as save_numpy
 
 from tog_policy.checkpoint import (
     Checkpoint,
     CheckpointError,
     check_fingerprint,
+    checkpoint_files,
+    load_arrays,
+    load_state_dict,
     load_tensors,
+    load_torch_state,
+    read_meta,
     save_checkpoint,
     save_tensors,
+    seal,
+    verify_files,
 )
 from tog_policy.network import RecurrentActorCritic, apply_init_log_std, squash_action
 from tog_policy.normalization import ObservationNormalizer, ReturnScaler
@@ -701,37 +707,53 @@ class Trainer:
             "best_validation": self.best_validation,
             "flags_reported": list(self.flags_reported) if self.flags_reported is not None else None,
         }))
+        seal(tmp)  # meta.json's sha256: the weights, the normalizer and every training_state/ file
         if path.exists():
             shutil.rmtree(path)
         os.replace(tmp, path)
         return path
 
     def _read_training_checkpoint(self, path: Path, fields: tuple[str, ...], what: str) -> tuple[dict, dict]:
-        """Check a full training checkpoint against this run (fingerprint, the config ``fields``), load
-        its weights, observation / privileged normalizers and return scaler; returns (trainer.json, arrays)."""
+        """Check a full training checkpoint against this run (every file's sha256, the fingerprint, the
+        config ``fields``), load its weights, observation / privileged normalizers and return scaler;
+        returns (trainer.json, arrays). Every refusal is one CheckpointError or ConfigError naming the file."""
         from safetensors.torch import load_file
 
         ts = path / "training_state"
         if not (ts / "trainer.json").is_file():
             raise CheckpointError(f"{path} has no training_state/ (a policy-only checkpoint cannot be resumed "
                                   "or warm-started from)")
-        meta = json.loads((path / "meta.json").read_text())
+        meta = read_meta(path)
+        recorded = meta.get("sha256") if isinstance(meta.get("sha256"), dict) else {}
+        verify_files(path, meta, required=sorted(set(checkpoint_files(path)) | set(recorded)))
         check_fingerprint(meta["fingerprint"], self.fingerprint)
         saved = load_config(TrainConfig, path / "configs" / "train.yaml")
         for name in fields:
             if getattr(saved, name) != getattr(self.config, name):
                 raise ConfigError(f"cannot {what} {path}: config field {name!r} differs "
                                   f"(checkpoint {getattr(saved, name)!r}, now {getattr(self.config, name)!r})")
-        self.model.load_state_dict(load_file(str(path / "model.safetensors")))
-        arrays = load_numpy(str(ts / "arrays.safetensors"))
-        self.obs_normalizer.load_state_dict({k.split(".")[1]: v for k, v in arrays.items()
-                                             if k.startswith("obs_normalizer_raw.")})
+        model_file = path / "model.safetensors"
+        try:
+            weights = load_file(str(model_file))
+        except Exception as exc:  # noqa: BLE001 - safetensors raises its own SafetensorError (no public base)
+            raise CheckpointError(f"{model_file} cannot be read as safetensors ({exc}); restore the checkpoint") from exc
+        load_state_dict(self.model, weights, model_file)
+        arrays_file = ts / "arrays.safetensors"
+        arrays = load_arrays(arrays_file)
+        load_state_dict(self.obs_normalizer, {k.split(".")[1]: v for k, v in arrays.items()
+                                              if k.startswith("obs_normalizer_raw.")}, arrays_file)
         if self.privileged_dim:
-            self.privileged_normalizer.load_state_dict({k.split(".")[1]: v for k, v in arrays.items()
-                                                        if k.startswith("privileged_normalizer.")})
-        self.return_scaler.load_state_dict({k.split(".")[1]: v for k, v in arrays.items()
-                                            if k.startswith("return_scaler.")})
-        return json.loads((ts / "trainer.json").read_text()), arrays
+            load_state_dict(self.privileged_normalizer, {k.split(".")[1]: v for k, v in arrays.items()
+                                                         if k.startswith("privileged_normalizer.")}, arrays_file)
+        load_state_dict(self.return_scaler, {k.split(".")[1]: v for k, v in arrays.items()
+                                             if k.startswith("return_scaler.")}, arrays_file)
+        try:
+            info = json.loads((ts / "trainer.json").read_text())
+        except (OSError, UnicodeDecodeError, ValueError) as exc:
+            raise CheckpointError(f"{ts / 'trainer.json'} is unreadable ({exc}); restore the checkpoint") from exc
+        if not isinstance(info, dict):
+            raise CheckpointError(f"{ts / 'trainer.json'} holds no JSON object; restore the checkpoint")
+        return info, arrays
 
     def _warm_start(self, path: Path) -> None:
         """Start from another run's checkpoint (``TrainConfig.init_from``): weights, normalizers, return
@@ -747,13 +769,27 @@ class Trainer:
               f"{self.wall_time_s:.0f} s of training so far", flush=True)
 
     def load(self, path: str | Path) -> None:
-        """Restore a full checkpoint written by :meth:`save` (exact resume)."""
+        """Restore a full checkpoint written by :meth:`save` (exact resume); one that cannot be restored
+        whole is refused with a CheckpointError or ConfigError naming the file."""
         path = Path(path)
         ts = path / "training_state"
         info, arrays = self._read_training_checkpoint(path, ("network", "ppo", "num_envs", "seed", "env_kind"),
                                                       "resume")
-        self.optimizer.load_state_dict(torch.load(ts / "optimizer.pt", weights_only=True))
-        tensors = load_tensors(ts / "tensors.safetensors")
+        load_state_dict(self.optimizer, load_torch_state(ts / "optimizer.pt"), ts / "optimizer.pt")
+        tensors_file = ts / "tensors.safetensors"
+        tensors = load_tensors(tensors_file)
+        env_state = load_arrays(ts / "env.safetensors") if info.get("env_state_saved") else None
+        try:
+            self._restore(info, arrays, tensors, env_state)
+        except (KeyError, TypeError, ValueError, IndexError, RuntimeError) as exc:
+            if isinstance(exc, CheckpointError):
+                raise
+            first = str(exc).strip().splitlines()[0] if str(exc).strip() else ""
+            raise CheckpointError(f"{ts} does not fit this run ({type(exc).__name__}: {first[:200]}); "
+                                  "restore the checkpoint or start a new run dir") from exc
+
+    def _restore(self, info: dict, arrays: dict, tensors: dict, env_state: dict | None) -> None:
+        """The rollout, RNG and env state of :meth:`load`, from its files' contents."""
         self.torch_rng.set_state(tensors["torch_rng"])
         self.state = tensors["state"].clone()
         self.episode_starts = tensors["episode_starts"].bool()
@@ -775,8 +811,8 @@ class Trainer:
         self.best_validation = info.get("best_validation")
         self._apply_stage()  # before the env state: it was saved in this stage's curriculum
         self._tell_progress()
-        if info["env_state_saved"] and hasattr(self.env, "load_state_dict"):
-            self.env.load_state_dict(load_numpy(str(ts / "env.safetensors")))
+        if env_state is not None and hasattr(self.env, "load_state_dict"):
+            self.env.load_state_dict(env_state)
         else:
             # The env cannot restore mid-episode state: start fresh episodes from resume-specific seeds.
             self.obs = self.env.reset(training_seeds(self.config.seed, self.config.num_envs) + 1 + info["iteration"])

@@ -197,10 +197,14 @@ def main(argv: list[str] | None = None) -> None:
         parser.error("--scripted needs --config (the training YAML whose env it runs in)")
     checkpoint = Path(args.checkpoint) if args.checkpoint else None
     if checkpoint is not None:
+        from tog_policy.checkpoint import read_meta, refuse_bad_checkpoint, verify_files
+
         train_yaml = checkpoint / "configs" / "train.yaml"
         if not train_yaml.is_file():
             parser.error(f"{checkpoint} is not a checkpoint directory (no configs/train.yaml)")
-        train_cfg = checkpoint_train_config(checkpoint)  # the stage in force when it was saved
+        with refuse_bad_checkpoint("robust"):
+            verify_files(checkpoint, read_meta(checkpoint))  # whole, before its configs build anything
+            train_cfg = checkpoint_train_config(checkpoint)  # the stage in force when it was saved
         label = checkpoint.name if checkpoint.name not in ("best", "default") else \
             f"{checkpoint.parent.name}-{checkpoint.name}"
     else:
@@ -211,9 +215,12 @@ def main(argv: list[str] | None = None) -> None:
 
     torch.set_num_threads(1)
     t0 = time.perf_counter()
-    report = evaluate_conditions(train_cfg, args.trials, args.seed, args.num_envs, checkpoint,
-                                 tuple(args.conditions), log=lambda s: print(s, flush=True),
-                                 progress_stream=sys.stderr)
+    from tog_policy.checkpoint import refuse_bad_checkpoint
+
+    with refuse_bad_checkpoint("robust"):
+        report = evaluate_conditions(train_cfg, args.trials, args.seed, args.num_envs, checkpoint,
+                                     tuple(args.conditions), log=lambda s: print(s, flush=True),
+                                     progress_stream=sys.stderr)
     result = {
         "policy": str(checkpoint) if checkpoint is not None else f"scripted grasp ({args.config})",
         "trials_per_condition": args.trials, "seed": args.seed,

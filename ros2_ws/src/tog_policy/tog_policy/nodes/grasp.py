@@ -14,8 +14,9 @@ Results stream as they come: each episode, as it ends, prints one JSON line on s
 result; a readable line goes to stderr), and ``--results FILE`` appends the same line to FILE
 (flushed and synced, so a kill loses nothing already reported). The last stdout line is the
 JSON summary, also when Ctrl-C ends the run: it then covers the episodes that completed and
-says ``"interrupted": true``. Exit code: 0 if every episode succeeded, 1 otherwise, 2 on bad
-arguments, 130 when interrupted (Ctrl-C) mid-run; ``--serve`` exits 0 on Ctrl-C.
+says ``"interrupted": true``. Exit code: 0 if every episode succeeded, 1 otherwise (or a graph it
+refuses), 2 on bad arguments (a checkpoint that does not load whole among them: one line naming
+the file), 130 when interrupted (Ctrl-C) mid-run; ``--serve`` exits 0 on Ctrl-C.
 
 ``--composed`` runs the graph's sim, osc and synergy decoder in this process too (no bringup; the
 same nodes and parameters), their messages handed over in the process wherever no other process
@@ -255,7 +256,7 @@ def main(argv: list[str] | None = None) -> int:
             node = GraspNode(args)
         except SetupError as exc:
             print(f"grasp: error: {exc}", file=sys.stderr)
-            return 1
+            return exc.exit_code
         # One executor thread (--executor, default events: 25-40% less of this process's CPU per
         # control step than single, bench_lockstep --grasp-executor, loaded machine); rclpy's
         # MultiThreadedExecutor busy-spins on this node's traffic (measured: 90% CPU, episodes 10x
@@ -272,13 +273,13 @@ def main(argv: list[str] | None = None) -> int:
                 node.serve()
             except SetupError as exc:
                 print(f"grasp: error: {exc}", file=sys.stderr)
-                return 1
+                return exc.exit_code
             return 0
         try:
             results = node.run_episodes(on_result=stream.add)
         except SetupError as exc:
             print(f"grasp: error: {exc}", file=sys.stderr)
-            return 1
+            return exc.exit_code
         stream.emit(json.dumps(stream.summary(node, interrupted=False, bus=bus)))
         code = 0 if results and all(r.success for r in results) else 1
     except (KeyboardInterrupt, ExternalShutdownException):

@@ -21,6 +21,7 @@ from tog_msgs.action import Grasp
 from tog_msgs.msg import EpisodeStatus, GraspIntention, ObjectStates, SynergyCommand
 from tog_msgs.srv import ResetEpisode
 
+from tog_policy.checkpoint import CheckpointError, one_line
 from tog_policy.runner import PolicyRunner
 from tog_sim.config import ConfigError, load_config
 from tog_sim.constants import FINGER_JOINT_NAMES, INTENTS
@@ -78,7 +79,12 @@ def _feedback(status: EpisodeStatus) -> Grasp.Feedback:
 
 
 class SetupError(RuntimeError):
-    """The graph or the checkpoint cannot be used; the message says why and what to do."""
+    """The graph or the checkpoint cannot be used; the message says why and what to do.
+    ``exit_code``: the CLI's (1: the graph; 2: a bad argument, such as a checkpoint that does not load)."""
+
+    def __init__(self, message: str, exit_code: int = 1):
+        super().__init__(message)
+        self.exit_code = exit_code
 
 
 @dataclass
@@ -140,8 +146,10 @@ class GraspNode(Node):
             torch.set_num_threads(1)
         try:
             self.runner = PolicyRunner(self.env_config, checkpoint, decoder)
+        except CheckpointError as exc:
+            raise SetupError(f"cannot load the policy: {one_line(exc)}", exit_code=2) from exc
         except (OSError, ValueError) as exc:
-            raise SetupError(f"cannot load the policy: {exc}") from exc
+            raise SetupError(f"cannot load the policy: {one_line(exc)}") from exc
         self.decoder = decoder
         self.period_s = 1.0 / self.env_config.control_hz
         self.counts = PublishCounts(self)
