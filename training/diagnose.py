@@ -13,7 +13,7 @@ with the hand or the object on the table, the mean maximum lift, the first grasp
 mean action over the first 40 steps and after. One JSON object last (cell -> figures).
 
 This is the instrument that told "never touches the flashlight" from "touches but cannot hold it"
-(docs/training.md); ``metrics.csv`` only has the shares over all cells.
+(docs/decisions.md); ``metrics.csv`` only has the shares over all cells.
 """
 
 from __future__ import annotations

@@ -13,7 +13,7 @@ seed: 0
 num_envs: 256
 physics_threads: 2
 torch_threads: 1
-total_env_steps: 2000000          # the issue allows 30 M; PPO fine-tuning peaks about 20 iterations after the warm-up, then drifts down (docs/training.md)
+total_env_steps: 2000000          # the issue allows 30 M; PPO fine-tuning peaks about 20 iterations after the warm-up, then drifts down (docs/decisions.md)
 max_wall_time_s: 10800            # ... and 3 h of training wall time
 checkpoint_every: 25
 keep_checkpoints: 3

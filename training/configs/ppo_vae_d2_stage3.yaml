@@ -1,6 +1,6 @@
 # Stage 3 of the PPO-only run ppo_vae_d2 (issue 16): warm start from stage 2's last checkpoint
 # (iteration 1275, 10.54 M env steps, 6237 s), two changes, each aimed at a failure measured on
-# stage 2's chosen checkpoint (docs/training.md):
+# stage 2's chosen checkpoint (docs/decisions.md):
 # - the flashlight is never touched (0 contact steps from the nominal start, and from a pre-grasp
 #   start too: the hand hovers 5.5 cm from the target), although the scripted grasp lifts it under
 #   the same randomization (so it is reachable in this action space): the start-state curriculum

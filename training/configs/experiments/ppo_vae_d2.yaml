@@ -2,7 +2,7 @@
 # randomization) as ONE run from scratch. The shipped policy
 # was trained in four runs, each warm-started (init_from) from the last checkpoint of the one
 # before; here the same changes are a stage schedule (TrainConfig.stages) that the trainer applies
-# when the env steps reach each threshold (docs/training.md tells why each stage was added):
+# when the env steps reach each threshold (docs/decisions.md tells why each stage was added):
 # - stage 0, iterations 1-725: ../ppo_vae_d2_stage1.yaml as it is;
 # - stage 1 from iteration 725 (5,939,200 env steps): ../ppo_vae_d2_stage2.yaml, height reward only clear of the table;
 # - stage 2 from iteration 1275 (10,444,800): ../ppo_vae_d2_stage3.yaml, lift terms gated by the intent,

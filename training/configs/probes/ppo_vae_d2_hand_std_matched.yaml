@@ -1,5 +1,5 @@
-# Issue 16, why VAE d2 grasps later than PCA d2 (docs/training.md, "How each synergy's box looks to
-# the policy"): stage 1 of ppo_vae_d2 with the hand's initial exploration noise lowered so that it
+# Issue 16, why VAE d2 grasps later than PCA d2 (docs/training.md, "A library PPO side by
+# side"): stage 1 of ppo_vae_d2 with the hand's initial exploration noise lowered so that it
 # moves the finger targets as much as PCA d2's does. One unit of action moves the VAE d2 fingers
 # 2.67 / 2.08 rad along its two axes and PCA d2's 2.43 / 0.73 (python -m tog_synergy.action_geometry):
 # at std 0.5 on both, about 1.69 against 1.27 rad per step; exp(-0.29) = 0.75 brings the VAE's to 1.27.

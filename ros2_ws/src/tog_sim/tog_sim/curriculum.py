@@ -1,7 +1,7 @@
 """Start-state curriculum: some training episodes begin with the open hand above the target.
 
 PPO without demonstrations rarely reaches the closing-then-lifting sequence from the nominal
-start (the hand learns to press onto the target first, ``docs/training.md``). A start-state
+start (the hand learns to press onto the target first, ``docs/decisions.md``). A start-state
 curriculum computed from geometry (no action labels, no demonstrator) lets a share of the
 training episodes begin at a pre-grasp pose: the palm site ``height`` above the intent's target,
 palm down, the palm's y axis along the grasped part (``scripted.palm_down_rotation``), the arm
@@ -40,7 +40,7 @@ class StartCurriculumConfig:
     """Per object and intent, keyed ``"<object>/<intent>"`` (e.g. ``"light_bulb/handoff"``), a
     further factor on the share (after ``object_scale``, capped at 1); cells not named keep factor
     1. For a stage aimed at one intent of an object: a policy that lifts the bulb by the same part
-    whatever the intent fails only one of its two cells (docs/training.md)."""
+    whatever the intent fails only one of its two cells (docs/decisions.md)."""
     height_range_m: tuple[float, float] = (0.04, 0.10)
     """Palm-site height above the target at the start, drawn uniformly (m)."""
     position_noise_m: float = 0.01
