@@ -22,7 +22,7 @@ help:
 	@echo "make lint    ruff over our Python"
 	@echo "make render  PNG of the scene (docs/scene.png; installs Debian's libosmesa6 if missing)"
 	@echo "make synergy the human-grasp pipeline: synthetic grasps, retargeting, targets, VAE/PCA artifacts"
-	@echo "make train   train the shipped policy's config (CONFIG=..., RUN=runs/<name>; resumes)"
+	@echo "make train   train the shipped policy's config, training/configs/paper_policy.yaml (CONFIG=..., RUN=runs/<name>; resumes)"
 	@echo "make eval    evaluate a checkpoint (CHECKPOINT=DIR TRIALS=6000 SEED=1000, the reporting seed; OUT=DIR, default runs/eval/<name>-<seed>-<trials>)"
 	@echo "make eval-robust  a checkpoint under the named robustness conditions (CHECKPOINT=DIR TRIALS=600 SEED=1000: trials per condition; OUT=DIR)"
 	@echo "make ship    evaluate RUN's validation-chosen best/ (TRIALS) and install it as the shipped policy"
@@ -90,8 +90,8 @@ clean:
 	rm -rf $(VENV) $(WS)/build $(WS)/install $(WS)/log
 
 # ------------------------------------------------------------------ jobs and benchmarks
-CONFIG ?= training/configs/default.yaml
-RUN ?= runs/default
+CONFIG ?= training/configs/paper_policy.yaml
+RUN ?= runs/paper_policy
 CHECKPOINT ?= ros2_ws/src/tog_policy/tog_policy/policies/default
 TRIALS ?= 6000
 SEED ?= 1000
