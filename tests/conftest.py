@@ -5,21 +5,27 @@ workspace (see scripts/env.sh).
 
 A skip is a failure: a test that cannot run here (a broken ``tog_msgs`` build, a missing tool)
 must not let the suite pass. The only skips allowed are the ones in ``ALLOWED_SKIPS`` below,
-each with its reason, and the run lists them by name at the end. ``TOG_ALLOW_SKIPS=1`` turns
-the policy off for a quick local run without the workspace (never set by ``make test``).
+each with its reason, and the run lists them by name at the end. No environment variable turns
+this off.
 
 After the run, no ``MUJOCO_LOG.TXT`` may have appeared in the checkout: MuJoCo's warnings go
 through Python logging (tog_sim.mujoco_log), and a file there means a process bypassed it. And no
-process the run started may outlive it: any process still running with one of the run's ROS domain
-ids (rosutil.fresh_domain_id) in its environment is named, killed, and fails the run.
+process the run started may outlive it, whatever its ROS domain and whether it uses ROS at all:
+the run puts a token of its own in the environment it hands down (``TOG_TEST_RUN``), and makes
+itself the subreaper of its descendants (``PR_SET_CHILD_SUBREAPER``), so that a process that
+daemonized away from its parent, even with an environment of its own, is still its descendant.
+Any process still running that carries the token, descends from the run, or runs on one of the
+run's locked ROS domains (rosutil.fresh_domain_id) is named, killed, and fails the run.
 """
 
 from __future__ import annotations
 
+import ctypes
 import os
 import signal
 import sys
 import time
+import uuid
 from pathlib import Path
 
 import pytest
@@ -35,8 +41,11 @@ if str(REPO) not in sys.path:
 # node id ("tests/test_x.py::test_name") -> why skipping it here is right. Keep it short.
 ALLOWED_SKIPS: dict[str, str] = {}
 
-SKIPS_ALLOWED_EVERYWHERE = os.environ.get("TOG_ALLOW_SKIPS") == "1"
 MUJOCO_LOG = "MUJOCO_LOG.TXT"
+RUN_TOKEN_VAR = "TOG_TEST_RUN"
+LEAK_GRACE_S = 10.0
+"""How long a process the run told to stop may take to go before it counts as left running."""
+_PR_SET_CHILD_SUBREAPER = 36  # linux/prctl.h
 
 
 def _node_id(nodeid: str) -> str:
@@ -62,8 +71,7 @@ def pytest_runtest_makereport(item, call):
     """Turn a skip of a test that is not on the allow-list into a failure (xfail stays xfail)."""
     outcome = yield
     report = outcome.get_result()
-    if (report.skipped and not hasattr(report, "wasxfail") and not SKIPS_ALLOWED_EVERYWHERE
-            and _node_id(report.nodeid) not in ALLOWED_SKIPS):
+    if report.skipped and not hasattr(report, "wasxfail") and _node_id(report.nodeid) not in ALLOWED_SKIPS:
         _fail_skip(report, "test")
 
 
@@ -72,7 +80,7 @@ def pytest_make_collect_report(collector):
     """A whole module skipped at import (importorskip, allow_module_level) fails the same way."""
     outcome = yield
     report = outcome.get_result()
-    if report.skipped and not SKIPS_ALLOWED_EVERYWHERE and _node_id(report.nodeid) not in ALLOWED_SKIPS:
+    if report.skipped and _node_id(report.nodeid) not in ALLOWED_SKIPS:
         _fail_skip(report, "module")
 
 
@@ -99,48 +107,70 @@ def _mujoco_log_size() -> int:
 def pytest_sessionstart(session):
     session.config._tog_mujoco_log_size = _mujoco_log_size()
     session.config._tog_started = time.time()
+    token = uuid.uuid4().hex
+    environ = pytest.MonkeyPatch()  # undone at the session's end
+    environ.setenv(RUN_TOKEN_VAR, token)
+    session.config._tog_token, session.config._tog_environ = token, environ
+    ctypes.CDLL(None, use_errno=True).prctl(_PR_SET_CHILD_SUBREAPER, 1, 0, 0, 0)
 
 
-def _processes_on_our_domains(since: float) -> list:
-    """Processes (not this one) started since ``since`` whose ROS_DOMAIN_ID is one this run holds."""
+def _left_running(token: str, since: float) -> list:
+    """Processes (not this one) that this run started and that still run: they carry its token in
+    their environment, descend from it, or run on a ROS domain it holds (started since ``since``)."""
     import psutil
-    import rosutil
 
-    domains = {str(d) for d in rosutil._held_domains}
-    found = []
-    if not domains:
-        return found
-    for proc in psutil.process_iter(["pid", "create_time", "cmdline"]):
-        if proc.pid == os.getpid() or proc.info["create_time"] < since - 1.0:
+    held = set()
+    if "rosutil" in sys.modules:
+        held = {str(d) for d in sys.modules["rosutil"]._held_domains}
+    me = psutil.Process()
+    found = {p.pid: p for p in me.children(recursive=True)}
+    for proc in psutil.process_iter(["pid", "create_time"]):
+        if proc.pid == me.pid or proc.pid in found or proc.info["create_time"] < since - 1.0:
             continue
         try:
-            if proc.environ().get("ROS_DOMAIN_ID") in domains:
-                found.append(proc)
+            env = proc.environ()
         except psutil.Error:  # gone meanwhile, or not ours to read
             continue
-    return found
+        if env.get(RUN_TOKEN_VAR) == token or env.get("ROS_DOMAIN_ID") in held:
+            found[proc.pid] = proc
+    alive = []
+    for proc in found.values():
+        try:
+            if proc.status() != psutil.STATUS_ZOMBIE:
+                alive.append(proc)
+        except psutil.Error:
+            continue
+    return alive
+
+
+def _describe(proc) -> str:
+    import psutil
+
+    try:
+        return f"pid {proc.pid}: {' '.join(proc.cmdline())[:160]}"
+    except psutil.Error:
+        return f"pid {proc.pid}: (gone)"
 
 
 def pytest_terminal_summary(terminalreporter, exitstatus, config):
-    """Name the allow-listed skips that happened; fail the run if a MUJOCO_LOG.TXT appeared."""
+    """Name the allow-listed skips that happened."""
     skipped = [r for r in terminalreporter.stats.get("skipped", []) if not hasattr(r, "wasxfail")]
     allowed = sorted({_node_id(r.nodeid) for r in skipped if _node_id(r.nodeid) in ALLOWED_SKIPS})
     terminalreporter.write_line(f"tog: {len(allowed)} allow-listed skip(s)"
                                 + "".join(f"\n  {n}: {ALLOWED_SKIPS[n]}" for n in allowed))
-    if SKIPS_ALLOWED_EVERYWHERE:
-        terminalreporter.write_line("tog: TOG_ALLOW_SKIPS=1: skips were not counted as failures")
 
 
 def pytest_sessionfinish(session, exitstatus):
     """Fail the run on a process it left running, or a MUJOCO_LOG.TXT that appeared (or grew)."""
-    started = getattr(session.config, "_tog_started", None)
+    started, token = getattr(session.config, "_tog_started", None), getattr(session.config, "_tog_token", None)
     leaked = []
-    if started is not None and "rosutil" in sys.modules:
-        deadline = time.monotonic() + 10.0  # a process told to stop may take a moment to go
-        while (leaked := _processes_on_our_domains(started)) and time.monotonic() < deadline:
+    if started is not None and token is not None:
+        deadline = time.monotonic() + LEAK_GRACE_S  # a process told to stop may take a moment to go
+        while (leaked := _left_running(token, started)) and time.monotonic() < deadline:
             time.sleep(0.5)
+        session.config._tog_environ.undo()
     if leaked:
-        names = "\n".join(f"  pid {p.pid}: {' '.join(p.info['cmdline'] or [])[:160]}" for p in leaked)
+        names = "\n".join(f"  {_describe(p)}" for p in leaked)
         session.config.get_terminal_writer().line(
             f"\ntog: {len(leaked)} process(es) started by this run still running (killed now); a test must "
             f"stop what it starts (rosutil.Process as a context manager):\n{names}", red=True)

@@ -3,7 +3,9 @@
 from __future__ import annotations
 
 import contextlib
+import json
 import signal
+import subprocess
 import threading
 import time
 from collections import defaultdict
@@ -11,7 +13,7 @@ from collections.abc import Iterator
 
 import rclpy
 from rclpy.executors import MultiThreadedExecutor
-from rosutil import Process, fresh_domain_id, ros_env, wait_until
+from rosutil import STALL_S, Process, fresh_domain_id, ros_env, run_to_end, wait_until
 
 from tog_sim.nodes.common import wait_matched
 
@@ -51,7 +53,10 @@ class _ProbeSpin:
 
 
 class Probe:
-    """rclpy in the test process (one per test module), on the domain set in os.environ."""
+    """rclpy in the test process (one per test module), on the domain set in os.environ.
+
+    ``progress()`` counts the episode steps heard on ``/episode_status`` (a republished status
+    of the same step does not count): the graph's progress signal for ``wait_progressing``."""
 
     def __init__(self, name: str = "tog_test_probe"):
         rclpy.init()
@@ -59,6 +64,8 @@ class Probe:
         self.messages: dict[str, list] = defaultdict(list)
         self._subscriptions: dict[str, object] = {}
         self.lock = threading.Lock()
+        self._steps_heard = 0
+        self._last_step: tuple[int, int] | None = None
         executor = MultiThreadedExecutor(num_threads=2)
         executor.add_node(self.node)
         self.spinner = _ProbeSpin(executor, "tog_test_probe_spin")
@@ -73,9 +80,17 @@ class Probe:
         def keep(msg, topic=topic):
             with self.lock:
                 self.messages[topic].append(msg)
+                if topic == "/episode_status" and (msg.episode_id, msg.step) != self._last_step:
+                    self._last_step = (msg.episode_id, msg.step)
+                    self._steps_heard += 1
 
         self._subscriptions[topic] = self.node.create_subscription(msg_type, topic, keep, qos or RELIABLE)
         return self._subscriptions[topic]
+
+    def progress(self) -> int:
+        """Episode steps heard on /episode_status so far (subscribe it first); never reset by ``clear``."""
+        with self.lock:
+            return self._steps_heard
 
     def got(self, topic: str) -> list:
         with self.lock:
@@ -130,6 +145,38 @@ def start_episode(probe, object_name: str = "hammer", intention: int = 0, seed: 
     return response
 
 
+def run_grasp(graph, *args: str, stall_s: float = STALL_S) -> subprocess.CompletedProcess:
+    """``ros2 run tog_policy grasp *args`` on the graph's domain, to its end, with
+    ``--intention-wait 0`` unless ``args`` set it: it fails only when neither its output nor the
+    episode steps the probe hears move for ``stall_s`` (no budget for the run as a whole)."""
+    probe = graph["probe"]
+    if "--intention-wait" not in args:
+        args = (*args, "--intention-wait", "0")
+    return run_to_end(["ros2", "run", "tog_policy", "grasp", *args], graph["env"], probe.progress, stall_s)
+
+
+def summary(result: subprocess.CompletedProcess) -> dict:
+    """The JSON summary a grasp run printed last on stdout."""
+    lines = [ln for ln in result.stdout.splitlines() if ln.startswith("{")]
+    assert lines, f"no JSON summary on stdout (exit {result.returncode}):\n{result.stderr[-3000:]}"
+    return json.loads(lines[-1])
+
+
+def wait_episodes_heard(probe, episode_ids, steps: int, timeout_s: float = 20.0) -> None:
+    """Wait until the probe has each episode's states joined with its status at every step 0..steps
+    (the run that produced them has ended: this waits for delivery, not for the episodes)."""
+    from tog_sim.topics import join_by_stamp
+
+    def heard() -> bool:
+        joined = join_by_stamp({"/joint_states": probe.got("/joint_states"),
+                                "/episode_status": probe.got("/episode_status")})
+        have: dict[int, set] = defaultdict(set)
+        for m in joined.values():
+            have[m["/episode_status"].episode_id].add(m["/episode_status"].step)
+        return all(set(range(steps + 1)) <= have[e] for e in episode_ids)
+    wait_until(heard, timeout_s, what=f"every state of episodes {list(episode_ids)} at the probe")
+
+
 @contextlib.contextmanager
 def bringup_graph(*bringup_args: str, probe_name: str = "tog_test_probe") -> Iterator[dict]:
     """``ros2 run tog_bringup bringup *bringup_args`` on a fresh domain, and a Probe in this process
@@ -143,8 +190,8 @@ def bringup_graph(*bringup_args: str, probe_name: str = "tog_test_probe") -> Ite
     environ = pytest.MonkeyPatch()  # restored on the way out
     environ.setenv("ROS_DOMAIN_ID", str(domain))
     environ.setenv("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
-    bringup = Process(["ros2", "run", "tog_bringup", "bringup", *bringup_args], env=env)
     probe = None
+    bringup = Process(["ros2", "run", "tog_bringup", "bringup", *bringup_args], env=env)
     try:
         probe = Probe(probe_name)
         yield {"env": env, "probe": probe, "bringup": bringup}

@@ -1,8 +1,10 @@
 """Helpers for tests that run real ROS 2 processes over Fast DDS on localhost.
 
-One deadline helper (``wait_until``) instead of copied wait loops, a ``ROS_DOMAIN_ID`` per use
-that no concurrent test run holds (a lock file per id), and ``Process``: a child process
-started with the test's ROS environment that is always stopped (SIGINT, then SIGKILL).
+One deadline helper (``wait_until``) instead of copied wait loops, and one for waits on a process
+that makes progress (``wait_progressing``: it fails when the progress stops, never on a budget for
+the whole job); a ``ROS_DOMAIN_ID`` per use that no concurrent test run holds (a lock file per id);
+and ``Process``: a child process started with the test's ROS environment that is always stopped
+(SIGINT, then SIGKILL).
 """
 
 from __future__ import annotations
@@ -23,16 +25,13 @@ REPO = Path(__file__).resolve().parents[1]
 def ros_available() -> bool:
     """True when the sourced workspace provides rclpy and tog_msgs (``make test`` does this).
 
-    A failed import is an error, not a reason to skip: it raises ImportError with the cause, so
-    a broken ``tog_msgs`` build fails the suite. Only with ``TOG_ALLOW_SKIPS=1`` (a quick local
-    run without the workspace, see tests/conftest.py) does it return False instead.
+    A failed import is an error, not a reason to skip: it raises ImportError with the cause, so a
+    broken ``tog_msgs`` build fails the suite, whatever the environment says (there is no switch).
     """
     try:
         import rclpy  # noqa: F401
         import tog_msgs.msg  # noqa: F401
     except ImportError as exc:
-        if os.environ.get("TOG_ALLOW_SKIPS") == "1":
-            return False
         raise ImportError(f"the ROS tests need rclpy and tog_msgs from the sourced workspace "
                           f"(source scripts/env.sh; make setup rebuilds it): {exc!r}") from exc
     return True
@@ -91,25 +90,69 @@ def wait_until(predicate: Callable[[], bool], timeout_s: float, step: Callable[[
             time.sleep(0.01)
 
 
-class Process:
-    """A child process whose output lines are collected; use as a context manager."""
+STALL_S = 60.0
+"""How long a wait on a working process may see no progress (no new output line, no new episode
+step) before it fails: a stuck process fails within a minute, a slow one on a loaded machine is
+never cut off. It must exceed the longest quiet stretch of a live run: a grasp run's start-up
+(imports, the policy's load, discovery of the graph) before its first episode step."""
 
-    def __init__(self, argv: list[str], env: dict[str, str], cwd: Path = REPO):
+
+def wait_progressing(predicate: Callable[[], bool], progress: Callable[[], object], stall_s: float = STALL_S,
+                     what: str = "condition") -> None:
+    """Wait until ``predicate()`` holds; AssertionError once ``progress()`` has returned the same
+    value for ``stall_s`` seconds. No total budget: a long job that keeps moving is waited for."""
+    last, since = progress(), time.monotonic()
+    while not predicate():
+        now, value = time.monotonic(), progress()
+        if value != last:
+            last, since = value, now
+        elif now - since > stall_s:
+            raise AssertionError(f"no progress in {stall_s} s (stuck at {value!r}) waiting for {what}")
+        time.sleep(0.01)
+
+
+class Process:
+    """A child process whose output lines are collected; use as a context manager.
+
+    ``lines`` holds stdout and stderr as they come; with ``split_stderr`` the two are also kept
+    apart (``stdout``, ``stderr``), for a caller that parses what a program prints on stdout."""
+
+    def __init__(self, argv: list[str], env: dict[str, str], cwd: Path = REPO, split_stderr: bool = False):
         self.argv = argv
-        self.proc = subprocess.Popen(argv, env=env, cwd=cwd, stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
+        self.proc = subprocess.Popen(argv, env=env, cwd=cwd, stdout=subprocess.PIPE,
+                                     stderr=subprocess.PIPE if split_stderr else subprocess.STDOUT,
                                      stdin=subprocess.DEVNULL, text=True, start_new_session=True)
         self.lines: list[str] = []
-        self._reader = threading.Thread(target=self._read, daemon=True)
-        self._reader.start()
+        self._by_stream: dict[str, list[str]] = {"stdout": [], "stderr": []}
+        self._readers = [threading.Thread(target=self._read, args=(self.proc.stdout, "stdout"), daemon=True)]
+        if split_stderr:
+            self._readers.append(threading.Thread(target=self._read, args=(self.proc.stderr, "stderr"), daemon=True))
+        for reader in self._readers:
+            reader.start()
 
-    def _read(self) -> None:
-        assert self.proc.stdout is not None
-        for line in self.proc.stdout:
-            self.lines.append(line.rstrip("\n"))
+    def _read(self, stream, name: str) -> None:
+        for line in stream:
+            line = line.rstrip("\n")
+            self._by_stream[name].append(line)
+            self.lines.append(line)
+
+    def _join_readers(self, timeout_s: float) -> None:
+        for reader in self._readers:
+            reader.join(timeout_s)
 
     @property
     def output(self) -> str:
         return "\n".join(self.lines)
+
+    @property
+    def stdout(self) -> str:
+        """What it printed on stdout (everything, unless ``split_stderr``)."""
+        return "\n".join(self._by_stream["stdout"])
+
+    @property
+    def stderr(self) -> str:
+        """What it printed on stderr (with ``split_stderr``; else empty: it is in ``stdout``)."""
+        return "\n".join(self._by_stream["stderr"])
 
     def wait_for_line(self, text: str, timeout_s: float = 20.0) -> str:
         """Wait until a line containing ``text`` is printed; fail with the output so far."""
@@ -117,25 +160,50 @@ class Process:
                         what=f"{text!r} from {' '.join(self.argv)}")
         return next(ln for ln in self.lines if text in ln)
 
-    def wait_until(self, predicate: Callable[[], bool], timeout_s: float, what: str = "condition") -> None:
-        """``wait_until(predicate)`` for something this process should bring about: fails at once if
-        the process exits first (instead of waiting out the deadline); either failure shows its output."""
+    def _holds_while_alive(self, predicate: Callable[[], bool], what: str) -> Callable[[], bool]:
+        """``predicate`` that raises, naming the output, once this process has exited without it."""
         def holds() -> bool:
             if predicate():
                 return True
             if self.proc.poll() is not None:
-                self._reader.join(1.0)  # its last lines in, the predicate gets one more look
+                self._join_readers(1.0)  # its last lines in, the predicate gets one more look
                 if predicate():
                     return True
                 raise AssertionError(f"{' '.join(self.argv)} exited ({self.proc.returncode}) while waiting for "
                                      f"{what}:\n{self.output}")
             return False
+        return holds
+
+    def _with_output(self, wait: Callable[[], None]) -> None:
         try:
-            wait_until(holds, timeout_s, what=what)
+            wait()
         except AssertionError as exc:
             if self.proc.poll() is not None:
                 raise  # the exit message carries the output already
             raise AssertionError(f"{exc}\noutput so far:\n{self.output}") from None
+
+    def wait_until(self, predicate: Callable[[], bool], timeout_s: float, what: str = "condition") -> None:
+        """``wait_until(predicate)`` for something this process should bring about: fails at once if
+        the process exits first (instead of waiting out the deadline); either failure shows its output."""
+        self._with_output(lambda: wait_until(self._holds_while_alive(predicate, what), timeout_s, what=what))
+
+    def wait_progressing(self, predicate: Callable[[], bool], what: str, progress: Callable[[], object] | None = None,
+                         stall_s: float = STALL_S) -> None:
+        """``wait_progressing(predicate)``: fails when neither this process's output nor ``progress()``
+        (e.g. the episode steps a probe heard) has moved for ``stall_s``, or when it exits first."""
+        def moved() -> tuple:
+            return len(self.lines), progress() if progress is not None else None
+        self._with_output(lambda: wait_progressing(self._holds_while_alive(predicate, what), moved, stall_s, what))
+
+    def wait_exit(self, progress: Callable[[], object] | None = None, stall_s: float = STALL_S) -> int:
+        """Wait for the process to end on its own while it makes progress (see ``wait_progressing``);
+        returns its exit code, all its output read."""
+        def moved() -> tuple:
+            return len(self.lines), progress() if progress is not None else None
+        self._with_output(lambda: wait_progressing(lambda: self.proc.poll() is not None, moved, stall_s,
+                                                   f"{' '.join(self.argv)} to finish"))
+        self._join_readers(5.0)
+        return self.proc.returncode
 
     def stop(self, sig: int = signal.SIGINT, timeout_s: float = 10.0) -> int:
         """Send ``sig``; SIGKILL the process group after ``timeout_s``. Returns the exit code."""
@@ -146,7 +214,7 @@ class Process:
             except subprocess.TimeoutExpired:
                 os.killpg(self.proc.pid, signal.SIGKILL)
                 self.proc.wait()
-        self._reader.join(2.0)
+        self._join_readers(2.0)
         return self.proc.returncode
 
     def __enter__(self) -> Process:
@@ -157,6 +225,15 @@ class Process:
         if exc is not None:  # a failed wait inside the block: show what the process said
             tail = "\n".join(self.lines[-60:])
             exc.add_note(f"--- last output of {' '.join(self.argv)} (exit {self.proc.returncode}):\n{tail}")
+
+
+def run_to_end(argv: list[str], env: dict[str, str], progress: Callable[[], object] | None = None,
+               stall_s: float = STALL_S) -> subprocess.CompletedProcess:
+    """Run ``argv`` to its end, waiting as long as it makes progress (``Process.wait_exit``);
+    returns its exit code, stdout and stderr."""
+    with Process(argv, env=env, split_stderr=True) as proc:
+        proc.wait_exit(progress, stall_s)
+    return subprocess.CompletedProcess(argv, proc.proc.returncode, proc.stdout, proc.stderr)
 
 
 def python_process(script: Path, *args: str, env: dict[str, str]) -> Process:
