@@ -1,9 +1,11 @@
 """The ROS 2 node graph in real processes over Fast DDS on localhost: sim, osc, decoder, grasp.
 
 One bringup per module (lockstep mode), on a fresh ROS_DOMAIN_ID; the grasp CLI runs as its
-own process through ``ros2 run``. Until the shipped checkpoint exists the policy is the
-scripted grasp (``--scripted``), which lifts objects, so parity is checked on a policy that
-succeeds, not on one that fails everywhere.
+own process through ``ros2 run``, to its end for as long as the graph's episodes move
+(graphutil.run_grasp), with ``--intention-wait 0`` unless a test is about that wait. The shipped
+policy must grasp in every cell (object x intent); the scripted grasp (``--scripted``), which
+lifts objects often enough for parity to be checked on successes too, drives the tests of the
+graph's mechanics.
 """
 
 from __future__ import annotations
@@ -17,7 +19,7 @@ import time
 
 import numpy as np
 import pytest
-from rosutil import Process, ros_available, wait_until
+from rosutil import Process, ros_available, wait_progressing, wait_until
 
 pytestmark = pytest.mark.skipif(not ros_available(), reason="needs the sourced workspace (make test)")
 
@@ -29,6 +31,7 @@ another episode, the new sim's latched /tog/graph_config) delivered to two proce
 a quiet machine, 2.3 s seen at load average 6 (a fresh-clone CI beside a training run), so the
 bound is not a latency figure (those are bench_graph's)."""
 GRAPH_ENV = "package://tog_sim/config/env.yaml"  # the graph's env (graph.yaml), the shipped policy's
+CELLS = [(o, i) for o in ("hammer", "flashlight", "light_bulb") for i in ("use", "handoff")]
 
 
 @pytest.fixture(scope="module")
@@ -51,14 +54,25 @@ def graph():
         yield graph
 
 
-def grasp(graph, *args: str, timeout: float = 240.0) -> subprocess.CompletedProcess:
-    return subprocess.run(["ros2", "run", "tog_policy", "grasp", *args], capture_output=True, text=True,
-                          timeout=timeout, env=graph["env"])
+def grasp(graph, *args: str) -> subprocess.CompletedProcess:
+    """``ros2 run tog_policy grasp *args`` to its end (graphutil.run_grasp)."""
+    from graphutil import run_grasp
+
+    return run_grasp(graph, *args)
 
 
 def summary(result: subprocess.CompletedProcess) -> dict:
-    assert result.stdout.strip(), result.stderr
-    return json.loads(result.stdout.strip().splitlines()[-1])
+    """The JSON summary a grasp run printed last on stdout."""
+    from graphutil import summary
+
+    return summary(result)
+
+
+def heard(probe, results: list[dict]) -> None:
+    """Wait until the probe has every state of these episodes (the run has ended: delivery only)."""
+    from graphutil import wait_episodes_heard
+
+    wait_episodes_heard(probe, [r["episode_id"] for r in results], EPISODE_STEPS)
 
 
 def last_json(proc) -> dict:
@@ -130,6 +144,26 @@ def test_topics_types_and_frames(graph):
                10.0, what="graph config from every node")
 
 
+def test_the_published_robot_description_is_the_simulated_robot_to_a_millimetre(graph):
+    """/robot_description as the live graph publishes it (latched), through the suite's own forward
+    kinematics (tests/test_urdf.py, nothing of the generator or of yourdfpy), against MuJoCo on the
+    graph's model: every body and the palm frame within 1 mm and 1 mrad over 20 joint configurations."""
+    from std_msgs.msg import String
+    from test_urdf import random_poses, worst_urdf_vs_mujoco
+
+    from tog_sim.config import load_config
+    from tog_sim.env import EnvConfig
+    from tog_sim.nodes.common import LATCHED
+    from tog_sim.scene import build_model
+
+    probe = graph["probe"]
+    probe.subscribe(String, "/robot_description", LATCHED)
+    published = probe.wait_for("/robot_description")[-1].data
+    model = build_model(load_config(EnvConfig, GRAPH_ENV).physics)
+    worst_m, worst_rot = worst_urdf_vs_mujoco(published, model, random_poses(model, 20, seed=2))
+    assert worst_m < 1e-3 and worst_rot < 1e-3, (worst_m, worst_rot)
+
+
 def test_reset_and_bad_reset_requests(graph):
     from tog_msgs.srv import ResetEpisode
 
@@ -156,11 +190,12 @@ def test_pause_and_single_step(graph):
     from tog_sim.nodes.common import stamp_to_ns
 
     probe = graph["probe"]
-    probe.call(ResetEpisode, "/sim/reset", ResetEpisode.Request(object_name="hammer", intention=0, seed=2))
+    reset = probe.call(ResetEpisode, "/sim/reset", ResetEpisode.Request(object_name="hammer", intention=0, seed=2))
     assert probe.call(SetBool, "/sim/pause", SetBool.Request(data=True)).success
-    time.sleep(0.3)
+    before = stamp_to_ns(reset.start_stamp)  # no policy runs: the sim stays at its reset state, republished
     probe.clear("/joint_states")
-    before = stamp_to_ns(probe.wait_for("/joint_states")[-1].header.stamp)  # republished while waiting
+    wait_until(lambda: any(stamp_to_ns(m.header.stamp) == before for m in probe.got("/joint_states")), 10.0,
+               what="the paused reset state republished")
     step = probe.call(Trigger, "/sim/step", Trigger.Request())
     assert step.success, step.message
     wait_until(lambda: stamp_to_ns(probe.got("/joint_states")[-1].header.stamp) > before, 10.0,
@@ -170,51 +205,57 @@ def test_pause_and_single_step(graph):
 
 
 def test_cli_bad_arguments_exit_2(graph):
-    bad_intent = grasp(graph, "--intention", "throw", timeout=60)
+    bad_intent = grasp(graph, "--intention", "throw")
     assert bad_intent.returncode == 2 and "choose from 'use', 'handoff'" in bad_intent.stderr
-    bad_object = grasp(graph, "--intention", "use", "--object", "anvil", timeout=60)
+    bad_object = grasp(graph, "--intention", "use", "--object", "anvil")
     assert bad_object.returncode == 2 and "'hammer', 'flashlight', 'light_bulb'" in bad_object.stderr
     for wait in ("nan", "-1"):
-        bad_wait = grasp(graph, "--intention", "use", "--intention-wait", wait, timeout=60)
+        bad_wait = grasp(graph, "--intention", "use", "--intention-wait", wait)
         assert bad_wait.returncode == 2 and "--intention-wait must be in [0, 60] seconds" in bad_wait.stderr
     for timeout in ("nan", "-5", "0", "inf"):
-        bad_timeout = grasp(graph, "--intention", "use", "--timeout", timeout, timeout=60)
+        bad_timeout = grasp(graph, "--intention", "use", "--timeout", timeout)
         assert bad_timeout.returncode == 2 and "--timeout must be a number of seconds in (0, 3600]" in bad_timeout.stderr
     for args, message in ((("--episodes", "0"), "--episodes must be in [1, 1000000]"),
                           (("--seed", "4294967295", "--episodes", "2"), "--seed must be in [0, 2**32 - episodes]"),
                           (("--results", "/nonexistent/dir/results.jsonl"), "cannot append to --results")):
-        bad = grasp(graph, "--intention", "use", *args, timeout=60)
+        bad = grasp(graph, "--intention", "use", *args)
         assert bad.returncode == 2 and message in bad.stderr, bad.stderr
         assert "Traceback" not in bad.stderr
-    missing = grasp(graph, "--intention", "use", "--checkpoint", "/nonexistent/ckpt", timeout=60)
-    assert missing.returncode == 1 and "cannot load the policy" in missing.stderr
+    missing = grasp(graph, "--intention", "use", "--checkpoint", "/nonexistent/ckpt")
+    assert missing.returncode == 2 and "cannot load the policy" in missing.stderr, missing.stderr
 
 
-def test_the_shipped_policy_runs_by_default_with_lockstep_parity(graph):
+def test_the_shipped_policy_grasps_in_every_cell_with_lockstep_parity(graph):
     """`ros2 run tog_policy grasp` with no policy flag runs the shipped checkpoint; one episode per
-    object x intent, per-step joint states equal the trainer's env driven by the same checkpoint."""
+    object x intent (seed 200): every one succeeds, lifting the object with the grasp point nearer
+    the commanded intent's target, and its per-step joint states equal the trainer's env driven by
+    the same checkpoint. Lockstep makes the episode the env's to the bit, so the bound is exact:
+    the shipped policy (~98% over 6000 trials) succeeds at this seed in all six cells, in the graph
+    and in the env alike; a policy that cannot grasp fails every cell."""
     from tog_policy.shipped import default_checkpoint_dir
 
     shipped = default_checkpoint_dir()
     assert (shipped / "meta.json").is_file(), f"no shipped policy at {shipped} (make ship)"
     probe = graph["probe"]
-    worst, successes = 0.0, 0
-    for object_name in ("hammer", "flashlight", "light_bulb"):
-        for intent in ("use", "handoff"):
-            probe.clear("/joint_states")
-            result = grasp(graph, "--intention", intent, "--object", object_name, "--seed", "200")
-            out = summary(result)
-            assert out["episodes"] == 1 and out["policy"] == "checkpoint", result.stderr
-            time.sleep(0.2)
-            ep = out["results"][0]
-            graph_states = episode_joint_states(probe, ep["episode_id"])
-            env_states, env_success = env_joint_states(object_name, intent, ep["seed"], shipped)
-            assert sorted(graph_states) == list(range(EPISODE_STEPS + 1)), "lost or extra steps"
-            for step, q in env_states.items():
-                worst = max(worst, float(np.max(np.abs(graph_states[step] - q))))
-            assert ep["success"] == env_success
-            successes += ep["success"]
+    worst, failed = 0.0, []
+    for object_name, intent in CELLS:
+        probe.clear("/joint_states")
+        result = grasp(graph, "--intention", intent, "--object", object_name, "--seed", "200")
+        out = summary(result)
+        assert out["episodes"] == 1 and out["policy"] == "checkpoint", result.stderr
+        (ep,) = out["results"]
+        heard(probe, out["results"])
+        graph_states = episode_joint_states(probe, ep["episode_id"])
+        env_states, env_success = env_joint_states(object_name, intent, ep["seed"], shipped)
+        assert sorted(graph_states) == list(range(EPISODE_STEPS + 1)), "lost or extra steps"
+        for step, q in env_states.items():
+            worst = max(worst, float(np.max(np.abs(graph_states[step] - q))))
+        assert ep["success"] == env_success
+        if not (ep["success"] and ep["lifted"] and ep["distance_to_intent_target_m"] < ep["distance_to_other_target_m"]
+                and result.returncode == 0):
+            failed.append(f"{object_name} {intent}: {ep} (exit {result.returncode})")
     assert worst <= 1e-9, f"largest joint deviation graph vs env: {worst:.3e} rad"
+    assert not failed, "the shipped policy failed in the graph:\n" + "\n".join(failed)
 
 
 def test_lockstep_parity_with_the_trainer_env(graph):
@@ -229,7 +270,7 @@ def test_lockstep_parity_with_the_trainer_env(graph):
                            "--episodes", "5", "--seed", "100")
             out = summary(result)
             assert out["episodes"] == 5, result.stderr
-            time.sleep(0.2)
+            heard(probe, out["results"])
             for ep in out["results"]:
                 graph_states = episode_joint_states(probe, ep["episode_id"])
                 env_states, env_success = env_joint_states(object_name, intent, ep["seed"])
@@ -251,7 +292,7 @@ def test_lockstep_is_deterministic(graph):
         probe.clear("/joint_states")
         probe.clear("/episode_status")
         out = summary(grasp(graph, "--intention", "handoff", "--object", "flashlight", "--scripted", "--seed", "9"))
-        time.sleep(0.2)
+        heard(probe, out["results"])
         runs.append(episode_joint_states(probe, out["results"][0]["episode_id"]))
     assert sorted(runs[0]) == sorted(runs[1]) == list(range(EPISODE_STEPS + 1))
     assert all(np.array_equal(runs[0][k], runs[1][k]) for k in runs[0])
@@ -280,44 +321,89 @@ def test_intention_topic_precedence_and_out_of_range_values(graph):
         probe.node.destroy_publisher(pub)
 
 
+def _copy_state(template, sec: int, frame: str):
+    """A copy of the joint state ``template`` stamped ``sec`` s (far from any sim time) in ``frame``."""
+    from sensor_msgs.msg import JointState
+
+    msg = JointState(name=list(template.name), position=list(template.position),
+                     velocity=list(template.velocity), effort=list(template.effort))
+    msg.header.stamp.sec, msg.header.frame_id = sec, frame
+    return msg
+
+
 def test_bad_commands_are_refused_and_the_graph_holds(graph):
-    """NaN twist -> OSC holds (finite torques); wrong-length latent -> decoder holds; bad effort -> sim counts."""
+    """NaN twist -> OSC holds (finite torques); wrong-length latent -> decoder holds; bad effort -> sim counts.
+
+    The holds are one-off answers, 0.5 s after the bad command, to the probe's brand-new
+    subscriptions; discovery matches each side of an endpoint pair in its own time (over a second
+    under load), and the probe seeing its side matched says nothing of the node's: an answer sent
+    before the node's writer has matched the probe is lost for good ("timed out waiting for the
+    OSC's hold answer"). So the round trips are proven first, with valid commands on states of the
+    probe's own (stamped far from any sim time, in a frame of their own) until both nodes' answers
+    come back; the bad commands then go on one more such state."""
     from geometry_msgs.msg import TwistStamped
     from sensor_msgs.msg import JointState
     from std_srvs.srv import Trigger
     from tog_msgs.msg import SynergyCommand
 
-    from tog_sim.nodes.common import RELIABLE
+    from tog_sim.config import load_config
+    from tog_sim.env import EnvConfig
+    from tog_sim.nodes.common import RELIABLE, stamp_to_ns
+    from tog_synergy.artifacts import default_path
+    from tog_synergy.models import load_synergy
 
+    cfg = load_config(EnvConfig, GRAPH_ENV)
+    model = load_synergy(default_path(cfg.hand_action_mode, cfg.stand_in_latent_dim))
+    inside_box = [float(x) for x in (np.asarray(model.latent_low) + np.asarray(model.latent_high)) / 2]
     probe = graph["probe"]
     efforts = probe.subscribe(JointState, "/arm/effort_cmd")
     targets = probe.subscribe(JointState, "/hand/joint_targets")
+    state_pub = probe.node.create_publisher(JointState, "/joint_states", RELIABLE)
     twist_pub = probe.node.create_publisher(TwistStamped, "/arm/twist_cmd", RELIABLE)
     latent_pub = probe.node.create_publisher(SynergyCommand, "/hand/synergy_cmd", RELIABLE)
     effort_pub = probe.node.create_publisher(JointState, "/arm/effort_cmd", RELIABLE)
-    # the subscriptions too: the OSC's hold answer comes once, 0.5 s after the bad twist
-    probe.wait_matched(twist_pub, latent_pub, effort_pub, efforts, targets)
-    state = probe.wait_for("/joint_states")[-1]
-    bad_twist = TwistStamped()
-    bad_twist.header = state.header
-    bad_twist.twist.linear.x = float("nan")
-    twist_pub.publish(bad_twist)
-    latent = SynergyCommand(latent=[0.1, 0.2, 0.3, 0.4, 0.5])
-    latent.header = state.header
-    latent_pub.publish(latent)
-    effort_pub.publish(JointState(name=["gen3_joint_1"], effort=[float("nan")]))
-    wait_until(lambda: any(m.header.stamp == state.header.stamp for m in probe.got("/arm/effort_cmd")), 10.0,
-               what="the OSC's hold answer")
-    held = [m for m in probe.got("/arm/effort_cmd") if m.header.stamp == state.header.stamp][-1]
-    assert len(held.effort) == 7 and np.all(np.isfinite(held.effort))
-    wait_until(lambda: any(m.header.stamp == state.header.stamp for m in probe.got("/hand/joint_targets")), 10.0,
-               what="the decoder's held target")
-    targets = [m for m in probe.got("/hand/joint_targets") if m.header.stamp == state.header.stamp][-1]
-    assert len(targets.position) == 16 and np.all(np.isfinite(targets.position))
-    wait_until(lambda: json.loads(probe.call(Trigger, "/sim/stats", Trigger.Request()).message)
-               ["rejected_commands"] >= 1, 10.0, what="the sim counting the bad effort")
-    for pub in (twist_pub, latent_pub, effort_pub):
-        probe.node.destroy_publisher(pub)
+    template = probe.wait_for("/joint_states")[-1]
+    proofs = [0]
+
+    def send(state, twist_x: float, latent: list[float]) -> None:
+        state_pub.publish(state)
+        twist = TwistStamped()
+        twist.header = state.header
+        twist.twist.linear.x = twist_x
+        twist_pub.publish(twist)
+        command = SynergyCommand(latent=latent)
+        command.header = state.header
+        latent_pub.publish(command)
+
+    def prove() -> None:
+        proofs[0] += 1
+        send(_copy_state(template, 2_000_000 + proofs[0], "bad_commands_proof"), 0.0, inside_box)
+
+    def answered(topic: str, frame: str) -> list:
+        return [m for m in probe.got(topic) if m.header.frame_id == frame]
+
+    try:
+        probe.wait_matched(state_pub, twist_pub, latent_pub, effort_pub, efforts, targets)
+        wait_until(lambda: answered("/arm/effort_cmd", "bad_commands_proof")
+                   and answered("/hand/joint_targets", "bad_commands_proof"), 30.0,
+                   lambda: (prove(), time.sleep(0.3)), "the OSC and the decoder answering the probe's own states")
+        state = _copy_state(template, 3_000_000, "bad_commands")
+        send(state, float("nan"), [0.1, 0.2, 0.3, 0.4, 0.5])
+        wait_until(lambda: answered("/arm/effort_cmd", "bad_commands"), 10.0, what="the OSC's hold answer")
+        (held,) = answered("/arm/effort_cmd", "bad_commands")
+        assert stamp_to_ns(held.header.stamp) == stamp_to_ns(state.header.stamp)
+        assert len(held.effort) == 7 and np.all(np.isfinite(held.effort))
+        wait_until(lambda: answered("/hand/joint_targets", "bad_commands"), 10.0, what="the decoder's held target")
+        (kept,) = answered("/hand/joint_targets", "bad_commands")
+        assert len(kept.position) == 16 and np.all(np.isfinite(kept.position))
+        # the sim counts each bad effort it gets: sent until one is counted
+        wait_until(lambda: json.loads(probe.call(Trigger, "/sim/stats", Trigger.Request()).message)
+                   ["rejected_commands"] >= 1, 10.0,
+                   lambda: (effort_pub.publish(JointState(name=["gen3_joint_1"], effort=[float("nan")])),
+                            time.sleep(0.2)), "the sim counting the bad effort")
+    finally:
+        for pub in (state_pub, twist_pub, latent_pub, effort_pub):
+            probe.node.destroy_publisher(pub)
     # The graph still works after the bad input.
     out = summary(grasp(graph, "--intention", "use", "--object", "flashlight", "--scripted", "--seed", "3"))
     assert out["results"][0]["steps"] == EPISODE_STEPS
@@ -328,16 +414,15 @@ def test_killed_node_is_restarted_and_the_episode_completes(graph):
     bringup = graph["bringup"]
     probe = graph["probe"]
     before = max((m.episode_id for m in probe.got("/episode_status")), default=-1)
-    run = Process(["ros2", "run", "tog_policy", "grasp", "--intention", "use", "--object", "hammer", "--scripted",
-                   "--seed", "11", "--timeout", "120"], env=graph["env"])
-    with run:
-        run.wait_until(lambda: any(m.episode_id > before and m.step >= 10 for m in probe.got("/episode_status")),
-                   60.0, what="our episode under way")
+    with Process(["ros2", "run", "tog_policy", "grasp", "--intention", "use", "--object", "hammer", "--scripted",
+                  "--seed", "11", "--intention-wait", "0", "--timeout", "120"], env=graph["env"]) as run:
+        run.wait_progressing(lambda: any(m.episode_id > before and m.step >= 10 for m in probe.got("/episode_status")),
+                             "our episode under way", probe.progress)
         osc_pid = [int(ln.split("osc (pid ")[1].split(")")[0]) for ln in bringup.lines if "osc (pid " in ln][-1]
         os.kill(osc_pid, signal.SIGKILL)
         bringup.wait_for_line("osc exited with -9", timeout_s=10)
         bringup.wait_for_line("restarted osc", timeout_s=20)
-        wait_until(lambda: run.proc.poll() is not None, 150.0, what="the grasp run to finish")
+        run.wait_exit(lambda: (probe.progress(), len(bringup.lines)))
     assert last_json(run)["results"][0]["steps"] == EPISODE_STEPS, run.output
 
 
@@ -345,20 +430,19 @@ def test_watchdog_stops_commanding_while_the_sim_is_silent(graph):
     """SIGSTOP the sim mid-episode: the policy stops commanding and says why; SIGCONT: it resumes."""
     bringup = graph["bringup"]
     sim_pid = [int(ln.split("sim (pid ")[1].split(")")[0]) for ln in bringup.lines if "sim (pid " in ln][-1]
-    run = Process(["ros2", "run", "tog_policy", "grasp", "--intention", "handoff", "--object", "flashlight",
-                   "--scripted", "--timeout", "120"], env=graph["env"])
     probe = graph["probe"]
     before = max((m.episode_id for m in probe.got("/episode_status")), default=-1)
-    with run:
-        run.wait_until(lambda: any(m.episode_id > before and 10 <= m.step <= 60 for m in probe.got("/episode_status")),
-                   60.0, what="our episode under way")
+    with Process(["ros2", "run", "tog_policy", "grasp", "--intention", "handoff", "--object", "flashlight",
+                  "--scripted", "--intention-wait", "0", "--timeout", "120"], env=graph["env"]) as run:
+        run.wait_progressing(lambda: any(m.episode_id > before and 10 <= m.step <= 60
+                                         for m in probe.got("/episode_status")), "our episode under way", probe.progress)
         os.kill(sim_pid, signal.SIGSTOP)
         try:
             run.wait_for_line("stopped commanding", timeout_s=10)
         finally:
             os.kill(sim_pid, signal.SIGCONT)
         run.wait_for_line("joint states are back", timeout_s=20)
-        wait_until(lambda: run.proc.poll() is not None, 150.0, what="the grasp run to finish")
+        run.wait_exit(probe.progress)
     assert last_json(run)["results"][0]["steps"] == EPISODE_STEPS, run.output
 
 
@@ -366,11 +450,12 @@ def test_ctrl_c_stops_the_policy_without_a_traceback_and_prints_what_completed(g
     """Results stream: one JSON line per episode as it ends (stdout and --results FILE); Ctrl-C
     ends the run with the summary of the completed episodes, exit 130, no traceback."""
     results_file = tmp_path / "results.jsonl"
-    run = Process(["ros2", "run", "tog_policy", "grasp", "--intention", "use", "--scripted", "--episodes", "50",
-                   "--results", str(results_file)], env=graph["env"])
-    wait_until(lambda: results_file.is_file() and len(results_file.read_text().splitlines()) >= 2, 120.0,
-               what="two episodes reported in the results file")
-    code = run.stop(signal.SIGINT)
+    probe = graph["probe"]
+    with Process(["ros2", "run", "tog_policy", "grasp", "--intention", "use", "--scripted", "--episodes", "50",
+                  "--intention-wait", "0", "--results", str(results_file)], env=graph["env"]) as run:
+        run.wait_progressing(lambda: results_file.is_file() and len(results_file.read_text().splitlines()) >= 2,
+                             "two episodes reported in the results file", probe.progress)
+        code = run.stop(signal.SIGINT)
     assert code == 130, f"exit code {code}:\n{run.output}"
     assert "Traceback" not in run.output, run.output
     out = last_json(run)
@@ -383,11 +468,11 @@ def test_ctrl_c_stops_the_policy_without_a_traceback_and_prints_what_completed(g
 
 def test_results_file_keeps_every_reported_episode_through_a_sigkill(graph, tmp_path):
     results_file = tmp_path / "results.jsonl"
-    run = Process(["ros2", "run", "tog_policy", "grasp", "--intention", "handoff", "--scripted", "--episodes", "50",
-                   "--seed", "40", "--results", str(results_file)], env=graph["env"])
-    with run:
-        run.wait_until(lambda: results_file.is_file() and len(results_file.read_text().splitlines()) >= 1, 120.0,
-                   what="an episode reported in the results file")
+    probe = graph["probe"]
+    with Process(["ros2", "run", "tog_policy", "grasp", "--intention", "handoff", "--scripted", "--episodes", "50",
+                  "--seed", "40", "--intention-wait", "0", "--results", str(results_file)], env=graph["env"]) as run:
+        run.wait_progressing(lambda: results_file.is_file() and len(results_file.read_text().splitlines()) >= 1,
+                             "an episode reported in the results file", probe.progress)
         os.killpg(run.proc.pid, signal.SIGKILL)
         run.proc.wait(10)
     lines = results_file.read_text().splitlines()
@@ -612,17 +697,16 @@ def test_an_external_reset_ends_the_running_episode_at_once_and_the_next_succeed
 
     probe = graph["probe"]
     before = max((m.episode_id for m in probe.got("/episode_status")), default=-1)
-    run = Process(["ros2", "run", "tog_policy", "grasp", "--intention", "use", "--object", "hammer", "--scripted",
-                   "--episodes", "3", "--seed", "30", "--timeout", "120"], env=graph["env"])
-    with run:
-        run.wait_until(lambda: any(m.episode_id > before and m.step >= 20 for m in probe.got("/episode_status")), 60.0,
-                   what="our episode under way")
+    with Process(["ros2", "run", "tog_policy", "grasp", "--intention", "use", "--object", "hammer", "--scripted",
+                  "--episodes", "3", "--seed", "30", "--intention-wait", "0", "--timeout", "120"], env=graph["env"]) as run:
+        run.wait_progressing(lambda: any(m.episode_id > before and m.step >= 20 for m in probe.got("/episode_status")),
+                             "our episode under way", probe.progress)
         other = probe.call(ResetEpisode, "/sim/reset", ResetEpisode.Request(object_name="flashlight", intention=1,
                                                                             seed=99))
         reset_at = time.monotonic()
         run.wait_until(lambda: _interrupted_line(run) is not None, 10.0, what="the episode reported interrupted")
         noticed_s = time.monotonic() - reset_at
-        wait_until(lambda: run.proc.poll() is not None, 150.0, what="the run to finish")
+        run.wait_exit(probe.progress)
     assert noticed_s <= NOTICE_BOUND_S, f"the external reset was noticed after {noticed_s:.2f} s"
     interrupted = _interrupted_line(run)
     assert f"episode {other.episode_id}" in interrupted["message"] and "another client reset it" in interrupted["message"]
@@ -667,19 +751,24 @@ def test_a_sim_restart_ends_the_running_episode_and_the_next_succeeds(graph):
 
     seen = len(set(sim_instances()))
     before = max((m.episode_id for m in probe.got("/episode_status")), default=-1)
-    run = Process(["ros2", "run", "tog_policy", "grasp", "--intention", "handoff", "--object", "flashlight",
-                   "--scripted", "--episodes", "3", "--seed", "31", "--timeout", "120"], env=graph["env"])
-    with run:
-        run.wait_until(lambda: any(m.episode_id > before and m.step >= 20 for m in probe.got("/episode_status")), 60.0,
-                   what="our episode under way")
+    with Process(["ros2", "run", "tog_policy", "grasp", "--intention", "handoff", "--object", "flashlight",
+                  "--scripted", "--episodes", "3", "--seed", "31", "--intention-wait", "0", "--timeout", "120"],
+                 env=graph["env"]) as run:
+        run.wait_progressing(lambda: any(m.episode_id > before and m.step >= 20 for m in probe.got("/episode_status")),
+                             "our episode under way", probe.progress)
         sim_pid = [int(ln.split("sim (pid ")[1].split(")")[0]) for ln in bringup.lines if "sim (pid " in ln][-1]
         os.kill(sim_pid, signal.SIGKILL)
         bringup.wait_for_line("sim exited with -9", timeout_s=10)
-        run.wait_until(lambda: len(set(sim_instances())) > seen, 60.0, what="the restarted sim announcing itself")
+        # The run hears the new sim on its own subscription and may run its remaining episodes to
+        # the end before this probe, whose callbacks can lag a loaded machine by seconds, has heard
+        # the announcement: the run's exit is no failure here.
+        wait_progressing(lambda: len(set(sim_instances())) > seen,
+                         lambda: (len(bringup.lines), len(run.lines), probe.progress()),
+                         what="the restarted sim announcing itself")
         up_at = time.monotonic()
         run.wait_until(lambda: _interrupted_line(run) is not None, 10.0, what="the episode reported interrupted")
         noticed_s = time.monotonic() - up_at
-        wait_until(lambda: run.proc.poll() is not None, 150.0, what="the run to finish")
+        run.wait_exit(probe.progress)
     assert noticed_s <= NOTICE_BOUND_S, f"the restarted sim was noticed {noticed_s:.2f} s after it announced itself"
     assert "the sim restarted" in _interrupted_line(run)["message"]
     out = last_json(run)
@@ -704,7 +793,7 @@ def test_a_checkpoint_whose_fingerprint_differs_from_the_graph_is_refused_naming
     graph_value = meta["fingerprint"][field]  # the shipped policy matches this graph (test above)
     meta["fingerprint"][field] = value
     (checkpoint / "meta.json").write_text(json.dumps(meta))
-    run = grasp(graph, "--intention", "use", "--checkpoint", str(checkpoint), timeout=120)
+    run = grasp(graph, "--intention", "use", "--checkpoint", str(checkpoint))
     assert run.returncode == 1 and "Traceback" not in run.stderr, run.stderr
     errors = [ln for ln in run.stderr.splitlines() if ln.startswith("grasp: error:")]
     assert errors == [f"grasp: error: graph field {field!r} from node {node!r} is {graph_value!r}, the policy was "
@@ -737,8 +826,8 @@ def _run_with_intent_mid_episode(graph, argv: list[str], intention: int, then) -
     run = None
     try:
         run = Process(argv, env=graph["env"])
-        run.wait_until(lambda: any(m.step == 0 for m in probe.got("/episode_status")), 90.0,
-                       what="the run's first episode reset")
+        run.wait_progressing(lambda: any(m.step == 0 for m in probe.got("/episode_status")),
+                             "the run's first episode reset")
         for _ in range(10):
             assert probe.call(Trigger, "/sim/step", Trigger.Request()).success
         assert max(m.step for m in probe.got("/episode_status")) <= 10
@@ -778,7 +867,7 @@ def test_an_intent_published_mid_episode_applies_from_the_next_episode(graph):
                 "--episodes", "2", "--seed", "60", "--intention-wait", "0", "--timeout", "120"],
         GraspIntention.HANDOFF, lambda r: any("intent handoff applies from the next episode" in ln for ln in r.lines))
     with run:
-        wait_until(lambda: run.proc.poll() is not None, 150.0, what="the run to finish")
+        run.wait_exit(probe.progress)
     results = last_json(run)["results"]
     assert [r["intent"] for r in results] == ["use", "handoff"], run.output
     assert all(r["steps"] == EPISODE_STEPS for r in results), run.output
@@ -803,7 +892,7 @@ def test_allow_intent_switch_applies_a_mid_episode_intent_at_once(graph):
                 "--seed", "61", "--intention-wait", "0", "--allow-intent-switch", "--timeout", "120"],
         GraspIntention.HANDOFF, lambda _r: any(m.intention == GraspIntention.HANDOFF for m in _in_force(probe)))
     with run:
-        wait_until(lambda: run.proc.poll() is not None, 150.0, what="the run to finish")
+        run.wait_exit(probe.progress)
     (result,) = last_json(run)["results"]
     assert result["intent"] == "handoff" and result["steps"] == EPISODE_STEPS, run.output
     assert [m.intention for m in _in_force(probe)] == [GraspIntention.USE, GraspIntention.HANDOFF]

@@ -1,9 +1,12 @@
-"""The URDF of /robot_description, parsed by yourdfpy, against the MJCF model MuJoCo simulates."""
+"""The URDF of /robot_description, parsed by yourdfpy, against the MJCF model MuJoCo simulates;
+and a forward kinematics of this file's own (the URDF's joint origins and axes, nothing of
+yourdfpy), which tests/test_graph.py also runs on the URDF the live graph publishes."""
 
 from __future__ import annotations
 
 import io
 import math
+import xml.etree.ElementTree as ET
 
 import mujoco
 import numpy as np
@@ -51,6 +54,82 @@ def mujoco_at(model, q: np.ndarray) -> mujoco.MjData:
         data.qpos[model.jnt_qposadr[model.joint(name).id]] = value
     mujoco.mj_kinematics(model, data)
     return data
+
+
+def _floats(text: str | None, default: tuple[float, ...]) -> np.ndarray:
+    return np.array([float(x) for x in text.split()]) if text else np.array(default, dtype=float)
+
+
+def _rpy_matrix(roll: float, pitch: float, yaw: float) -> np.ndarray:
+    """URDF's fixed-axis roll, pitch, yaw: Rz(yaw) Ry(pitch) Rx(roll)."""
+    cr, sr, cp, sp, cy, sy = math.cos(roll), math.sin(roll), math.cos(pitch), math.sin(pitch), math.cos(yaw), math.sin(yaw)
+    rx = np.array([[1, 0, 0], [0, cr, -sr], [0, sr, cr]])
+    ry = np.array([[cp, 0, sp], [0, 1, 0], [-sp, 0, cp]])
+    rz = np.array([[cy, -sy, 0], [sy, cy, 0], [0, 0, 1]])
+    return rz @ ry @ rx
+
+
+def _axis_angle_matrix(axis: np.ndarray, angle: float) -> np.ndarray:
+    """Rodrigues' rotation about the unit ``axis`` by ``angle`` rad."""
+    k = axis / np.linalg.norm(axis)
+    cross = np.array([[0, -k[2], k[1]], [k[2], 0, -k[0]], [-k[1], k[0], 0]])
+    return np.eye(3) + math.sin(angle) * cross + (1 - math.cos(angle)) * cross @ cross
+
+
+def urdf_link_poses(urdf_xml: str, joint_positions: dict[str, float]) -> dict[str, np.ndarray]:
+    """Every link's 4x4 pose in the root link's frame: each joint's origin (xyz, rpy) and its
+    rotation about its axis by the given angle (rad), chained from the root."""
+    robot = ET.fromstring(urdf_xml)
+    by_child = {j.find("child").get("link"): j for j in robot.findall("joint")}
+    poses: dict[str, np.ndarray] = {}
+
+    def pose(link: str) -> np.ndarray:
+        if link not in poses:
+            joint = by_child.get(link)
+            if joint is None:
+                poses[link] = np.eye(4)
+                return poses[link]
+            origin = joint.find("origin")
+            local = np.eye(4)
+            local[:3, 3] = _floats(origin.get("xyz") if origin is not None else None, (0, 0, 0))
+            local[:3, :3] = _rpy_matrix(*_floats(origin.get("rpy") if origin is not None else None, (0, 0, 0)))
+            if joint.get("type") in ("revolute", "continuous"):
+                axis = joint.find("axis")
+                motion = np.eye(4)
+                motion[:3, :3] = _axis_angle_matrix(_floats(axis.get("xyz") if axis is not None else None, (1, 0, 0)),
+                                                    joint_positions[joint.get("name")])
+                local = local @ motion
+            else:
+                assert joint.get("type") == "fixed", f"{joint.get('name')}: {joint.get('type')} joints are not modelled"
+            poses[link] = pose(joint.find("parent").get("link")) @ local
+        return poses[link]
+
+    for link in robot.findall("link"):
+        pose(link.get("name"))
+    return poses
+
+
+def worst_urdf_vs_mujoco(urdf_xml: str, model: mujoco.MjModel, poses: list[np.ndarray]) -> tuple[float, float]:
+    """Largest position (m) and rotation-matrix entry difference of every robot body and the palm
+    frame, this file's URDF kinematics against MuJoCo's, over joint configurations ``poses``."""
+    worst_m = worst_rot = 0.0
+    site = model.site(C.PALM_SITE).id
+    for q in poses:
+        links = urdf_link_poses(urdf_xml, dict(zip(C.ALL_JOINT_NAMES, q, strict=True)))
+        data = mujoco_at(model, q)
+        frames = [(model.body(b).name, data.xpos[b], data.xmat[b]) for b in robot_bodies(model)]
+        frames.append((PALM_FRAME, data.site_xpos[site], data.site_xmat[site]))
+        for name, pos, rot in frames:
+            worst_m = max(worst_m, float(np.max(np.abs(links[name][:3, 3] - pos))))
+            worst_rot = max(worst_rot, float(np.max(np.abs(links[name][:3, :3] - rot.reshape(3, 3)))))
+    return worst_m, worst_rot
+
+
+def test_a_forward_kinematics_of_its_own_matches_mujoco_to_a_millimetre(model):
+    """50 joint configurations inside the limits: every body and the palm frame within 1 mm and
+    1 mrad of MuJoCo's, by a kinematics that reads only the URDF's joints."""
+    worst_m, worst_rot = worst_urdf_vs_mujoco(robot_urdf(model), model, random_poses(model, 50, seed=1))
+    assert worst_m < 1e-3 and worst_rot < 1e-3, (worst_m, worst_rot)
 
 
 def test_it_is_valid_and_rooted_at_base_link(urdf):
