@@ -352,3 +352,24 @@ def test_a_later_stage_restarts_the_schedule_and_aims_it_per_object():
                        ({"anneal_start_env_steps": -1}, "anneal_start_env_steps")):
         with pytest.raises(ConfigError, match=match):
             load_config(EnvConfig, {"start_curriculum": bad})
+
+
+def test_the_paper_profile_holds_the_authors_ranges_written_out_here():
+    """``profile: paper`` against the paper authors' values as literals, not against PROFILES:
+    their config (cfg/task/TaskGraspMulti.yaml of el-cangrejo/IsaacGymEnvs: the hand's dof damping
+    x0.3-3.0 and stiffness x0.75-1.5, rigid-body mass x0.5-2.0 and shape friction x0.2-1.2, all
+    scalings; observation noise 0.002 and action noise 0.05, additive) and their env's reset
+    (object x/y +-12.5 cm and yaw +-0.2 rad around its slot, each arm joint +0.05 U(0, 1) rad).
+    The dof damping range is applied to the Gen3's joints too (the project's reading of it)."""
+    rand = load_config(EnvConfig, {"randomization": {"profile": "paper"}}).randomization
+    assert rand.object_mass_scale == (0.5, 2.0)
+    assert rand.friction_scale == (0.2, 1.2)
+    assert rand.finger_kp_scale == (0.75, 1.5)
+    assert rand.finger_damping_scale == (0.3, 3.0)
+    assert rand.arm_damping_scale == (0.3, 3.0)
+    assert rand.spawn_xy_range_m == 0.125
+    assert rand.spawn_yaw_range_rad == 0.2
+    assert rand.arm_start_noise_rad == 0.05
+    assert rand.observation_noise_std == 0.002
+    assert rand.action_noise_std == 0.05
+    assert rand.physics_randomized
