@@ -4,11 +4,15 @@ serves ResetEpisode and the Grasp action with answers derived from the request.
 Topics: /echo/in/<Type> -> /echo/out/<Type> for each message type.
 Service /echo/reset: success = (seed is even); message = "object:intention:seed";
 initial_object_pose.position.x = seed / 1000.
-Action /echo/grasp: feedback step 0..2 (phase "approach", "grasp", "lift", lift_height_m = step / 10);
+Action /echo/grasp: feedback step 0..2 (phase "approach", "grasp", "lift", lift_height_m = step / 10),
+sent once the goal's client is known on the feedback topic (the client's feedback subscription and
+its goal request are announced apart, so the goal can come first);
 result success = (object_name == "hammer"), lift_height_m = timeout_s * 2,
 bag_path = "/bags/<object>" when record, message = "done".
 Prints READY once everything is created; exits 0 on SIGINT.
 """
+
+import time
 
 import rclpy
 from rclpy.action import ActionServer
@@ -42,6 +46,9 @@ class EchoPeer(Node):
 
     def _grasp(self, goal_handle):
         goal = goal_handle.request
+        deadline = time.monotonic() + 10.0
+        while self.count_subscribers("/echo/grasp/_action/feedback") < 1 and time.monotonic() < deadline:
+            time.sleep(0.01)
         for step, phase in enumerate(("approach", "grasp", "lift")):
             feedback = Grasp.Feedback(step=step, phase=phase, lift_height_m=step / 10.0)
             goal_handle.publish_feedback(feedback)

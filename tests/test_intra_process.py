@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import threading
 import time
+from collections.abc import Callable
 
 import pytest
 from rosutil import ros_available, wait_until
@@ -38,6 +39,7 @@ class Talker:
         self.sent: list = []
         self._type = Int64
         self.running = True
+        self.ticks = 0
         if period_s is not None:
             steady_timer(self.node, period_s, self.tick)
 
@@ -46,6 +48,19 @@ class Talker:
             msg = self._type(data=len(self.sent))
             self.sent.append(msg)
             self.counts.publish(self.publisher, msg)
+        self.ticks += 1
+
+    def stop_publishing(self) -> None:
+        """Stop, and wait until two ticks have passed since: one in flight when ``running`` went
+        False has then published its message (so ``sent`` is final)."""
+        self.running = False
+        then = self.ticks
+        wait_until(lambda: self.ticks >= then + 2, 10.0, what="the talker's timer passing twice")
+
+
+def delivered(*listeners_and_counts) -> Callable[[], bool]:
+    """True once each (listener, count) pair's listener has ``count`` messages."""
+    return lambda: all(len(listener.got) >= count for listener, count in listeners_and_counts)
 
 
 class Listener:
@@ -86,8 +101,8 @@ def test_only_bus_subscribers_get_the_published_objects_in_order_and_nothing_goe
     spinner = _spin(talker.node, listener.node, bus=bus)
     try:
         wait_until(lambda: len(listener.got) >= 50, 10.0, what="50 messages on the bus")
-        talker.running = False
-        time.sleep(0.05)
+        talker.stop_publishing()
+        wait_until(delivered((listener, len(talker.sent))), 10.0, what="every message sent on the bus")
     finally:
         assert spinner.stop()
     assert listener.values() == list(range(len(talker.sent))), "lost, extra or reordered messages"
@@ -112,8 +127,9 @@ def test_another_listener_sends_the_topic_through_dds_and_the_bus_subscriber_get
     try:
         wait_until(lambda: talker.publisher.get_subscription_count() >= 2, 15.0, what="the outsider matched")
         wait_until(lambda: len(outsider.got) >= 50, 15.0, what="50 messages through DDS to the other participant")
-        talker.running = False
-        time.sleep(0.3)
+        talker.stop_publishing()
+        wait_until(lambda: len(listener.got) >= len(talker.sent)
+                   and outsider.values()[-1:] == [len(talker.sent) - 1], 15.0, what="the last message at both listeners")
     finally:
         assert spinner.stop() and outside_spin.stop()
     values = listener.values()
@@ -146,8 +162,9 @@ def test_a_subscription_outside_the_bus_counts_as_a_listener_too(rclpy_context):
     spinner = _spin(talker.node, listener.node, plain.node, bus=bus)
     try:
         wait_until(lambda: len(plain.got) >= 30, 10.0, what="30 messages to the plain subscription")
-        talker.running = False
-        time.sleep(0.2)
+        talker.stop_publishing()
+        wait_until(delivered((listener, len(talker.sent)), (plain, len(talker.sent))), 10.0,
+                   what="every message sent at both subscriptions")
     finally:
         assert spinner.stop()
     assert listener.values() == list(range(len(talker.sent)))
@@ -224,10 +241,9 @@ def test_a_chain_that_never_ends_starves_no_service(rclpy_context):
             rclpy.spin_until_future_complete(caller, future, timeout_sec=5.0)
             assert future.done(), "the service starved behind the chain"
             answers.append(int(future.result().message))
-            time.sleep(0.05)
+            wait_until(lambda: rounds[0] > answers[-1], 5.0, what="the chain running on past the answer")
         ticks_then = len(ticks)
-        time.sleep(0.2)
-        assert len(ticks) > ticks_then, "the timer starved behind the chain"
+        wait_until(lambda: len(ticks) > ticks_then, 5.0, what="the timer ticking behind the chain (it starved)")
     finally:
         assert spinner.stop()
     assert answers[-1] > answers[1] > 0, f"the chain did not run on: {answers}"

@@ -114,6 +114,8 @@ def test_grasp_action_round_trip(ros):
     result = result_future.result().result
     assert result.success and result.lift_height_m == pytest.approx(5.0)
     assert result.bag_path == "/bags/hammer" and result.message == "done"
-    # Feedback is best-effort relative to the result: whatever arrived is in order and correct.
-    assert [f.phase for f in feedback] == ["approach", "grasp", "lift"][: len(feedback)]
+    # The feedback travels on a topic of its own and may land after the result: every phase, in order.
+    wait_until(lambda: len(feedback) >= 3, 10.0, lambda: spin(ros), "the goal's three feedback messages")
+    assert [(f.step, f.phase, f.lift_height_m) for f in feedback] == [(0, "approach", 0.0), (1, "grasp", 0.1),
+                                                                      (2, "lift", 0.2)]
     client.destroy()
