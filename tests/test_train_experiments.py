@@ -1,4 +1,5 @@
-"""make experiments end to end on TEST ENV arms: trains, resumes, evaluates, writes docs/results.md."""
+"""The imitation recipe's experiments (training.experiments_imitation) end to end on TEST ENV arms: trains,
+resumes, evaluates, writes docs/results_imitation.md."""
 
 import json
 import subprocess
@@ -7,7 +8,7 @@ from pathlib import Path
 import torch
 import yaml
 
-from training import experiments
+from training import experiments_imitation as experiments
 
 torch.set_num_threads(1)
 
@@ -47,9 +48,10 @@ def test_experiments_train_evaluate_and_report(tmp_path, capsys):
                           capture_output=True, text=True, timeout=10, check=True).stdout.strip()
     [segment] = report["training_segments"]  # one start, no resume: the code that trained it
     assert segment["commit"] == head and segment["started_at_env_steps"] == 0, segment
-    text = (docs / "results.md").read_text()
+    text = (docs / "results_imitation.md").read_text()
     assert "synthetic" in text and "| VAE synergy | 83% |" in text
-    assert "not run: `make experiments ARMS=\"joint_s0 joint_s1\"`" in text
+    assert "not run: `python -m training.experiments_imitation --arms joint_s0 joint_s1`" in text
+    assert "[results.md](results.md)" in text  # the sweep's PPO tables
     assert len(report["weights_sha256"]) == 64
     v = report["validation"]
     assert v["best_success_rate"] >= v["first_success_rate"] and v["last_iteration"] >= v["first_iteration"]
