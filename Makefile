@@ -26,7 +26,7 @@ help:
 	@echo "make eval    evaluate a checkpoint (CHECKPOINT=DIR TRIALS=6000 SEED=1000, the reporting seed; OUT=DIR, default runs/eval/<name>-<seed>-<trials>)"
 	@echo "make eval-robust  a checkpoint under the named robustness conditions (CHECKPOINT=DIR TRIALS=600 SEED=1000: trials per condition; OUT=DIR)"
 	@echo "make ship    evaluate RUN's validation-chosen best/ (TRIALS) and install it as the shipped policy"
-	@echo "make experiments  the paper's experiments: train missing arms (resumable), evaluate, docs/results.md (ARMS=...)"
+	@echo "make experiments  the paper's tables by PPO: the (arm, seed) runs as Ray tasks (local Ray, one run at a time; RAY_ADDRESS=... a cluster; NO_RAY=1 in this process), resumable; docs/results.md (ARMS=... SEEDS=...)"
 	@echo "make bench-sim / bench-train / bench-decode / bench-graph / bench-discovery   benchmarks (print JSON last; bench-sim RANDOMIZATION=robust)"
 	@echo "make bench-floor     the graph's lockstep message pattern with no work behind it, per placement (JSON last)"
 	@echo "make bench-lockstep  EPISODES (default 20) lockstep episodes of the shipped policy: processes, composed, one process (EXECUTORS=events,single compares; JSON last)"
@@ -116,7 +116,8 @@ ship: setup
 	$(ENV) && python -m training.export --checkpoint $(RUN)/best --out $(CHECKPOINT) --evaluate $(TRIALS) --seed $(SEED)
 
 experiments: setup
-	$(ENV) && python -m training.experiments $(if $(ARMS),--arms $(ARMS),)
+	$(ENV) && python -m training.experiments $(if $(ARMS),--arms $(ARMS),) $(if $(SEEDS),--seeds $(SEEDS),) \
+		$(if $(NO_RAY),--no-ray,)
 
 bench-sim: setup
 	$(ENV) && python benchmarks/bench_sim.py $(if $(RANDOMIZATION),--randomization $(RANDOMIZATION),)
