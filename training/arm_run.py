@@ -23,6 +23,7 @@ from typing import Any
 from training.arms import ARMS_DIR, RUNS_DIR, RunSpec, arm_config_path
 from training.config import TrainConfig
 from training.run_bundle import RunBundle, make_bundle
+from training.seeds import REPORTING_SEED
 
 
 @dataclass(frozen=True)
@@ -31,8 +32,8 @@ class EvalSettings:
 
     trials: int = 6000
     """Trials, spread evenly over object x intent cells (1000 per cell)."""
-    seed: int = 0
-    """Evaluation run seed (evaluation seeds, never the validation or training ones)."""
+    seed: int = REPORTING_SEED
+    """Evaluation run seed: the reporting seed, which no development step reads (``docs/evaluation.md``)."""
     num_envs: int = 200
     """Envs stepped in parallel."""
 
