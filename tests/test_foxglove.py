@@ -14,6 +14,7 @@ import json
 import re
 import struct
 import subprocess
+import sys
 import time
 
 import numpy as np
@@ -277,3 +278,32 @@ def test_bad_parameters_are_refused_with_the_reason():
                                 text=True, timeout=60, env=env)
         assert result.returncode == 1 and message in result.stderr, result.stderr
         assert "Traceback" not in result.stderr
+
+
+def test_a_hundred_clients_come_and_go_with_no_error_and_flat_memory():
+    """100 clients in turn connect, subscribe to every channel, take what comes and disconnect: the
+    server logs no error (each disconnect calls the listener's ``on_unsubscribe`` once per channel)
+    and its RSS ends within 5% of what it was before the first client (114.7 -> 117.5 MiB measured)."""
+    import psutil
+
+    env = ros_env(fresh_domain_id())
+    node = Process([sys.executable, "-m", "tog_sim.nodes.foxglove", "--ros-args", "-p", "port:=0"], env=env)
+    with node:
+        line = node.wait_for_line("Foxglove WebSocket server on ws://", timeout_s=60)
+        url = re.search(r"ws://[^:]+:\d+", line).group(0)
+        server = psutil.Process(node.proc.pid)
+        start_rss = server.memory_info().rss
+        for _ in range(100):
+            client = FoxgloveClient(url)
+            try:
+                wait_until(lambda c=client: c.pump(0.1) or SCENE in {ch["topic"] for ch in c.channels.values()},
+                           20.0, what="the advertisement")
+                client.subscribe_all()
+                client.pump(0.1)
+            finally:
+                client.close()
+        time.sleep(1.0)  # the last disconnect's callbacks run
+        end_rss = server.memory_info().rss
+    errors = [ln for ln in node.lines if "rror" in ln or "Traceback" in ln]
+    assert not errors, "\n".join(errors[:10])
+    assert end_rss <= 1.05 * start_rss, f"RSS {start_rss / 2**20:.1f} -> {end_rss / 2**20:.1f} MiB over 100 clients"

@@ -27,6 +27,7 @@ import threading
 
 import mujoco
 import numpy as np
+from foxglove.websocket import ServerListener
 from rcl_interfaces.msg import ParameterDescriptor
 from rclpy.node import Node
 from rosgraph_msgs.msg import Clock
@@ -118,8 +119,12 @@ def scene_entities(model: mujoco.MjModel, timestamp_ns: int = 0) -> list:
                         **prims) for b, prims in sorted(by_body.items())]
 
 
-class _Subscriptions:
-    """foxglove ServerListener: notes which channels got a new subscriber (served from a timer)."""
+class _Subscriptions(ServerListener):
+    """foxglove ServerListener: notes which channels got a new subscriber (served from a timer).
+
+    It derives from the SDK's ``ServerListener``, so every hook the server calls (``on_unsubscribe``
+    at each client's disconnect, once per channel it had subscribed, and the client-publishing
+    hooks) exists and does nothing unless overridden here."""
 
     def __init__(self):
         self.lock = threading.Lock()
@@ -128,6 +133,9 @@ class _Subscriptions:
     def on_subscribe(self, client, channel) -> None:
         with self.lock:
             self.pending.add(channel.id)
+
+    def on_unsubscribe(self, client, channel) -> None:
+        """Nothing to undo: a channel's next subscriber is noted by ``on_subscribe`` again."""
 
     def take(self) -> set[int]:
         with self.lock:
