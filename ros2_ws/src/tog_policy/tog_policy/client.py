@@ -7,8 +7,10 @@
         print(result.success, result.distance_to_intent_target_m)
 
 ``grasp`` raises ``GraspRejected`` when the server refuses the goal (it is busy) and
-``ValueError`` for an unknown object or intent (checked here, and again by the server, which
-aborts such a goal with a message listing the valid values). Needs a graph
+``ValueError`` for an unknown object or intent or a timeout out of range (checked here as the
+server checks them: it aborts such a goal, never resetting the sim, with a message naming the
+field). A name with a NUL is refused here even on ``send``: a ROS string ends at its first NUL
+on the wire, so the server would see only what comes before it. Needs a graph
 (``ros2 run tog_bringup bringup``) and a serving policy (``ros2 run tog_policy grasp --serve
 --intention use``).
 """
@@ -18,8 +20,8 @@ from __future__ import annotations
 import time
 from collections.abc import Callable
 
+from tog_policy.goals import object_problem, shown, timeout_problem
 from tog_sim.constants import INTENTS
-from tog_sim.objects import OBJECT_NAMES
 
 
 class GraspRejected(RuntimeError):
@@ -55,17 +57,22 @@ class GraspClient:
 
     def grasp(self, object_name: str, intent: str, timeout_s: float = 0.0, record: bool = False,
               feedback: Callable | None = None, deadline_s: float = 300.0):
-        """Run one grasp episode; returns the action's result (success, distances, bag path, message)."""
-        if object_name not in OBJECT_NAMES:
-            raise ValueError(f"unknown object {object_name!r}; valid objects: {', '.join(OBJECT_NAMES)}")
+        """Run one grasp episode; returns the action's result (success, distances, bag path, message).
+        ``timeout_s`` 0: the server's ``--timeout``."""
+        problem = object_problem(object_name) or timeout_problem(float(timeout_s))
+        if problem:
+            raise ValueError(problem)
         if intent not in INTENTS:
-            raise ValueError(f"unknown intent {intent!r}; valid intents: {', '.join(INTENTS)}")
+            raise ValueError(f"unknown intent {shown(intent)}; valid intents: {', '.join(INTENTS)}")
         goal = self._goal_type(object_name=object_name, intention=INTENTS.index(intent),
                                timeout_s=float(timeout_s), record=record)
         return self.send(goal, feedback, deadline_s)
 
     def send(self, goal, feedback: Callable | None = None, deadline_s: float = 300.0):
-        """Send a raw Grasp goal (no local validation); returns the result."""
+        """Send a raw Grasp goal (no local validation but for a NUL, which the wire would cut); returns the result."""
+        if "\0" in goal.object_name:
+            raise ValueError(f"object_name {shown(goal.object_name)} holds a NUL: a ROS string ends there, so the "
+                             f"server would receive {goal.object_name.split(chr(0))[0]!r}")
         fb = (lambda msg: feedback(msg.feedback)) if feedback else None
         handle = _wait(self._client.send_goal_async(goal, feedback_callback=fb), 30.0, "goal acceptance")
         if not handle.accepted:

@@ -9,6 +9,8 @@ floating point).
 
 from __future__ import annotations
 
+import functools
+
 import numpy as np
 
 
@@ -43,3 +45,16 @@ def twist_rejection(twist: np.ndarray, max_linear_m_s: float, max_angular_rad_s:
     if ang > max_angular_rad_s:
         return f"angular speed {ang:.3g} rad/s exceeds max_angular_rad_s {max_angular_rad_s}"
     return ""
+
+
+@functools.lru_cache(maxsize=16)
+def duplicate_names(names: tuple[str, ...]) -> tuple[str, ...]:
+    """The names that occur more than once in a command's name list, in first-seen order (a
+    command names each joint once; cached: a sender uses the same list every step)."""
+    seen: set[str] = set()
+    twice: list[str] = []
+    for name in names:
+        if name in seen and name not in twice:
+            twice.append(name)
+        seen.add(name)
+    return tuple(twice)

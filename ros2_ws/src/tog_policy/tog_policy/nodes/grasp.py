@@ -18,6 +18,17 @@ says ``"interrupted": true``. Exit code: 0 if every episode succeeded, 1 otherwi
 refuses), 2 on bad arguments (a checkpoint that does not load whole among them: one line naming
 the file), 130 when interrupted (Ctrl-C) mid-run; ``--serve`` exits 0 on Ctrl-C.
 
+One sim per policy: the node binds to the sim whose ``/tog/graph_config`` it checked (its DDS
+participant and node, ``tog_policy.nodes.peers``) and takes ``/joint_states``, ``/episode_status``
+and ``/objects`` only from it (``--object-source NODE``: the objects from that node instead);
+other publishers' messages are dropped, counted per topic and named in the summary
+(``dropped``), which also names the sim (``sim``), as each result does (``sim_node``,
+``sim_instance``). Two sims on the graph are refused, naming both. The command topics are the
+policy's alone: another publisher on them (or a second one downstream, on ``/arm/effort_cmd``) is
+refused before each episode, or with ``--allow-shared-commands`` flags the episode
+(``contended``, ``contended_by``; the summary counts ``contended_episodes``); one that appears
+mid-episode flags that episode.
+
 ``--composed`` runs the graph's sim, osc and synergy decoder in this process too (no bringup; the
 same nodes and parameters), their messages handed over in the process wherever no other process
 listens (``tog_sim.nodes.intra``); the summary then counts them (``intra_process``).
@@ -58,12 +69,13 @@ signal.signal(signal.SIGINT, _exit_while_loading)
 
 import argparse  # noqa: E402
 import json  # noqa: E402
-import math  # noqa: E402
 import os  # noqa: E402
+import re  # noqa: E402
 
 try:
     import numpy as np
 
+    from tog_policy.goals import ECHO_CHARS, timeout_problem
     from tog_sim.constants import INTENTS
     from tog_sim.objects import OBJECT_NAMES
 except ImportError as _exc:
@@ -72,9 +84,18 @@ if _SIGINT_WHILE_LOADING:
     sys.exit(130)
 
 
+class _Parser(argparse.ArgumentParser):
+    """argparse, with every value it echoes in an error cut to ``ECHO_CHARS`` characters."""
+
+    def error(self, message: str):
+        cut = re.sub(rf"\S{{{ECHO_CHARS + 1},}}",
+                     lambda m: f"{m.group(0)[:ECHO_CHARS]}... (+{len(m.group(0)) - ECHO_CHARS} characters)", message)
+        super().error(cut)
+
+
 def parse_args(argv: list[str] | None):
     """The CLI; bad values exit 2 with the valid ones listed (argparse's own convention)."""
-    parser = argparse.ArgumentParser(prog="ros2 run tog_policy grasp", description=__doc__.splitlines()[0])
+    parser = _Parser(prog="ros2 run tog_policy grasp", description=__doc__.splitlines()[0])
     parser.add_argument("--intention", required=True, choices=INTENTS, help="post-grasp intent")
     parser.add_argument("--object", default="hammer", choices=OBJECT_NAMES, help="object to grasp")
     parser.add_argument("--episodes", type=int, default=1, help="number of episodes (>= 1)")
@@ -85,6 +106,12 @@ def parse_args(argv: list[str] | None):
                         help="EnvConfig YAML of the running sim (default: the graph's, tog_sim/config/env.yaml); "
                              "'' = EnvConfig defaults")
     parser.add_argument("--timeout", type=float, default=60.0, help="wall-clock limit per episode (s, in (0, 3600])")
+    parser.add_argument("--object-source", default="", metavar="NODE",
+                        help="take /objects from this node only (a perception node, by name; default: the sim the "
+                             "policy is bound to, which also gives /joint_states and /episode_status)")
+    parser.add_argument("--allow-shared-commands", action="store_true",
+                        help="run although another node publishes on the command topics (its commands race the "
+                             "policy's): each such episode's result says contended (default: refuse)")
     parser.add_argument("--results", default=None, metavar="FILE",
                         help="append each episode's JSON line, and the summary, to FILE as they come")
     parser.add_argument("--intention-wait", type=float, default=4.0, metavar="S",
@@ -122,8 +149,8 @@ def parse_args(argv: list[str] | None):
         parser.error(f"--episodes must be in [1, {MAX_EPISODES}]")
     if args.seed < 0 or args.seed + args.episodes > 2**32:
         parser.error("--seed must be in [0, 2**32 - episodes] (episode k runs seed + k; the sim's seed is uint32)")
-    if not (math.isfinite(args.timeout) and 0.0 < args.timeout <= 3600.0):
-        parser.error("--timeout must be a number of seconds in (0, 3600]")
+    if timeout_problem(args.timeout, "--timeout", zero_means_default=False):
+        parser.error(timeout_problem(args.timeout, "--timeout", zero_means_default=False))
     if not 0.0 <= args.intention_wait <= 60.0:  # also refuses nan
         parser.error("--intention-wait must be in [0, 60] seconds")
     if args.scripted and args.checkpoint:
@@ -153,6 +180,7 @@ class ResultStream:
         if path is not None:
             self.file = open(path, "a", encoding="utf-8")  # noqa: SIM115 - open for the whole run
         self.file_error = ""
+        self.missing = 0  # lines not in --results after a failed write (the summary says how many)
 
     def add(self, result) -> None:
         self.results.append(result)
@@ -162,17 +190,21 @@ class ResultStream:
     def emit(self, line: str) -> None:
         print(line, flush=True)
         if self.file is None:
+            if self.file_error:
+                self.missing += 1
             return
         try:
             self.file.write(line + "\n")
             self.file.flush()
             os.fsync(self.file.fileno())
-        except OSError as exc:  # a full disk: say it once, stop writing the file, run on
+        except OSError as exc:  # a full disk: say it once, stop writing the file, run on (the summary says it again)
             self.file_error = f"--results {self.file.name}: {exc.strerror or exc}; no longer written"
+            self.missing += 1
             print(f"grasp: error: {self.file_error}", file=sys.stderr, flush=True)
             self.close()
 
-    def summary(self, node, interrupted: bool, bus=None) -> dict:
+    def summary(self, node, interrupted: bool, bus=None, stopped: str = "") -> dict:
+        """The run's summary; ``stopped``: the refusal that ended it before its last episode."""
         results = self.results
         return {
             "episodes": len(results),
@@ -185,7 +217,12 @@ class ResultStream:
             "answers": dict(node.answers) if node is not None else {},
             "received_between_bags": ({t: n for t, n in node.recorder.outside.items() if n}
                                       if node is not None and node.recorder is not None else {}),
-            **({"results_file_error": self.file_error} if self.file_error else {}),
+            **(node.peers.summary() if node is not None else {}),
+            "contended_episodes": sum(r.contended for r in results),
+            **({"unrecorded_episodes": node.unrecorded} if node is not None and node.unrecorded else {}),
+            **({"results_file_error": self.file_error, "results_file_missing": self.missing}
+               if self.file_error else {}),
+            **({"stopped": stopped} if stopped else {}),
             **({"intra_process": bus.counts()} if bus is not None else {}),
             "results": [r.as_dict() for r in results],
         }
@@ -278,6 +315,8 @@ def main(argv: list[str] | None = None) -> int:
         try:
             results = node.run_episodes(on_result=stream.add)
         except SetupError as exc:
+            if stream.results:  # refused mid-run: the summary of the episodes that ran, then why it stopped
+                stream.emit(json.dumps(stream.summary(node, interrupted=False, bus=bus, stopped=str(exc))))
             print(f"grasp: error: {exc}", file=sys.stderr)
             return exc.exit_code
         stream.emit(json.dumps(stream.summary(node, interrupted=False, bus=bus)))
@@ -301,6 +340,9 @@ def main(argv: list[str] | None = None) -> int:
             each.destroy_node()
         rclpy.try_shutdown()
         stream.close()
+        if stream.file_error:  # said when it happened, and again last: the file is not the whole run
+            print(f"grasp: error: {stream.file_error}: {stream.missing} line(s) of this run are not in it",
+                  file=sys.stderr, flush=True)
     return code
 
 

@@ -2,10 +2,9 @@
 
 from __future__ import annotations
 
-import json
 import threading
 import time
-from dataclasses import asdict, dataclass
+from dataclasses import asdict, dataclass, field
 from pathlib import Path
 
 import numpy as np
@@ -16,12 +15,14 @@ from rclpy.callback_groups import MutuallyExclusiveCallbackGroup, ReentrantCallb
 from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from sensor_msgs.msg import JointState
-from std_msgs.msg import String
 from tog_msgs.action import Grasp
 from tog_msgs.msg import EpisodeStatus, GraspIntention, ObjectStates, SynergyCommand
 from tog_msgs.srv import ResetEpisode
 
 from tog_policy.checkpoint import CheckpointError, one_line
+from tog_policy.goals import goal_problem
+from tog_policy.nodes.peers import SIM_NODE_NAME, GraphPeers
+from tog_policy.nodes.refusal import SetupError
 from tog_policy.runner import PolicyRunner
 from tog_sim.config import ConfigError, load_config
 from tog_sim.constants import FINGER_JOINT_NAMES, INTENTS
@@ -33,13 +34,12 @@ from tog_sim.nodes.common import (
     quat_xyzw_to_wxyz,
     stamp_to_ns,
     steady_timer,
-    subscribe,
 )
 from tog_sim.objects import OBJECT_NAMES
 from tog_sim.topics import (
+    ARM_EFFORT_CMD,
     ARM_TWIST_CMD,
     EPISODE_STATUS,
-    GRAPH_CONFIG,
     HAND_JOINT_TARGETS,
     HAND_SYNERGY_CMD,
     INTENTION,
@@ -62,6 +62,11 @@ WATCHDOG_PERIODS = 5
 LATCHED_QUIET_S = 0.5
 """``wait_for_latched_intention``: once an /intention message is heard, the later ones of a
 latched history are waited for until the topic has been quiet this long (s)."""
+DISCOVERY_S = 3.5
+"""DDS discovery of a localhost graph is taken as complete once the node is this old (s): it took up
+to 3.2 s here (``make bench-discovery``); a refusal that another sim could explain waits for it."""
+CONTENTION_POLL_S = 0.5
+"""While an episode runs, the command topics' publishers are looked at this often (s)."""
 
 
 def _feedback(status: EpisodeStatus) -> Grasp.Feedback:
@@ -76,15 +81,6 @@ def _feedback(status: EpisodeStatus) -> Grasp.Feedback:
         phase = "approach"
     return Grasp.Feedback(step=status.step, phase=phase, lift_height_m=status.lift_height_m,
                           distance_to_target_m=status.distance_to_target_m)
-
-
-class SetupError(RuntimeError):
-    """The graph or the checkpoint cannot be used; the message says why and what to do.
-    ``exit_code``: the CLI's (1: the graph; 2: a bad argument, such as a checkpoint that does not load)."""
-
-    def __init__(self, message: str, exit_code: int = 1):
-        super().__init__(message)
-        self.exit_code = exit_code
 
 
 @dataclass
@@ -105,6 +101,12 @@ class EpisodeResult:
     bag_path: str = ""
     canceled: bool = False
     interrupted: bool = False
+    sim_node: str = ""
+    """The sim the episode ran on: its node and ``sim_instance`` (pid and start time)."""
+    sim_instance: str = ""
+    contended: bool = False
+    """Another publisher was on the command topics during the episode (``contended_by`` names them)."""
+    contended_by: list[str] = field(default_factory=list)
 
     @property
     def intent_correct(self) -> bool:
@@ -115,7 +117,8 @@ class EpisodeResult:
                 f"{'SUCCESS' if self.success else 'FAILED'} lifted={self.lifted} lift={self.lift_height_m:.3f} m "
                 f"d_intent={self.distance_to_intent_target_m:.3f} m d_other={self.distance_to_other_target_m:.3f} m"
                 + (f" bag {self.bag_path}" if self.bag_path else "")
-                + (f" ({self.message})" if self.message else ""))
+                + (f" ({self.message})" if self.message else "")
+                + (f" [contended: {'; '.join(self.contended_by)}]" if self.contended else ""))
 
     def as_dict(self) -> dict:
         return asdict(self)
@@ -159,11 +162,21 @@ class GraspNode(Node):
         self.pub_synergy = self.create_publisher(SynergyCommand, HAND_SYNERGY_CMD, RELIABLE)
         self.pub_fingers = self.create_publisher(JointState, HAND_JOINT_TARGETS, RELIABLE)
         self.pub_intention = self.create_publisher(GraspIntention, INTENTION, LATCHED)
-        subscribe(self, JointState, JOINT_STATES, self.on_joint_state, RELIABLE, callback_group=fast)
-        subscribe(self, ObjectStates, OBJECTS, self.on_objects, RELIABLE, callback_group=fast)
-        subscribe(self, EpisodeStatus, EPISODE_STATUS, self.on_status, RELIABLE, callback_group=fast)
+        # the state topics from the one sim this node binds to (its graph config), the objects from it
+        # or the named object source; the node's command topics, and those downstream, to itself
+        synergy = decoder is not None
+        self.peers = GraphPeers(
+            self, (self.pub_twist, self.pub_synergy, self.pub_fingers),
+            command_topics=(ARM_TWIST_CMD, HAND_SYNERGY_CMD if synergy else HAND_JOINT_TARGETS),
+            downstream_topics=(ARM_EFFORT_CMD, *((HAND_JOINT_TARGETS,) if synergy else ())),
+            object_source=args.object_source, allow_shared_commands=args.allow_shared_commands)
+        self.peers.subscribe(JointState, JOINT_STATES, self.on_joint_state, RELIABLE, callback_group=fast)
+        self.peers.subscribe(ObjectStates, OBJECTS, self.on_objects, RELIABLE, callback_group=fast)
+        self.peers.subscribe(EpisodeStatus, EPISODE_STATUS, self.on_status, RELIABLE, callback_group=fast)
         self.create_subscription(GraspIntention, INTENTION, self.on_intention, LATCHED)
-        self.create_subscription(String, GRAPH_CONFIG, self.on_graph_config, LATCHED)
+        self.peers.subscribe_announcements(LATCHED, self.on_graph_config)
+        self._contended: set[str] = set()  # the running episode's contended command topics
+        self.unrecorded = 0  # episodes that were to be recorded and were not (the error is logged once)
         self.reset_client = self.create_client(ResetEpisode, "/sim/reset", callback_group=ReentrantCallbackGroup())
         self.graph_config: dict[str, dict] = {}
         self.topic_intent: str | None = None
@@ -198,8 +211,6 @@ class GraspNode(Node):
         self._episode_start = 0  # stamp of the running episode's first state (ns): step k is k periods on
         self._period_ns = round(1e9 / self.env_config.control_hz)  # the sim's control period (fingerprinted)
         self._watchdog_pauses = 0  # watchdog trips in the running episode (logged once, counted after)
-        self._sim_instance = ""
-        self._expect_new_sim = False  # a restart was seen by the clock; the new sim's announcement may follow
         # The Grasp action lives on a node of its own with a multi-threaded executor: a goal's
         # execute callback blocks for the whole episode while this node keeps answering states.
         self.action_node = rclpy.create_node(f"{self.get_name()}_action")
@@ -217,6 +228,7 @@ class GraspNode(Node):
                 raise SetupError(str(exc)) from exc
             self.recorder = EpisodeRecorder(self)
         steady_timer(self, self.period_s, self.on_watchdog)
+        steady_timer(self, CONTENTION_POLL_S, self.on_contention_poll)
 
     # ---------------------------------------------------------------- intent
 
@@ -257,18 +269,14 @@ class GraspNode(Node):
 
     # ---------------------------------------------------------------- graph config
 
-    def on_graph_config(self, msg: String) -> None:
-        try:
-            data = json.loads(msg.data)
-            self.graph_config[str(data["node"])] = dict(data["fields"])
-        except (ValueError, KeyError, TypeError):
-            self.get_logger().warning("ignored a malformed /tog/graph_config message", throttle_duration_sec=5.0)
+    def on_graph_config(self, name: str, fields: dict, gid: bytes | None) -> None:
+        """A node's configuration; a sim's goes to the peers (a restart rebinds, a second sim is refused)."""
+        if name != SIM_NODE_NAME:
+            self.graph_config[name] = fields
             return
-        instance = str(self.graph_config.get("sim", {}).get("sim_instance", ""))
-        if data["node"] == "sim" and instance != self._sim_instance:
-            if self._sim_instance and not self._expect_new_sim:
-                self._interrupt("the sim restarted (a new sim instance announced itself)")
-            self._sim_instance, self._expect_new_sim = instance, False
+        why = self.peers.announced(fields, gid)
+        if why:
+            self._interrupt(why)
 
     def _interrupt(self, why: str) -> None:
         """End the running episode now: the sim is no longer in it."""
@@ -278,9 +286,11 @@ class GraspNode(Node):
                 self._done.set()
 
     def check_graph(self, timeout_s: float = GRAPH_WAIT_S) -> None:
-        """Refuse a graph whose configuration differs from the checkpoint's fingerprint."""
+        """Bind to the graph's one sim and refuse a graph whose configuration differs from the
+        checkpoint's fingerprint, or whose command topics another publisher shares (see ``GraphPeers``)."""
         deadline = time.monotonic() + timeout_s
-        need = {"sim"} | ({"synergy_decoder"} if self.decoder is not None else set())
+        self.peers.bind_sim(deadline, self._check_running, timeout_s)
+        need = {"synergy_decoder"} if self.decoder is not None else set()
         while not need <= set(self.graph_config) and time.monotonic() < deadline:
             self._check_running()
             time.sleep(0.05)
@@ -288,8 +298,21 @@ class GraspNode(Node):
         if missing:
             raise SetupError(f"no /tog/graph_config from {', '.join(sorted(missing))} within {timeout_s} s: "
                              "is the graph up? (ros2 run tog_bringup bringup)")
+        try:
+            self.check_fingerprint()
+        except SetupError:  # bound to the wrong one of two sims? Both are listed once discovery is done
+            while time.monotonic() - self._created_at < DISCOVERY_S:
+                self._check_running()
+                time.sleep(0.05)
+            self.peers.check_sims()
+            raise
+        self.peers.check()
+
+    def check_fingerprint(self) -> None:
+        """Refuse a graph field (the bound sim's, the other nodes') that differs from the checkpoint's fingerprint."""
         expected = self.expected_fingerprint()
-        for node, fields in sorted(self.graph_config.items()):
+        configs = {**self.graph_config, SIM_NODE_NAME: self.peers.sim_fields}
+        for node, fields in sorted(configs.items()):
             for key, value in fields.items():
                 if key in expected and _differs(expected[key], value):
                     raise SetupError(f"graph field {key!r} from node {node!r} is {value!r}, the policy was built "
@@ -335,7 +358,6 @@ class GraspNode(Node):
         self.last_state_time = time.monotonic()
         stamp = stamp_to_ns(msg.header.stamp)
         if self._episode is not None and self._episode_stamp and stamp < self._episode_stamp - 1_000_000_000:
-            self._expect_new_sim = True  # its /tog/graph_config may come later: the same restart
             self._interrupt("the sim's clock went back: the sim restarted")
         self._episode_stamp = max(self._episode_stamp, stamp)
         self._remember(JOINT_STATES, msg)
@@ -470,6 +492,17 @@ class GraspNode(Node):
         hand.header = state.header
         return ((self.pub_twist, twist), (self.pub_fingers, hand))
 
+    def on_contention_poll(self) -> None:
+        """While an episode runs: note another publisher that appears on the command topics (the
+        episode is flagged contended; without --allow-shared-commands the next one is refused)."""
+        if self._episode is None:
+            return
+        found = set(self.peers.contended()) - self._contended
+        if found:
+            self._contended |= found
+            self.get_logger().warning(f"another publisher on the command topics mid-episode: {'; '.join(sorted(found))}: "
+                                      "this episode is flagged contended")
+
     def on_watchdog(self) -> None:
         if self._episode is None:
             return
@@ -525,6 +558,9 @@ class GraspNode(Node):
         then commanding stops and the bag is closed. ``on_feedback(status)`` gets every step's status.
         """
         record = self.recorder is not None if record is None else record
+        self._contended = set(self.peers.check())  # refuses a second sim or, unless allowed, shared commands
+        self.check_fingerprint()  # the bound sim (a restarted one too) runs what the policy was built for
+        sim = self.peers.sim
         if record and self.recorder is None:
             from tog_policy.nodes.recorder import EpisodeRecorder
 
@@ -554,7 +590,10 @@ class GraspNode(Node):
                 self.recorder.start(bag, {"object": object_name, "intent": self.intent, "seed": str(seed),
                                           "policy": self.runner.kind})
             except (OSError, ValueError, BagError) as exc:  # e.g. the disk is full: the episode runs unrecorded
-                self.get_logger().error(f"not recording this episode: {exc}")
+                if not self.unrecorded:  # once per run; the summary counts them (unrecorded_episodes)
+                    self.get_logger().error(f"not recording this episode: {exc} (later episodes that cannot be "
+                                            "recorded are counted in the summary)")
+                self.unrecorded += 1
                 bag = None
         response = self.reset_sim(object_name, self.intent, seed)
         if bag is not None:
@@ -610,6 +649,8 @@ class GraspNode(Node):
                                    final.distance_to_other_target_m, int(final.step))
         if bag is not None:
             result.bag_path = self.close_bag(result, ran_to_end=final is not None and result.message == "")
+        result.sim_node, result.sim_instance = (sim.node, sim.instance) if sim is not None else ("", "")
+        result.contended, result.contended_by = bool(self._contended), sorted(self._contended)
         return result
 
     # ---------------------------------------------------------------- Grasp action
@@ -624,13 +665,10 @@ class GraspNode(Node):
     def execute_goal(self, goal_handle):
         goal = goal_handle.request
         result = Grasp.Result()
-        problem = ""
-        if goal.object_name not in OBJECT_NAMES:
-            problem = f"unknown object {goal.object_name!r}; valid objects: {', '.join(OBJECT_NAMES)}"
-        elif goal.intention >= len(INTENTS):
-            problem = f"unknown intention {goal.intention}; valid: 0 (use), 1 (handoff)"
-        if problem:
-            result.message = problem
+        problem = goal_problem(goal.object_name, goal.intention, goal.timeout_s)
+        if problem:  # checked as the CLI checks its arguments; the sim is not reset
+            result.message = f"invalid goal: {problem}"
+            self.get_logger().warning(f"aborted a Grasp goal: {problem}")
             goal_handle.abort()
             return result
         with self._running:
@@ -704,6 +742,7 @@ class GraspNode(Node):
     def destroy_node(self):
         self.action_server.destroy()
         self.action_node.destroy_node()
+        self.peers.destroy()
         return super().destroy_node()
 
     def shutdown_recording(self) -> None:

@@ -27,12 +27,14 @@ Modes (parameter ``mode``):
 ``-p viewer:=true`` opens MuJoCo's passive viewer on the sim (``tog_sim.viewer``: a mirror
 refreshed at ``viewer_hz``, so the physics is untouched); without a display it says so in one
 line and the sim runs on.
-An invalid command (missing joint names, NaN, an effort beyond the Gen3 joint's torque limit,
-a finger target outside its joint limits by more than ``TARGET_TOLERANCE_RAD``) is refused with
-a throttled error naming the field and the limit, counted by reason in ``/sim/stats``
+An invalid command (missing or repeated joint names, NaN, an effort beyond the Gen3 joint's
+torque limit, a finger target outside its joint limits by more than ``TARGET_TOLERANCE_RAD``) is
+refused with a throttled error naming the field and the limit, counted by reason in ``/sim/stats``
 (``rejected``), and treated like a missing one. ``/sim/reset`` takes object names exactly as
-listed (no control characters) and echoes at most ``ECHO_CHARS`` of bad input. The node never
-dies on bad input.
+listed, refuses one with a control character naming where it is, and echoes at most
+``ECHO_CHARS`` of bad input. A ROS string ends at its first NUL on the wire (rosidl's C strings),
+so ``"hammer\\0..."`` arrives here as ``"hammer"``: only a sender can refuse it (``GraspClient``
+does). The node never dies on bad input.
 """
 
 from __future__ import annotations
@@ -64,6 +66,7 @@ from tog_msgs.srv import ResetEpisode
 
 from tog_sim import constants as C
 from tog_sim import mujoco_log
+from tog_sim.commands import duplicate_names
 from tog_sim.config import ConfigError, load_config
 from tog_sim.env import EnvConfig
 from tog_sim.graph import GraphSimulation, graph_fingerprint
@@ -343,7 +346,12 @@ class SimNode(Node):
     def _parse(self, msg: JointState, names: tuple[str, ...], field: str) -> np.ndarray | None:
         values = getattr(msg, field)
         index, missing = self._name_index[names].lookup(msg.name)
-        if missing:
+        twice = duplicate_names(tuple(msg.name)) if index is not None else ()
+        if twice:
+            key = "duplicate_joints"
+            reason = (f"joint {twice[0]} named {list(msg.name).count(twice[0])} times"
+                      f"{f' (and {len(twice) - 1} more joints)' if len(twice) > 1 else ''}: name each joint once")
+        elif missing:
             key = "missing_joints"
             reason = (f"missing joints {', '.join(missing[:3])}{'...' if len(missing) > 3 else ''} "
                       f"(use joint names {names[0]}..)")
@@ -482,8 +490,10 @@ class SimNode(Node):
         if name not in OBJECT_NAMES:  # exact names only; a bad one is echoed short and printable
             shown = repr(name[:ECHO_CHARS]) + (f" (+{len(name) - ECHO_CHARS} characters)" if len(name) > ECHO_CHARS
                                                else "")
+            control = next((k for k, ch in enumerate(name) if ord(ch) < 32 or ord(ch) == 127), None)
+            why = f" (a control character at index {control})" if control is not None else ""
             response.success = False
-            response.message = f"unknown object {shown}; valid objects: {', '.join(OBJECT_NAMES)}"
+            response.message = f"unknown object {shown}{why}; valid objects: {', '.join(OBJECT_NAMES)}"
             return response
         try:
             intent = C.INTENTS[request.intention]
