@@ -17,7 +17,7 @@ import time
 
 import numpy as np
 import pytest
-from rosutil import Process, fresh_domain_id, ros_available, ros_env, wait_until
+from rosutil import Process, fresh_domain_id, ros_available, ros_env, run_to_end
 
 pytestmark = pytest.mark.skipif(not ros_available(), reason="needs the sourced workspace (make test)")
 
@@ -26,42 +26,50 @@ RESULT_FIELDS = ("success", "lifted", "lift_height_m", "distance_to_intent_targe
                  "steps")
 
 
-def composed(env: dict, *args: str, timeout: float = 300.0) -> subprocess.CompletedProcess:
-    return subprocess.run(["ros2", "run", "tog_policy", "grasp", "--composed", "--intention-wait", "0", *args],
-                          capture_output=True, text=True, timeout=timeout, env=env)
+def composed(env: dict, *args: str) -> subprocess.CompletedProcess:
+    """A composed grasp run to its end, for as long as it prints (one line per episode)."""
+    return run_to_end(["ros2", "run", "tog_policy", "grasp", "--composed", "--intention-wait", "0", *args], env)
 
 
 def summary(result: subprocess.CompletedProcess) -> dict:
-    assert result.stdout.strip(), result.stderr
-    return json.loads(result.stdout.strip().splitlines()[-1])
+    """The JSON summary a grasp run printed last on stdout."""
+    from graphutil import summary
+
+    return summary(result)
 
 
 def probed_run(probe, subscriptions, env: dict, *args: str) -> subprocess.CompletedProcess:
     """A composed grasp run whose first episode starts only once ``probe``'s ``subscriptions`` are
-    matched with its publishers: the run waits for a latched /intention (``--intention-wait``),
-    which the probe publishes then. Without it the run's first episodes could end before
-    discovery has found the probe (they take about a second)."""
+    matched both ways with its publishers: the run waits for a latched /intention
+    (``--intention-wait``), which the probe publishes then. Without it the run's first episodes
+    could end before discovery has found the probe (they take about a second).
+
+    The probe sees its own side of a match (``wait_matched``); the run's side lands when the run's
+    participant has read the probe's subscription announcements, which come in the order the
+    subscriptions were made (one reliable, ordered discovery stream). ``subscriptions`` ends with
+    the latched /tog/graph_config: once the run's sim has sent the probe its announcement there,
+    it has read the announcements before it too, and its publishers matched them."""
     from tog_msgs.msg import GraspIntention
 
     from tog_sim.constants import INTENTS
     from tog_sim.nodes.common import LATCHED
 
-    proc = subprocess.Popen(["ros2", "run", "tog_policy", "grasp", "--composed", "--intention-wait", "60", *args],
-                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=env)
+    assert subscriptions[-1].topic_name == "/tog/graph_config", "the latched subscription goes last"
+    probe.clear("/tog/graph_config")
     publisher = None
-    try:
-        probe.wait_matched(*subscriptions, timeout_s=60.0)
-        time.sleep(0.5)  # the sim's side of the match may land a little after the probe's
-        publisher = probe.node.create_publisher(GraspIntention, "/intention", LATCHED)
-        publisher.publish(GraspIntention(intention=INTENTS.index(args[args.index("--intention") + 1])))
-        stdout, stderr = proc.communicate(timeout=300)
-    finally:
-        if proc.poll() is None:
-            proc.kill()
-            proc.communicate()
-        if publisher is not None:
-            probe.node.destroy_publisher(publisher)  # the next run must not get this latched one
-    return subprocess.CompletedProcess(proc.args, proc.returncode, stdout, stderr)
+    with Process(["ros2", "run", "tog_policy", "grasp", "--composed", "--intention-wait", "60", *args], env=env,
+                 split_stderr=True) as proc:
+        try:
+            probe.wait_matched(*subscriptions, timeout_s=60.0)
+            proc.wait_progressing(lambda: any(json.loads(m.data)["node"] == "sim" for m in probe.got("/tog/graph_config")),
+                                  "the run's sim announcing itself to the probe")
+            publisher = probe.node.create_publisher(GraspIntention, "/intention", LATCHED)
+            publisher.publish(GraspIntention(intention=INTENTS.index(args[args.index("--intention") + 1])))
+            proc.wait_exit(probe.progress)
+        finally:
+            if publisher is not None:
+                probe.node.destroy_publisher(publisher)  # the next run must not get this latched one
+    return subprocess.CompletedProcess(proc.argv, proc.proc.returncode, proc.stdout, proc.stderr)
 
 
 @pytest.fixture()
@@ -77,17 +85,20 @@ def test_the_composed_graph_runs_the_trainer_envs_episodes_step_for_step(domain,
     """Scripted grasp, two cells x 2 seeds, and one recorded episode of the shipped policy: every
     step's joint state equals the env's; the commands went on the bus, the probed states through
     DDS; the bag holds every step."""
-    from graphutil import Probe
+    from graphutil import Probe, wait_episodes_heard
     from sensor_msgs.msg import JointState
+    from std_msgs.msg import String
     from test_graph import env_joint_states, episode_joint_states
     from tog_msgs.msg import EpisodeStatus
 
     from tog_policy.shipped import default_checkpoint_dir
     from tog_sim import bags
+    from tog_sim.nodes.common import LATCHED
 
     probe = Probe("tog_test_composed_probe")
     try:
-        subscriptions = (probe.subscribe(JointState, "/joint_states"), probe.subscribe(EpisodeStatus, "/episode_status"))
+        subscriptions = (probe.subscribe(JointState, "/joint_states"), probe.subscribe(EpisodeStatus, "/episode_status"),
+                         probe.subscribe(String, "/tog/graph_config", LATCHED))
         worst = 0.0
         runs = [("hammer", "use", ("--scripted", "--episodes", "2", "--seed", "100")),
                 ("light_bulb", "handoff", ("--scripted", "--episodes", "2", "--seed", "100")),
@@ -96,8 +107,9 @@ def test_the_composed_graph_runs_the_trainer_envs_episodes_step_for_step(domain,
             probe.clear()
             result = probed_run(probe, subscriptions, domain, "--intention", intent, "--object", object_name, *args)
             out = summary(result)
-            assert result.returncode in (0, 1) and out["episodes"] == int(args[args.index("--episodes") + 1]
-                                                                         if "--episodes" in args else 1), result.stderr
+            assert out["episodes"] == int(args[args.index("--episodes") + 1] if "--episodes" in args else 1), result.stderr
+            if "--scripted" not in args:  # the shipped policy: this cell and seed succeed (as in the env)
+                assert out["successes"] == out["episodes"] and result.returncode == 0, out["results"]
             bus = out["intra_process"]
             episodes = out["episodes"]
             if "--record" in args:  # the recorder listens to every topic: nothing goes on the bus
@@ -106,9 +118,7 @@ def test_the_composed_graph_runs_the_trainer_envs_episodes_step_for_step(domain,
                 assert bus["local"].get("/arm/effort_cmd") == episodes * EPISODE_STEPS, (bus, result.stderr[-3000:])
                 assert bus["dds"].get("/arm/effort_cmd", 0) == 0 and bus["dds"]["/arm/twist_cmd"] == episodes, bus
                 assert bus["dds"]["/joint_states"] >= episodes * (EPISODE_STEPS + 1), "the probe listens: DDS"
-            states = episodes * (EPISODE_STEPS + 1)
-            wait_until(lambda n=states: len(probe.got("/episode_status")) >= n, 10.0,
-                       what="the probe's copies of every state")
+            wait_episodes_heard(probe, [r["episode_id"] for r in out["results"]], EPISODE_STEPS)
             checkpoint = None if "--scripted" in args else default_checkpoint_dir()
             for ep in out["results"]:
                 graph_states = episode_joint_states(probe, ep["episode_id"])
@@ -146,7 +156,7 @@ def test_with_no_other_listener_every_step_is_on_the_bus_and_equals_dds_delivery
     assert through_dds["answers"]["computed"] == 3 * EPISODE_STEPS and through_dds["answers"]["acted_ahead"] > 0
     for a, b in zip(on_bus["results"], through_dds["results"], strict=True):
         assert {f: a[f] for f in RESULT_FIELDS} == {f: b[f] for f in RESULT_FIELDS}
-    assert on_bus["successes"] >= 2
+    assert on_bus["successes"] == 3 and through_dds["successes"] == 3, on_bus["results"]
 
 
 def test_composed_arguments_are_checked(domain, tmp_path):
@@ -156,23 +166,21 @@ def test_composed_arguments_are_checked(domain, tmp_path):
         bad = subprocess.run(["ros2", "run", "tog_policy", "grasp", "--intention", "use", *args],
                              capture_output=True, text=True, timeout=60, env=domain)
         assert bad.returncode == 2 and message in bad.stderr, bad.stderr
-    missing = composed(domain, "--intention", "use", "--params-file", str(tmp_path / "none.yaml"), timeout=120)
+    missing = composed(domain, "--intention", "use", "--params-file", str(tmp_path / "none.yaml"))
     assert missing.returncode == 1 and "does not exist" in missing.stderr and "Traceback" not in missing.stderr
     broken = tmp_path / "graph.yaml"
     broken.write_text("sim:\n  ros__parameters:\n    mode: sideways\n")
-    refused = composed(domain, "--intention", "use", "--params-file", str(broken), timeout=120)
+    refused = composed(domain, "--intention", "use", "--params-file", str(broken))
     assert refused.returncode == 1 and "mode must be lockstep or realtime" in refused.stderr, refused.stderr
     assert "Traceback" not in refused.stderr
 
 
 def test_ctrl_c_ends_a_composed_run_with_130_and_no_traceback(domain):
-    proc = Process(["ros2", "run", "tog_policy", "grasp", "--composed", "--intention", "use", "--episodes", "1000",
-                    "--intention-wait", "0"], env=domain)
-    try:
-        wait_until(lambda: any(line.startswith('{"episode_id"') for line in proc.lines), 120.0,
-                   what="the first episode's result")
-        time.sleep(0.3)
-    finally:
+    with Process(["ros2", "run", "tog_policy", "grasp", "--composed", "--intention", "use", "--episodes", "1000",
+                  "--intention-wait", "0"], env=domain) as proc:
+        proc.wait_progressing(lambda: any(line.startswith('{"episode_id"') for line in proc.lines),
+                              "the first episode's result")
+        time.sleep(0.3)  # not a wait: the Ctrl-C lands inside a later episode, not at its first line
         code = proc.stop(signal.SIGINT, timeout_s=20)
     assert code == 130, proc.output
     assert "Traceback" not in proc.output and "terminate called" not in proc.output, proc.output
@@ -181,10 +189,12 @@ def test_ctrl_c_ends_a_composed_run_with_130_and_no_traceback(domain):
 
 def test_a_composed_graph_serves_the_grasp_action(domain):
     """One process, the whole graph: `grasp --composed --serve` answers Grasp goals from this
-    process (the HRI stack's client), each goal an episode; Ctrl-C exits 0."""
+    process (the HRI stack's client), each goal an episode of the shipped policy, and both grasps
+    of the hammer succeed (seeds 0 and 1, which succeed in the env too); Ctrl-C exits 0."""
     from tog_policy.client import GraspClient
 
-    server = Process(["ros2", "run", "tog_policy", "grasp", "--composed", "--serve", "--intention", "use"], env=domain)
+    server = Process(["ros2", "run", "tog_policy", "grasp", "--composed", "--serve", "--intention", "use",
+                      "--intention-wait", "0"], env=domain)
     try:
         server.wait_for_line("serving the Grasp action", timeout_s=120.0)
         with GraspClient(server_timeout_s=60.0) as robot:
@@ -192,7 +202,6 @@ def test_a_composed_graph_serves_the_grasp_action(domain):
     finally:
         code = server.stop(signal.SIGINT, timeout_s=20)
     for result in results:
-        assert result.message in ("lifted and held", "not lifted and held"), result.message
-        assert result.distance_to_intent_target_m < result.distance_to_other_target_m or not result.success
-    assert sum(r.success for r in results) >= 1
+        assert result.success and result.message == "lifted and held", result
+        assert result.distance_to_intent_target_m < result.distance_to_other_target_m, result
     assert code == 0 and "Traceback" not in server.output, server.output

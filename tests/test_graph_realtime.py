@@ -1,5 +1,6 @@
 """The graph in realtime mode (``-p mode:=realtime``, as the README gives it): the sim steps on
-the wall clock, not when commands arrive, and a scripted episode runs to its end.
+the wall clock, not when commands arrive, and the shipped policy's episode runs to its end and
+succeeds.
 
 One bringup for the module. The checks are conditions, not timings: with no policy running
 the sim's /clock still advances (in lockstep it would stand still, republishing one state);
@@ -9,12 +10,11 @@ shared)."""
 from __future__ import annotations
 
 import json
-import subprocess
 import threading
 import time
 
 import pytest
-from rosutil import ros_available, wait_until
+from rosutil import ros_available, run_to_end, wait_until
 
 pytestmark = pytest.mark.skipif(not ros_available(), reason="needs the sourced workspace (make test)")
 
@@ -74,20 +74,26 @@ def test_the_clock_advances_at_about_wall_time_with_no_policy_running(realtime_g
     assert after["held_arm"] - before["held_arm"] >= 40, (before, after)
 
 
-def test_a_scripted_episode_runs_to_its_end_in_realtime(realtime_graph):
-    """The scripted grasp against the realtime sim: the episode ends after its 125 steps (not
-    interrupted, not timed out), sim time running at about wall time meanwhile. Success is
-    reported, not required: a late command is replaced by a hold in this mode."""
+def test_the_shipped_policy_grasps_in_realtime(realtime_graph):
+    """The shipped policy against the realtime sim: the episode ends after its 125 steps (not
+    interrupted, not timed out) and succeeds, sim time running at about wall time meanwhile. A
+    command later than its period is replaced by a hold in this mode; the graph's commands come
+    back well within the 40 ms period (the README's realtime latency figures), and a few late
+    ones under load do not cost the grasp (this cell and seed succeed in lockstep too)."""
+    from graphutil import summary
+
     from tog_sim.nodes.common import stamp_to_ns
 
     probe = realtime_graph["probe"]
-    run = subprocess.run(["ros2", "run", "tog_policy", "grasp", "--intention", "use", "--object", "hammer",
-                          "--scripted", "--seed", "0", "--timeout", "60"], capture_output=True, text=True,
-                         timeout=180, env=realtime_graph["env"])
-    assert run.returncode in (0, 1) and "Traceback" not in run.stderr, run.stderr
-    (result,) = json.loads(run.stdout.strip().splitlines()[-1])["results"]
+    run = run_to_end(["ros2", "run", "tog_policy", "grasp", "--intention", "use", "--object", "hammer",
+                      "--seed", "0", "--intention-wait", "0", "--timeout", "60"], realtime_graph["env"], probe.progress)
+    assert "Traceback" not in run.stderr, run.stderr
+    out = summary(run)
+    assert out["policy"] == "checkpoint", out
+    (result,) = out["results"]
     assert result["steps"] == EPISODE_STEPS and not result["interrupted"] and result["message"] == "", result
-    assert run.returncode == (0 if result["success"] else 1)
+    stats = _stats(probe)
+    assert result["success"] and run.returncode == 0, (result, stats)
 
     def statuses() -> list:
         return [m for m in probe.got("/episode_status") if m.episode_id == result["episode_id"]]
@@ -97,6 +103,5 @@ def test_a_scripted_episode_runs_to_its_end_in_realtime(realtime_graph):
     # The pace by the sim's own clock, reset to last step: the /clock receipt times of this
     # process are not used here, since a stalled probe receives a whole episode in one burst
     # (CI at d772c0d: 5 s of /clock in 0.12 s of receipt time).
-    stats = _stats(probe)
     assert stats["episode_sim_s"] == pytest.approx(EPISODE_STEPS / 25.0, abs=0.05), stats
     assert 0.5 <= stats["episode_sim_s"] / stats["episode_wall_s"] <= 1.5, stats

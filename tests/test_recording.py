@@ -1,4 +1,10 @@
-"""Episode bags from the real graph, read back by rosbags and mcap; replay; the Grasp action."""
+"""Episode bags from the real graph, read back by rosbags and mcap; replay; the Grasp action.
+
+One bringup for the module (camera on: its frames are recorded, and an episode takes tens of
+seconds with software rendering). Runs are waited for as long as the graph's episodes move
+(rosutil.wait_progressing on the probe's /episode_status), never on a budget per episode. The
+serving policy (``grasp --serve``) runs only for the tests that send it goals (``TestGraspAction``).
+"""
 
 from __future__ import annotations
 
@@ -9,10 +15,11 @@ import signal
 import subprocess
 import threading
 import time
+from collections.abc import Callable
 from pathlib import Path
 
 import pytest
-from rosutil import REPO, Process, ros_available, wait_until
+from rosutil import REPO, Process, ros_available, run_to_end
 
 pytestmark = pytest.mark.skipif(not ros_available(), reason="needs the sourced workspace (make test)")
 
@@ -21,11 +28,26 @@ pytestmark = pytest.mark.skipif(not ros_available(), reason="needs the sourced w
 def graph():
     from graphutil import bringup_graph, start_episode
     from sensor_msgs.msg import JointState
+    from tog_msgs.msg import EpisodeStatus
 
     with bringup_graph("-p", "camera_hz:=10.0", probe_name="tog_recording_probe") as graph:
         graph["probe"].subscribe(JointState, "/joint_states")
+        graph["probe"].subscribe(EpisodeStatus, "/episode_status")  # the progress signal of every wait
         start_episode(graph["probe"])
         yield graph
+
+
+def grasp(graph, *args: str) -> subprocess.CompletedProcess:
+    """``ros2 run tog_policy grasp *args`` to its end (graphutil.run_grasp: --intention-wait 0)."""
+    from graphutil import run_grasp
+
+    return run_grasp(graph, *args)
+
+
+def last_summary(result: subprocess.CompletedProcess) -> dict:
+    from graphutil import summary
+
+    return summary(result)
 
 
 def publish_counts(probe, service: str) -> dict:
@@ -71,10 +93,9 @@ def test_recorded_bags_are_lossless_and_readable_by_both_libraries(graph, tmp_pa
     for seed in (0, 1):
         before = graph_counts(probe)
         probe.clear("/joint_states")
-        run = subprocess.run(["ros2", "run", "tog_policy", "grasp", "--intention", "handoff", "--object",
-                              "light_bulb", "--scripted", "--seed", str(seed), "--record", str(tmp_path)],
-                             capture_output=True, text=True, timeout=180, env=graph["env"])
-        summary = json.loads(run.stdout.strip().splitlines()[-1])
+        run = grasp(graph, "--intention", "handoff", "--object", "light_bulb", "--scripted", "--seed", str(seed),
+                    "--record", str(tmp_path))
+        summary = last_summary(run)
         after = graph_counts(probe)
         sim_episode = json.loads(probe.call(Trigger, "/sim/stats", Trigger.Request()).message)["episode_publish_counts"]
         published = {t: after.get(t, 0) - before.get(t, 0) for t in after}
@@ -113,10 +134,9 @@ def test_recorded_bags_are_lossless_and_readable_by_both_libraries(graph, tmp_pa
 
 def test_replay_is_exact_and_the_summary_lists_every_bag(graph, tmp_path):
     env = graph["env"]
-    run = subprocess.run(["ros2", "run", "tog_policy", "grasp", "--intention", "use", "--object", "flashlight",
-                          "--scripted", "--record", str(tmp_path), "--seed", "3"],
-                         capture_output=True, text=True, timeout=120, env=env)
-    bag = json.loads(run.stdout.strip().splitlines()[-1])["results"][0]["bag_path"]
+    run = grasp(graph, "--intention", "use", "--object", "flashlight", "--scripted", "--record", str(tmp_path),
+                "--seed", "3")
+    bag = last_summary(run)["results"][0]["bag_path"]
     replay = subprocess.run(["ros2", "run", "tog_sim", "replay", bag], capture_output=True, text=True, env=env, timeout=180)
     assert replay.returncode == 0, replay.stderr
     report = json.loads(replay.stdout.strip().splitlines()[-1])
@@ -143,61 +163,8 @@ def test_replay_is_exact_and_the_summary_lists_every_bag(graph, tmp_path):
 def test_unwritable_record_directory_is_refused_before_the_episode(graph, tmp_path):
     blocker = tmp_path / "file"
     blocker.write_text("not a directory")
-    run = subprocess.run(["ros2", "run", "tog_policy", "grasp", "--intention", "use", "--scripted",
-                          "--record", str(blocker / "bags")], capture_output=True, text=True, timeout=60,
-                         env=graph["env"])
+    run = grasp(graph, "--intention", "use", "--scripted", "--record", str(blocker / "bags"))
     assert run.returncode == 1 and "cannot be created" in run.stderr
-
-
-@pytest.fixture(scope="module")
-def server(graph, tmp_path_factory):
-    proc = Process(["ros2", "run", "tog_policy", "grasp", "--serve", "--intention", "use", "--scripted",
-                    "--record-dir", str(tmp_path_factory.mktemp("action_bags"))], env=graph["env"])
-    proc.wait_for_line("serving the Grasp action", timeout_s=40)
-    yield proc
-    assert proc.stop(signal.SIGINT, timeout_s=15) == 0, proc.output
-
-
-def test_action_success_reject_cancel_and_bad_goal(graph, server):
-    from tog_msgs.action import Grasp
-
-    from tog_policy.client import GraspClient, GraspRejected
-
-    probe = graph["probe"]
-    client = GraspClient(node=probe.node)
-    feedback = []
-    result = client.grasp("flashlight", "handoff", record=True, feedback=feedback.append)
-    assert result.success, result.message
-    assert result.distance_to_intent_target_m < result.distance_to_other_target_m
-    assert Path(result.bag_path).is_dir()
-    assert len(feedback) >= 100 and feedback[-1].phase == "hold"
-
-    bad = client.send(Grasp.Goal(object_name="anvil", intention=0))
-    assert not bad.success and "valid objects: hammer, flashlight, light_bulb" in bad.message
-
-    from tog_msgs.msg import EpisodeStatus
-
-    probe.subscribe(EpisodeStatus, "/episode_status")
-    before = max((m.episode_id for m in probe.got("/episode_status")), default=-1)
-    results: dict = {}
-    first = threading.Thread(target=lambda: results.setdefault("first", client.grasp("hammer", "use")))
-    first.start()
-    wait_until(lambda: any(m.episode_id > before for m in probe.got("/episode_status")), 60.0,
-               what="the first goal's episode under way")
-    second = GraspClient(node=probe.node)
-    with pytest.raises(GraspRejected):
-        second.grasp("flashlight", "use")
-    client.cancel()
-    first.join(60)
-    assert "canceled" in results["first"].message and not results["first"].success
-
-
-def test_example_client_runs_against_the_graph(graph, server):
-    run = subprocess.run(["python", str(REPO / "examples" / "hri_pick_and_handover.py")], capture_output=True,
-                         text=True, timeout=120, env=graph["env"])
-    lines = run.stdout.strip().splitlines()
-    assert lines[0].startswith("hammer to use:") and lines[1].startswith("light_bulb to handoff:"), run.stderr
-    assert run.returncode == (0 if all(": success;" in ln for ln in lines) else 1)
 
 
 def test_sigkilled_recorder_leaves_finished_bags_intact(graph, tmp_path):
@@ -210,13 +177,13 @@ def test_sigkilled_recorder_leaves_finished_bags_intact(graph, tmp_path):
     probe = graph["probe"]
     probe.wait_matched(probe.subscribe(EpisodeStatus, "/episode_status"))
     before = max((m.episode_id for m in probe.got("/episode_status")), default=-1)  # earlier tests' episodes
-    run = Process(["ros2", "run", "tog_policy", "grasp", "--intention", "use", "--object", "flashlight",
-                   "--scripted", "--episodes", "3", "--seed", "3", "--record", str(tmp_path)], env=graph["env"])
-    with run:
+    with Process(["ros2", "run", "tog_policy", "grasp", "--intention", "use", "--object", "flashlight",
+                  "--scripted", "--episodes", "3", "--seed", "3", "--intention-wait", "0", "--record", str(tmp_path)],
+                 env=graph["env"]) as run:
         def second_episode_running() -> bool:
             ids = {m.episode_id for m in probe.got("/episode_status") if m.episode_id > before and m.step >= 30}
             return len(ids) >= 2
-        run.wait_until(second_episode_running, 120.0, what="the second episode under way")
+        run.wait_progressing(second_episode_running, "the second episode under way", probe.progress)
         os.killpg(run.proc.pid, signal.SIGKILL)
         run.proc.wait(10)
     bag_dirs = sorted(p for p in tmp_path.iterdir() if p.is_dir())
@@ -246,11 +213,12 @@ def test_sigkilled_recording_is_recovered_by_bag_reindex_to_within_a_second(grap
         EpisodeStatus, "/episode_status", lambda m: heard.append((time.monotonic(), m.episode_id, m.step)), RELIABLE)
     before = max((e for _, e, _ in heard), default=-1)
     probe.wait_matched(listener)
-    run = Process(["ros2", "run", "tog_policy", "grasp", "--intention", "use", "--object", "hammer", "--scripted",
-                   "--seed", "8", "--record", str(tmp_path), "--timeout", "300"], env=graph["env"])
     try:
-        with run:
-            run.wait_until(lambda: any(e > before and s >= 70 for _, e, s in heard), 120.0, what="the episode at step 70")
+        with Process(["ros2", "run", "tog_policy", "grasp", "--intention", "use", "--object", "hammer", "--scripted",
+                      "--seed", "8", "--intention-wait", "0", "--record", str(tmp_path), "--timeout", "300"],
+                     env=graph["env"]) as run:
+            run.wait_progressing(lambda: any(e > before and s >= 70 for _, e, s in heard), "the episode at step 70",
+                                 lambda: len(heard))
             time.sleep(0.3)  # not a wait for anything: the kill lands between chunk flushes
             killed_at = time.monotonic()
             os.killpg(run.proc.pid, signal.SIGKILL)
@@ -308,18 +276,19 @@ def test_a_full_disk_stops_recording_cleanly_and_the_run_goes_on(graph, tmp_path
 
         probe.subscribe(EpisodeStatus, "/episode_status")
         before = max((m.episode_id for m in probe.got("/episode_status")), default=-1)
-        run = Process(["ros2", "run", "tog_policy", "grasp", "--intention", "use", "--object", "hammer",
-                       "--scripted", "--episodes", "2", "--seed", "2", "--record", str(disk)], env=graph["env"])
-        with run:
-            run.wait_until(lambda: any(m.episode_id > before and m.step >= 20 for m in probe.got("/episode_status")),
-                       120.0, what="the first episode under way")
+        with Process(["ros2", "run", "tog_policy", "grasp", "--intention", "use", "--object", "hammer",
+                      "--scripted", "--episodes", "2", "--seed", "2", "--intention-wait", "0", "--record", str(disk)],
+                     env=graph["env"]) as run:
+            run.wait_progressing(lambda: any(m.episode_id > before and m.step >= 20
+                                             for m in probe.got("/episode_status")),
+                                 "the first episode under way", probe.progress)
             with open(disk / "filler", "wb", buffering=0) as f:  # fill it up: the next flush cannot land
                 try:
                     while True:
                         f.write(b"\0" * (256 * 1024))
                 except OSError:
                     pass
-            wait_until(lambda: run.proc.poll() is not None, 240.0, what="the run to finish")
+            run.wait_exit(probe.progress)
         out = json.loads(next(ln for ln in reversed(run.lines) if ln.startswith('{"episodes"')))
         assert out["episodes"] == 2 and all(r["steps"] == 125 for r in out["results"]), run.output
         assert "Traceback" not in run.output, run.output
@@ -344,48 +313,114 @@ def _goal_in_thread(client, object_name: str, intent: str) -> tuple[threading.Th
     return thread, out
 
 
-def test_a_goals_intent_wins_over_the_intention_topic(graph, server):
-    """Precedence through the server (started with --intention use): /intention says handoff
-    in the middle of a `use` goal's episode (the sim paused, so it lands mid-episode; the
-    server says it applies from the next episode). The next goal, `use`, is reset as `use`,
-    although the latest /intention the server heard says handoff. Both goals are canceled once
-    their episodes show their intent (a whole goal episode takes about 30 s here)."""
-    from std_srvs.srv import SetBool
-    from tog_msgs.msg import EpisodeStatus, GraspIntention
+def _episode_under_way(probe, before: int, step: int = 5) -> Callable[[], bool]:
+    return lambda: any(m.episode_id > before and m.step >= step for m in probe.got("/episode_status"))
 
-    from tog_policy.client import GraspClient
-    from tog_sim.nodes.common import LATCHED, RELIABLE
 
-    probe = graph["probe"]
-    heard: list = []
-    listener = probe.node.create_subscription(EpisodeStatus, "/episode_status", heard.append, RELIABLE)
-    pub = probe.node.create_publisher(GraspIntention, "/intention", LATCHED)
-    client = GraspClient(node=probe.node)
-    episodes: list[int] = []
-    try:
-        for k in range(2):
-            before = max((m.episode_id for m in heard), default=-1)
-            thread, out = _goal_in_thread(client, "light_bulb", "use")
-            try:
-                wait_until(lambda before=before, thread=thread: not thread.is_alive()
-                           or any(m.episode_id > before and m.step >= 5 for m in heard),
-                           60.0, what="the goal's episode under way")
-                assert thread.is_alive(), out
-                episodes.append(min(m.episode_id for m in heard if m.episode_id > before))
-                if k == 0:
-                    assert probe.call(SetBool, "/sim/pause", SetBool.Request(data=True)).success
-                    try:
-                        pub.publish(GraspIntention(intention=GraspIntention.HANDOFF, object_name=""))
-                        server.wait_for_line("intent handoff applies from the next episode", timeout_s=30)
-                    finally:
-                        assert probe.call(SetBool, "/sim/pause", SetBool.Request(data=False)).success
-                client.cancel()
-            finally:
-                thread.join(60)
-            assert "canceled" in out["result"].message, out
-    finally:
-        probe.node.destroy_subscription(listener)
-        probe.node.destroy_publisher(pub)
-    assert episodes[1] > episodes[0]
-    assert {e: {m.intention for m in heard if m.episode_id == e} for e in episodes} == \
-        {e: {GraspIntention.USE} for e in episodes}
+class TestGraspAction:
+    """The Grasp action served by the shipped policy (``grasp --serve``), started for these tests
+    only and stopped after them. Goal k runs seed k; the cells and seeds the goals use succeed in
+    the trainer's env too."""
+
+    @pytest.fixture(scope="class")
+    @classmethod
+    def server(cls, graph, tmp_path_factory):
+        with Process(["ros2", "run", "tog_policy", "grasp", "--serve", "--intention", "use", "--intention-wait", "0",
+                      "--record-dir", str(tmp_path_factory.mktemp("action_bags"))], env=graph["env"]) as proc:
+            proc.wait_progressing(lambda: any("serving the Grasp action" in ln for ln in proc.lines),
+                                  "the server ready")
+            yield proc
+            assert proc.stop(signal.SIGINT, timeout_s=15) == 0, proc.output
+
+    def test_action_success_reject_cancel_and_bad_goal(self, graph, server):
+        from tog_msgs.action import Grasp
+
+        from tog_policy.client import GraspClient, GraspRejected
+
+        probe = graph["probe"]
+        client = GraspClient(node=probe.node)
+        feedback = []
+        result = client.grasp("flashlight", "handoff", record=True, feedback=feedback.append)
+        assert result.success, result.message
+        assert result.distance_to_intent_target_m < result.distance_to_other_target_m
+        assert Path(result.bag_path).is_dir()
+        # every step's feedback, through every phase of a grasp that succeeds, in order
+        phases = [f.phase for f in feedback]
+        assert len(feedback) >= 100 and phases[0] == "approach" and phases[-1] == "hold", phases
+        firsts = [phases.index(p) for p in ("approach", "grasp", "lift", "hold")]
+        assert firsts == sorted(firsts), phases
+        assert [f.step for f in feedback] == sorted(f.step for f in feedback)
+
+        bad = client.send(Grasp.Goal(object_name="anvil", intention=0))
+        assert not bad.success and "valid objects: hammer, flashlight, light_bulb" in bad.message
+
+        before = max((m.episode_id for m in probe.got("/episode_status")), default=-1)
+        results: dict = {}
+        first = threading.Thread(target=lambda: results.setdefault("first", client.grasp("hammer", "use")))
+        first.start()
+        try:
+            server.wait_progressing(_episode_under_way(probe, before, 0), "the first goal's episode under way",
+                                    probe.progress)
+            second = GraspClient(node=probe.node)
+            with pytest.raises(GraspRejected):
+                second.grasp("flashlight", "use")
+            client.cancel()
+        finally:
+            first.join(60)
+        assert "canceled" in results["first"].message and not results["first"].success
+
+    def test_example_client_runs_against_the_graph(self, graph, server):
+        """examples/hri_pick_and_handover.py against the served policy: both grasps (the hammer to
+        use, the light bulb to hand over) succeed and it exits 0."""
+        run = run_to_end(["python", str(REPO / "examples" / "hri_pick_and_handover.py")], graph["env"],
+                         graph["probe"].progress)
+        lines = run.stdout.strip().splitlines()
+        assert len(lines) == 2 and lines[0].startswith("hammer to use: success;"), (run.stdout, run.stderr)
+        assert lines[1].startswith("light_bulb to handoff: success;"), (run.stdout, run.stderr)
+        assert run.returncode == 0, run.stderr
+
+    def test_a_goals_intent_wins_over_the_intention_topic(self, graph, server):
+        """Precedence through the server (started with --intention use): /intention says handoff
+        in the middle of a `use` goal's episode (the sim paused, so it lands mid-episode; the
+        server says it applies from the next episode). The next goal, `use`, is reset as `use`,
+        although the latest /intention the server heard says handoff. Both goals are canceled once
+        their episodes show their intent."""
+        from std_srvs.srv import SetBool
+        from tog_msgs.msg import EpisodeStatus, GraspIntention
+
+        from tog_policy.client import GraspClient
+        from tog_sim.nodes.common import LATCHED, RELIABLE
+
+        probe = graph["probe"]
+        heard: list = []
+        listener = probe.node.create_subscription(EpisodeStatus, "/episode_status", heard.append, RELIABLE)
+        pub = probe.node.create_publisher(GraspIntention, "/intention", LATCHED)
+        client = GraspClient(node=probe.node)
+        episodes: list[int] = []
+        try:
+            for k in range(2):
+                before = max((m.episode_id for m in heard), default=-1)
+                thread, out = _goal_in_thread(client, "light_bulb", "use")
+                try:
+                    server.wait_progressing(lambda before=before, thread=thread: not thread.is_alive()
+                                            or any(m.episode_id > before and m.step >= 5 for m in heard),
+                                            "the goal's episode under way", probe.progress)
+                    assert thread.is_alive(), out
+                    episodes.append(min(m.episode_id for m in heard if m.episode_id > before))
+                    if k == 0:
+                        assert probe.call(SetBool, "/sim/pause", SetBool.Request(data=True)).success
+                        try:
+                            pub.publish(GraspIntention(intention=GraspIntention.HANDOFF, object_name=""))
+                            server.wait_for_line("intent handoff applies from the next episode", timeout_s=30)
+                        finally:
+                            assert probe.call(SetBool, "/sim/pause", SetBool.Request(data=False)).success
+                    client.cancel()
+                finally:
+                    thread.join(60)
+                assert "canceled" in out["result"].message, out
+        finally:
+            probe.node.destroy_subscription(listener)
+            probe.node.destroy_publisher(pub)
+        assert episodes[1] > episodes[0]
+        assert {e: {m.intention for m in heard if m.episode_id == e} for e in episodes} == \
+            {e: {GraspIntention.USE} for e in episodes}
