@@ -13,11 +13,12 @@ ENV := source $(CURDIR)/scripts/env.sh
 WS_INPUTS := $(shell find $(WS)/src $(CURDIR)/compat -name package.xml -o -name setup.py -o -name setup.cfg \
 	-o -name CMakeLists.txt -o -name '*.msg' -o -name '*.srv' -o -name '*.action' | sort)
 
-.PHONY: help setup venv build test lint demo clean render synergy train eval eval-robust ship experiments bench-sim bench-train bench-decode bench-graph bench-lockstep bench-floor bench-discovery soak
+.PHONY: help setup venv build test test-under-load lint demo clean render synergy train eval eval-robust ship experiments bench-sim bench-train bench-decode bench-graph bench-lockstep bench-floor bench-discovery soak
 
 help:
 	@echo "make setup   venv (pinned requirements.txt), wheel CMake fix, ros2 shim, colcon build"
 	@echo "make test    setup, then the whole test suite (pytest; exit code = result)"
+	@echo "make test-under-load  the suite beside one busy process per core (TESTS=... for a part)"
 	@echo "make demo    setup, then the main job (prints what ran)"
 	@echo "make lint    ruff over our Python"
 	@echo "make render  PNG of the scene (docs/scene.png; installs Debian's libosmesa6 if missing)"
@@ -79,6 +80,14 @@ build: setup
 
 test: setup
 	$(ENV) && python -m pytest tests -q
+
+# The suite beside one busy process per core (nproc of them), which end with the run: what the
+# suite meets on a CI machine shared with a training run. TESTS=... runs a part of it.
+TESTS ?= tests
+test-under-load: setup
+	$(ENV) && busy=() && for _ in $$(seq "$$(nproc)"); do python -c 'while True: pass' & busy+=($$!); done && \
+		trap 'kill "$${busy[@]}"' EXIT && echo "tog: $${#busy[@]} busy processes beside the suite" && \
+		python -m pytest $(TESTS) -q
 
 lint: setup
 	$(VENV)/bin/ruff check .
