@@ -75,7 +75,7 @@ import re  # noqa: E402
 try:
     import numpy as np
 
-    from tog_policy.goals import ECHO_CHARS, timeout_problem
+    from tog_policy.goals import ECHO_CHARS, MAX_TIMEOUT_S, timeout_problem
     from tog_sim.constants import INTENTS
     from tog_sim.objects import OBJECT_NAMES
 except ImportError as _exc:
@@ -84,13 +84,22 @@ if _SIGINT_WHILE_LOADING:
     sys.exit(130)
 
 
+def _cut(message: str) -> str:
+    """``message`` with every run of more than ``ECHO_CHARS`` non-blank characters (a value echoed
+    back: an argument, a path) cut to its first ``ECHO_CHARS`` and a count of the rest."""
+    return re.sub(rf"\S{{{ECHO_CHARS + 1},}}",
+                  lambda m: f"{m.group(0)[:ECHO_CHARS]}... (+{len(m.group(0)) - ECHO_CHARS} characters)", message)
+
+
+def _error(message) -> None:
+    print(f"grasp: error: {_cut(str(message))}", file=sys.stderr, flush=True)
+
+
 class _Parser(argparse.ArgumentParser):
     """argparse, with every value it echoes in an error cut to ``ECHO_CHARS`` characters."""
 
     def error(self, message: str):
-        cut = re.sub(rf"\S{{{ECHO_CHARS + 1},}}",
-                     lambda m: f"{m.group(0)[:ECHO_CHARS]}... (+{len(m.group(0)) - ECHO_CHARS} characters)", message)
-        super().error(cut)
+        super().error(_cut(message))
 
 
 def parse_args(argv: list[str] | None):
@@ -149,8 +158,8 @@ def parse_args(argv: list[str] | None):
         parser.error(f"--episodes must be in [1, {MAX_EPISODES}]")
     if args.seed < 0 or args.seed + args.episodes > 2**32:
         parser.error("--seed must be in [0, 2**32 - episodes] (episode k runs seed + k; the sim's seed is uint32)")
-    if timeout_problem(args.timeout, "--timeout", zero_means_default=False):
-        parser.error(timeout_problem(args.timeout, "--timeout", zero_means_default=False))
+    if timeout_problem(args.timeout, "--timeout", zero_means_default=False):  # the Grasp goal's check
+        parser.error(f"--timeout must be a number of seconds in (0, {MAX_TIMEOUT_S:g}]")
     if not 0.0 <= args.intention_wait <= 60.0:  # also refuses nan
         parser.error("--intention-wait must be in [0, 60] seconds")
     if args.scripted and args.checkpoint:
@@ -200,7 +209,7 @@ class ResultStream:
         except OSError as exc:  # a full disk: say it once, stop writing the file, run on (the summary says it again)
             self.file_error = f"--results {self.file.name}: {exc.strerror or exc}; no longer written"
             self.missing += 1
-            print(f"grasp: error: {self.file_error}", file=sys.stderr, flush=True)
+            _error(self.file_error)
             self.close()
 
     def summary(self, node, interrupted: bool, bus=None, stopped: str = "") -> dict:
@@ -264,7 +273,7 @@ def main(argv: list[str] | None = None) -> int:
     try:
         stream = ResultStream(args.results)
     except OSError as exc:
-        print(f"grasp: error: cannot append to --results {args.results}: {exc.strerror or exc}", file=sys.stderr)
+        _error(f"cannot append to --results {args.results}: {exc.strerror or exc}")
         return 2
     try:
         import rclpy
@@ -292,7 +301,7 @@ def main(argv: list[str] | None = None) -> int:
                 graph = compose_graph(args.params_file)
             node = GraspNode(args)
         except SetupError as exc:
-            print(f"grasp: error: {exc}", file=sys.stderr)
+            _error(exc)
             return exc.exit_code
         # One executor thread (--executor, default events: 25-40% less of this process's CPU per
         # control step than single, bench_lockstep --grasp-executor, loaded machine); rclpy's
@@ -309,7 +318,7 @@ def main(argv: list[str] | None = None) -> int:
             try:
                 node.serve()
             except SetupError as exc:
-                print(f"grasp: error: {exc}", file=sys.stderr)
+                _error(exc)
                 return exc.exit_code
             return 0
         try:
@@ -317,7 +326,7 @@ def main(argv: list[str] | None = None) -> int:
         except SetupError as exc:
             if stream.results:  # refused mid-run: the summary of the episodes that ran, then why it stopped
                 stream.emit(json.dumps(stream.summary(node, interrupted=False, bus=bus, stopped=str(exc))))
-            print(f"grasp: error: {exc}", file=sys.stderr)
+            _error(exc)
             return exc.exit_code
         stream.emit(json.dumps(stream.summary(node, interrupted=False, bus=bus)))
         code = 0 if results and all(r.success for r in results) else 1
@@ -341,8 +350,7 @@ def main(argv: list[str] | None = None) -> int:
         rclpy.try_shutdown()
         stream.close()
         if stream.file_error:  # said when it happened, and again last: the file is not the whole run
-            print(f"grasp: error: {stream.file_error}: {stream.missing} line(s) of this run are not in it",
-                  file=sys.stderr, flush=True)
+            _error(f"{stream.file_error}: {stream.missing} line(s) of this run are not in it")
     return code
 
 
