@@ -34,6 +34,7 @@ from __future__ import annotations
 import contextlib
 import hashlib
 import json
+import re
 import sys
 from dataclasses import asdict, dataclass
 from pathlib import Path
@@ -370,8 +371,10 @@ def load_torch_state(path: str | Path) -> Any:
     try:
         return torch.load(path, map_location="cpu", weights_only=True)
     except pickle.UnpicklingError as exc:
-        raise CheckpointError(f"{path} holds more than tensors and plain containers, which weights_only refuses "
-                              f"to unpickle ({str(exc).strip().splitlines()[-1][:160]}); restore the checkpoint") from exc
+        found = re.search(r"WeightsUnpickler error: ([^\n]*?)(\. |\.?$)", str(exc), re.MULTILINE)
+        detail = found.group(1) if found else type(exc).__name__
+        raise CheckpointError(f"{path} holds more than tensors and plain containers ({detail[:160]}), which "
+                              "weights_only refuses to unpickle; restore the checkpoint") from exc
     except Exception as exc:  # noqa: BLE001 - torch.load raises RuntimeError, EOFError, zipfile errors, ...
         raise CheckpointError(f"{path} cannot be read as a torch state ({type(exc).__name__}: "
                               f"{str(exc).strip().splitlines()[0][:160] if str(exc).strip() else ''}); "
