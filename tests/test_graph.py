@@ -10,12 +10,14 @@ graph's mechanics.
 
 from __future__ import annotations
 
+import contextlib
 import json
 import math
 import os
 import signal
 import subprocess
 import time
+from collections.abc import Iterator
 
 import numpy as np
 import pytest
@@ -214,7 +216,7 @@ def test_cli_bad_arguments_exit_2(graph):
         assert bad_wait.returncode == 2 and "--intention-wait must be in [0, 60] seconds" in bad_wait.stderr
     for timeout in ("nan", "-5", "0", "inf"):
         bad_timeout = grasp(graph, "--intention", "use", "--timeout", timeout)
-        assert bad_timeout.returncode == 2 and "--timeout must be a number of seconds in (0, 3600]" in bad_timeout.stderr
+        assert bad_timeout.returncode == 2 and "a number of seconds in (0, 3600]" in bad_timeout.stderr, bad_timeout.stderr
     for args, message in ((("--episodes", "0"), "--episodes must be in [1, 1000000]"),
                           (("--seed", "4294967295", "--episodes", "2"), "--seed must be in [0, 2**32 - episodes]"),
                           (("--results", "/nonexistent/dir/results.jsonl"), "cannot append to --results")):
@@ -409,39 +411,63 @@ def test_bad_commands_are_refused_and_the_graph_holds(graph):
     assert out["results"][0]["steps"] == EPISODE_STEPS
 
 
-def test_killed_node_is_restarted_and_the_episode_completes(graph):
-    """SIGKILL the osc mid-episode: sim and policy keep running, bringup restarts osc, lockstep resumes."""
-    bringup = graph["bringup"]
+@contextlib.contextmanager
+def _paused_mid_episode(graph, argv: list[str], step: int = 10) -> Iterator[Process]:
+    """The grasp run ``argv`` with the sim paused from before its reset, its first episode stepped
+    to ``step`` with /sim/step: the block acts on an episode under way however fast lockstep runs
+    (an episode is ~0.4 s; the probe, whose callbacks can lag a loaded machine, saw a whole run
+    end before it heard step 10). The sim resumes on the way out; the run is stopped after."""
+    from std_srvs.srv import SetBool, Trigger
+
     probe = graph["probe"]
     before = max((m.episode_id for m in probe.got("/episode_status")), default=-1)
-    with Process(["ros2", "run", "tog_policy", "grasp", "--intention", "use", "--object", "hammer", "--scripted",
-                  "--seed", "11", "--intention-wait", "0", "--timeout", "120"], env=graph["env"]) as run:
-        run.wait_progressing(lambda: any(m.episode_id > before and m.step >= 10 for m in probe.got("/episode_status")),
-                             "our episode under way", probe.progress)
+    assert probe.call(SetBool, "/sim/pause", SetBool.Request(data=True)).success
+    try:
+        with Process(argv, env=graph["env"]) as run:
+            run.wait_progressing(lambda: any(m.episode_id > before for m in probe.got("/episode_status")),
+                                 "the run's first episode reset")
+            for _ in range(step):
+                assert probe.call(Trigger, "/sim/step", Trigger.Request()).success
+            yield run
+    finally:
+        assert probe.call(SetBool, "/sim/pause", SetBool.Request(data=False)).success
+
+
+def test_killed_node_is_restarted_and_the_episode_completes(graph):
+    """SIGKILL the osc mid-episode (the sim paused at step 10): sim and policy keep running,
+    bringup restarts osc, and once the sim resumes lockstep goes on to the episode's end."""
+    from std_srvs.srv import SetBool
+
+    bringup = graph["bringup"]
+    probe = graph["probe"]
+    with _paused_mid_episode(graph, ["ros2", "run", "tog_policy", "grasp", "--intention", "use", "--object", "hammer",
+                                     "--scripted", "--seed", "11", "--intention-wait", "0", "--timeout", "120"]) as run:
         osc_pid = [int(ln.split("osc (pid ")[1].split(")")[0]) for ln in bringup.lines if "osc (pid " in ln][-1]
         os.kill(osc_pid, signal.SIGKILL)
         bringup.wait_for_line("osc exited with -9", timeout_s=10)
         bringup.wait_for_line("restarted osc", timeout_s=20)
+        assert probe.call(SetBool, "/sim/pause", SetBool.Request(data=False)).success
         run.wait_exit(lambda: (probe.progress(), len(bringup.lines)))
     assert last_json(run)["results"][0]["steps"] == EPISODE_STEPS, run.output
 
 
 def test_watchdog_stops_commanding_while_the_sim_is_silent(graph):
-    """SIGSTOP the sim mid-episode: the policy stops commanding and says why; SIGCONT: it resumes."""
+    """SIGSTOP the sim mid-episode (paused at step 10; a paused sim still republishes its state):
+    the policy stops commanding and says why; SIGCONT: it resumes, and the episode runs to its end."""
+    from std_srvs.srv import SetBool
+
     bringup = graph["bringup"]
     sim_pid = [int(ln.split("sim (pid ")[1].split(")")[0]) for ln in bringup.lines if "sim (pid " in ln][-1]
     probe = graph["probe"]
-    before = max((m.episode_id for m in probe.got("/episode_status")), default=-1)
-    with Process(["ros2", "run", "tog_policy", "grasp", "--intention", "handoff", "--object", "flashlight",
-                  "--scripted", "--intention-wait", "0", "--timeout", "120"], env=graph["env"]) as run:
-        run.wait_progressing(lambda: any(m.episode_id > before and 10 <= m.step <= 60
-                                         for m in probe.got("/episode_status")), "our episode under way", probe.progress)
+    with _paused_mid_episode(graph, ["ros2", "run", "tog_policy", "grasp", "--intention", "handoff", "--object",
+                                     "flashlight", "--scripted", "--intention-wait", "0", "--timeout", "120"]) as run:
         os.kill(sim_pid, signal.SIGSTOP)
         try:
             run.wait_for_line("stopped commanding", timeout_s=10)
         finally:
             os.kill(sim_pid, signal.SIGCONT)
         run.wait_for_line("joint states are back", timeout_s=20)
+        assert probe.call(SetBool, "/sim/pause", SetBool.Request(data=False)).success
         run.wait_exit(probe.progress)
     assert last_json(run)["results"][0]["steps"] == EPISODE_STEPS, run.output
 
@@ -559,8 +585,9 @@ def _rejections(probe, service: str) -> dict:
 def test_a_second_publishers_bad_commands_on_the_current_stamp_do_not_stop_the_episode(graph):
     """A NaN twist and an out-of-box latent, on every state's stamp, from a second publisher:
     they are rejected and counted, take no stamp slot, and the policy's episode still succeeds
-    (the same episode as without them: lockstep). Each command topic warns once about the extra
-    publisher."""
+    (the same episode as without them: lockstep). The policy runs beside the second publisher
+    only with --allow-shared-commands, and flags the episode contended. Each command topic warns
+    once about the extra publisher."""
     from geometry_msgs.msg import TwistStamped
     from sensor_msgs.msg import JointState
     from tog_msgs.msg import SynergyCommand
@@ -597,7 +624,8 @@ def test_a_second_publishers_bad_commands_on_the_current_stamp_do_not_stop_the_e
                 and counts["decoder"].get("latent_outside_box", 0) - before_decoder >= len(sent))
     try:
         probe.wait_matched(twist_pub, latent_pub, saboteur)  # else the first states go unsabotaged (CI: 112 of 125)
-        attacked = summary(grasp(graph, "--intention", "use", "--object", "hammer", "--scripted", "--seed", "21"))
+        attacked = summary(grasp(graph, "--intention", "use", "--object", "hammer", "--scripted", "--seed", "21",
+                                 "--allow-shared-commands"))
         # The probe's callbacks can run behind a lockstep graph (CI: 91 of 125 counted when the
         # episode ended), so keep sabotaging until every state of the episode has had its bad
         # commands, and wait for both nodes to have counted each one the probe sent.
@@ -610,6 +638,7 @@ def test_a_second_publishers_bad_commands_on_the_current_stamp_do_not_stop_the_e
         probe.node.destroy_publisher(twist_pub)
         probe.node.destroy_publisher(latent_pub)
     assert attacked["results"][0]["steps"] == EPISODE_STEPS
+    assert attacked["results"][0]["contended"] and attacked["contended_episodes"] == 1, attacked
     assert attacked["results"][0]["success"] == clean["results"][0]["success"] is True
     assert attacked["results"][0]["lift_height_m"] == clean["results"][0]["lift_height_m"]
     log = graph["bringup"].output
