@@ -189,7 +189,8 @@ def test_perception_moves_every_object_field_of_the_observation_and_nothing_else
     seen = EnvConfig(observation="paper", physics=AT_REST,
                      randomization=RandomizationConfig(profile="custom", **PERCEPTION))
     a, b = BatchedGraspEnv(base, 4, num_threads=1), BatchedGraspEnv(seen, 4, num_threads=1)
-    oa, ob = a.reset(np.arange(4)), b.reset(np.arange(4))
+    a.reset(np.arange(4))
+    b.reset(np.arange(4))
     layout = dict(a.observation_layout)
     actions = np.random.default_rng(0).uniform(-1, 1, (10, 4, a.action_dim)).astype(np.float32)
     for act in actions:
