@@ -28,7 +28,7 @@ SUBSCRIBER = """
 import sys, time
 import rclpy
 from tog_msgs.msg import GraspIntention
-from tog_sim.nodes.common import LATCHED
+from tog_ros.common import LATCHED
 rclpy.init()
 node = rclpy.create_node("bench_discovery_sub")
 t0 = time.monotonic()
@@ -71,7 +71,7 @@ def main(argv: list[str] | None = None) -> int:
     import rclpy
     from tog_msgs.msg import GraspIntention
 
-    from tog_sim.nodes.common import LATCHED
+    from tog_ros.common import LATCHED
 
     peers = [subprocess.Popen([sys.executable, "-c", IDLE], env=env, stdout=subprocess.DEVNULL) for _ in range(args.peers)]
     rclpy.init()

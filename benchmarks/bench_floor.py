@@ -19,8 +19,8 @@ sim's /clock), and compute nothing:
 Each mode places them as the graph does (``processes``: one process each, as ``bringup``;
 ``composed``: sim, osc and decoder in one process on the intra-process bus, the policy in its
 own, as ``bringup --composed`` + ``grasp``; ``one_process``: all four on the bus, as
-``grasp --composed``), spun by the graph's own helpers (``tog_sim.nodes.executors``,
-``tog_sim.nodes.intra``). The sim times ``--steps`` steps after a warm-up. The figure is the
+``grasp --composed``), spun by the graph's own helpers (``tog_ros.executors``,
+``tog_ros.intra``). The sim times ``--steps`` steps after a warm-up. The figure is the
 most control steps per second rclpy lets the graph's message pattern run at on this machine
 in that placement, whatever the physics and the policy cost: the lockstep benchmark's
 (``bench_lockstep.py``) ceiling. Prints a line per mode, then one JSON object as the last line:
@@ -68,9 +68,10 @@ def _nodes(roles: list[str], steps: int, result_path: str, period_s: float = 0.0
     from sensor_msgs.msg import JointState
     from tog_msgs.msg import EpisodeStatus, ObjectStates, SynergyCommand
 
+    from tog_ros import intra
+    from tog_ros.common import RELIABLE, PublishCounts, ns_to_stamp
+    from tog_ros.stamps import StampJoin
     from tog_sim import constants as C
-    from tog_sim.nodes import intra
-    from tog_sim.nodes.common import RELIABLE, PublishCounts, ns_to_stamp
     from tog_sim.objects import OBJECT_NAMES
     from tog_sim.topics import (
         ARM_EFFORT_CMD,
@@ -81,7 +82,6 @@ def _nodes(roles: list[str], steps: int, result_path: str, period_s: float = 0.0
         HAND_SYNERGY_CMD,
         JOINT_STATES,
         OBJECTS,
-        StampJoin,
     )
 
     period_ns = round(1e9 / CONTROL_HZ)
@@ -236,8 +236,8 @@ def run_roles(roles: list[str], steps: int, result_path: str, executor_name: str
     """A role process: its stand-in nodes on one executor until SIGINT/SIGTERM."""
     import rclpy
 
-    from tog_sim.nodes import intra
-    from tog_sim.nodes.executors import make_executor, spin_until_shutdown
+    from tog_ros import intra
+    from tog_ros.executors import make_executor, spin_until_shutdown
 
     rclpy.init()
     bus = intra.enable() if intra_process and len(roles) > 1 else None

@@ -104,7 +104,7 @@ def foxglove_client(port: int, stop: threading.Event, counts: dict) -> None:
 def realtime_params_file(directory: Path) -> Path:
     """The bringup's graph.yaml with the sim in realtime mode (for ``grasp --composed``, which takes
     its graph's parameters from a file)."""
-    from tog_policy.nodes.composition import default_params_file
+    from tog_bringup.composition import default_params_file
 
     text = default_params_file().read_text()
     if "mode: lockstep" not in text:

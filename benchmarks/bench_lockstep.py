@@ -80,7 +80,7 @@ class HopProbe:
         import rclpy
         from rclpy.qos import QoSHistoryPolicy, QoSProfile, QoSReliabilityPolicy
 
-        from tog_sim.nodes.executors import SpinThread, make_executor
+        from tog_ros.executors import SpinThread, make_executor
         from tog_sim.topics import TOPIC_TYPES
 
         self.node = rclpy.create_node(f"bench_lockstep_{os.getpid()}")
@@ -269,7 +269,7 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--timeout", type=float, default=1800.0, help="wall-clock limit per run (s)")
     parser.add_argument("--domain-id", type=int, default=None, help="ROS_DOMAIN_ID (default: a random one in 101..200)")
     args = parser.parse_args(argv)
-    from tog_sim.nodes.executors import DEFAULT_EXECUTOR, EXECUTORS
+    from tog_ros.executors import DEFAULT_EXECUTOR, EXECUTORS
 
     executors = args.executors.split(",") if args.executors else [DEFAULT_EXECUTOR]
     modes = args.modes.split(",")

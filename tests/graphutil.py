@@ -15,7 +15,7 @@ import rclpy
 from rclpy.executors import MultiThreadedExecutor
 from rosutil import STALL_S, Process, fresh_domain_id, ros_env, run_to_end, wait_until
 
-from tog_sim.nodes.common import wait_matched
+from tog_ros.common import wait_matched
 
 
 class _ProbeSpin:
@@ -72,7 +72,7 @@ class Probe:
 
     def subscribe(self, msg_type, topic: str, qos=None):
         """Collect ``topic``'s messages (once: a second call for a topic keeps the first subscription)."""
-        from tog_sim.nodes.common import RELIABLE
+        from tog_ros.common import RELIABLE
 
         if topic in self._subscriptions:
             return self._subscriptions[topic]
@@ -165,7 +165,7 @@ def summary(result: subprocess.CompletedProcess) -> dict:
 def wait_episodes_heard(probe, episode_ids, steps: int, timeout_s: float = 20.0) -> None:
     """Wait until the probe has each episode's states joined with its status at every step 0..steps
     (the run that produced them has ended: this waits for delivery, not for the episodes)."""
-    from tog_sim.topics import join_by_stamp
+    from tog_ros.stamps import join_by_stamp
 
     def heard() -> bool:
         joined = join_by_stamp({"/joint_states": probe.got("/joint_states"),

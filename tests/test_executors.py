@@ -1,4 +1,4 @@
-"""The shared executor helper (tog_sim.nodes.executors) and the graph on each executor.
+"""The shared executor helper (tog_ros.executors) and the graph on each executor.
 
 In-process: what the events executor does in the installed rclpy when driven as the helper
 drives it (spin_once loop): steady timers fire, messages published from another thread arrive,
@@ -26,8 +26,8 @@ def test_spin_thread_runs_timers_and_cross_thread_publishes_then_stops(rclpy_con
     import rclpy
     from std_msgs.msg import String
 
-    from tog_sim.nodes.common import steady_timer
-    from tog_sim.nodes.executors import SpinThread, make_executor
+    from tog_ros.common import steady_timer
+    from tog_ros.executors import SpinThread, make_executor
 
     node = rclpy.create_node(f"tog_test_executor_{name}")
     ticks, got = [], []
@@ -58,8 +58,8 @@ def test_a_spin_thread_stops_without_an_exception_in_its_thread(rclpy_context, m
 
     import rclpy
 
-    from tog_sim.nodes.common import steady_timer
-    from tog_sim.nodes.executors import SpinThread, make_executor
+    from tog_ros.common import steady_timer
+    from tog_ros.executors import SpinThread, make_executor
 
     escaped = []
     monkeypatch.setattr(threading, "excepthook", lambda args: escaped.append(repr(args.exc_value)))
@@ -77,7 +77,7 @@ def test_a_spin_thread_stops_without_an_exception_in_its_thread(rclpy_context, m
 
 
 def test_unknown_executor_name_is_refused_with_the_valid_ones():
-    from tog_sim.nodes.executors import make_executor
+    from tog_ros.executors import make_executor
 
     with pytest.raises(ValueError, match="events, single, multi"):
         make_executor("eventz")
@@ -99,7 +99,7 @@ def test_the_default_executor_comes_from_tog_executor_and_a_bad_one_is_refused()
     import os
     import subprocess
 
-    from tog_sim.nodes.executors import DEFAULT_EXECUTOR, EXECUTOR_ENV, GRASP_DEFAULT_EXECUTOR
+    from tog_ros.executors import DEFAULT_EXECUTOR, EXECUTOR_ENV, GRASP_DEFAULT_EXECUTOR
 
     assert DEFAULT_EXECUTOR == os.environ.get(EXECUTOR_ENV, "events")
     assert GRASP_DEFAULT_EXECUTOR == os.environ.get(EXECUTOR_ENV, "events")

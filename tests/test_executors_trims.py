@@ -110,7 +110,7 @@ def test_fine_timer_slack_sets_the_calling_threads_slack_only():
     import ctypes
     import threading
 
-    from tog_sim.nodes.executors import fine_timer_slack
+    from tog_ros.executors import fine_timer_slack
 
     libc = ctypes.CDLL(None)
     pr_get_timerslack = 30

@@ -203,10 +203,10 @@ def test_scene_entities_sit_where_the_sim_has_the_geoms(served):
     geoms' positions and axes that MuJoCo computes from the same step's joint and object states."""
     import mujoco
 
+    from tog_ros.stamps import stamp_to_ns
     from tog_sim import constants as C
     from tog_sim.objects import OBJECT_NAMES
     from tog_sim.scene import build_model
-    from tog_sim.topics import stamp_to_ns
 
     client = served["client"]
     scene = protobuf_decoder(client.channel(SCENE))(client.got(SCENE)[-1][1])

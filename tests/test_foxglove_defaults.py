@@ -43,7 +43,7 @@ def test_the_default_server_binds_loopback_8765_and_serves_a_latched_intention_t
     from test_foxglove import FoxgloveClient, ros2msg_decoder
     from tog_msgs.msg import GraspIntention
 
-    from tog_sim.nodes.common import LATCHED
+    from tog_ros.common import LATCHED
 
     node = rclpy.create_node("tog_test_intention_publisher")
     publisher = node.create_publisher(GraspIntention, "/intention", LATCHED)

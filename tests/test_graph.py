@@ -44,7 +44,7 @@ def graph():
     from std_msgs.msg import String
     from tog_msgs.msg import EpisodeStatus, ObjectStates
 
-    from tog_sim.nodes.common import LATCHED
+    from tog_ros.common import LATCHED
 
     with bringup_graph() as graph:
         probe = graph["probe"]
@@ -84,7 +84,7 @@ def last_json(proc) -> dict:
 
 def episode_joint_states(probe, episode_id: int) -> dict[int, np.ndarray]:
     """step -> joint positions of one episode, joined with /episode_status by stamp."""
-    from tog_sim.topics import join_by_stamp
+    from tog_ros.stamps import join_by_stamp
 
     steps = join_by_stamp({"/joint_states": probe.got("/joint_states"), "/episode_status": probe.got("/episode_status")})
     return {m["/episode_status"].step: np.array(m["/joint_states"].position)
@@ -153,9 +153,9 @@ def test_the_published_robot_description_is_the_simulated_robot_to_a_millimetre(
     from std_msgs.msg import String
     from test_urdf import random_poses, worst_urdf_vs_mujoco
 
+    from tog_ros.common import LATCHED
     from tog_sim.config import load_config
     from tog_sim.env import EnvConfig
-    from tog_sim.nodes.common import LATCHED
     from tog_sim.scene import build_model
 
     probe = graph["probe"]
@@ -189,7 +189,7 @@ def test_pause_and_single_step(graph):
     from std_srvs.srv import SetBool, Trigger
     from tog_msgs.srv import ResetEpisode
 
-    from tog_sim.nodes.common import stamp_to_ns
+    from tog_ros.common import stamp_to_ns
 
     probe = graph["probe"]
     reset = probe.call(ResetEpisode, "/sim/reset", ResetEpisode.Request(object_name="hammer", intention=0, seed=2))
@@ -303,7 +303,7 @@ def test_lockstep_is_deterministic(graph):
 def test_intention_topic_precedence_and_out_of_range_values(graph):
     from tog_msgs.msg import GraspIntention
 
-    from tog_sim.nodes.common import LATCHED
+    from tog_ros.common import LATCHED
 
     probe = graph["probe"]
     pub = probe.node.create_publisher(GraspIntention, "/intention", LATCHED)
@@ -348,9 +348,9 @@ def test_bad_commands_are_refused_and_the_graph_holds(graph):
     from std_srvs.srv import Trigger
     from tog_msgs.msg import SynergyCommand
 
+    from tog_ros.common import RELIABLE, stamp_to_ns
     from tog_sim.config import load_config
     from tog_sim.env import EnvConfig
-    from tog_sim.nodes.common import RELIABLE, stamp_to_ns
     from tog_synergy.artifacts import default_path
     from tog_synergy.models import load_synergy
 
@@ -544,10 +544,10 @@ def test_decoder_node_decodes_by_the_trainers_step(graph):
     from sensor_msgs.msg import JointState
     from tog_msgs.msg import SynergyCommand
 
+    from tog_ros.common import RELIABLE
     from tog_sim.config import load_config
     from tog_sim.decoders import FINGER_LOWER_RAD, FINGER_UPPER_RAD, finger_targets_from_latent
     from tog_sim.env import EnvConfig
-    from tog_sim.nodes.common import RELIABLE
     from tog_synergy.artifacts import default_path
     from tog_synergy.models import load_synergy
 
@@ -592,7 +592,7 @@ def test_a_second_publishers_bad_commands_on_the_current_stamp_do_not_stop_the_e
     from sensor_msgs.msg import JointState
     from tog_msgs.msg import SynergyCommand
 
-    from tog_sim.nodes.common import RELIABLE
+    from tog_ros.common import RELIABLE
 
     probe = graph["probe"]
     clean = summary(grasp(graph, "--intention", "use", "--object", "hammer", "--scripted", "--seed", "21"))
@@ -653,8 +653,8 @@ def test_absurd_commands_are_rejected_by_name_and_limit_and_counted(graph):
     from std_srvs.srv import Trigger
     from tog_msgs.msg import SynergyCommand
 
+    from tog_ros.common import RELIABLE
     from tog_sim.constants import ARM_JOINT_NAMES, FINGER_JOINT_NAMES
-    from tog_sim.nodes.common import RELIABLE
 
     probe = graph["probe"]
     state = probe.wait_for("/joint_states")[-1]
@@ -756,7 +756,7 @@ def test_a_sim_restart_ends_the_running_episode_and_the_next_succeeds(graph):
     join is full of higher stamps whatever ran before this test."""
     from sensor_msgs.msg import JointState
 
-    from tog_sim.nodes.common import RELIABLE
+    from tog_ros.common import RELIABLE
 
     bringup = graph["bringup"]
     probe = graph["probe"]
@@ -847,7 +847,7 @@ def _run_with_intent_mid_episode(graph, argv: list[str], intention: int, then) -
     from std_srvs.srv import SetBool, Trigger
     from tog_msgs.msg import GraspIntention
 
-    from tog_sim.nodes.common import LATCHED
+    from tog_ros.common import LATCHED
 
     probe = graph["probe"]
     assert probe.call(SetBool, "/sim/pause", SetBool.Request(data=True)).success
@@ -886,7 +886,7 @@ def test_an_intent_published_mid_episode_applies_from_the_next_episode(graph):
     episode; the first episode stays use to its end, the second is reset as handoff."""
     from tog_msgs.msg import GraspIntention
 
-    from tog_sim.nodes.common import LATCHED
+    from tog_ros.common import LATCHED
 
     probe = graph["probe"]
     probe.subscribe(GraspIntention, "/intention", LATCHED)
@@ -910,7 +910,7 @@ def test_allow_intent_switch_applies_a_mid_episode_intent_at_once(graph):
     nothing of a next episode."""
     from tog_msgs.msg import GraspIntention
 
-    from tog_sim.nodes.common import LATCHED
+    from tog_ros.common import LATCHED
 
     probe = graph["probe"]
     probe.subscribe(GraspIntention, "/intention", LATCHED)

@@ -1,5 +1,5 @@
 """``grasp --composed``: the graph's sim, osc and decoder in the policy's process, on the
-intra-process bus (tog_sim.nodes.intra), in a real process over Fast DDS on localhost.
+intra-process bus (tog_ros.intra), in a real process over Fast DDS on localhost.
 
 Step for step the trainer's env (a probe in this process listens to the states, so those go
 through DDS while the commands stay on the bus); with no one else listening every step's every
@@ -51,8 +51,8 @@ def probed_run(probe, subscriptions, env: dict, *args: str) -> subprocess.Comple
     it has read the announcements before it too, and its publishers matched them."""
     from tog_msgs.msg import GraspIntention
 
+    from tog_ros.common import LATCHED
     from tog_sim.constants import INTENTS
-    from tog_sim.nodes.common import LATCHED
 
     assert subscriptions[-1].topic_name == "/tog/graph_config", "the latched subscription goes last"
     probe.clear("/tog/graph_config")
@@ -92,8 +92,8 @@ def test_the_composed_graph_runs_the_trainer_envs_episodes_step_for_step(domain,
     from tog_msgs.msg import EpisodeStatus
 
     from tog_policy.shipped import default_checkpoint_dir
+    from tog_ros.common import LATCHED
     from tog_sim import bags
-    from tog_sim.nodes.common import LATCHED
 
     probe = Probe("tog_test_composed_probe")
     try:

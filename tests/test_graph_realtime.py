@@ -28,7 +28,7 @@ def realtime_graph():
     from rosgraph_msgs.msg import Clock
     from tog_msgs.msg import EpisodeStatus
 
-    from tog_sim.nodes.common import RELIABLE, stamp_to_ns
+    from tog_ros.common import RELIABLE, stamp_to_ns
 
     clock: list[tuple[float, int]] = []
     lock = threading.Lock()
@@ -57,7 +57,7 @@ def test_the_clock_advances_at_about_wall_time_with_no_policy_running(realtime_g
     commands forever."""
     from tog_msgs.srv import ResetEpisode
 
-    from tog_sim.nodes.common import stamp_to_ns
+    from tog_ros.common import stamp_to_ns
 
     probe = realtime_graph["probe"]
     before = _stats(probe)
@@ -82,7 +82,7 @@ def test_the_shipped_policy_grasps_in_realtime(realtime_graph):
     ones under load do not cost the grasp (this cell and seed succeed in lockstep too)."""
     from graphutil import summary
 
-    from tog_sim.nodes.common import stamp_to_ns
+    from tog_ros.common import stamp_to_ns
 
     probe = realtime_graph["probe"]
     run = run_to_end(["ros2", "run", "tog_policy", "grasp", "--intention", "use", "--object", "hammer",

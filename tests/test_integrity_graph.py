@@ -112,7 +112,7 @@ def test_a_forged_state_message_from_another_process_changes_no_result(graph, cl
     from sensor_msgs.msg import JointState
     from tog_msgs.msg import EpisodeStatus
 
-    from tog_sim.nodes.common import RELIABLE
+    from tog_ros.common import RELIABLE
 
     probe = graph["probe"]
     forger = probe.node.create_publisher(EpisodeStatus if topic == "/episode_status" else JointState, topic, RELIABLE)
@@ -151,7 +151,7 @@ def test_a_second_command_publisher_is_refused_before_the_first_episode(graph):
     ``--allow-shared-commands`` it runs and flags the episode."""
     from sensor_msgs.msg import JointState
 
-    from tog_sim.nodes.common import RELIABLE
+    from tog_ros.common import RELIABLE
 
     probe = graph["probe"]
     second = probe.node.create_publisher(JointState, "/arm/effort_cmd", RELIABLE)
@@ -179,7 +179,7 @@ def test_a_second_command_publisher_is_refused_before_the_first_episode(graph):
 def test_a_command_publisher_that_appears_mid_run_flags_the_episode_and_stops_the_run(graph):
     from geometry_msgs.msg import TwistStamped
 
-    from tog_sim.nodes.common import RELIABLE
+    from tog_ros.common import RELIABLE
 
     probe = graph["probe"]
     made = []
@@ -219,8 +219,8 @@ def test_the_sim_refuses_an_effort_command_naming_its_joints_twice(graph):
     from sensor_msgs.msg import JointState
     from std_srvs.srv import Trigger
 
+    from tog_ros.common import RELIABLE
     from tog_sim.constants import ARM_JOINT_NAMES
-    from tog_sim.nodes.common import RELIABLE
 
     probe = graph["probe"]
     state = probe.wait_for("/joint_states")[-1]

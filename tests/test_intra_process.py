@@ -1,4 +1,4 @@
-"""Intra-process delivery (tog_sim.nodes.intra) with real rclpy nodes over Fast DDS in this process.
+"""Intra-process delivery (tog_ros.intra) with real rclpy nodes over Fast DDS in this process.
 
 A message that only bus subscriptions listen to reaches them as the very object published, in
 order, and nothing of it goes to DDS; once anyone else listens (a node of another context, a
@@ -31,7 +31,7 @@ class Talker:
         import rclpy
         from std_msgs.msg import Int64
 
-        from tog_sim.nodes.common import RELIABLE, PublishCounts, steady_timer
+        from tog_ros.common import RELIABLE, PublishCounts, steady_timer
 
         self.node = rclpy.create_node(name)
         self.counts = PublishCounts(self.node)
@@ -68,8 +68,8 @@ class Listener:
         import rclpy
         from std_msgs.msg import Int64
 
-        from tog_sim.nodes import intra
-        from tog_sim.nodes.common import RELIABLE
+        from tog_ros import intra
+        from tog_ros.common import RELIABLE
 
         self.node = rclpy.create_node(name, context=context)
         self.got: list = []
@@ -81,7 +81,7 @@ class Listener:
 
 
 def _spin(*nodes, bus=None):
-    from tog_sim.nodes.executors import SpinThread, make_executor
+    from tog_ros.executors import SpinThread, make_executor
 
     executor = make_executor("events")
     for node in nodes:
@@ -94,7 +94,7 @@ def _consecutive(values: list[int]) -> bool:
 
 
 def test_only_bus_subscribers_get_the_published_objects_in_order_and_nothing_goes_to_dds(rclpy_context):
-    from tog_sim.nodes import intra
+    from tog_ros import intra
 
     bus = intra.enable()
     talker, listener = Talker("tog_test_intra_talker"), Listener("tog_test_intra_listener")
@@ -115,7 +115,7 @@ def test_only_bus_subscribers_get_the_published_objects_in_order_and_nothing_goe
 def test_another_listener_sends_the_topic_through_dds_and_the_bus_subscriber_gets_each_message_once(rclpy_context):
     import rclpy
 
-    from tog_sim.nodes import intra
+    from tog_ros import intra
 
     bus = intra.enable()
     talker, listener = Talker("tog_test_intra_talker2"), Listener("tog_test_intra_listener2")
@@ -145,7 +145,7 @@ def test_another_listener_sends_the_topic_through_dds_and_the_bus_subscriber_get
 
 
 def _spin_in(context, node):
-    from tog_sim.nodes.executors import SpinThread, make_executor
+    from tog_ros.executors import SpinThread, make_executor
 
     executor = make_executor("events", context=context)
     executor.add_node(node)
@@ -154,7 +154,7 @@ def _spin_in(context, node):
 
 def test_a_subscription_outside_the_bus_counts_as_a_listener_too(rclpy_context):
     """A recorder's raw subscription, a time source: same process, not on the bus, so DDS."""
-    from tog_sim.nodes import intra
+    from tog_ros import intra
 
     bus = intra.enable()
     talker, listener = Talker("tog_test_intra_talker3"), Listener("tog_test_intra_listener3")
@@ -174,7 +174,7 @@ def test_a_subscription_outside_the_bus_counts_as_a_listener_too(rclpy_context):
 
 
 def test_a_publish_from_another_thread_goes_through_dds(rclpy_context):
-    from tog_sim.nodes import intra
+    from tog_ros import intra
 
     bus = intra.enable()
     talker = Talker("tog_test_intra_talker4", period_s=None)
@@ -200,8 +200,8 @@ def test_a_chain_that_never_ends_starves_no_service(rclpy_context):
     from std_msgs.msg import Int64
     from std_srvs.srv import Trigger
 
-    from tog_sim.nodes import intra
-    from tog_sim.nodes.common import RELIABLE, PublishCounts, steady_timer
+    from tog_ros import intra
+    from tog_ros.common import RELIABLE, PublishCounts, steady_timer
 
     bus = intra.enable()
     ping, pong = rclpy.create_node("tog_test_intra_ping"), rclpy.create_node("tog_test_intra_pong")
@@ -253,8 +253,8 @@ def test_a_chain_that_never_ends_starves_no_service(rclpy_context):
 
 
 def test_latched_topics_stay_on_dds(rclpy_context):
-    from tog_sim.nodes import intra
-    from tog_sim.nodes.common import LATCHED
+    from tog_ros import intra
+    from tog_ros.common import LATCHED
 
     bus = intra.enable()
     talker = Talker("tog_test_intra_talker5", qos=LATCHED)
@@ -274,8 +274,8 @@ def test_a_sim_time_node_follows_a_clock_delivered_on_the_bus(rclpy_context):
     from rclpy.parameter import Parameter
     from rosgraph_msgs.msg import Clock
 
-    from tog_sim.nodes import intra
-    from tog_sim.nodes.common import RELIABLE, PublishCounts, steady_timer
+    from tog_ros import intra
+    from tog_ros.common import RELIABLE, PublishCounts, steady_timer
 
     bus = intra.enable()
     follower = rclpy.create_node("tog_test_intra_follower", parameter_overrides=[Parameter("use_sim_time", value=True)])
@@ -306,7 +306,7 @@ def test_a_sim_time_node_follows_a_clock_delivered_on_the_bus(rclpy_context):
 def test_the_bus_ends_with_its_context(rclpy_context):
     import rclpy
 
-    from tog_sim.nodes import intra
+    from tog_ros import intra
 
     context = rclpy.Context()
     rclpy.init(context=context)

@@ -1,4 +1,4 @@
-"""Endpoint matching (tog_sim.nodes.common.unmatched / wait_matched), on real rclpy nodes in this
+"""Endpoint matching (tog_ros.common.unmatched / wait_matched), on real rclpy nodes in this
 process: what the recorder waits for before an episode, and what the graph tests' probe waits for."""
 
 from __future__ import annotations
@@ -13,7 +13,7 @@ def test_endpoints_are_unmatched_until_their_peers_match(rclpy_context):
     import rclpy
     from std_msgs.msg import String
 
-    from tog_sim.nodes.common import unmatched, wait_matched
+    from tog_ros.common import unmatched, wait_matched
 
     ours, theirs = rclpy.create_node("tog_test_matching_ours"), rclpy.create_node("tog_test_matching_theirs")
     try:

@@ -28,7 +28,7 @@ FORBIDDEN = {
 
 def _module_files() -> dict[str, Path]:
     """Every module of ours: dotted name -> file."""
-    roots = [SRC / pkg for pkg in ("tog_sim", "tog_synergy", "tog_policy", "tog_bringup")] + [REPO]
+    roots = [SRC / pkg for pkg in ("tog_ros", "tog_sim", "tog_synergy", "tog_policy", "tog_bringup")] + [REPO]
     out = {}
     for root in roots:
         top = "training" if root == REPO else root.name
@@ -85,11 +85,11 @@ GRAPH = {m: {o for n in names if (o := _ours(n)) is not None and o != m} for m, 
 def test_the_scan_sees_the_whole_house():
     """Guards the test itself: it reads every package, and it sees the imports it must."""
     tops = {m.split(".")[0] for m in MODULES}
-    assert tops == {"tog_sim", "tog_synergy", "tog_policy", "tog_bringup", "training"}
+    assert tops == {"tog_ros", "tog_sim", "tog_synergy", "tog_policy", "tog_bringup", "training"}
     assert len(MODULES) > 60, len(MODULES)
-    assert "rclpy" in {n.split(".")[0] for n in IMPORTS["tog_sim.nodes.common"]}
-    assert "tog_sim.nodes.sim" in GRAPH["tog_policy.nodes.composition"]  # an import inside a function
-    assert "tog_policy.nodes.composition" in GRAPH["tog_bringup.bringup"]
+    assert "rclpy" in {n.split(".")[0] for n in IMPORTS["tog_ros.common"]}
+    assert "tog_sim.nodes.sim" in GRAPH["tog_bringup.composition"]  # an import inside a function
+    assert "tog_bringup.composition" in GRAPH["tog_bringup.bringup"]
 
 
 @pytest.mark.parametrize("package", sorted(FORBIDDEN))
@@ -210,3 +210,36 @@ def test_the_attribute_check_finds_a_late_attribute(tmp_path):
     path.write_text("class Node:\n    def __init__(self):\n        self.a = 1\n\n"
                     "    def later(self):\n        self.a = 2\n        self.b = 3\n")
     assert _attributes_outside_init(path) == ["Node.b (later)"]
+
+
+# ---------------------------------------------------------------- tog_ros, the plumbing below the nodes
+ROS_PLUMBING = "tog_ros"
+NODE_PACKAGES = ("tog_sim", "tog_synergy", "tog_policy")
+
+
+def test_the_ros_plumbing_imports_no_tog_package_but_tog_msgs():
+    """tog_ros sits below every node package: it takes topics, configs and nodes from its callers."""
+    ours = {"tog_sim", "tog_synergy", "tog_policy", "tog_bringup", "training"}
+    offences = [f"{m} ({MODULES[m].relative_to(REPO)}) imports {n}"
+                for m, names in sorted(IMPORTS.items()) if m.split(".")[0] == ROS_PLUMBING
+                for n in sorted(names) if n.split(".")[0] in ours]
+    assert not offences, "\n".join(offences)
+
+
+def test_the_node_packages_share_the_plumbing_of_tog_ros():
+    """Each node package's nodes import tog_ros, and none reaches another package's nodes for it."""
+    for package in NODE_PACKAGES:
+        importers = {m for m, deps in GRAPH.items() if m.startswith(f"{package}.") and any(
+            d.split(".")[0] == ROS_PLUMBING for d in deps)}
+        assert importers, f"no module of {package} imports {ROS_PLUMBING}"
+    offences = [f"{m} imports {d}" for m, deps in sorted(GRAPH.items()) for d in sorted(deps)
+                if d.split(".")[0] in NODE_PACKAGES and ".nodes" in d and d.split(".")[0] != m.split(".")[0]
+                and m.split(".")[0] != "tog_bringup"]
+    assert not offences, "\n".join(offences)
+
+
+def test_the_policy_does_not_import_the_batched_env():
+    """tog_policy reads the env's configuration (tog_sim.env_config), never the env itself."""
+    offences = [f"{m} ({MODULES[m].relative_to(REPO)})" for m, deps in sorted(GRAPH.items())
+                if m.split(".")[0] == "tog_policy" and "tog_sim.env" in deps]
+    assert not offences, "tog_policy modules importing tog_sim.env: " + ", ".join(offences)

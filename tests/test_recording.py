@@ -70,7 +70,7 @@ def _stamp_diff(probe, mc) -> str:
     """For a failed count: which /joint_states stamps the probe heard that the bag lacks, and back."""
     from collections import Counter
 
-    from tog_sim.nodes.common import stamp_to_ns
+    from tog_ros.common import stamp_to_ns
 
     heard = Counter(stamp_to_ns(m.header.stamp) for m in probe.got("/joint_states"))
     kept = Counter(stamp_to_ns(m.header.stamp) for _, m in mc.messages["/joint_states"])
@@ -86,8 +86,8 @@ def test_recorded_bags_are_lossless_and_readable_by_both_libraries(graph, tmp_pa
     publish in answer to an episode's states, over the whole run)."""
     from std_srvs.srv import Trigger
 
+    from tog_ros.common import stamp_to_ns
     from tog_sim import bags
-    from tog_sim.nodes.common import stamp_to_ns
 
     probe = graph["probe"]
     for seed in (0, 1):
@@ -203,9 +203,9 @@ def test_sigkilled_recording_is_recovered_by_bag_reindex_to_within_a_second(grap
     closed bag that rosbags (Reader, AnyReader), mcap, bag_summary and replay all read."""
     from tog_msgs.msg import EpisodeStatus
 
+    from tog_ros.common import RELIABLE
+    from tog_ros.stamps import stamp_to_ns
     from tog_sim import bags
-    from tog_sim.nodes.common import RELIABLE
-    from tog_sim.topics import stamp_to_ns
 
     probe = graph["probe"]
     heard: list[tuple[float, int, int]] = []  # (receipt time, episode id, step) of every status
@@ -389,7 +389,7 @@ class TestGraspAction:
         from tog_msgs.msg import EpisodeStatus, GraspIntention
 
         from tog_policy.client import GraspClient
-        from tog_sim.nodes.common import LATCHED, RELIABLE
+        from tog_ros.common import LATCHED, RELIABLE
 
         probe = graph["probe"]
         heard: list = []

@@ -11,7 +11,7 @@ from __future__ import annotations
 
 from types import SimpleNamespace
 
-from tog_sim.topics import StampJoin
+from tog_ros.stamps import StampJoin
 
 
 def _msg(stamp_ns: int, tag: str = "") -> SimpleNamespace:
@@ -61,7 +61,7 @@ def test_stamps_filed_without_keep_are_all_kept_and_complete_stamps_sorts_them()
 
 
 def test_deferred_fallbacks_keep_a_restarted_sims_stamp():
-    from tog_sim.nodes.common import DeferredFallbacks
+    from tog_ros.common import DeferredFallbacks
 
     fallbacks = DeferredFallbacks(after_s=0.5, keep=4)
     for i in range(4):

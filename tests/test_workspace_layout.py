@@ -11,6 +11,7 @@ pytestmark = pytest.mark.skipif(not ros_available(), reason="needs the sourced w
 
 PACKAGES = {
     "tog_msgs": "ament_cmake",
+    "tog_ros": "ament_python",
     "tog_sim": "ament_python",
     "tog_synergy": "ament_python",
     "tog_policy": "ament_python",
@@ -37,8 +38,12 @@ def test_package_xml_is_format_3_with_real_dependencies(package):
     deps = {d.name for d in pkg.build_depends + pkg.exec_depends + pkg.buildtool_depends}
     if package == "tog_msgs":
         assert {"rosidl_default_generators", "std_msgs", "geometry_msgs"} <= deps
+    elif package == "tog_ros":  # the plumbing below the nodes: no messages of ours
+        assert "rclpy" in deps and not any(d.startswith("tog_") for d in deps), deps
+        marker = REPO / "ros2_ws" / "src" / package / "resource" / package
+        assert marker.is_file()
     else:
-        assert {"rclpy", "tog_msgs"} <= deps
+        assert {"rclpy", "tog_msgs", "tog_ros"} <= deps
         marker = REPO / "ros2_ws" / "src" / package / "resource" / package
         assert marker.is_file()
 
@@ -187,3 +192,15 @@ def test_launch_policy_arguments_are_grasp_options():
     usage = subprocess.run(["ros2", "run", "tog_policy", "grasp", "--help"], capture_output=True, text=True,
                            timeout=60, check=True).stdout
     assert options and all(o in usage for o in options), (options, usage)
+
+
+def test_the_graph_composition_is_registered_by_bringup_in_the_ament_index():
+    """``grasp --composed`` finds the graph's nodes through the ament index (tog_ros.composition),
+    registered by tog_bringup, the one package that knows them; it never imports tog_bringup."""
+    from ament_index_python.resources import get_resources
+    from tog_bringup.composition import composed_graph
+
+    from tog_ros.composition import RESOURCE_TYPE, registered_composition
+
+    assert set(get_resources(RESOURCE_TYPE)) == {"tog_bringup"}
+    assert registered_composition() is composed_graph

@@ -10,6 +10,7 @@
   <exec_depend>rclpy</exec_depend>
   <exec_depend>ament_index_python</exec_depend>
   <exec_depend>tog_msgs</exec_depend>
+  <exec_depend>tog_ros</exec_depend>
   <exec_depend>tog_sim</exec_depend>
   <exec_depend>tog_synergy</exec_depend>
   <exec_depend>tog_policy</exec_depend>

@@ -10,6 +10,8 @@ setup(
     packages=find_packages(exclude=["test"]),
     data_files=[
         ("share/ament_index/resource_index/packages", [f"resource/{PACKAGE}"]),
+        # the graph composition grasp --composed builds (tog_ros.composition), found without importing this package
+        ("share/ament_index/resource_index/tog_graph_composition", [f"resource/tog_graph_composition/{PACKAGE}"]),
         (f"share/{PACKAGE}", ["package.xml"]),
         (f"share/{PACKAGE}/launch", ["launch/tog.launch.py"]),
         (f"share/{PACKAGE}/config", ["config/graph.yaml"]),

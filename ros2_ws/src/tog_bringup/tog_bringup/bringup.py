@@ -3,7 +3,7 @@
 Each node runs as its own process (default; a crash or kill of one leaves the others
 running, and bringup restarts it after ``--respawn-delay`` seconds), or all three composed in
 one process on one executor (``--composed``; ``--executor events|single|multi``), a message between
-them handed over in the process where no other process listens (``tog_sim.nodes.intra``;
+them handed over in the process where no other process listens (``tog_ros.intra``;
 ``--no-intra-process``: through DDS). Every node gets the parameters
 YAML (``--params-file``, default this package's ``config/graph.yaml``) and ``use_sim_time``.
 ``--serve INTENT`` also starts the grasp policy serving the Grasp action (``ros2 run tog_policy
@@ -26,6 +26,7 @@ import sys
 import time
 from pathlib import Path
 
+from tog_bringup.composition import default_params_file
 from tog_sim.constants import INTENTS
 
 NODES = (("tog_sim", "sim"), ("tog_sim", "osc"), ("tog_synergy", "decoder"))
@@ -33,13 +34,6 @@ NODES = (("tog_sim", "sim"), ("tog_sim", "osc"), ("tog_synergy", "decoder"))
 POLICY = ("tog_policy", "grasp")
 FOXGLOVE = ("tog_sim", "foxglove")
 """The optional Foxglove WebSocket server (``--foxglove``)."""
-
-
-def default_params_file() -> Path:
-    """This package's ``config/graph.yaml``, where colcon installed it (share/tog_bringup/config)."""
-    from tog_policy.nodes.composition import default_params_file as installed
-
-    return installed()
 
 
 def executable(package: str, name: str) -> str:
@@ -105,13 +99,13 @@ def run_processes(params_file: Path, respawn_delay_s: float, extra: list[str], s
 
 def run_composed(params_file: Path, extra: list[str], foxglove: bool = False, executor_name: str | None = None,
                  intra_process: bool = True) -> int:
-    """All nodes in this process on one executor (``--executor``, default tog_sim's DEFAULT_EXECUTOR),
-    with intra-process delivery between them (``tog_sim.nodes.intra``) unless ``intra_process`` is off."""
+    """All nodes in this process on one executor (``--executor``, default tog_ros.executors.DEFAULT_EXECUTOR),
+    with intra-process delivery between them (``tog_ros.intra``) unless ``intra_process`` is off."""
     import rclpy
 
-    from tog_policy.nodes.composition import graph_nodes
-    from tog_sim.nodes import intra
-    from tog_sim.nodes.executors import DEFAULT_EXECUTOR, make_executor, spin_until_shutdown
+    from tog_bringup.composition import graph_nodes
+    from tog_ros import intra
+    from tog_ros.executors import DEFAULT_EXECUTOR, make_executor, spin_until_shutdown
 
     executor_name = executor_name or DEFAULT_EXECUTOR
     rclpy.init(args=[sys.argv[0], *ros_args(params_file, extra)])
@@ -145,10 +139,10 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--composed", action="store_true", help="one process, one executor for all nodes")
     parser.add_argument("--executor", choices=("events", "single", "multi"), default=None,
                         help="executor of the graph's nodes (composed: the one executor; processes: "
-                             "-p executor:=NAME for each node); default: tog_sim's DEFAULT_EXECUTOR")
+                             "-p executor:=NAME for each node); default: tog_ros.executors.DEFAULT_EXECUTOR")
     parser.add_argument("--no-intra-process", action="store_true",
                         help="composed: every message through DDS, also between the composed nodes (default: "
-                             "handed over in the process where no one else listens; tog_sim.nodes.intra)")
+                             "handed over in the process where no one else listens; tog_ros.intra)")
     parser.add_argument("--respawn-delay", type=float, default=1.0,
                         help="seconds before a dead node is restarted (negative: never)")
     parser.add_argument("-p", "--param", action="append", default=[], metavar="NAME:=VALUE",

@@ -37,7 +37,7 @@ class GraspClient:
         from rclpy.executors import MultiThreadedExecutor
         from tog_msgs.action import Grasp
 
-        from tog_sim.nodes.common import SpinThread
+        from tog_ros.common import SpinThread
 
         self._own = node is None
         self._spinner: SpinThread | None = None

@@ -17,7 +17,7 @@ import numpy as np
 
 from tog_sim.action_map import ActionMap
 from tog_sim.constants import INTENTS
-from tog_sim.env import EnvConfig
+from tog_sim.env_config import EnvConfig
 from tog_sim.objects import OBJECT_NAMES
 from tog_sim.robot import Observer
 

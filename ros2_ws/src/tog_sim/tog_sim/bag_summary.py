@@ -16,10 +16,10 @@ from pathlib import Path
 
 import numpy as np
 
+from tog_ros.stamps import join_by_stamp
 from tog_sim import constants as C
 from tog_sim.bags import BagError, read_mcap
 from tog_sim.objects import OBJECT_NAMES
-from tog_sim.topics import join_by_stamp
 
 
 def grasp_point(observer, joint_state, objects, object_name: str, intent: str) -> np.ndarray:

@@ -23,12 +23,12 @@ from pathlib import Path
 
 import numpy as np
 
+from tog_ros.stamps import stamp_to_ns
 from tog_sim import constants as C
 from tog_sim.bags import BagError, read_rosbags
 from tog_sim.config import ConfigError, load_config
 from tog_sim.env_config import EnvConfig
 from tog_sim.graph import GraphSimulation, mjcf_sha256
-from tog_sim.topics import stamp_to_ns
 
 EXIT_WITHIN_TOLERANCE, EXIT_DEVIATION, EXIT_USAGE, EXIT_NOT_AN_EPISODE_BAG, EXIT_DAMAGED = 0, 1, 2, 3, 4
 

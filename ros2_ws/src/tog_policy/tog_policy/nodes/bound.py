@@ -10,7 +10,7 @@ each message with ``rcl_take_serialized_message`` (ctypes on the loaded librcl),
 message info, GID included, and deserializes the bytes with ``rclpy.serialization``. It costs
 about 12 us of CPU a message more than a plain subscription (events executor, a 26-joint
 JointState: publish, take and callback 22 -> 34 us, one run). On a context with an intra-process
-bus (``tog_sim.nodes.intra``) it is registered there too: a message handed over in the process
+bus (``tog_ros.intra``) it is registered there too: a message handed over in the process
 reaches the callback with GID None.
 
 ``publisher_gid(publisher)`` is the GID of one of this process's publishers
@@ -129,7 +129,7 @@ class BoundSubscription(Waitable):
         self._index: int | None = None
         self._destroyed = False
         node.add_waitable(self)
-        from tog_sim.nodes.intra import bus_of
+        from tog_ros.intra import bus_of
 
         bus = bus_of(node)
         if bus is not None and qos.durability != QoSDurabilityPolicy.TRANSIENT_LOCAL:

@@ -31,7 +31,7 @@ mid-episode flags that episode.
 
 ``--composed`` runs the graph's sim, osc and synergy decoder in this process too (no bringup; the
 same nodes and parameters), their messages handed over in the process wherever no other process
-listens (``tog_sim.nodes.intra``); the summary then counts them (``intra_process``).
+listens (``tog_ros.intra``); the summary then counts them (``intra_process``).
 
 Intent precedence: a Grasp action goal's intent, then the latest ``/intention``, then
 ``--intention``. An intent that arrives mid-episode applies from the next episode, unless
@@ -142,7 +142,7 @@ def parse_args(argv: list[str] | None):
     parser.add_argument("--composed", action="store_true",
                         help="run the graph's sim, osc and synergy decoder in this process too, on the policy's "
                              "executor, a message between them handed over in the process where no other process "
-                             "listens (tog_sim.nodes.intra): no bringup needed (and none on this ROS domain: two "
+                             "listens (tog_ros.intra): no bringup needed (and none on this ROS domain: two "
                              "sims would answer one /sim/reset), lockstep episodes several times faster "
                              "(make bench-lockstep)")
     parser.add_argument("--no-intra-process", action="store_true",
@@ -151,7 +151,7 @@ def parse_args(argv: list[str] | None):
                         help="--composed: the graph nodes' ROS parameters (default: tog_bringup's config/graph.yaml)")
     parser.add_argument("--executor", choices=("events", "single", "multi"), default=None,
                         help="executor of the node answering states (default events, or $TOG_EXECUTOR: "
-                             "tog_sim.nodes.executors.GRASP_DEFAULT_EXECUTOR; the Grasp action's node always runs on a "
+                             "tog_ros.executors.GRASP_DEFAULT_EXECUTOR; the Grasp action's node always runs on a "
                              "multi-threaded one: its execute callback blocks for an episode)")
     args, ros_args = parser.parse_known_args(argv)
     if not 1 <= args.episodes <= MAX_EPISODES:
@@ -246,24 +246,26 @@ class ResultStream:
 
 
 def compose_graph(params_file: str | None) -> list:
-    """``--composed``: the graph's sim, osc and decoder nodes, built in this process with the
-    bringup's parameters (``params_file``, default tog_bringup's config/graph.yaml) on sim time,
-    which this process's policy node does not use (it copies the stamps it answers)."""
+    """``--composed``: the graph's sim, osc and decoder nodes, built in this process by the graph
+    composition the bringup package registers in the ament index (``tog_ros.composition``), with
+    its parameters (``params_file``, default tog_bringup's config/graph.yaml) on sim time, which
+    this process's policy node does not use (it copies the stamps it answers)."""
     from pathlib import Path
 
     from rclpy.exceptions import ParameterException
 
-    from tog_policy.nodes.composition import default_params_file, graph_nodes
-    from tog_policy.nodes.grasp_node import SetupError
+    from tog_policy.nodes.refusal import SetupError
+    from tog_ros.composition import CompositionError, registered_composition
 
-    try:
-        path = Path(params_file) if params_file else default_params_file()
-    except FileNotFoundError as exc:
-        raise SetupError(str(exc)) from exc
-    if not path.is_file():
+    path = Path(params_file) if params_file else None
+    if path is not None and not path.is_file():
         raise SetupError(f"--params-file {path} does not exist")
     try:
-        return graph_nodes(["--ros-args", "--params-file", str(path), "-p", "use_sim_time:=true"])
+        composed_graph = registered_composition()
+    except CompositionError as exc:
+        raise SetupError(str(exc)) from exc
+    try:
+        return composed_graph(path)
     except (ValueError, OSError, ParameterException) as exc:
         raise SetupError(f"cannot start the composed graph: {exc}") from exc
 
@@ -280,7 +282,7 @@ def main(argv: list[str] | None = None) -> int:
         from rclpy.executors import ExternalShutdownException
 
         from tog_policy.nodes.grasp_node import GraspNode, SetupError
-        from tog_sim.nodes.executors import GRASP_DEFAULT_EXECUTOR, SpinThread, make_executor
+        from tog_ros.executors import GRASP_DEFAULT_EXECUTOR, SpinThread, make_executor
     except ImportError as exc:
         _quiet_if_interrupted(exc)
     if _SIGINT_WHILE_LOADING:  # a library's import swallowed the exit (a broad except): honour the Ctrl-C now
@@ -295,7 +297,7 @@ def main(argv: list[str] | None = None) -> int:
         rclpy.init(args=[sys.argv[0], *ros_args])  # inside: a Ctrl-C during it is an interrupt like any other
         try:
             if args.composed:  # the bus first: nodes built after it publish and subscribe on it
-                from tog_sim.nodes import intra
+                from tog_ros import intra
 
                 bus = None if args.no_intra_process else intra.enable()
                 graph = compose_graph(args.params_file)

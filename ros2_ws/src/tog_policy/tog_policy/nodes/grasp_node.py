@@ -24,10 +24,7 @@ from tog_policy.goals import goal_problem
 from tog_policy.nodes.peers import SIM_NODE_NAME, GraphPeers
 from tog_policy.nodes.refusal import SetupError
 from tog_policy.runner import PolicyRunner
-from tog_sim.config import ConfigError, load_config
-from tog_sim.constants import FINGER_JOINT_NAMES, INTENTS
-from tog_sim.env import EnvConfig
-from tog_sim.nodes.common import (
+from tog_ros.common import (
     LATCHED,
     RELIABLE,
     PublishCounts,
@@ -35,6 +32,10 @@ from tog_sim.nodes.common import (
     stamp_to_ns,
     steady_timer,
 )
+from tog_ros.stamps import StampJoin
+from tog_sim.config import ConfigError, load_config
+from tog_sim.constants import FINGER_JOINT_NAMES, INTENTS
+from tog_sim.env_config import EnvConfig
 from tog_sim.objects import OBJECT_NAMES
 from tog_sim.topics import (
     ARM_EFFORT_CMD,
@@ -45,7 +46,6 @@ from tog_sim.topics import (
     INTENTION,
     JOINT_STATES,
     OBJECTS,
-    StampJoin,
 )
 
 IN_FORCE_FRAME = "tog_policy_in_force"

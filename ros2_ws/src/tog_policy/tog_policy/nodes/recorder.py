@@ -21,8 +21,8 @@ from rclpy.node import Node
 from rclpy.qos import QoSDurabilityPolicy, QoSHistoryPolicy, QoSProfile, QoSReliabilityPolicy
 from rclpy.serialization import deserialize_message
 
+from tog_ros.common import stamp_to_ns, steady_timer, unmatched, wait_matched
 from tog_sim import bags
-from tog_sim.nodes.common import stamp_to_ns, steady_timer, unmatched, wait_matched
 from tog_sim.topics import (
     CAMERA_IMAGE,
     CLOCK,
@@ -98,7 +98,7 @@ class EpisodeRecorder:
 
     def unmatched_topics(self) -> list[str]:
         """Recorded topics whose subscription has not yet matched every publisher the graph knows
-        for it (``tog_sim.nodes.common.unmatched``)."""
+        for it (``tog_ros.common.unmatched``)."""
         return unmatched(self.node, list(self.subscriptions.values()))
 
     def wait_matched(self, timeout_s: float = 10.0) -> list[str]:

@@ -32,7 +32,7 @@ from rcl_interfaces.msg import ParameterDescriptor
 from rclpy.node import Node
 from rosgraph_msgs.msg import Clock
 
-from tog_sim.nodes.common import LATCHED, RELIABLE, run_node, stamp_to_ns, steady_timer
+from tog_ros.common import LATCHED, RELIABLE, run_node, stamp_to_ns, steady_timer
 from tog_sim.topics import (
     CAMERA_IMAGE,
     CLOCK,

@@ -30,13 +30,8 @@ from rcl_interfaces.msg import ParameterDescriptor
 from rclpy.node import Node
 from sensor_msgs.msg import JointState
 
-from tog_sim import commands
-from tog_sim.config import ConfigError, load_config
-from tog_sim.constants import ARM_JOINT_NAMES
-from tog_sim.env_config import EnvConfig
-from tog_sim.nodes.common import (
+from tog_ros.common import (
     RELIABLE,
-    ConfigParameters,
     DeferredFallbacks,
     PublishCounts,
     Rejections,
@@ -47,9 +42,15 @@ from tog_sim.nodes.common import (
     subscribe,
     warn_on_extra_publishers,
 )
+from tog_ros.stamps import StampJoin
+from tog_sim import commands
+from tog_sim.config import ConfigError, load_config
+from tog_sim.constants import ARM_JOINT_NAMES
+from tog_sim.env_config import EnvConfig
+from tog_sim.nodes.params import ConfigParameters
 from tog_sim.osc import OperationalSpaceController, OSCConfig, OSCStateTerms, forward_for_osc
 from tog_sim.scene import build_model
-from tog_sim.topics import ARM_EFFORT_CMD, ARM_TWIST_CMD, JOINT_STATES, StampJoin
+from tog_sim.topics import ARM_EFFORT_CMD, ARM_TWIST_CMD, GRAPH_CONFIG, JOINT_STATES
 
 _PENDING = 8  # joint states / twists kept while waiting for their partner
 
@@ -104,7 +105,7 @@ class OSCNode(Node):
     def _publish_config(self) -> None:
         fields = {f"osc.{k}": v for k, v in asdict(self.gains.config).items()}
         fields["control_hz"] = self.control_hz
-        publish_graph_config(self, fields)
+        publish_graph_config(self, GRAPH_CONFIG, fields)
 
     def on_joint_state(self, msg: JointState) -> None:
         stamp = self.join.add(JOINT_STATES, msg)

@@ -64,13 +64,7 @@ from std_srvs.srv import SetBool, Trigger
 from tog_msgs.msg import EpisodeStatus, ObjectStates
 from tog_msgs.srv import ResetEpisode
 
-from tog_sim import constants as C
-from tog_sim import mujoco_log
-from tog_sim.commands import duplicate_names
-from tog_sim.config import ConfigError, load_config
-from tog_sim.env import EnvConfig
-from tog_sim.graph import GraphSimulation, graph_fingerprint
-from tog_sim.nodes.common import (
+from tog_ros.common import (
     LATCHED,
     RELIABLE,
     NameIndex,
@@ -84,12 +78,19 @@ from tog_sim.nodes.common import (
     subscribe,
     warn_on_extra_publishers,
 )
+from tog_sim import constants as C
+from tog_sim import mujoco_log
+from tog_sim.commands import duplicate_names
+from tog_sim.config import ConfigError, load_config
+from tog_sim.env import EnvConfig
+from tog_sim.graph import GraphSimulation, graph_fingerprint
 from tog_sim.objects import OBJECT_NAMES
 from tog_sim.topics import (
     ARM_EFFORT_CMD,
     CAMERA_IMAGE,
     CLOCK,
     EPISODE_STATUS,
+    GRAPH_CONFIG,
     HAND_JOINT_TARGETS,
     JOINT_STATES,
     OBJECTS,
@@ -202,7 +203,7 @@ class SimNode(Node):
         self.rejected: collections.Counter[str] = collections.Counter()  # rejected commands by reason
         self._name_index = {names: NameIndex(names) for names in (C.ARM_JOINT_NAMES, C.FINGER_JOINT_NAMES)}
         # sim_instance tells a restarted sim from the one before it (the policy ends its episode)
-        publish_graph_config(self, {**graph_fingerprint(config), "sim_instance": f"{os.getpid()}-{time.time_ns()}"})
+        publish_graph_config(self, GRAPH_CONFIG, {**graph_fingerprint(config), "sim_instance": f"{os.getpid()}-{time.time_ns()}"})
         if self.tf is not None:
             self.publish_static_frames()
         self.sim.reset("hammer", "use", 0)
@@ -323,7 +324,7 @@ class SimNode(Node):
 
         One message, built on the first call (a TransformStamped per frame, names fixed) and
         updated in place after: constructing ~33 TransformStamped per step was ~half of the sim's
-        publishing time (profile, issue 19). Publishing copies it, so the reuse is safe."""
+        publishing time (py-spy profile of the sim node). Publishing copies it, so the reuse is safe."""
         frames = self.sim.frames() + self.between_joints.frames(self.sim.data)
         if self._tf_msg is None:
             self._tf_msg = self.tf[0]()

@@ -28,9 +28,7 @@ from rclpy.node import Node
 from sensor_msgs.msg import JointState
 from tog_msgs.msg import SynergyCommand
 
-from tog_sim.constants import FINGER_JOINT_NAMES
-from tog_sim.decoders import finger_targets_from_latent
-from tog_sim.nodes.common import (
+from tog_ros.common import (
     RELIABLE,
     DeferredFallbacks,
     PublishCounts,
@@ -42,7 +40,9 @@ from tog_sim.nodes.common import (
     subscribe,
     warn_on_extra_publishers,
 )
-from tog_sim.topics import HAND_JOINT_TARGETS, HAND_SYNERGY_CMD
+from tog_sim.constants import FINGER_JOINT_NAMES
+from tog_sim.decoders import finger_targets_from_latent
+from tog_sim.topics import GRAPH_CONFIG, HAND_JOINT_TARGETS, HAND_SYNERGY_CMD
 
 
 def load_decoder(artifact: str, kind: str, latent_dim: int):
@@ -87,7 +87,7 @@ class SynergyDecoderNode(Node):
         self.last_good = self.decode_latent(np.zeros(latent_dim), np.zeros(self.condition_dim))
         self.publisher = self.create_publisher(JointState, HAND_JOINT_TARGETS, RELIABLE)
         subscribe(self, SynergyCommand, HAND_SYNERGY_CMD, self.on_command, RELIABLE)
-        publish_graph_config(self, {"synergy_sha256": self.model.sha256, "synergy_kind": self.model.kind,
+        publish_graph_config(self, GRAPH_CONFIG, {"synergy_sha256": self.model.sha256, "synergy_kind": self.model.kind,
                                     "latent_dim": self.model.latent_dim})
         self.get_logger().info(f"decoding {self.model.kind} latent dim {latent_dim} (sha256 {self.model.sha256[:12]})")
 

@@ -1,42 +1,33 @@
-"""What every tog node shares: config-backed parameters, QoS, stamps, counts (executors: executors.py).
+"""What every tog node shares: QoS, stamps, counts, refusals, endpoint matching, announcements.
 
-Parameters are generated from a component's config dataclass (one parameter per field,
-nested configs as ``a.b``, the field docstring as description) and validated in an on-set
-callback by the same loader that reads YAML, so a bad value is refused with its reason.
+Executors and spin threads are in ``tog_ros.executors``, the intra-process bus in
+``tog_ros.intra``, the stamp join in ``tog_ros.stamps``; the names the nodes take from here
+(``run_node``, ``SpinThread``, ``subscribe``, ``stamp_to_ns``, ``ns_to_stamp``) are re-exported.
+This package imports no tog package: the topic names and configs come from the callers.
 """
 
 from __future__ import annotations
 
-import dataclasses
 import json
 import time
-import typing
 import weakref
 from collections import Counter
-from collections.abc import Callable
 
 import numpy as np
-from rcl_interfaces.msg import ParameterDescriptor, SetParametersResult
 from rclpy.node import Node
 from rclpy.qos import QoSDurabilityPolicy, QoSHistoryPolicy, QoSProfile, QoSReliabilityPolicy
 from std_srvs.srv import Trigger
 
-from tog_sim.config import ConfigError, field_docs, from_dict, to_dict
-from tog_sim.nodes import intra
-from tog_sim.nodes.executors import SpinThread, run_node  # noqa: F401 (re-exported for the nodes)
-from tog_sim.nodes.intra import subscribe  # noqa: F401 (re-exported for the nodes)
-from tog_sim.topics import stamp_to_ns  # noqa: F401 (re-exported for the nodes)
+from tog_ros import intra
+from tog_ros.executors import SpinThread, run_node  # noqa: F401 (re-exported for the nodes)
+from tog_ros.intra import subscribe  # noqa: F401 (re-exported for the nodes)
+from tog_ros.stamps import ns_to_stamp, stamp_to_ns  # noqa: F401 (re-exported for the nodes)
 
 RELIABLE = QoSProfile(history=QoSHistoryPolicy.KEEP_LAST, depth=1000, reliability=QoSReliabilityPolicy.RELIABLE)
 """Graph topics: reliable, deep enough that nothing overflows at the graph's rates."""
 LATCHED = QoSProfile(history=QoSHistoryPolicy.KEEP_LAST, depth=10, reliability=QoSReliabilityPolicy.RELIABLE,
                      durability=QoSDurabilityPolicy.TRANSIENT_LOCAL)
 """Intent in force, graph configuration, static frames: late joiners get the last values."""
-
-
-def ns_to_stamp(ns: int, stamp) -> None:
-    """Write integer nanoseconds into a builtin_interfaces/Time in place."""
-    stamp.sec, stamp.nanosec = divmod(int(ns), 1_000_000_000)
 
 
 def quat_wxyz_to_xyzw(q) -> tuple[float, float, float, float]:
@@ -47,87 +38,6 @@ def quat_wxyz_to_xyzw(q) -> tuple[float, float, float, float]:
 def quat_xyzw_to_wxyz(q) -> tuple[float, float, float, float]:
     """ROS (x, y, z, w) -> MuJoCo (w, x, y, z)."""
     return float(q[3]), float(q[0]), float(q[1]), float(q[2])
-
-
-def _flat_fields(cls: type, prefix: str = "") -> list[tuple[str, typing.Any, str]]:
-    """(dotted name, annotated type, docstring) for every leaf field of a config dataclass."""
-    hints = typing.get_type_hints(cls)
-    docs = field_docs(cls)
-    out = []
-    for f in dataclasses.fields(cls):
-        tp = hints[f.name]
-        if dataclasses.is_dataclass(tp):
-            out += _flat_fields(tp, f"{prefix}{f.name}.")
-        else:
-            out.append((f"{prefix}{f.name}", tp, docs.get(f.name, "")))
-    return out
-
-
-def _nest(flat: dict[str, typing.Any]) -> dict:
-    nested: dict = {}
-    for key, value in flat.items():
-        parts = key.split(".")
-        d = nested
-        for p in parts[:-1]:
-            d = d.setdefault(p, {})
-        d[parts[-1]] = list(value) if isinstance(value, tuple) else value
-    return nested
-
-
-class ConfigParameters:
-    """Declare one ROS parameter per config field; keep ``self.config`` valid and current.
-
-    ``on_change(config)`` is called after an accepted change. A change that the config's own
-    validation refuses is rejected with the ConfigError's message as the reason.
-    """
-
-    def __init__(self, node: Node, cls: type, prefix: str = "", initial=None,
-                 on_change: Callable[[typing.Any], None] | None = None):
-        self._node, self._cls, self._prefix, self._on_change = node, cls, prefix, on_change
-        self.config = initial if initial is not None else cls()
-        flat_defaults = self._flatten(to_dict(self.config))
-        self._names = []
-        for name, _tp, doc in _flat_fields(cls):
-            value = flat_defaults[name]
-            if value is None:
-                value = ""  # ROS parameters have no None: empty string stands for "unset"
-            node.declare_parameter(prefix + name, value, ParameterDescriptor(description=doc))
-            self._names.append(name)
-        self.config = self._build({n: node.get_parameter(prefix + n).value for n in self._names})
-        node.add_on_set_parameters_callback(self._on_set)
-
-    @staticmethod
-    def _flatten(d: dict, prefix: str = "") -> dict:
-        out = {}
-        for k, v in d.items():
-            if isinstance(v, dict):
-                out.update(ConfigParameters._flatten(v, f"{prefix}{k}."))
-            else:
-                out[f"{prefix}{k}"] = v
-        return out
-
-    def _build(self, flat: dict):
-        hints = {n: tp for n, tp, _ in _flat_fields(self._cls)}
-        cleaned = {}
-        for name, value in flat.items():
-            if value == "" and type(None) in typing.get_args(hints[name]):
-                value = None
-            cleaned[name] = value
-        return from_dict(self._cls, _nest(cleaned))
-
-    def _on_set(self, params) -> SetParametersResult:
-        flat = {n: self._node.get_parameter(self._prefix + n).value for n in self._names}
-        for p in params:
-            if p.name.startswith(self._prefix) and p.name[len(self._prefix):] in flat:
-                flat[p.name[len(self._prefix):]] = p.value
-        try:
-            candidate = self._build(flat)
-        except ConfigError as exc:
-            return SetParametersResult(successful=False, reason=str(exc))
-        self.config = candidate
-        if self._on_change is not None:
-            self._on_change(candidate)
-        return SetParametersResult(successful=True)
 
 
 class NameIndex:
@@ -157,7 +67,7 @@ class NameIndex:
 
 class PublishCounts:
     """Publishes for a node and counts what it publishes per topic, served as JSON by
-    ``~/publish_counts`` (Trigger). On a context with an intra-process bus (``tog_sim.nodes.intra``)
+    ``~/publish_counts`` (Trigger). On a context with an intra-process bus (``tog_ros.intra``)
     a message only bus subscribers listen to is handed to them without DDS."""
 
     def __init__(self, node: Node):
@@ -197,8 +107,6 @@ class Rejections:
         node.create_service(Trigger, "~/rejections", self._serve)
 
     def reject(self, reason: str, message: str) -> None:
-        import time
-
         self.counts[reason] += 1
         now = time.monotonic()
         if now - self._logged_at.get(reason, -self.LOG_PERIOD_S) >= self.LOG_PERIOD_S:
@@ -294,19 +202,18 @@ def steady_timer(node: Node, period_s: float, callback):
     return node.create_timer(period_s, callback, clock=Clock(clock_type=ClockType.STEADY_TIME))
 
 
-def publish_graph_config(node: Node, fields: dict) -> None:
-    """Publish what this node runs with (hashes, rates, gains) on the latched /tog/graph_config.
+def publish_graph_config(node: Node, topic: str, fields: dict) -> None:
+    """Publish what this node runs with (hashes, rates, gains) on the latched ``topic`` (the
+    graph's /tog/graph_config, ``tog_sim.topics.GRAPH_CONFIG``).
 
     The message is std_msgs/String holding JSON ``{"node": name, "fields": {...}}``; the policy
     node compares these fields with its checkpoint's fingerprint and refuses a mismatch.
     """
     from std_msgs.msg import String
 
-    from tog_sim.topics import GRAPH_CONFIG
-
     publisher = _GRAPH_CONFIG_PUBLISHERS.get(node)
     if publisher is None:
-        publisher = node.create_publisher(String, GRAPH_CONFIG, LATCHED)
+        publisher = node.create_publisher(String, topic, LATCHED)
         _GRAPH_CONFIG_PUBLISHERS[node] = publisher
     publisher.publish(String(data=json.dumps({"node": node.get_name(), "fields": fields}, sort_keys=True)))
 

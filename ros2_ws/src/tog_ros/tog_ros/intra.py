@@ -6,9 +6,10 @@ taken and deserialized. rclcpp skips that for composed nodes (``use_intra_proces
 has no such path. In a lockstep step every hop is such a round, and the step is their chain.
 What the rounds themselves cost, with no work behind them (``make bench-floor``, the graph's
 topics and messages): 0.13-0.24 ms a step on this bus, 0.7-1.0 ms composed (the policy in
-another process), 1.2-1.7 ms with one process per node (2026-12-22); the real graph's 2.2 /
-2.7 / 3.3 ms steps (unprobed ``make bench-lockstep``, the same day) are mostly the nodes' own
-Python work.
+another process), 1.2-1.7 ms with one process per node; the real graph's 2.2 / 2.7 / 3.3 ms
+steps (unprobed ``make bench-lockstep``, the same hour) are mostly the nodes' own Python work.
+What it buys a user: ``grasp --composed`` (the whole graph in the policy's process) runs lockstep
+episodes 1.45x faster on the bus than through DDS (``make bench-lockstep``, alternated A/B).
 
 An ``IntraProcess`` bus, enabled on an rclpy context before its nodes are built (``enable``),
 hands a message from one of our nodes to another's callback directly:
@@ -21,8 +22,9 @@ hands a message from one of our nodes to another's callback directly:
   listens (another process, a recorder, a probe, a ``ros2 topic echo``, any subscription made
   outside the bus), it is published to DDS as before and the bus subscriptions get it from there
   too, so never twice;
-- only a publish made in the thread that spins the bus (``executors._spin``) is queued; one from
-  any other thread (the sim's realtime loop, the grasp CLI's episode thread) goes to DDS;
+- only a publish made in the thread that spins the bus (the spin loop of ``tog_ros.executors``)
+  is queued; one from any other thread (the sim's realtime loop, the grasp CLI's episode thread)
+  goes to DDS;
 - the spin loop delivers what is queued after each callback the executor ran, in publish order,
   each callback to its end before the next: a single-threaded executor's semantics, and no
   recursion however long a lockstep chain runs (sim -> policy -> osc -> sim -> ...); every
@@ -33,7 +35,7 @@ The contract is rclcpp's for const messages: a publisher does not change a messa
 publishing it, and a subscriber does not change one it receives (both hold for tog's nodes: they
 build a new message per publish; the sim's reused /tf message has no bus subscriber).
 Transient-local (latched) topics stay on DDS: ``subscribe`` registers volatile ones only.
-``attach_time_source`` puts a use_sim_time node's own /clock subscription on the bus too.
+``attach_time_source`` puts a use_sim_time node's own /clock subscriptions on the bus too.
 """
 
 from __future__ import annotations
@@ -61,6 +63,7 @@ class IntraProcess:
 
     def __init__(self) -> None:
         self._callbacks: dict[str, list[Callable]] = {}
+        self._subscriptions: weakref.WeakSet = weakref.WeakSet()  # added by add_subscription
         self._queue: deque = deque()
         self._thread: int | None = None
         self._topics: dict = {}  # publisher -> its topic name (a C call each time it is asked)
@@ -80,6 +83,14 @@ class IntraProcess:
     def add(self, topic: str, callback: Callable) -> None:
         """Deliver this fully qualified topic's bus messages to ``callback(msg)`` too."""
         self._callbacks.setdefault(topic, []).append(callback)
+
+    def add_subscription(self, subscription) -> None:
+        """Deliver the bus messages of an rclpy subscription's topic to its own callback too, once
+        however often it is added (one made outside ``subscribe``: a time source's /clock)."""
+        if subscription in self._subscriptions:
+            return
+        self._subscriptions.add(subscription)
+        self.add(subscription.topic_name, subscription.callback)
 
     def bind(self) -> None:
         """The calling thread spins this bus: its publishes are queued, and it delivers them."""
@@ -114,8 +125,8 @@ class IntraProcess:
     def drain(self, budget_s: float = 0.0) -> int:
         """Run the queued deliveries, round after round (a round: those queued when it began),
         until none is left or ``budget_s`` has passed at the end of a round; returns how many
-        ran. Only the spinning thread calls it (``executors._spin``), and goes back to its
-        executor in between, so a lockstep chain that never ends (a whole episode runs on the
+        ran. Only the spinning thread calls it (the spin loop of ``tog_ros.executors``), and goes
+        back to its executor in between, so a lockstep chain that never ends (a whole episode runs on the
         bus) leaves services, timers and other processes' messages their turn."""
         queue = self._queue
         ran = 0
@@ -164,25 +175,30 @@ def subscribe(node, msg_type, topic: str, callback: Callable, qos, **kwargs):
     subscription = node.create_subscription(msg_type, topic, callback, qos, **kwargs)
     bus = bus_of(node)
     if bus is not None and getattr(qos, "durability", None) != QoSDurabilityPolicy.TRANSIENT_LOCAL:
-        bus.add(subscription.topic_name, callback)
+        bus.add_subscription(subscription)
     return subscription
 
 
 def attach_time_source(node) -> bool:
-    """Deliver ``/clock`` on the bus to the ROS time source of a ``use_sim_time`` node too.
+    """Deliver ``/clock`` on the bus to a ``use_sim_time`` node's ROS time source too.
 
     rclpy's time source subscribes ``/clock`` by itself, outside ``subscribe``; without this the
     sim's /clock goes through DDS to every composed node each step (an executor event and a
-    callback each). Reads rclpy's private ``Node._time_source._clock_sub``: where that is absent
-    (another rclpy, use_sim_time off) nothing is attached and /clock keeps going through DDS.
-    For the time source as built: a later ``use_sim_time`` change is not followed."""
+    callback each). The node's /clock subscriptions are found through rclpy's public API
+    (``Node.subscriptions``, each one's ``topic_name`` and ``callback``: the time source's
+    ``clock_callback``), and each that is not on the bus yet is added. False when the node has
+    none (use_sim_time off) or its context has no bus: /clock then keeps going through DDS. For
+    the time source as built: a later ``use_sim_time`` change is not followed."""
     bus = bus_of(node)
-    source = getattr(node, "_time_source", None)
-    subscription = getattr(source, "_clock_sub", None)
-    if bus is None or subscription is None or not callable(getattr(source, "clock_callback", None)):
+    if bus is None:
         return False
-    bus.add(subscription.topic_name, source.clock_callback)
-    return True
+    clock_topic = node.resolve_topic_name("/clock")
+    found = False
+    for subscription in node.subscriptions:
+        if subscription.topic_name == clock_topic:
+            found = True
+            bus.add_subscription(subscription)
+    return found
 
 
 def publish(publisher, msg, bus: IntraProcess | None) -> None:

@@ -10,10 +10,10 @@ Executors by name (``EXECUTORS``):
   services, signals, publishing from other threads), so this module drives it with a
   ``spin_once`` loop and never calls its ``spin()``. It refuses nodes with guard conditions
   (``RuntimeError: Guard conditions not supported``).
-- ``single``: ``rclpy.executors.SingleThreadedExecutor`` (rebuilds its wait set on every spin), the
-  graph nodes' default until 2026-12-21;
+- ``single``: ``rclpy.executors.SingleThreadedExecutor`` (rebuilds its wait set on every spin);
 - ``multi``: ``MultiThreadedExecutor(num_threads)``; rclpy's version busy-spins on a node's
-  traffic (issue 19), kept for nodes whose callbacks block (the Grasp action's execute).
+  traffic (90% CPU, episodes 10x slower, measured on the grasp node), kept for nodes whose
+  callbacks block (the Grasp action's execute).
 
 ``spin_until_shutdown`` runs an executor in the calling thread until Ctrl-C, SIGTERM or a
 context shutdown, without a traceback; ``SpinThread`` runs one in a thread of its own and
@@ -41,21 +41,12 @@ bringup started with it (``TOG_EXECUTOR=events pytest tests/test_graph.py`` runs
 on another executor); an explicit ``-p executor:=`` or ``--executor`` still wins."""
 DEFAULT_EXECUTOR = os.environ.get(EXECUTOR_ENV) or "events"
 """The graph nodes' default (sim, osc, decoder, foxglove, the composed bringup): ``events``, which
-measured fastest in lockstep (``bench_lockstep.py --executors events,single``, one run, loaded
-2-core machine: 78.0 vs 41.7 control steps/s with one process per node; realtime missed periods
-7.3% vs 46.7%). ``single`` was the default until 2026-12-21, while events had not yet passed the
-graph tests more than once. The sim-restart hang first blamed on it was a StampJoin defect that
-hung ``single`` too (CI of 2026-12-18; fixed 2026-12-21, see ``tog_sim.topics.StampJoin``). With
-that fixed, ``TOG_EXECUTOR=events pytest tests/test_graph.py`` (loaded machine):
-- session 9, run 1: failed 2 of 24, both on commands a second publisher sends to the OSC (the
-  test did not wait for its own subscriptions to match: a race of the test, since mended);
-- session 9, run 2: passed both, failed once on a Ctrl-C landing in setuptools' console-script
-  wrapper, before any code of ours (scripts/grasp_start_stop.py now retries that case);
-- 2026-12-21, run 3: ``TOG_EXECUTOR=events pytest tests/test_graph.py tests/test_recording.py``,
-  33 passed in 967.87 s beside a training run; then the whole suite on it as the default.
-``TOG_EXECUTOR=single`` (or ``-p executor:=single``, ``bringup --executor single``) goes back.
-Its steady timers do fire in use_sim_time nodes (a use_sim_time node on a spin_once loop with
-/clock at ~400 Hz and 2 s pauses kept 0.1 s and 0.125 s steady timers at rate)."""
+measured fastest in lockstep (``bench_lockstep.py --executors events,single``, loaded 2-core
+machine: 78.0 vs 41.7 control steps/s with one process per node; realtime missed periods 7.3% vs
+46.7%), and runs the graph tests (``TOG_EXECUTOR=single pytest tests/test_graph.py`` runs them on
+the other). ``TOG_EXECUTOR=single`` (or ``-p executor:=single``, ``bringup --executor single``)
+goes back. Its steady timers do fire in use_sim_time nodes (a use_sim_time node on a spin_once
+loop with /clock at ~400 Hz and 2 s pauses kept 0.1 s and 0.125 s steady timers at rate)."""
 GRASP_DEFAULT_EXECUTOR = os.environ.get(EXECUTOR_ENV) or "events"
 """The grasp CLI's state-answering node (its Grasp action node stays on ``multi``): events, 3.17 /
 3.40 CPU ms per step against 5.44 / 4.39 on single (back-to-back bench_lockstep runs); it heard
@@ -94,7 +85,7 @@ def fine_timer_slack() -> bool:
     where that is not available). A zero-timeout ``spin_once`` still waits on a timed condition,
     which the kernel lets expire up to the thread's slack (50 us by default) late: in a spin loop
     between bus drains that was 0.30 ms per turn against 0.053 ms with the slack at 1 ns
-    (``grasp --composed``, 8 episodes each, beside a training run; issue 19)."""
+    (``grasp --composed``, 8 episodes each, beside a training run)."""
     if not sys.platform.startswith("linux"):
         return False
     try:
@@ -114,7 +105,7 @@ def _spin(executor, stop: threading.Event | None, bus=None) -> None:
     thread's wait set is built from (``AttributeError: 'NoneType' object has no attribute
     'handle'`` in ``_wait_for_ready_callbacks``, seen with ``grasp --executor single``).
 
-    With an intra-process ``bus`` (``tog_sim.nodes.intra``) this thread spins it: after each
+    With an intra-process ``bus`` (``tog_ros.intra``) this thread spins it: after each
     ``spin_once`` it delivers what the callbacks queued on the bus for up to ``DRAIN_BUDGET_S``,
     then gives the executor its turn again (without waiting while deliveries are queued)."""
     if bus is None and not is_events(executor) and stop is None:
@@ -122,7 +113,7 @@ def _spin(executor, stop: threading.Event | None, bus=None) -> None:
         return
     context = executor.context if hasattr(executor, "context") else rclpy.get_default_context()
     if bus is not None:
-        from tog_sim.nodes.intra import DRAIN_BUDGET_S
+        from tog_ros.intra import DRAIN_BUDGET_S
 
         bus.bind()
         fine_timer_slack()  # its spin_once(0.0) turns wait out the kernel's timer slack otherwise

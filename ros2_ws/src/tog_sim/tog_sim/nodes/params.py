@@ -1,0 +1,98 @@
+"""ROS parameters generated from a config dataclass of tog_sim's loader (``tog_sim.config``).
+
+One parameter per field (nested configs as ``a.b``, the field docstring as description),
+validated in an on-set callback by the same loader that reads YAML, so a bad value is refused
+with its reason.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import typing
+from collections.abc import Callable
+
+from rcl_interfaces.msg import ParameterDescriptor, SetParametersResult
+from rclpy.node import Node
+
+from tog_sim.config import ConfigError, field_docs, from_dict, to_dict
+
+
+def _flat_fields(cls: type, prefix: str = "") -> list[tuple[str, typing.Any, str]]:
+    """(dotted name, annotated type, docstring) for every leaf field of a config dataclass."""
+    hints = typing.get_type_hints(cls)
+    docs = field_docs(cls)
+    out = []
+    for f in dataclasses.fields(cls):
+        tp = hints[f.name]
+        if dataclasses.is_dataclass(tp):
+            out += _flat_fields(tp, f"{prefix}{f.name}.")
+        else:
+            out.append((f"{prefix}{f.name}", tp, docs.get(f.name, "")))
+    return out
+
+
+def _nest(flat: dict[str, typing.Any]) -> dict:
+    nested: dict = {}
+    for key, value in flat.items():
+        parts = key.split(".")
+        d = nested
+        for p in parts[:-1]:
+            d = d.setdefault(p, {})
+        d[parts[-1]] = list(value) if isinstance(value, tuple) else value
+    return nested
+
+
+class ConfigParameters:
+    """Declare one ROS parameter per config field; keep ``self.config`` valid and current.
+
+    ``on_change(config)`` is called after an accepted change. A change that the config's own
+    validation refuses is rejected with the ConfigError's message as the reason.
+    """
+
+    def __init__(self, node: Node, cls: type, prefix: str = "", initial=None,
+                 on_change: Callable[[typing.Any], None] | None = None):
+        self._node, self._cls, self._prefix, self._on_change = node, cls, prefix, on_change
+        self.config = initial if initial is not None else cls()
+        flat_defaults = self._flatten(to_dict(self.config))
+        self._names = []
+        for name, _tp, doc in _flat_fields(cls):
+            value = flat_defaults[name]
+            if value is None:
+                value = ""  # ROS parameters have no None: empty string stands for "unset"
+            node.declare_parameter(prefix + name, value, ParameterDescriptor(description=doc))
+            self._names.append(name)
+        self.config = self._build({n: node.get_parameter(prefix + n).value for n in self._names})
+        node.add_on_set_parameters_callback(self._on_set)
+
+    @staticmethod
+    def _flatten(d: dict, prefix: str = "") -> dict:
+        out = {}
+        for k, v in d.items():
+            if isinstance(v, dict):
+                out.update(ConfigParameters._flatten(v, f"{prefix}{k}."))
+            else:
+                out[f"{prefix}{k}"] = v
+        return out
+
+    def _build(self, flat: dict):
+        hints = {n: tp for n, tp, _ in _flat_fields(self._cls)}
+        cleaned = {}
+        for name, value in flat.items():
+            if value == "" and type(None) in typing.get_args(hints[name]):
+                value = None
+            cleaned[name] = value
+        return from_dict(self._cls, _nest(cleaned))
+
+    def _on_set(self, params) -> SetParametersResult:
+        flat = {n: self._node.get_parameter(self._prefix + n).value for n in self._names}
+        for p in params:
+            if p.name.startswith(self._prefix) and p.name[len(self._prefix):] in flat:
+                flat[p.name[len(self._prefix):]] = p.value
+        try:
+            candidate = self._build(flat)
+        except ConfigError as exc:
+            return SetParametersResult(successful=False, reason=str(exc))
+        self.config = candidate
+        if self._on_change is not None:
+            self._on_change(candidate)
+        return SetParametersResult(successful=True)
