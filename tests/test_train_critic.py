@@ -116,3 +116,28 @@ def test_separate_critic_warmup_trains_the_critic_only():
     assert row["critic_warmup"] == 1.0
     assert all(torch.equal(v, trainer.model.state_dict()[k]) for k, v in actor.items())
     assert any(not torch.equal(v, trainer.model.state_dict()[k]) for k, v in critic.items())
+
+
+@pytest.mark.parametrize("clip_value_loss", [False, True])
+def test_the_side_by_side_update_is_bit_for_bit_the_one_thread_update(clip_value_loss):
+    """update_torch_threads: 2 with a separate critic runs the critic's pass on a second thread;
+    the weights, the optimizer and every figure of the row equal the one-thread update's."""
+    import dataclasses
+
+    config = dataclasses.replace(PRIVILEGED, ppo=dataclasses.replace(PRIVILEGED.ppo, clip_value_loss=clip_value_loss))
+    one = Trainer(config)
+    two = Trainer(dataclasses.replace(config, update_torch_threads=2))
+    assert two.side_by_side and not one.side_by_side
+    timings = {"wall_time_s", "env_steps_per_s", "update_s", "iteration_s", "physics_s", "forward_s"}
+    for _ in range(3):
+        first, second = one.iterate(), two.iterate()
+        assert first.keys() == second.keys()
+        for key in first.keys() - timings:
+            np.testing.assert_array_equal(first[key], second[key], err_msg=key)
+    for key, value in one.model.state_dict().items():
+        assert torch.equal(value, two.model.state_dict()[key]), key
+    adam = one.optimizer.state_dict()["state"], two.optimizer.state_dict()["state"]
+    for k, state in adam[0].items():
+        for name, value in state.items():
+            assert torch.equal(value, adam[1][k][name]), (k, name)
+    assert torch.get_num_threads() == 1  # the collection's threads are back

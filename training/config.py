@@ -223,8 +223,17 @@ class TrainConfig:
     torch_threads: int = 1
     """torch intra-op threads while collecting (1: physics gets the other core)."""
     update_torch_threads: int = 0
-    """torch intra-op threads during the PPO update, when the physics threads idle (0: torch_threads).
-    bench_train on the arms' config, 2 cores: 2 threads give 1.12-1.19x env steps/s (the update ~1.25x)."""
+    """Threads of the PPO update, which runs while the physics threads idle (0: torch_threads). With a
+    separate critic and ``update_side_by_side``, 2 or more run the actor's and the critic's passes
+    side by side, one torch thread each; otherwise they are torch's intra-op threads (bench_train on
+    the arms' config, 2 idle cores: 2 intra-op threads give 1.12-1.19x env steps/s, the update ~1.25x)."""
+    update_side_by_side: bool = True
+    """With a separate critic and ``update_torch_threads`` >= 2, each minibatch's actor pass (forward,
+    policy loss, backward) and critic pass (forward, value loss, backward) run on two threads at once:
+    the two share no parameter, so this is bit for bit the one-thread update. The update is
+    arithmetic (about 70 GFLOP per iteration on the arms' config), which intra-op threads split
+    poorly at these matrix sizes and which they slow down on a loaded machine (their waiting
+    threads spin). False: torch's intra-op threads instead."""
     total_env_steps: int = 30_000_000
     """Stop after this many env (control) steps."""
     max_wall_time_s: float = 0.0

@@ -46,6 +46,7 @@ dimension (``std/<action layout name>[k]``), validation figures and timings.
 
 from __future__ import annotations
 
+import contextlib
 import csv
 import json
 import math
@@ -55,6 +56,7 @@ import sys
 import time
 from collections import deque
 from collections.abc import Callable
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import replace
 from pathlib import Path
 from typing import Any, Protocol
@@ -540,63 +542,100 @@ class Trainer:
         updates = 0
         aux = self.auxiliary_loss
         aux_weight = aux.weight(self.iteration) if aux is not None else 0.0
-        for _ in range(cfg.update_epochs):
-            perm = self.np_rng.permutation(num_envs)
-            for env_ids in np.array_split(perm, cfg.num_minibatches):
-                mb = self.minibatch(env_ids)
-                mean, value, _ = self.model.forward_sequence(
-                    mb["obs"], mb["episode_starts"], mb["initial_state"], self._privileged_input(mb),
-                    detach_value_features=self.detach_value_from_shared_trunk)
-                std = self.model.action_std()
-                dist = torch.distributions.Normal(mean, std)
-                log_ratio = dist.log_prob(mb["raw_actions"]).sum(-1) - mb["log_probs"]
-                ratio = log_ratio.exp()
-                adv, ret, old_value, old_mean = mb["advantages"], mb["returns"], mb["values"], mb["means"]
-                if cfg.normalize_advantages:
-                    adv = (adv - adv.mean()) / (adv.std() + 1e-8)
-                policy_loss = torch.max(-adv * ratio, -adv * ratio.clamp(1 - cfg.clip_coef, 1 + cfg.clip_coef)).mean()
-                if cfg.clip_value_loss:
-                    clipped = old_value + (value - old_value).clamp(-cfg.value_clip_coef, cfg.value_clip_coef)
-                    value_loss = 0.5 * torch.max((value - ret) ** 2, (clipped - ret) ** 2).mean()
-                else:
-                    value_loss = 0.5 * ((value - ret) ** 2).mean()
-                entropy = dist.entropy().sum(-1).mean()
-                loss = policy_loss + cfg.value_coef * value_loss - cfg.entropy_coef * entropy
-                if aux_weight > 0:
-                    aux_loss = aux.loss()
-                    loss = loss + aux_weight * aux_loss
-                    aux_sum += aux_loss.item()
+        with self._critic_thread() as critic_thread:
+            for _ in range(cfg.update_epochs):
+                perm = self.np_rng.permutation(num_envs)
+                for env_ids in np.array_split(perm, cfg.num_minibatches):
+                    mb = self.minibatch(env_ids)
+                    self.optimizer.zero_grad()
+                    if critic_thread is not None:  # the critic's forward, loss and backward beside the actor's
+                        critic_pass = critic_thread.submit(self._critic_pass, mb)
+                        mean = self.model.act_sequence(mb["obs"], mb["episode_starts"],
+                                                       mb["initial_state"][..., :self.model.actor_state_size])[0]
+                    else:
+                        mean, value, _ = self.model.forward_sequence(
+                            mb["obs"], mb["episode_starts"], mb["initial_state"], self._privileged_input(mb),
+                            detach_value_features=self.detach_value_from_shared_trunk)
+                    std = self.model.action_std()
+                    dist = torch.distributions.Normal(mean, std)
+                    log_ratio = dist.log_prob(mb["raw_actions"]).sum(-1) - mb["log_probs"]
+                    ratio = log_ratio.exp()
+                    adv, old_mean = mb["advantages"], mb["means"]
+                    if cfg.normalize_advantages:
+                        adv = (adv - adv.mean()) / (adv.std() + 1e-8)
+                    policy_loss = torch.max(-adv * ratio,
+                                            -adv * ratio.clamp(1 - cfg.clip_coef, 1 + cfg.clip_coef)).mean()
+                    entropy = dist.entropy().sum(-1).mean()
+                    if critic_thread is not None:
+                        loss = policy_loss - cfg.entropy_coef * entropy
+                    else:
+                        value_loss = self._value_loss(value, mb)
+                        loss = policy_loss + cfg.value_coef * value_loss - cfg.entropy_coef * entropy
+                    if aux_weight > 0:
+                        aux_loss = aux.loss()
+                        loss = loss + aux_weight * aux_loss
+                        aux_sum += aux_loss.item()
 
-                with torch.no_grad():
-                    # Analytic KL(old || new) of the diagonal Gaussians (old std from the rollout).
-                    old_std = self._rollout_std
-                    kl = (torch.log(std / old_std) + (old_std**2 + (old_mean - mean) ** 2) / (2 * std**2)
-                          - 0.5).sum(-1).mean().item()
-                    approx_kl = ((ratio - 1) - log_ratio).mean().item()  # CleanRL's estimator, on the samples
-                    clip_fraction = ((ratio - 1).abs() > cfg.clip_coef).float().mean().item()
-                if cfg.lr_schedule == "adaptive":
-                    lr = self.optimizer.param_groups[0]["lr"]
-                    if kl > 2.0 * cfg.desired_kl:
-                        lr = max(cfg.min_learning_rate, lr / 1.5)
-                    elif kl < 0.5 * cfg.desired_kl:
-                        lr = min(cfg.max_learning_rate, lr * 1.5)
-                    for group in self.optimizer.param_groups:
-                        group["lr"] = lr
-                self.optimizer.zero_grad()
-                loss.backward()
-                torch.nn.utils.clip_grad_norm_(self.model.parameters(), cfg.max_grad_norm)
-                self.optimizer.step()
-                for key, v in (("policy_loss", policy_loss.item()), ("value_loss", value_loss.item()),
-                               ("entropy", entropy.item()), ("kl", kl), ("approx_kl", approx_kl),
-                               ("clip_fraction", clip_fraction)):
-                    sums[key] += v
-                updates += 1
+                    with torch.no_grad():
+                        # Analytic KL(old || new) of the diagonal Gaussians (old std from the rollout).
+                        old_std = self._rollout_std
+                        kl = (torch.log(std / old_std) + (old_std**2 + (old_mean - mean) ** 2) / (2 * std**2)
+                              - 0.5).sum(-1).mean().item()
+                        approx_kl = ((ratio - 1) - log_ratio).mean().item()  # CleanRL's estimator, on the samples
+                        clip_fraction = ((ratio - 1).abs() > cfg.clip_coef).float().mean().item()
+                    if cfg.lr_schedule == "adaptive":
+                        lr = self.optimizer.param_groups[0]["lr"]
+                        if kl > 2.0 * cfg.desired_kl:
+                            lr = max(cfg.min_learning_rate, lr / 1.5)
+                        elif kl < 0.5 * cfg.desired_kl:
+                            lr = min(cfg.max_learning_rate, lr * 1.5)
+                        for group in self.optimizer.param_groups:
+                            group["lr"] = lr
+                    loss.backward()
+                    if critic_thread is not None:
+                        value_loss = critic_pass.result()
+                    torch.nn.utils.clip_grad_norm_(self.model.parameters(), cfg.max_grad_norm)
+                    self.optimizer.step()
+                    for key, v in (("policy_loss", policy_loss.item()), ("value_loss", value_loss.item()),
+                                   ("entropy", entropy.item()), ("kl", kl), ("approx_kl", approx_kl),
+                                   ("clip_fraction", clip_fraction)):
+                        sums[key] += v
+                    updates += 1
         stats = {k: v / updates for k, v in sums.items()}
         stats.update(self._auxiliary_figures(aux_sum / updates, aux_weight))
         if self.critic_warmup_iterations:
             stats["critic_warmup"] = 0.0
         stats.update(self._rollout_value_stats())
         return stats
+
+    def _value_loss(self, value: torch.Tensor, mb: dict[str, torch.Tensor]) -> torch.Tensor:
+        """The value loss of a minibatch (clipped around the rollout's values with ``clip_value_loss``)."""
+        cfg = self.config.ppo
+        ret, old_value = mb["returns"], mb["values"]
+        if cfg.clip_value_loss:
+            clipped = old_value + (value - old_value).clamp(-cfg.value_clip_coef, cfg.value_clip_coef)
+            return 0.5 * torch.max((value - ret) ** 2, (clipped - ret) ** 2).mean()
+        return 0.5 * ((value - ret) ** 2).mean()
+
+    def _critic_pass(self, mb: dict[str, torch.Tensor]) -> torch.Tensor:
+        """A separate critic's share of a minibatch: forward, value loss, backward; returns the loss."""
+        value = self.model.value_sequence(mb["obs"], mb["episode_starts"], mb["initial_state"],
+                                          self._privileged_input(mb))
+        value_loss = self._value_loss(value, mb)
+        (self.config.ppo.value_coef * value_loss).backward()
+        return value_loss
+
+    @property
+    def side_by_side(self) -> bool:
+        """Whether the update runs the actor's and the critic's passes on two threads (TrainConfig.update_side_by_side)."""
+        cfg = self.config
+        return cfg.update_side_by_side and self.model.separate_critic and cfg.update_torch_threads >= 2
+
+    def _critic_thread(self):
+        """A one-thread pool for the critic's pass when the update runs side by side, else a null context."""
+        if not self.side_by_side:
+            return contextlib.nullcontext()
+        return ThreadPoolExecutor(1, thread_name_prefix="critic", initializer=torch.set_num_threads, initargs=(1,))
 
     # --- one iteration ------------------------------------------------------------------------
     def iterate(self) -> dict[str, float]:
@@ -611,7 +650,7 @@ class Trainer:
         rollout = self.collect()
         t1 = time.perf_counter()
         if cfg.update_torch_threads:
-            torch.set_num_threads(cfg.update_torch_threads)
+            torch.set_num_threads(1 if self.side_by_side else cfg.update_torch_threads)
         try:
             losses = self.update()
         finally:
