@@ -283,7 +283,7 @@ def spawn_offset_limit_m(object_name: str, slot_xy: tuple[float, float], table_c
     return np.array(out)
 
 
-def _rotvec_quat(rotvec: np.ndarray) -> np.ndarray:
+def rotvec_quat(rotvec: np.ndarray) -> np.ndarray:
     """Unit quaternions (N, 4) w-first of rotation vectors (N, 3) (rad)."""
     angle = np.linalg.norm(rotvec, axis=-1, keepdims=True)
     half = 0.5 * angle
@@ -291,7 +291,7 @@ def _rotvec_quat(rotvec: np.ndarray) -> np.ndarray:
     return np.concatenate([np.cos(half), rotvec * scale], axis=-1)
 
 
-def _quat_mul(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+def quat_mul(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     """Hamilton products a * b of quaternion rows (N, 4), w-first."""
     aw, ax, ay, az = np.moveaxis(a, -1, 0)
     bw, bx, by, bz = np.moveaxis(b, -1, 0)
@@ -329,9 +329,9 @@ class PerceptionModel:
         c, steps = self.config, self._steps
         self._latency[i] = rng.integers(0, c.perception_max_latency_steps + 1)
         self._bias_pos[i] = rng.normal(0.0, 1.0, 3) * c.perception_position_bias_m
-        self._bias_quat[i] = _rotvec_quat(rng.normal(0.0, 1.0, (1, 3)) * c.perception_rotation_bias_rad)[0]
+        self._bias_quat[i] = rotvec_quat(rng.normal(0.0, 1.0, (1, 3)) * c.perception_rotation_bias_rad)[0]
         self._noise_pos[i] = rng.normal(0.0, 1.0, (steps, 3)) * c.perception_position_noise_m
-        self._noise_quat[i] = _rotvec_quat(rng.normal(0.0, 1.0, (steps, 3)) * c.perception_rotation_noise_rad)
+        self._noise_quat[i] = rotvec_quat(rng.normal(0.0, 1.0, (steps, 3)) * c.perception_rotation_noise_rad)
         starts = rng.random(steps) < c.perception_dropout_rate
         lengths = rng.integers(1, max(c.perception_dropout_max_steps, 1) + 1, steps)
         held = np.zeros(steps, dtype=bool)
@@ -374,7 +374,7 @@ class PerceptionModel:
         self._history[rows, self._t % self._depth] = pose
         seen = self._history[rows, (self._t - np.minimum(self._latency, self._t)) % self._depth]
         pos = seen[:, :3] + self._bias_pos + self._noise_pos[rows, t]
-        quat = _quat_mul(self._noise_quat[rows, t], _quat_mul(self._bias_quat, seen[:, 3:]))
+        quat = quat_mul(self._noise_quat[rows, t], quat_mul(self._bias_quat, seen[:, 3:]))
         quat /= np.linalg.norm(quat, axis=1, keepdims=True)
         quat = np.where(quat[:, :1] < 0, -quat, quat)
         estimate = np.concatenate([pos, quat], axis=1)

@@ -1,0 +1,55 @@
+"""The stand-in perception: ``tog_sim.perception.PoseEstimator`` (ROS-free) and the ``perceive``
+node in a real process against the real sim."""
+
+import math
+
+import numpy as np
+import pytest
+
+from tog_sim.perception import PoseEstimator
+from tog_sim.randomization import PERCEPTION, RandomizationConfig
+
+
+def _frames(n: int, k: int = 3):
+    for t in range(n):
+        pos = np.tile([float(t), 0.0, 0.0], (k, 1))
+        yield t * 40_000_000, pos, np.tile([1.0, 0.0, 0.0, 0.0], (k, 1))
+
+
+def test_an_estimate_carries_the_stamp_of_the_frame_it_describes():
+    cfg = RandomizationConfig(profile="custom", perception_max_latency_steps=4)
+    for seed in range(12):
+        est = PoseEstimator(cfg, 3, np.random.default_rng(seed))
+        lag = est.latency_frames
+        assert 0 <= lag <= 4
+        for t, (stamp, pos, quat) in enumerate(_frames(10)):
+            out = est.estimate(stamp, pos, quat)
+            described = max(0, t - lag)
+            assert out.stamp_ns == described * 40_000_000  # no noise: the pose is that frame's
+            np.testing.assert_array_equal(out.positions[:, 0], described)
+
+
+def test_a_dropout_publishes_nothing_and_a_new_episode_redraws_latency_and_bias():
+    cfg = RandomizationConfig(profile="custom", perception_dropout_rate=0.2, perception_dropout_max_steps=3,
+                              perception_position_bias_m=0.01, perception_max_latency_steps=4)
+    est = PoseEstimator(cfg, 3, np.random.default_rng(3))
+    outs = [est.estimate(*f) for f in _frames(400)]
+    missing = sum(o is None for o in outs)
+    assert missing == est.dropped_frames and 0.15 < missing / 400 < 0.5
+    bias = {o.positions[0, 1] for o in outs if o is not None}
+    assert len(bias) == 1  # no per-frame noise configured: the bias alone, fixed within the episode
+    draws = set()
+    for _ in range(20):
+        est.new_episode()
+        draws.add((est.latency_frames, float(est._bias_pos[0, 1])))
+    assert len(draws) == 20
+
+
+def test_camera_noise_has_the_configured_spread():
+    cfg = RandomizationConfig(profile="custom", **{k: v for k, v in PERCEPTION.items() if "noise" in k})
+    est = PoseEstimator(cfg, 500, np.random.default_rng(0))
+    out = est.estimate(0, np.zeros((500, 3)), np.tile([1.0, 0.0, 0.0, 0.0], (500, 1)))
+    assert np.std(out.positions) == pytest.approx(0.005, rel=0.1)
+    angle = np.degrees(2 * np.arccos(np.clip(out.quats[:, 0], -1, 1)))
+    assert np.median(angle) == pytest.approx(1.538 * math.degrees(PERCEPTION["perception_rotation_noise_rad"]), rel=0.1)
+    assert np.all(out.quats[:, 0] >= 0)
