@@ -415,8 +415,8 @@ def test_bad_commands_are_refused_and_the_graph_holds(graph):
 def _paused_mid_episode(graph, argv: list[str], step: int = 10) -> Iterator[Process]:
     """The grasp run ``argv`` with the sim paused from before its reset, its first episode stepped
     to ``step`` with /sim/step: the block acts on an episode under way however fast lockstep runs
-    (an episode is ~0.4 s; the probe, whose callbacks can lag a loaded machine, saw a whole run
-    end before it heard step 10). The sim resumes on the way out; the run is stopped after."""
+    (an episode is ~0.4 s; the probe, whose callbacks lag a loaded machine, can hear a whole run
+    end before it hears step 10). The sim resumes on the way out; the run is stopped after."""
     from std_srvs.srv import SetBool, Trigger
 
     probe = graph["probe"]
