@@ -88,7 +88,7 @@ def check_run_config(config: TrainConfig | Path, run_dir: Path, name: str | None
 def latest_checkpoint_state(run_dir: Path) -> dict[str, Any] | None:
     """The trainer state (iteration, env steps, wall time) of the run's latest complete checkpoint;
     None before its first."""
-    from training.ppo import periodic_checkpoints
+    from training.run_dir import periodic_checkpoints
 
     checkpoints = periodic_checkpoints(run_dir, "training_state/trainer.json")
     if not checkpoints:

@@ -286,7 +286,7 @@ def publish_staged_arm(name: str, staged: StagedArm, docs: Path) -> bool:
     """Write ``docs/results/arms/<name>.json`` from the staged arm's shipped policy and stage runs,
     unless the arm already has a report of its own one-run training. Returns whether it wrote."""
     from training.config import load_train_config
-    from training.ppo import read_segments
+    from training.run_dir import read_segments
 
     path = docs / "results" / "arms" / f"{name}.json"
     if path.is_file() and "trained_as" not in json.loads(path.read_text()):

@@ -3,31 +3,48 @@
 The method (DAPG-style, Rajeswaran et al. 2018; the data: ``training.demos``): behaviour
 cloning of the actor on scripted demonstrations (optionally DAgger rounds), then PPO with a BC
 term in its loss whose weight decays linearly to zero, after a critic warm-up that fits the
-value function to the cloned policy first. The PPO trainer knows none of this: an
-:class:`Imitation` attaches to a :class:`training.ppo.Trainer` through its extension points,
+value function to the cloned policy first. The PPO trainer is handed an :class:`Imitation`
+(``training.ppo.Trainer`` builds one when ``demos.source`` is not ``none``) and asks it:
 
-- ``pretraining``: collect the demonstrations (also on a resume while the BC term is still on)
-  and, on a fresh run, clone them (``pretrain``);
-- ``auxiliary_loss``: the BC term, the one hook the PPO update calls;
+- :meth:`Imitation.before_training`, its pre-training step: collect the demonstrations (also on
+  a resume while the BC term is still on) and, on a fresh run, clone them (:meth:`Imitation.pretrain`);
+- :meth:`Imitation.weight` and :meth:`Imitation.loss`: the BC term, the auxiliary loss the PPO
+  update adds to its own (``training.ppo.AuxiliaryLoss``), on once there are demonstrations;
 - the PPO settings the cloned policy needs (``DemoConfig`` says why for each):
-  ``critic_warmup_iterations`` / ``critic_warmup_learning_rate`` (once the demonstrations are
-  loaded), ``detach_value_from_shared_trunk`` (``value_detached``) and
-  ``update_observation_normalizer`` (``freeze_normalizer``).
+  :attr:`Imitation.critic_warmup_iterations` (once the demonstrations are loaded) and the
+  ``critic_warmup_learning_rate``, ``value_detached`` and ``freeze_normalizer`` of its config.
+
+It reads the trainer through :class:`ImitationHost` and never sets anything on it.
 """
 
 from __future__ import annotations
 
 import time
-from typing import TYPE_CHECKING
+from typing import Any, Protocol
 
 import numpy as np
 import torch
 
-from training.config import DemoConfig
+from tog_policy.checkpoint import Checkpoint
+from tog_policy.network import RecurrentActorCritic
+from training.config import DemoConfig, TrainConfig
 from training.demos import Demonstrations, collect_demonstrations, dagger_round
 
-if TYPE_CHECKING:
-    from training.ppo import Trainer
+
+class ImitationHost(Protocol):
+    """What the imitation reads of the PPO trainer it serves."""
+
+    config: TrainConfig
+    env_config: Any
+    model: RecurrentActorCritic
+    np_rng: np.random.Generator
+    iteration: int
+
+    def normalize(self, obs: np.ndarray, update: bool) -> torch.Tensor:
+        """Observations as the policy sees them (``update``: fold them into the running statistics)."""
+
+    def policy_checkpoint(self) -> Checkpoint:
+        """The current policy as an in-memory checkpoint."""
 
 
 class Imitation:
@@ -36,23 +53,27 @@ class Imitation:
     name = "bc"
     """Row keys of the BC term: ``bc_loss``, ``bc_weight`` (the AuxiliaryLoss protocol)."""
 
-    def __init__(self, trainer: Trainer):
+    def __init__(self, trainer: ImitationHost):
         self.trainer = trainer
         self.config: DemoConfig = trainer.config.demos
         if self.config.source == "none":
             raise ValueError("Imitation needs demos.source other than 'none'")
         self.demos: Demonstrations | None = None
-        trainer.pretraining = self.before_training
-        trainer.detach_value_from_shared_trunk = self.config.value_detached
-        trainer.update_observation_normalizer = not self.config.freeze_normalizer
+
+    @property
+    def active(self) -> bool:
+        """Whether there are demonstrations: the BC term and the critic warm-up are on from then."""
+        return self.demos is not None
+
+    @property
+    def critic_warmup_iterations(self) -> int:
+        """The first PPO iterations that fit only the critic: the config's once there are demonstrations."""
+        return self.config.critic_warmup_iterations if self.active else 0
 
     # --- the data ---------------------------------------------------------------------------------
     def set_demonstrations(self, demos: Demonstrations) -> None:
         """Use ``demos``; from now on the BC term and the critic warm-up are on."""
         self.demos = demos
-        self.trainer.auxiliary_loss = self
-        self.trainer.critic_warmup_iterations = self.config.critic_warmup_iterations
-        self.trainer.critic_warmup_learning_rate = self.config.critic_warmup_learning_rate
 
     def ensure_demonstrations(self) -> Demonstrations:
         """Collect the scripted demonstrations once (deterministic for the config)."""
@@ -63,8 +84,8 @@ class Imitation:
         return self.demos
 
     def before_training(self) -> dict | None:
-        """The trainer's pretraining hook: demonstrations while the BC term is on; BC (+ DAgger) on a
-        fresh run. Returns the pretraining figures (for pretrain.json), None when it did not pretrain."""
+        """The pre-training step: demonstrations while the BC term is on; BC (+ DAgger) on a fresh run.
+        Returns the pretraining figures (for pretrain.json), None when it did not pretrain."""
         if self.config.bc_weight(self.trainer.iteration) <= 0:
             return None
         self.ensure_demonstrations()  # also on resume: the BC term needs them until it decays
@@ -75,7 +96,7 @@ class Imitation:
     # --- the auxiliary loss (training.ppo.AuxiliaryLoss) --------------------------------------------
     def weight(self, iteration: int) -> float:
         """BC weight at PPO iteration ``iteration`` (DemoConfig.bc_weight; 0 without demonstrations)."""
-        return self.config.bc_weight(iteration) if self.demos is not None else 0.0
+        return self.config.bc_weight(iteration) if self.active else 0.0
 
     def loss(self) -> torch.Tensor:
         """The BC loss on ``bc_batch`` demonstration episodes drawn with the trainer's RNG."""
@@ -88,7 +109,7 @@ class Imitation:
         t, demos = self.trainer, self.demos
         steps, _, obs_dim = demos.obs.shape
         obs = demos.obs[:, episode_ids].reshape(-1, obs_dim)
-        obs = t._normalize(obs, update=False).reshape(steps, len(episode_ids), obs_dim)
+        obs = t.normalize(obs, update=False).reshape(steps, len(episode_ids), obs_dim)
         starts = torch.zeros(steps, len(episode_ids), dtype=torch.bool)
         starts[0] = True
         mean, _ = t.model.act_sequence(obs, starts, t.model.initial_actor_state(len(episode_ids)))
@@ -104,7 +125,7 @@ class Imitation:
             return {}
         t0 = time.perf_counter()
         if t.config.ppo.normalize_observations:
-            t._normalize(demos.obs.reshape(-1, demos.obs.shape[-1]), update=True)
+            t.normalize(demos.obs.reshape(-1, demos.obs.shape[-1]), update=True)
         optimizer = torch.optim.Adam(t.model.parameters(), lr=dc.pretrain_learning_rate)
 
         def fit(updates: int) -> tuple[float, float]:

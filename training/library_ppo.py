@@ -17,19 +17,18 @@ This module only drives it one iteration at a time (``agent.train_epoch()``, the
 figure), validation on our validation seeds with ``training.evaluate.run_trials`` from the
 nominal start, and checkpoints in safetensors (the optimizer as torch.save, loaded with
 ``weights_only=True``, as our trainer does) with an exact resume; ``trainer.json``, written last,
-records the sha256 of every other file of the checkpoint, and a resume refuses one that differs
-or is not recorded (one line naming the file, exit 2). A config's ``stages`` apply here
-as in our trainer (``training.ppo.StageSchedule``, at iteration boundaries, recomputed on resume).
+records the sha256 of every other file of the checkpoint, and a resume refuses one that differs or
+is not recorded (one line naming the file, exit 2). A config's ``stages`` apply as in our trainer
+(``training.stages.StageSchedule``: at iteration boundaries, recomputed on resume).
 
 Settings (:func:`rl_games_params`): our arm's wherever rl_games has the knob (num_envs, horizon,
 epochs, minibatches, lr, adaptive KL target and the lr floor and ceiling, entropy, gamma, lambda,
 clip, grad norm, initial log-std, GRU size, a separate critic reading the privileged state, the
-staggered first episodes); the
-authors' ``TaskGraspPPO_LSTM`` values where ours has none (value normalization in place of our
-return scaling, bounds loss 1e-4, value bootstrap). Where the library cannot follow: the model is
-MLP -> GRU -> heads (ours: input MLP -> GRU -> MLP; rl_games puts the MLP either before or after
-the RNN), and the asymmetric critic keeps a constant learning rate (rl_games adapts only the
-actor's).
+staggered first episodes); the authors' ``TaskGraspPPO_LSTM`` values where ours has none (value
+normalization in place of our return scaling, bounds loss 1e-4, value bootstrap). Where the library
+cannot follow: the model is MLP -> GRU -> heads (ours: input MLP -> GRU -> MLP; rl_games puts the
+MLP either before or after the RNN), and the asymmetric critic keeps a constant learning rate
+(rl_games adapts only the actor's).
 """
 
 from __future__ import annotations
@@ -64,12 +63,10 @@ from tog_sim.config import ConfigError, to_dict
 from training.config import TrainConfig, load_train_config, override_config
 from training.envs import make_env, nominal_start
 from training.gym_adapter import GraspVectorEnv
-from training.ppo import (
-    EPISODE_FLAGS,
-    SHARE_COLUMNS,
+from training.instruments import EPISODE_FLAGS, SHARE_COLUMNS
+from training.run_dir import (
     VALIDATION_COLUMNS,
     MetricsLog,
-    StageSchedule,
     periodic_checkpoints,
     record_row,
     record_segment,
@@ -78,6 +75,7 @@ from training.ppo import (
     validation_row,
 )
 from training.seeds import training_seeds, validation_seeds
+from training.stages import StageSchedule
 
 BOUNDS_LOSS_COEF = 1e-4
 """The authors' ``bounds_loss_coef`` (TaskGraspPPO_LSTM); our trainer clips instead."""
@@ -90,7 +88,7 @@ class RlGamesVecEnv:
     privileged state, else plain arrays; ``infos["time_outs"]`` marks truncations (rl_games
     bootstraps them). Per iteration it sums the reward terms and the step reward; over the last
     ``num_envs`` finished episodes it keeps success, lifted, return and whether the episode ever
-    pressed / grasped / lifted (the columns of ``training.ppo``). ``stagger_episode_steps`` > 0
+    pressed / grasped / lifted (the columns of ``training.instruments``). ``stagger_episode_steps`` > 0
     starts each env's first episode at a random step of its time limit, drawn as our trainer draws
     it for ``stagger_episode_starts`` (the first draw of ``default_rng(seed)``).
     """
@@ -229,13 +227,14 @@ def rl_games_params(cfg: TrainConfig, vec_env: RlGamesVecEnv, run_dir: Path) -> 
                                  "fixed_sigma": True}},
         "mlp": mlp, "rnn": rnn,
     }
+    shaper, observer = _rl_games_hooks()
     config: dict[str, Any] = {
         "name": "library_ppo", "full_experiment_name": "rl_games", "train_dir": str(run_dir),
         "env_name": "tog_grasp", "env_info": vec_env.get_env_info(), "vec_env": vec_env,
         "device": "cpu", "ppo": True, "multi_gpu": False, "mixed_precision": False, "print_stats": False,
         "normalize_input": ppo.normalize_observations, "normalize_value": True, "normalize_advantage":
             ppo.normalize_advantages, "value_bootstrap": ppo.bootstrap_time_limits,
-        "reward_shaper": _identity_shaper(), "num_actors": cfg.num_envs,
+        "reward_shaper": shaper, "num_actors": cfg.num_envs,
         "gamma": ppo.gamma, "tau": ppo.gae_lambda, "learning_rate": ppo.learning_rate,
         "lr_schedule": ppo.lr_schedule if ppo.lr_schedule != "constant" else "None",
         "schedule_type": "standard", "kl_threshold": ppo.desired_kl,
@@ -244,7 +243,7 @@ def rl_games_params(cfg: TrainConfig, vec_env: RlGamesVecEnv, run_dir: Path) -> 
         "e_clip": ppo.clip_coef, "clip_value": ppo.clip_value_loss, "critic_coef": 2.0 * ppo.value_coef,
         "entropy_coef": ppo.entropy_coef, "bounds_loss_coef": BOUNDS_LOSS_COEF, "truncate_grads": True,
         "grad_norm": ppo.max_grad_norm, "clip_actions": True, "max_epochs": -1, "max_frames": -1,
-        "save_frequency": 0, "save_best_after": 10**9, "features": {"observer": _observer()},
+        "save_frequency": 0, "save_best_after": 10**9, "features": {"observer": observer},
     }
     if privileged:
         config["use_experimental_cv"] = False  # the actor's own value head untrained: no value gradient in its trunk
@@ -263,16 +262,12 @@ def _mean(values: list) -> float:
     return float(torch.stack(values).mean()) if values else float("nan")
 
 
-def _identity_shaper():
+def _rl_games_hooks():
+    """rl_games' identity reward shaper and its do-nothing observer (rl_games imported only here)."""
+    from rl_games.common.algo_observer import AlgoObserver
     from rl_games.common.tr_helpers import DefaultRewardsShaper
 
-    return DefaultRewardsShaper(scale_value=1.0)
-
-
-def _observer():
-    from rl_games.common.algo_observer import AlgoObserver
-
-    return AlgoObserver()
+    return DefaultRewardsShaper(scale_value=1.0), AlgoObserver()
 
 
 class RlGamesPolicy:
@@ -362,7 +357,7 @@ class LibraryTrainer:
             del row["value_loss"]
         agent.write_stats(self.wall_time_s, agent.epoch_num, step_time, play_time, update_time, a_losses, c_losses,
                           entropies, kls, last_lr, lr_mul, self.env_steps, elapsed, play_time, steps)
-        self._apply_stage(self.env_steps)  # the next iteration's stage (see training.ppo.Trainer.iterate)
+        self._apply_stage(self.env_steps)  # the next iteration's stage, as our trainer's iterate does
         return row
 
     def _apply_stage(self, env_steps: int) -> None:

@@ -63,7 +63,7 @@ def run_budget(run_dir: Path) -> dict[str, Any]:
     alone), the env steps and training wall time of the whole run (the last ``metrics.csv`` row),
     and the code that trained it (``training_segments``: commit per start or resume)."""
     from training.config import load_train_config
-    from training.ppo import read_segments
+    from training.run_dir import read_segments
 
     out: dict[str, Any] = {}
     if (run_dir / "train.yaml").is_file():
