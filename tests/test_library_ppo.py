@@ -71,7 +71,7 @@ def test_tiny_run_logs_our_columns_checkpoints_and_resumes_exactly(tmp_path, cap
 
 def test_first_episodes_staggered_as_our_trainer_staggers_them(tmp_path):
     cfg = load_train_config(_tiny_config(tmp_path))
-    assert cfg.stagger_episode_starts  # inherited by the arm from default.yaml
+    assert cfg.stagger_episode_starts  # the arm's setting, which the tiny config inherits
     trainer = LibraryTrainer(cfg, tmp_path / "run")
     expected = np.random.default_rng(cfg.seed).integers(0, 10, cfg.num_envs)  # ours: Trainer.__init__
     np.testing.assert_array_equal(trainer.vec_env.env.env.episode_step, expected)
@@ -85,4 +85,4 @@ def test_resume_refuses_another_config_and_demonstration_configs(tmp_path):
     with pytest.raises(ConfigError, match="'seed' differs"):
         LibraryTrainer(other, run).train(resume=True)
     with pytest.raises(SystemExit, match="demonstrations"):
-        main(["--config", str(REPO / "training/configs/default.yaml"), "--run-dir", str(tmp_path / "x")])
+        main(["--config", str(REPO / "training/configs/imitation.yaml"), "--run-dir", str(tmp_path / "x")])

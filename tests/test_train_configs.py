@@ -24,6 +24,21 @@ def test_committed_config_loads(path):
         load_config(env.EnvConfig, dict(cfg.env))
 
 
+def test_committed_configs_inherit_at_most_two_deep():
+    """A committed config is standalone or names a standalone base: every value is in at most two files."""
+    import yaml
+
+    deep = []
+    for path in CONFIGS:
+        chain, data = [path], yaml.safe_load(path.read_text()) or {}
+        while data.get("base"):
+            chain.append((chain[-1].parent / data["base"]).resolve())
+            data = yaml.safe_load(chain[-1].read_text()) or {}
+        if len(chain) > 2:
+            deep.append(" -> ".join(p.name for p in chain))
+    assert not deep, deep
+
+
 def test_unknown_key_is_rejected():
     with pytest.raises(ConfigError, match="valid keys"):
         load_config(TrainConfig, {"ppo": {"horizn": 32}})
@@ -52,7 +67,7 @@ def test_base_chain_errors_name_the_file(tmp_path):
 
 def test_experiment_arms_differ_from_the_shipped_config_only_where_they_say():
     root = Path(__file__).resolve().parents[1] / "training" / "configs"
-    default = load_train_config(root / "default.yaml")
+    default = load_train_config(root / "imitation.yaml")
     # (the PPO-only arms of issue 16, ppo_*, have their own PPO, reward and budget by design)
     arms = sorted(a for a in (root / "experiments").glob("*.yaml") if not a.stem.startswith("ppo_"))
     # the paper's 11 arms, the joint arm's demonstrator-tuning control, second seeds of VAE d3 and

@@ -225,7 +225,7 @@ def test_training_robust_reports_every_condition_with_intervals_a_verdict_and_a_
     from training import robust
 
     out = tmp_path / "robust"
-    robust.main(["--scripted", "--config", "training/configs/default.yaml", "--trials", "12", "--num-envs", "12",
+    robust.main(["--scripted", "--config", "training/configs/imitation.yaml", "--trials", "12", "--num-envs", "12",
                  "--conditions", "nominal", "mass_x1.5", "--out-dir", str(out)])
     captured = capsys.readouterr()
     printed = json.loads(captured.out.strip().splitlines()[-1])
@@ -258,7 +258,7 @@ def test_training_robust_refuses_an_unknown_condition_listing_the_valid_ones(cap
     from training import robust
 
     with pytest.raises(SystemExit) as exit_info:
-        robust.main(["--scripted", "--config", "training/configs/default.yaml", "--conditions", "nominal", "mass_x9"])
+        robust.main(["--scripted", "--config", "training/configs/imitation.yaml", "--conditions", "nominal", "mass_x9"])
     assert exit_info.value.code == 2
     err = capsys.readouterr().err
     assert "unknown condition(s) mass_x9" in err

@@ -251,11 +251,12 @@ class TrainConfig:
     log_every: int = 1
     """Print a progress line every this many iterations (the CSV gets every iteration)."""
     init_from: str = ""
-    """Warm start (a second stage of one PPO run): a checkpoint directory of an earlier run of the
-    same env, network and PPO settings whose weights, normalizers and return scaler this run starts
-    from, with a fresh optimizer; its iteration, env-step and wall-time counters carry on, so budgets
-    and schedules (the start-state curriculum) count both stages. "" = start from scratch. Paths are
-    relative to the repository root."""
+    """Warm start: a checkpoint directory of an earlier run of the same env kind, network and env
+    count whose weights, normalizers and return scaler this run starts from, with a fresh optimizer;
+    its iteration, env-step and wall-time counters carry on, so budgets and schedules (the start-state
+    curriculum, ``stages``) count both runs. "" = start from scratch. Paths are relative to the
+    repository root. A recipe of several stages is one run with ``stages``; a warm start is for what a
+    running env cannot change (the ppo_vae_d2_stage2-4 configs record how four runs were chained)."""
     stages: tuple[TrainStage, ...] = ()
     """A stage schedule in one run: each ``{from_env_steps: N, env: {...}}`` changes the training
     env's reward and start-state curriculum from env step N on (increasing N; see TrainStage), so
@@ -331,7 +332,7 @@ def checkpoint_train_config(checkpoint: str | Path) -> TrainConfig:
 def load_train_config(path: str | Path | dict | None) -> TrainConfig:
     """Load a TrainConfig from YAML (unknown keys rejected, listing the valid ones).
 
-    A file may start from another: ``base: ../default.yaml`` (relative to the file) loads that
+    A file may start from another: ``base: ../paper_policy.yaml`` (relative to the file) loads that
     one first and applies this file's keys over it, mappings merged key by key. So an
     experiment arm states only how it differs from the shipped policy's config.
     """

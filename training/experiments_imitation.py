@@ -6,7 +6,7 @@ evaluate, write docs/results_imitation.md.
 
 The paper's tables by PPO alone, across seeds, are the sweep's (``training.experiments``,
 ``make experiments``, docs/results.md). The arms here are committed configs in
-``training/configs/experiments/``: deltas of the imitation recipe's ``default.yaml`` (2 M env steps,
+``training/configs/experiments/``: deltas of the imitation recipe's ``imitation.yaml`` (2 M env steps,
 demonstrations included), and the ``ppo_*`` arms (PPO alone, one seed, the grasp point observed,
 17.5 M env steps). For each arm, in order:
 1. train into ``runs/experiments/<arm>`` with ``--resume`` semantics (an arm that has reached
@@ -49,9 +49,9 @@ DOCS_DIR = REPO / "docs"
 RUN_COMMAND = "python -m training.experiments_imitation"
 DOC = "results_imitation.md"
 DISCUSSION = DOCS_DIR / "results_discussion.md"  # hand-written: where our order agrees with the paper's, and why
-SHIPPED_CONFIG = REPO / "training" / "configs" / "default.yaml"
+SHIPPED_CONFIG = REPO / "training" / "configs" / "imitation.yaml"
 IMITATION_POLICY = REPO / "ros2_ws" / "src" / "tog_policy" / "tog_policy" / "policies" / "imitation"
-"""The policy of the imitation recipe (``training/configs/default.yaml``: BC, DAgger, PPO fine-tuning),
+"""The policy of the imitation recipe (``training/configs/imitation.yaml``: BC, DAgger, PPO fine-tuning),
 the shipped policy until 2026-12-18 (now the PPO-only ``ppo_vae_d2``, docs/training.md). The
 ``vae_d2_s0`` arm is its config and seed: the reproduction check compares the two."""
 
@@ -582,7 +582,7 @@ def write_results(docs: Path = DOCS_DIR, arms: dict[str, Path] | None = None) ->
         "(the checkpoints' fingerprints include the synergy sha256, so old ones are refused).",
         "",
         "Method: every arm is a committed config in `training/configs/experiments/`, a delta of the",
-        "imitation recipe's `training/configs/default.yaml` (the shipped policy's until 2026-12-18), trained for the same budget (its",
+        "imitation recipe's `training/configs/imitation.yaml` (the shipped policy's until 2026-12-18), trained for the same budget (its",
         "`total_env_steps`) on 2 CPU cores. Its evaluated checkpoint is the arm's best on validation",
         "seeds during training (never the evaluation seeds), evaluated with `make eval` semantics:",
         "6000 trials (1000 per object x intent), deterministic actions, evaluation seeds. Success",
@@ -593,7 +593,7 @@ def write_results(docs: Path = DOCS_DIR, arms: dict[str, Path] | None = None) ->
         "5000 trials of its best policy per method after about a billion GPU env steps.",
         "",
         "**Not the paper's training method, except in the PPO-only tables.** The other arms inherit the",
-        "imitation recipe (`training/configs/default.yaml`, `docs/training.md`): scripted demonstrations",
+        "imitation recipe (`training/configs/imitation.yaml`, `docs/training.md`): scripted demonstrations",
         "in the arm's own action space, behaviour cloning and DAgger, then PPO fine-tuning, with the",
         "checkpoint chosen on validation seeds. So those tables compare how well each action space and",
         "latent dimension carries that recipe, not PPO from scratch as in the paper. PPO alone now learns",
@@ -653,7 +653,7 @@ def write_results(docs: Path = DOCS_DIR, arms: dict[str, Path] | None = None) ->
         s = json.loads(shipped.read_text())
         t = s.get("training", {})
         lines += ["## The imitation policy (`policies/imitation`, shipped until 2026-12-18)", "",
-                  f"`training/configs/default.yaml`, chosen at {t.get('env_steps', 0) / 1e6:.1f} M env steps, "
+                  f"`training/configs/imitation.yaml`, chosen at {t.get('env_steps', 0) / 1e6:.1f} M env steps, "
                   f"{t.get('wall_time_s', 0) / 3600:.2f} h: success {_pct(s['success_rate'])}"
                   f"{_ci(s.get('success_rate_ci95'))}, intent accuracy {_num(s.get('intent_accuracy'))}, "
                   f"posture distance {_num(s.get('posture_distance_to_human'))} rad "

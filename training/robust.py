@@ -1,7 +1,7 @@
 """Robustness evaluation: the evaluation harness over named conditions, each changing one thing.
 
     python -m training.robust --checkpoint DIR --trials 600 --seed 0        # make eval-robust
-    python -m training.robust --scripted --config training/configs/default.yaml --trials 120
+    python -m training.robust --scripted --config training/configs/imitation.yaml --trials 120
 
 Every condition starts from the checkpoint's own env with nominal physics and the nominal start
 (randomization ``off``, no start-state curriculum), then changes what its row says:

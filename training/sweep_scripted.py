@@ -1,6 +1,6 @@
 """Sweep the scripted grasp's per-part offsets in a training env; prints the best per cell as JSON.
 
-    python -m training.sweep_scripted [--config training/configs/default.yaml] [--cells light_bulb/handoff]
+    python -m training.sweep_scripted [--config training/configs/imitation.yaml] [--cells light_bulb/handoff]
         [--along -0.02 0 0.02] [--across ...] [--height ...] [--seeds 4] [--refine-below 0.75]
     python -m training.sweep_scripted --config training/configs/experiments/joint_s0.yaml --check 40
     python -m training.sweep_scripted --config training/configs/experiments/ppo_pca_d2.yaml \
@@ -90,7 +90,7 @@ def main(argv: list[str] | None = None) -> None:
     from training.config import load_train_config
 
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
-    parser.add_argument("--config", default="training/configs/default.yaml")
+    parser.add_argument("--config", default="training/configs/imitation.yaml")
     parser.add_argument("--cells", nargs="*", default=[f"{o}/{i}" for o in OBJECT_NAMES for i in INTENTS])
     parser.add_argument("--along", nargs="*", type=float, default=[-0.02, -0.01, 0.0, 0.01, 0.02])
     parser.add_argument("--across", nargs="*", type=float, default=[-0.02, -0.01, 0.0, 0.01, 0.02])

@@ -1,4 +1,4 @@
-# Stage 2 of the PPO-only run ppo_vae_d2 (issue 16): the same arm, warm-started from stage 1's
+# Stage 2 of the PPO-only run ppo_vae_d2: the same arm, warm-started from stage 1's
 # checkpoint, with one reward change. Stage 1 (training/configs/experiments/ppo_vae_d2.yaml) learned
 # to reach, grasp (70% of nominal-start episodes) and raise the object about 10 cm, then sat in a
 # local optimum: in half of its grasped, raised steps the hand or the object touched the table (the

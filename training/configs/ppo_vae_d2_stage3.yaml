@@ -1,4 +1,4 @@
-# Stage 3 of the PPO-only run ppo_vae_d2 (issue 16): warm start from stage 2's last checkpoint
+# Stage 3 of the PPO-only run ppo_vae_d2: warm start from stage 2's last checkpoint
 # (iteration 1275, 10.54 M env steps, 6237 s), two changes, each aimed at a failure measured on
 # stage 2's chosen checkpoint (docs/decisions.md):
 # - the flashlight is never touched (0 contact steps from the nominal start, and from a pre-grasp
@@ -12,10 +12,12 @@
 # Counters (iterations, env steps, wall time) carry on; the run stops at 3 h of training wall time
 # over all stages (max_wall_time_s) or 30 M env steps. No demonstrations in any stage.
 # python -m training.train --config training/configs/ppo_vae_d2_stage3.yaml --run-dir runs/experiments/ppo_vae_d2_stage3
-base: ppo_vae_d2_stage2.yaml
+# Stage 1 plus stage 2's change (the height reward only clear of the table) and this stage's.
+base: ppo_vae_d2_stage1.yaml
 init_from: runs/experiments/ppo_vae_d2_stage2/checkpoints/iter_001275
 env:
   reward:
+    height_requires_clearance: true
     lift_requires_intent: true
   start_curriculum:
     pregrasp_fraction: 0.6

@@ -1,13 +1,13 @@
-# Paper experiment arm (issue 8). Action space: PCA synergy (eigengrasps), latent dim 2, seed 0.
-# Everything not set here, the 2 M env-step budget included, comes from the shipped policy's config (base). Run all arms: make experiments
+# The paper's experiment under the imitation recipe. Action space: PCA synergy (eigengrasps), latent dim 2, seed 0.
+# Everything not set here, the 2 M env-step budget included, comes from the imitation recipe (base). All arms: python -m training.experiments_imitation
 # One arm: python -m training.train --config training/configs/experiments/pca_d2_s0.yaml --run-dir runs/experiments/pca_d2_s0
-base: ../default.yaml
+base: ../imitation.yaml
 env:
   hand_action_mode: pca
 seed: 0
 demos:
-  # The scripted demonstrator's offsets swept in this arm's own action space, as the shipped
-  # config's were in its (same procedure, sweep seeds 900000 on):
+  # The scripted demonstrator's offsets swept in this arm's own action space, as the recipe's
+  # own were in its (same procedure, sweep seeds 900000 on):
   #   python -m training.sweep_scripted --config training/configs/experiments/pca_d2_s0.yaml --refine-below 0.75
   scripted_offsets:
     hammer/use: [0, -0.02, -0.02]       # sweep score 1.00, neighbourhood 1.00

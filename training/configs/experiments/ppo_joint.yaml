@@ -1,4 +1,4 @@
-# Issue 16, the paper's action-space table by RL: the ppo_vae_d2 recipe (PPO without demonstrations,
+# The paper's action-space table by RL: the ppo_vae_d2 recipe (PPO without demonstrations,
 # robust randomization, grasp gate, start-state curriculum, privileged critic, the four stages in
 # one run) with the hand acting
 # in the 16 finger joints; same stages and budget as ppo_vae_d2

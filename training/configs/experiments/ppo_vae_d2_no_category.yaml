@@ -1,4 +1,4 @@
-# Issue 16, the paper's no-category ablation by RL: the ppo_vae_d2 recipe (PPO without
+# The paper's no-category ablation by RL: the ppo_vae_d2 recipe (PPO without
 # demonstrations, the four stages in one run, 17.5 M env steps) without the object-category
 # one-hot, and with the object's z observed from its own resting height
 # (observe_object_height_above_rest), so that the pose at rest does not give the category away

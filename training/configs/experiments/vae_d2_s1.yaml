@@ -1,5 +1,5 @@
-# Paper experiment arm (issue 8). Action space: VAE synergy, latent dim 2, seed 1.
-# Everything not set here, the 2 M env-step budget included, comes from the shipped policy's config (base). Run all arms: make experiments
+# The paper's experiment under the imitation recipe. Action space: VAE synergy, latent dim 2, seed 1.
+# Everything not set here, the 2 M env-step budget included, comes from the imitation recipe (base). All arms: python -m training.experiments_imitation
 # One arm: python -m training.train --config training/configs/experiments/vae_d2_s1.yaml --run-dir runs/experiments/vae_d2_s1
-base: ../default.yaml
+base: ../imitation.yaml
 seed: 1

@@ -1,13 +1,13 @@
-# Paper experiment arm (issue 8). Latent dims: VAE synergy, latent dim 4, seed 0.
-# Everything not set here, the 2 M env-step budget included, comes from the shipped policy's config (base). Run all arms: make experiments
+# The paper's experiment under the imitation recipe. Latent dims: VAE synergy, latent dim 4, seed 0.
+# Everything not set here, the 2 M env-step budget included, comes from the imitation recipe (base). All arms: python -m training.experiments_imitation
 # One arm: python -m training.train --config training/configs/experiments/vae_d4.yaml --run-dir runs/experiments/vae_d4
-base: ../default.yaml
+base: ../imitation.yaml
 env:
   stand_in_latent_dim: 4
 seed: 0
 demos:
-  # The scripted demonstrator's offsets swept in this arm's own action space, as the shipped
-  # config's were in its (same procedure, sweep seeds 900000 on):
+  # The scripted demonstrator's offsets swept in this arm's own action space, as the recipe's
+  # own were in its (same procedure, sweep seeds 900000 on):
   #   python -m training.sweep_scripted --config training/configs/experiments/vae_d4.yaml --refine-below 0.75
   scripted_offsets:
     hammer/use: [0, -0.02, -0.02]       # sweep score 1.00, neighbourhood 1.00

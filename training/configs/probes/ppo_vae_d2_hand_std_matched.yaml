@@ -1,4 +1,4 @@
-# Issue 16, why VAE d2 grasps later than PCA d2 (docs/training.md, "A library PPO side by
+# Why VAE d2 grasps later than PCA d2 (docs/training.md, "A library PPO side by
 # side"): stage 1 of ppo_vae_d2 with the hand's initial exploration noise lowered so that it
 # moves the finger targets as much as PCA d2's does. One unit of action moves the VAE d2 fingers
 # 2.67 / 2.08 rad along its two axes and PCA d2's 2.43 / 0.73 (python -m tog_synergy.action_geometry):

@@ -1,4 +1,4 @@
-# Issue 16, why our PPO is behind rl_games on the same env (docs/training.md, "A library PPO side by
+# Why our PPO is behind rl_games on the same env (docs/training.md, "A library PPO side by
 # side"): stage 1 of ppo_vae_d2 with the adaptive learning rate floored at 3e-4 instead of 1e-4.
 # Ours sat at its 1e-4 floor for most of stage 1 (per-minibatch KL spikes over 2 x 0.01) while
 # rl_games' adaptive rate stayed at 3e-4 to 4.5e-4; ours also kept a higher policy std (0.40 vs 0.35

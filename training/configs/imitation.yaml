@@ -1,5 +1,8 @@
-# The shipped policy: VAE synergy action space, latent dim 2, object category observed.
-# python -m training.train --config training/configs/default.yaml --run-dir runs/default
+# The imitation recipe, retired (the shipped recipe is paper_policy.yaml: PPO alone): VAE synergy
+# action space, latent dim 2, object category observed; scripted demonstrations, behaviour cloning
+# and DAgger, then a short PPO fine-tune. Its policy is kept as policies/imitation, and the imitation
+# experiment arms (experiments/{joint,pca_d2,vae_d*}_*.yaml) are deltas of this file.
+# python -m training.train --config training/configs/imitation.yaml --run-dir runs/imitation
 env_kind: grasp
 env:
   hand_action_mode: vae
@@ -13,7 +16,7 @@ seed: 0
 num_envs: 256
 physics_threads: 2
 torch_threads: 1
-total_env_steps: 2000000          # the issue allows 30 M; PPO fine-tuning peaks about 20 iterations after the warm-up, then drifts down (docs/decisions.md)
+total_env_steps: 2000000          # PPO fine-tuning peaks about 20 iterations after the warm-up, then drifts down (docs/decisions.md)
 max_wall_time_s: 10800            # ... and 3 h of training wall time
 checkpoint_every: 25
 keep_checkpoints: 3
