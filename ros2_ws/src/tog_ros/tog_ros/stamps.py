@@ -94,3 +94,46 @@ def join_by_stamp(streams: dict[str, list]) -> dict[int, dict[str, object]]:
         for msg in messages:
             join.add(stream, msg)
     return {stamp: join.complete(stamp) for stamp in join.complete_stamps()}
+
+
+class LatestAtOrBefore:
+    """Messages of one stream by stamp, looked up as the latest at or before a given stamp: a step's
+    object poses from a perception node whose stamps lag the state's (the pose of a camera frame
+    taken some control steps earlier).
+
+    ``add(msg)`` files a message under its stamp (a second one of the same stamp replaces the
+    first); ``at_or_before(stamp, since)`` is the message with the largest stamp in ``[since,
+    stamp]``, or None. At most ``keep`` stamps are kept, the least recently filed going first
+    (arrival order, as in ``StampJoin``: a restarted sim's low stamps push out the old sim's).
+    Not thread-safe: a node calls it under its own lock.
+    """
+
+    def __init__(self, keep: int = 16):
+        if keep < 1:
+            raise ValueError(f"keep must be >= 1, got {keep}")
+        self.keep = keep
+        self._by_stamp: dict[int, object] = {}
+
+    def add(self, msg, stamp: int | None = None) -> int:
+        """File ``msg`` (its ``header.stamp``, or ``stamp`` ns); returns the stamp."""
+        stamp = stamp_to_ns(msg.header.stamp) if stamp is None else int(stamp)
+        self._by_stamp.pop(stamp, None)
+        self._by_stamp[stamp] = msg
+        while len(self._by_stamp) > self.keep:
+            del self._by_stamp[next(iter(self._by_stamp))]
+        return stamp
+
+    def get(self, stamp: int):
+        """The message at exactly ``stamp``, or None."""
+        return self._by_stamp.get(stamp)
+
+    def at_or_before(self, stamp: int, since: int = 0) -> tuple[int, object] | None:
+        """(its stamp, the message) of the latest message stamped in ``[since, stamp]``, or None."""
+        best = max((s for s in self._by_stamp if since <= s <= stamp), default=None)
+        return None if best is None else (best, self._by_stamp[best])
+
+    def clear(self) -> None:
+        self._by_stamp.clear()
+
+    def __len__(self) -> int:
+        return len(self._by_stamp)

@@ -23,7 +23,11 @@ participant and node, ``tog_policy.nodes.peers``) and takes ``/joint_states``, `
 and ``/objects`` only from it (``--object-source NODE``: the objects from that node instead);
 other publishers' messages are dropped, counted per topic and named in the summary
 (``dropped``), which also names the sim (``sim``), as each result does (``sim_node``,
-``sim_instance``). Two sims on the graph are refused, naming both. The command topics are the
+``sim_instance``). A step acts on the sim's objects of its own stamp; with ``--object-source``, on
+the latest objects at or before the state's stamp (a perception node lags the state), at most
+``--max-objects-age`` seconds of sim time older (default 0.5): a step without such objects is
+answered with hold commands, counted (``stale_objects_held``); ``objects_lag_steps`` counts the
+control periods by which the objects of each answered step lagged its state. Two sims on the graph are refused, naming both. The command topics are the
 policy's alone: another publisher on them (or a second one downstream, on ``/arm/effort_cmd``) is
 refused before each episode, or with ``--allow-shared-commands`` flags the episode
 (``contended``, ``contended_by``; the summary counts ``contended_episodes``); one that appears
@@ -75,6 +79,7 @@ import re  # noqa: E402
 try:
     import numpy as np
 
+    from tog_policy.episode import MAX_OBJECTS_AGE_S
     from tog_policy.goals import ECHO_CHARS, MAX_TIMEOUT_S, timeout_problem
     from tog_sim.constants import INTENTS
     from tog_sim.objects import OBJECT_NAMES
@@ -118,6 +123,10 @@ def parse_args(argv: list[str] | None):
     parser.add_argument("--object-source", default="", metavar="NODE",
                         help="take /objects from this node only (a perception node, by name; default: the sim the "
                              "policy is bound to, which also gives /joint_states and /episode_status)")
+    parser.add_argument("--max-objects-age", type=float, default=MAX_OBJECTS_AGE_S, metavar="S",
+                        help="with --object-source: act on the latest /objects at or before a state if at most S "
+                             f"seconds of sim time older (default {MAX_OBJECTS_AGE_S:g}; the shipped policy was "
+                             "trained with up to 0.16 s), else hold the arm and hand for that step")
     parser.add_argument("--allow-shared-commands", action="store_true",
                         help="run although another node publishes on the command topics (its commands race the "
                              "policy's): each such episode's result says contended (default: refuse)")
@@ -160,6 +169,8 @@ def parse_args(argv: list[str] | None):
         parser.error("--seed must be in [0, 2**32 - episodes] (episode k runs seed + k; the sim's seed is uint32)")
     if timeout_problem(args.timeout, "--timeout", zero_means_default=False):  # the Grasp goal's check
         parser.error(f"--timeout must be a number of seconds in (0, {MAX_TIMEOUT_S:g}]")
+    if not 0.0 <= args.max_objects_age <= 10.0:  # also refuses nan
+        parser.error("--max-objects-age must be in [0, 10] seconds")
     if not 0.0 <= args.intention_wait <= 60.0:  # also refuses nan
         parser.error("--intention-wait must be in [0, 60] seconds")
     if args.scripted and args.checkpoint:
@@ -224,6 +235,9 @@ class ResultStream:
             "policy": node.runner.kind if node is not None else "",
             "published": dict(node.counts.counts) if node is not None else {},
             "answers": dict(node.answers) if node is not None else {},
+            "objects_lag_steps": ({str(k): n for k, n in sorted(node.steps.objects_lag_steps.items())}
+                                  if node is not None else {}),
+            "stale_objects_held": node.steps.stale_objects if node is not None else 0,
             "received_between_bags": ({t: n for t, n in node.recorder.outside.items() if n}
                                       if node is not None and node.recorder is not None else {}),
             **(node.peers.summary() if node is not None else {}),
@@ -270,6 +284,65 @@ def compose_graph(params_file: str | None) -> list:
         raise SetupError(f"cannot start the composed graph: {exc}") from exc
 
 
+def _spin(args, graph: list, node, bus) -> list:
+    """Spin threads for the policy node (and, ``--composed``, the graph's nodes) and for the Grasp
+    action's node.
+
+    One executor thread for the nodes answering states (``--executor``, default events: 25-40%
+    less of this process's CPU per control step than single, bench_lockstep --grasp-executor,
+    loaded machine); rclpy's MultiThreadedExecutor busy-spins on this node's traffic (measured: 90%
+    CPU, episodes 10x slower). Blocking work (episodes, Grasp goals) runs on other threads and
+    waits on events the callbacks set; a goal's execute blocks, so the action's node spins on a
+    multi-threaded executor of two threads (a cancel needs the second)."""
+    from tog_ros.executors import GRASP_DEFAULT_EXECUTOR, SpinThread, make_executor
+
+    executor = make_executor(args.executor or GRASP_DEFAULT_EXECUTOR)
+    for each in (*graph, node):
+        executor.add_node(each)
+    action_executor = make_executor("multi", num_threads=2)
+    action_executor.add_node(node.action_node)
+    return [SpinThread(executor, "grasp_spin", bus), SpinThread(action_executor, "grasp_action_spin")]
+
+
+def _run(args, node, stream: ResultStream, bus) -> int:
+    """Serve Grasp goals (``--serve``), or run the episodes and emit the summary; the exit code."""
+    from tog_policy.nodes.refusal import SetupError
+
+    try:
+        if args.serve:
+            node.serve()
+            return 0
+        results = node.run_episodes(on_result=stream.add)
+    except SetupError as exc:
+        if stream.results:  # refused mid-run: the summary of the episodes that ran, then why it stopped
+            stream.emit(json.dumps(stream.summary(node, interrupted=False, bus=bus, stopped=str(exc))))
+        _error(exc)
+        return exc.exit_code
+    stream.emit(json.dumps(stream.summary(node, interrupted=False, bus=bus)))
+    return 0 if results and all(r.success for r in results) else 1
+
+
+def _shut_down(node, spinners: list, graph: list, stream: ResultStream) -> None:
+    """Order matters: end the episode a Grasp goal may be running, stop and join the spin threads,
+    and only then destroy the nodes (a thread still in rclpy's wait aborts the process at exit:
+    "terminate called without an active exception", exit code 134)."""
+    import rclpy
+
+    if node is not None:
+        node.stop()
+    for spinner in spinners:
+        spinner.stop()
+    if node is not None:
+        node.shutdown_recording()
+        node.destroy_node()
+    for each in graph:
+        each.destroy_node()
+    rclpy.try_shutdown()
+    stream.close()
+    if stream.file_error:  # said when it happened, and again last: the file is not the whole run
+        _error(f"{stream.file_error}: {stream.missing} line(s) of this run are not in it")
+
+
 def main(argv: list[str] | None = None) -> int:
     args, ros_args = parse_args(sys.argv[1:] if argv is None else argv)
     try:
@@ -281,8 +354,8 @@ def main(argv: list[str] | None = None) -> int:
         import rclpy
         from rclpy.executors import ExternalShutdownException
 
-        from tog_policy.nodes.grasp_node import GraspNode, SetupError
-        from tog_ros.executors import GRASP_DEFAULT_EXECUTOR, SpinThread, make_executor
+        from tog_policy.nodes.grasp_node import GraspNode
+        from tog_policy.nodes.refusal import SetupError
     except ImportError as exc:
         _quiet_if_interrupted(exc)
     if _SIGINT_WHILE_LOADING:  # a library's import swallowed the exit (a broad except): honour the Ctrl-C now
@@ -290,8 +363,7 @@ def main(argv: list[str] | None = None) -> int:
 
     node = bus = None
     graph: list = []  # --composed: the graph's nodes in this process
-    spinners: list[SpinThread] = []
-    code = 1
+    spinners: list = []
     signal.signal(signal.SIGINT, signal.default_int_handler)  # rclpy chains to it: KeyboardInterrupt
     try:
         rclpy.init(args=[sys.argv[0], *ros_args])  # inside: a Ctrl-C during it is an interrupt like any other
@@ -305,55 +377,14 @@ def main(argv: list[str] | None = None) -> int:
         except SetupError as exc:
             _error(exc)
             return exc.exit_code
-        # One executor thread (--executor, default events: 25-40% less of this process's CPU per
-        # control step than single, bench_lockstep --grasp-executor, loaded machine); rclpy's
-        # MultiThreadedExecutor busy-spins on this node's traffic (measured: 90% CPU, episodes 10x
-        # slower). Blocking work (episodes, Grasp goals) runs on other threads and waits on
-        # events the callbacks set.
-        executor = make_executor(args.executor or GRASP_DEFAULT_EXECUTOR)
-        for each in (*graph, node):
-            executor.add_node(each)
-        action_executor = make_executor("multi", num_threads=2)  # a goal's execute blocks: cancels need a thread
-        action_executor.add_node(node.action_node)
-        spinners = [SpinThread(executor, "grasp_spin", bus), SpinThread(action_executor, "grasp_action_spin")]
-        if args.serve:
-            try:
-                node.serve()
-            except SetupError as exc:
-                _error(exc)
-                return exc.exit_code
-            return 0
-        try:
-            results = node.run_episodes(on_result=stream.add)
-        except SetupError as exc:
-            if stream.results:  # refused mid-run: the summary of the episodes that ran, then why it stopped
-                stream.emit(json.dumps(stream.summary(node, interrupted=False, bus=bus, stopped=str(exc))))
-            _error(exc)
-            return exc.exit_code
-        stream.emit(json.dumps(stream.summary(node, interrupted=False, bus=bus)))
-        code = 0 if results and all(r.success for r in results) else 1
+        spinners = _spin(args, graph, node, bus)
+        return _run(args, node, stream, bus)
     except (KeyboardInterrupt, ExternalShutdownException):
-        code = 0 if args.serve else 130  # serving ends on Ctrl-C; interrupted episodes report 130
         if not args.serve and node is not None:
             stream.emit(json.dumps(stream.summary(node, interrupted=True, bus=bus)))
+        return 0 if args.serve else 130  # serving ends on Ctrl-C; interrupted episodes report 130
     finally:
-        # Order matters: end the episode a Grasp goal may be running, stop and join the spin
-        # threads, and only then destroy the nodes (a thread still in rclpy's wait aborts the
-        # process at exit: "terminate called without an active exception", exit code 134).
-        if node is not None:
-            node.stop()
-        for spinner in spinners:
-            spinner.stop()
-        if node is not None:
-            node.shutdown_recording()
-            node.destroy_node()
-        for each in graph:
-            each.destroy_node()
-        rclpy.try_shutdown()
-        stream.close()
-        if stream.file_error:  # said when it happened, and again last: the file is not the whole run
-            _error(f"{stream.file_error}: {stream.missing} line(s) of this run are not in it")
-    return code
+        _shut_down(node, spinners, graph, stream)
 
 
 if __name__ == "__main__":

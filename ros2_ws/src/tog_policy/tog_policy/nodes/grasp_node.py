@@ -1,38 +1,41 @@
-"""The grasp policy node: state in, commands out, one episode after another (see grasp.py)."""
+"""The grasp policy node: state in, commands out, one episode after another (see grasp.py).
+
+Its ROS I/O: the subscriptions to the one sim it is bound to (``tog_policy.nodes.peers``), the
+command publishers, ``/intention``, the sim's ``/sim/reset``, the watchdog and the contention
+poll, recording, and the Grasp action (``tog_policy.nodes.grasp_action``). What a step is
+answered with, the intent in force and an episode's result are ROS-free, in
+``tog_policy.episode``; the policy itself in ``tog_policy.runner``.
+
+A step's objects: the sim's own at the state's stamp, or with ``--object-source NODE`` the
+latest ``/objects`` of that node at or before the state's stamp, at most ``--max-objects-age``
+seconds of sim time older (default 0.5 s); a step without such objects is answered with hold
+commands and counted (the summary's ``stale_objects_held``; ``objects_lag_steps`` counts the
+lag, in control periods, of the objects each answered step acted on).
+"""
 
 from __future__ import annotations
 
 import threading
 import time
-from dataclasses import asdict, dataclass, field
 from pathlib import Path
 
 import numpy as np
-import rclpy
 from geometry_msgs.msg import TwistStamped
-from rclpy.action import ActionServer, CancelResponse, GoalResponse
 from rclpy.callback_groups import MutuallyExclusiveCallbackGroup, ReentrantCallbackGroup
 from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from sensor_msgs.msg import JointState
-from tog_msgs.action import Grasp
 from tog_msgs.msg import EpisodeStatus, GraspIntention, ObjectStates, SynergyCommand
 from tog_msgs.srv import ResetEpisode
 
 from tog_policy.checkpoint import CheckpointError, one_line
-from tog_policy.goals import goal_problem
+from tog_policy.episode import EpisodeResult, EpisodeSteps, Intents
+from tog_policy.nodes.grasp_action import GraspAction
 from tog_policy.nodes.peers import SIM_NODE_NAME, GraphPeers
 from tog_policy.nodes.refusal import SetupError
 from tog_policy.runner import PolicyRunner
-from tog_ros.common import (
-    LATCHED,
-    RELIABLE,
-    PublishCounts,
-    quat_xyzw_to_wxyz,
-    stamp_to_ns,
-    steady_timer,
-)
-from tog_ros.stamps import StampJoin
+from tog_ros.common import LATCHED, RELIABLE, PublishCounts, quat_xyzw_to_wxyz, steady_timer
+from tog_ros.stamps import stamp_to_ns
 from tog_sim.config import ConfigError, load_config
 from tog_sim.constants import FINGER_JOINT_NAMES, INTENTS
 from tog_sim.env_config import EnvConfig
@@ -69,61 +72,6 @@ CONTENTION_POLL_S = 0.5
 """While an episode runs, the command topics' publishers are looked at this often (s)."""
 
 
-def _feedback(status: EpisodeStatus) -> Grasp.Feedback:
-    """Grasp action feedback from one step's episode status."""
-    if status.lifted:
-        phase = "hold"
-    elif status.lift_height_m > 0.02:
-        phase = "lift"
-    elif status.distance_to_target_m < 0.05:
-        phase = "grasp"
-    else:
-        phase = "approach"
-    return Grasp.Feedback(step=status.step, phase=phase, lift_height_m=status.lift_height_m,
-                          distance_to_target_m=status.distance_to_target_m)
-
-
-@dataclass
-class EpisodeResult:
-    """One episode's outcome, as printed."""
-
-    episode_id: int
-    object: str
-    intent: str
-    seed: int
-    success: bool
-    lifted: bool
-    lift_height_m: float
-    distance_to_intent_target_m: float
-    distance_to_other_target_m: float
-    steps: int
-    message: str = ""
-    bag_path: str = ""
-    canceled: bool = False
-    interrupted: bool = False
-    sim_node: str = ""
-    """The sim the episode ran on: its node and ``sim_instance`` (pid and start time)."""
-    sim_instance: str = ""
-    contended: bool = False
-    """Another publisher was on the command topics during the episode (``contended_by`` names them)."""
-    contended_by: list[str] = field(default_factory=list)
-
-    @property
-    def intent_correct(self) -> bool:
-        return self.distance_to_intent_target_m < self.distance_to_other_target_m
-
-    def line(self) -> str:
-        return (f"episode {self.episode_id}: {self.object} {self.intent} seed {self.seed}: "
-                f"{'SUCCESS' if self.success else 'FAILED'} lifted={self.lifted} lift={self.lift_height_m:.3f} m "
-                f"d_intent={self.distance_to_intent_target_m:.3f} m d_other={self.distance_to_other_target_m:.3f} m"
-                + (f" bag {self.bag_path}" if self.bag_path else "")
-                + (f" ({self.message})" if self.message else "")
-                + (f" [contended: {'; '.join(self.contended_by)}]" if self.contended else ""))
-
-    def as_dict(self) -> dict:
-        return asdict(self)
-
-
 class GraspNode(Node):
     """Answers the sim's states with policy commands; runs episodes on request."""
 
@@ -132,103 +80,63 @@ class GraspNode(Node):
         # rclpy's /clock-driven time source slowed this node's executor tenfold (measured).
         super().__init__("grasp_policy")
         self.args = args
-        try:
-            self.env_config = load_config(EnvConfig, args.env_config or None)
-        except ConfigError as exc:
-            raise SetupError(str(exc)) from exc
-        decoder = None
-        if self.env_config.hand_action_mode != "joint":
-            decoder = _load_decoder(self.env_config)
-        checkpoint = None if args.scripted else (args.checkpoint or _default_checkpoint())
-        if checkpoint is not None:
-            import torch
-
-            # Batch size 1: one intra-op thread. With torch's default (one per core) each act waited
-            # on a second thread the loaded machine had no core for: 13.5 ms -> 0.71 ms per act of
-            # the shipped policy (2 cores, training running), the actions bit for bit the same.
-            torch.set_num_threads(1)
-        try:
-            self.runner = PolicyRunner(self.env_config, checkpoint, decoder)
-        except CheckpointError as exc:
-            raise SetupError(f"cannot load the policy: {one_line(exc)}", exit_code=2) from exc
-        except (OSError, ValueError) as exc:
-            raise SetupError(f"cannot load the policy: {one_line(exc)}") from exc
-        self.decoder = decoder
+        self.env_config, self.decoder, self.runner = _load_policy(args)
         self.period_s = 1.0 / self.env_config.control_hz
         self.counts = PublishCounts(self)
-        self.lock = threading.Lock()
-        fast = MutuallyExclusiveCallbackGroup()
         self.pub_twist = self.create_publisher(TwistStamped, ARM_TWIST_CMD, RELIABLE)
         self.pub_synergy = self.create_publisher(SynergyCommand, HAND_SYNERGY_CMD, RELIABLE)
         self.pub_fingers = self.create_publisher(JointState, HAND_JOINT_TARGETS, RELIABLE)
         self.pub_intention = self.create_publisher(GraspIntention, INTENTION, LATCHED)
-        # the state topics from the one sim this node binds to (its graph config), the objects from it
-        # or the named object source; the node's command topics, and those downstream, to itself
-        synergy = decoder is not None
-        self.peers = GraphPeers(
-            self, (self.pub_twist, self.pub_synergy, self.pub_fingers),
-            command_topics=(ARM_TWIST_CMD, HAND_SYNERGY_CMD if synergy else HAND_JOINT_TARGETS),
-            downstream_topics=(ARM_EFFORT_CMD, *((HAND_JOINT_TARGETS,) if synergy else ())),
-            object_source=args.object_source, allow_shared_commands=args.allow_shared_commands)
-        self.peers.subscribe(JointState, JOINT_STATES, self.on_joint_state, RELIABLE, callback_group=fast)
-        self.peers.subscribe(ObjectStates, OBJECTS, self.on_objects, RELIABLE, callback_group=fast)
-        self.peers.subscribe(EpisodeStatus, EPISODE_STATUS, self.on_status, RELIABLE, callback_group=fast)
+        self.steps = EpisodeSteps(self.runner, self, round(1e9 / self.env_config.control_hz),
+                                  objects_may_lag=bool(args.object_source), max_objects_age_s=args.max_objects_age)
+        self.peers = self._bind_peers(args)
         self.create_subscription(GraspIntention, INTENTION, self.on_intention, LATCHED)
-        self.peers.subscribe_announcements(LATCHED, self.on_graph_config)
         self._contended: set[str] = set()  # the running episode's contended command topics
         self.unrecorded = 0  # episodes that were to be recorded and were not (the error is logged once)
         self.reset_client = self.create_client(ResetEpisode, "/sim/reset", callback_group=ReentrantCallbackGroup())
         self.graph_config: dict[str, dict] = {}
-        self.topic_intent: str | None = None
+        self.intents = Intents(args.intention)
         self.intention_heard = False
         self._intention_heard_at = 0.0
         self._created_at = time.monotonic()
-        self.goal_intent: str | None = None
-        self.intent = args.intention
-        # state, objects and status of one step share its stamp; a step is answered once all three are in
-        self._join = StampJoin((JOINT_STATES, OBJECTS, EPISODE_STATUS), keep=16)
-        self._episode: int | None = None  # sim episode id we command
+        self.intent = args.intention  # the running episode's
         self._current_object = args.object
-        self._answered: tuple[int, tuple] | None = None  # (stamp, published messages) for republishing
-        # (stamp, state msg, objects msg, Commands, step number taken): the commands of a step acted
-        # on, uncommitted, from its state and objects before its status came (see _act_ahead)
-        self._ahead: tuple[int, JointState, ObjectStates, object, int | None] | None = None
-        self.answers = {"computed": 0, "acted_ahead": 0}  # steps answered by the policy; of them, acted on ahead
-        self._final: EpisodeStatus | None = None
-        self._done = threading.Event()
         self.last_state_time = time.monotonic()
         self.watchdog_tripped = ""
+        self._watchdog_pauses = 0  # watchdog trips in the running episode (logged once, counted after)
+        self._error_logged_at = -1.0  # observation errors are logged at most once a second
         self.recorder = None
         self.record_dir = Path(args.record or args.record_dir)
-        self._holding = 0
-        self._feedback = None
-        self._last_status: EpisodeStatus | None = None
-        self._running = threading.Lock()
+        self.running = threading.Lock()  # held while an episode runs (the CLI's or a Grasp goal's)
         self._seed_counter = 0
         self._stopping = threading.Event()  # set by stop(): a running episode ends, serve() returns
-        self._interrupted = ""  # why the sim left the running episode (external reset, restart)
-        self._episode_stamp = 0  # newest state stamp of the running episode (ns)
-        self._episode_start = 0  # stamp of the running episode's first state (ns): step k is k periods on
-        self._period_ns = round(1e9 / self.env_config.control_hz)  # the sim's control period (fingerprinted)
-        self._watchdog_pauses = 0  # watchdog trips in the running episode (logged once, counted after)
-        # The Grasp action lives on a node of its own with a multi-threaded executor: a goal's
-        # execute callback blocks for the whole episode while this node keeps answering states.
-        self.action_node = rclpy.create_node(f"{self.get_name()}_action")
-        self.action_server = ActionServer(self.action_node, Grasp, "/grasp", execute_callback=self.execute_goal,
-                                          goal_callback=self.on_goal,
-                                          cancel_callback=lambda _goal: CancelResponse.ACCEPT,
-                                          callback_group=ReentrantCallbackGroup())
+        self.action = GraspAction(self)
+        self.action_node = self.action.node
         if args.record:
-            from tog_policy.nodes.recorder import EpisodeRecorder
-            from tog_sim.bags import BagError, check_writable
-
-            try:
-                check_writable(Path(args.record))
-            except BagError as exc:
-                raise SetupError(str(exc)) from exc
-            self.recorder = EpisodeRecorder(self)
+            self.recorder = _recorder(self, Path(args.record))
         steady_timer(self, self.period_s, self.on_watchdog)
         steady_timer(self, CONTENTION_POLL_S, self.on_contention_poll)
+
+    def _bind_peers(self, args) -> GraphPeers:
+        """The state topics from the one sim this node binds to (its graph config), the objects from
+        it or the named object source; the node's command topics, and those downstream, to itself."""
+        synergy = self.decoder is not None
+        peers = GraphPeers(
+            self, (self.pub_twist, self.pub_synergy, self.pub_fingers),
+            command_topics=(ARM_TWIST_CMD, HAND_SYNERGY_CMD if synergy else HAND_JOINT_TARGETS),
+            downstream_topics=(ARM_EFFORT_CMD, *((HAND_JOINT_TARGETS,) if synergy else ())),
+            object_source=args.object_source, allow_shared_commands=args.allow_shared_commands)
+        fast = MutuallyExclusiveCallbackGroup()
+        peers.subscribe(JointState, JOINT_STATES, self.on_joint_state, RELIABLE, callback_group=fast)
+        peers.subscribe(ObjectStates, OBJECTS, self.steps.on_objects, RELIABLE, callback_group=fast)
+        peers.subscribe(EpisodeStatus, EPISODE_STATUS, self.steps.on_status, RELIABLE, callback_group=fast)
+        peers.subscribe_announcements(LATCHED, self.on_graph_config)
+        return peers
+
+    @property
+    def answers(self) -> dict[str, int]:
+        """Steps answered by the policy; of them, acted on ahead of their status."""
+        return self.steps.answers
 
     # ---------------------------------------------------------------- intent
 
@@ -237,32 +145,28 @@ class GraspNode(Node):
             return  # our own republication of the intent in force
         self.intention_heard = True
         self._intention_heard_at = time.monotonic()
-        if msg.intention >= len(INTENTS):
+        intent = self.intents.heard(msg.intention)
+        if intent is None:
             self.get_logger().warning(f"ignored /intention with out-of-range value {msg.intention} "
                                       f"(valid: 0 use, 1 handoff)")
             return
-        self.topic_intent = INTENTS[msg.intention]
-        if self._episode is not None and not self.args.allow_intent_switch:
-            self.get_logger().info(f"intent {self.topic_intent} applies from the next episode")
-        elif self._episode is not None:
+        if self.steps.episode is not None and not self.args.allow_intent_switch:
+            self.get_logger().info(f"intent {intent} applies from the next episode")
+        elif self.steps.episode is not None:
             self._apply_intent_now()
 
     def _apply_intent_now(self) -> None:
         """--allow-intent-switch: the policy is conditioned on the new intent from the next step, its
         recurrent state kept (a reset mid-episode would forget the grasp under way). The sim's
         status and success keep judging the episode by the intent it was reset with."""
-        self.intent = self.goal_intent or self.topic_intent or self.args.intention
+        self.intent = self.intents.in_force()
         self.runner.set_intent(self.intent)
         self.publish_intent()
 
-    def intent_in_force(self) -> str:
-        """Goal intent > latest /intention > --intention."""
-        return self.goal_intent or self.topic_intent or self.args.intention
-
     def publish_intent(self) -> None:
-        msg = GraspIntention(intention=INTENTS.index(self.intent), object_name=self._object)
+        msg = GraspIntention(intention=INTENTS.index(self.intent), object_name=self._current_object)
         msg.header.frame_id = IN_FORCE_FRAME
-        latest = self._join.latest(JOINT_STATES)
+        latest = self.steps.latest_state()
         if latest is not None:  # sim time: the latest state's stamp
             msg.header.stamp = latest.header.stamp
         self.counts.publish(self.pub_intention, msg)
@@ -276,14 +180,7 @@ class GraspNode(Node):
             return
         why = self.peers.announced(fields, gid)
         if why:
-            self._interrupt(why)
-
-    def _interrupt(self, why: str) -> None:
-        """End the running episode now: the sim is no longer in it."""
-        with self.lock:
-            if self._episode is not None and not self._interrupted:
-                self._interrupted = why
-                self._done.set()
+            self.steps.interrupt(why)
 
     def check_graph(self, timeout_s: float = GRAPH_WAIT_S) -> None:
         """Bind to the graph's one sim and refuse a graph whose configuration differs from the
@@ -324,7 +221,10 @@ class GraspNode(Node):
         DDS discovery has no "done" signal, so this waits until the node is
         ``--intention-wait`` seconds old (or the message arrives) before deciding there is no
         such publisher; then, for a publisher already discovered whose message has not arrived
-        yet, up to ``timeout_s`` more."""
+        yet, up to ``timeout_s`` more. The rest of a latched history arrives behind its first
+        message, and the newest one is the intent in force: it then waits until /intention has
+        been quiet for ``LATCHED_QUIET_S`` (a fixed 0.2 s was too short at load average 6: the
+        first episode ran on the older of two latched intents)."""
         while time.monotonic() - self._created_at < self.args.intention_wait and not self.intention_heard:
             self._check_running()
             time.sleep(0.02)
@@ -332,10 +232,6 @@ class GraspNode(Node):
         while (self.count_publishers(INTENTION) > 1 and not self.intention_heard
                and time.monotonic() < deadline):
             time.sleep(0.02)
-        # The rest of a latched history arrives behind its first message, and the newest one is
-        # the intent in force: wait until /intention has been quiet for LATCHED_QUIET_S. A fixed
-        # 0.2 s sleep was too short at load average 6 (CI beside a training run: the first
-        # episode ran on the older of two latched intents).
         deadline = time.monotonic() + timeout_s
         while (self.intention_heard and time.monotonic() - self._intention_heard_at < LATCHED_QUIET_S
                and time.monotonic() < deadline):
@@ -352,95 +248,13 @@ class GraspNode(Node):
             fp.update({k: v for k, v in self.runner.policy.fingerprint.items() if k in fp})
         return fp
 
-    # ---------------------------------------------------------------- state -> commands
+    # ---------------------------------------------------------------- state -> commands (EpisodeSteps' StepIO)
 
     def on_joint_state(self, msg: JointState) -> None:
         self.last_state_time = time.monotonic()
-        stamp = stamp_to_ns(msg.header.stamp)
-        if self._episode is not None and self._episode_stamp and stamp < self._episode_stamp - 1_000_000_000:
-            self._interrupt("the sim's clock went back: the sim restarted")
-        self._episode_stamp = max(self._episode_stamp, stamp)
-        self._remember(JOINT_STATES, msg)
+        self.steps.on_state(msg)
 
-    def on_objects(self, msg: ObjectStates) -> None:
-        self._remember(OBJECTS, msg)
-
-    def on_status(self, msg: EpisodeStatus) -> None:
-        if (self._episode is not None and msg.episode_id > self._episode
-                and stamp_to_ns(msg.header.stamp) >= self._episode_stamp):
-            self._interrupt(f"the sim started episode {msg.episode_id}: another client reset it (/sim/reset)")
-        feedback = self._feedback
-        if feedback is not None and self._episode is not None and msg.episode_id == self._episode:
-            self._last_status = msg
-            feedback(msg)
-        with self.lock:
-            if msg.done:
-                if self._episode is not None and msg.episode_id == self._episode:
-                    self._final = msg
-                    self._done.set()
-                return
-        self._remember(EPISODE_STATUS, msg)
-
-    def _remember(self, topic: str, msg) -> None:
-        with self.lock:
-            stamp = self._join.add(topic, msg)
-        self._try_answer(stamp, republish=topic == JOINT_STATES)
-
-    def _try_answer(self, stamp: int, republish: bool = False) -> None:
-        """Answer the step at ``stamp`` once its state, objects and status are all in. A state the
-        sim republishes (it waits for a command) gets the same answer again, once per state."""
-        with self.lock:
-            if self._episode is None or self.watchdog_tripped:
-                return
-            if self._answered is not None and self._answered[0] == stamp:
-                if republish:
-                    for pub, msg in self._answered[1]:
-                        self.counts.publish(pub, msg)
-                return
-            if self._answered is not None and stamp < self._answered[0]:
-                return  # older than what we answered (stamped before the reset or reordered)
-            step = self._join.complete(stamp)
-            if step is None:
-                self._act_ahead(stamp)
-                return
-            if step[EPISODE_STATUS].episode_id != self._episode:
-                return
-            state, objects, status = step[JOINT_STATES], step[OBJECTS], step[EPISODE_STATUS]
-            try:
-                out = self._compute(state, objects, status)
-            except (ValueError, IndexError, KeyError) as exc:
-                self.get_logger().error(f"cannot build the observation from the messages: {exc}",
-                                        throttle_duration_sec=1.0)
-                return
-            self._answered = (stamp, out)
-            for pub, msg in out:
-                self.counts.publish(pub, msg)
-
-    def _act_ahead(self, stamp: int) -> None:
-        """With the lock held: once a step's state and objects are in but not its status, act on
-        them without committing (the sim publishes its status after concluding the step's verdicts,
-        which this overlaps: issue 19). Its status then commits the act and sends the commands
-        (``_compute``), or, if the step is not to be answered (the episode ended, another episode),
-        the act is dropped and the policy is as it was. The step's number, which the scripted grasp
-        reads and the status brings, is taken as the stamp's periods since the episode's first
-        state (the sim's clock advances one period a step); the status confirms it, or the step is
-        computed again."""
-        if self._holding or stamp < self._episode_stamp or (self._ahead is not None and self._ahead[0] == stamp):
-            return
-        state, objects = self._join.get(JOINT_STATES, stamp), self._join.get(OBJECTS, stamp)
-        if state is None or objects is None:
-            return
-        periods, rest = divmod(stamp - self._episode_start, self._period_ns)
-        step = periods if rest == 0 and periods >= 0 else None
-        if step is None and not self.runner.can_act_ahead_without_step:
-            return
-        try:
-            cmd = self._commands(state, objects, step, commit=False)
-        except (ValueError, IndexError, KeyError):
-            return  # not logged here: the answer, if one is due, computes again and says why
-        self._ahead = (stamp, state, objects, cmd, step)
-
-    def _commands(self, state: JointState, objects: ObjectStates, step: int | None, commit: bool = True):
+    def act(self, state: JointState, objects: ObjectStates, step: int | None, commit: bool = True):
         """The policy's commands (``runner.Commands``) for a step's state and objects."""
         poses = {n: p for n, p in zip(objects.names, objects.poses)}
         object_poses = [
@@ -452,18 +266,8 @@ class GraspNode(Node):
         obs = self.runner.observe(state.name, state.position, state.velocity, object_poses, step)
         return self.runner.commands(self.runner.act(obs, commit=commit))
 
-    def _compute(self, state: JointState, objects: ObjectStates, status: EpisodeStatus):
-        ahead, self._ahead = self._ahead, None
-        if self._holding:
-            return self._hold_commands(state)
-        if (ahead is not None and ahead[1] is state and ahead[2] is objects  # acted on these very messages
-                and ahead[4] in (None, status.step)):  # at this step (a checkpoint does not read it)
-            self.runner.commit()
-            cmd = ahead[3]
-            self.answers["acted_ahead"] += 1
-        else:
-            cmd = self._commands(state, objects, status.step)
-        self.answers["computed"] += 1
+    def answer(self, state: JointState, status: EpisodeStatus, cmd) -> tuple:
+        """The twist and hand messages of ``cmd``, stamped with the state they answer."""
         twist = TwistStamped()
         twist.header = state.header
         (twist.twist.linear.x, twist.twist.linear.y, twist.twist.linear.z,
@@ -476,13 +280,13 @@ class GraspNode(Node):
         hand.header = state.header
         return ((self.pub_twist, twist), (self.pub_fingers, hand))
 
-    def _hold_commands(self, state: JointState):
-        """After a cancel: zero twist (the OSC holds the pose), fingers kept or released."""
-        self._holding += 1
+    def hold(self, state: JointState) -> tuple:
+        """Zero twist (the OSC holds the pose), fingers kept, or opened after a cancel with
+        ``--release-on-cancel``."""
         twist = TwistStamped()
         twist.header = state.header
         index = {n: k for k, n in enumerate(state.name)}
-        if self.args.release_on_cancel:
+        if self.args.release_on_cancel and self.steps.holding:
             from tog_sim.decoders import OPEN_HAND_RAD
 
             fingers = [float(x) for x in OPEN_HAND_RAD]
@@ -492,10 +296,25 @@ class GraspNode(Node):
         hand.header = state.header
         return ((self.pub_twist, twist), (self.pub_fingers, hand))
 
+    def publish(self, messages: tuple) -> None:
+        for publisher, msg in messages:
+            self.counts.publish(publisher, msg)
+
+    def warn(self, text: str) -> None:
+        self.get_logger().warning(text)
+
+    def error(self, text: str) -> None:
+        now = time.monotonic()
+        if now - self._error_logged_at >= 1.0:
+            self._error_logged_at = now
+            self.get_logger().error(text)
+
+    # ---------------------------------------------------------------- timers
+
     def on_contention_poll(self) -> None:
         """While an episode runs: note another publisher that appears on the command topics (the
         episode is flagged contended; without --allow-shared-commands the next one is refused)."""
-        if self._episode is None:
+        if self.steps.episode is None:
             return
         found = set(self.peers.contended()) - self._contended
         if found:
@@ -504,11 +323,12 @@ class GraspNode(Node):
                                       "this episode is flagged contended")
 
     def on_watchdog(self) -> None:
-        if self._episode is None:
+        if self.steps.episode is None:
             return
         silent = time.monotonic() - self.last_state_time
         if silent > WATCHDOG_PERIODS * self.period_s and not self.watchdog_tripped:
             self.watchdog_tripped = f"no /joint_states for {silent:.2f} s: stopped commanding"
+            self.steps.paused = True
             self._watchdog_pauses += 1
             if self._watchdog_pauses == 1:  # once per episode; later pauses are counted in the result
                 self.get_logger().error(f"{self.watchdog_tripped} (is the sim running?)")
@@ -516,18 +336,15 @@ class GraspNode(Node):
             if self._watchdog_pauses == 1:
                 self.get_logger().info("joint states are back: commanding again")
             self.watchdog_tripped = ""
+            self.steps.paused = False
 
     # ---------------------------------------------------------------- episodes
-
-    @property
-    def _object(self) -> str:
-        return self._current_object
 
     def stop(self, timeout_s: float = 5.0) -> None:
         """End a running episode (it reports "interrupted") and wait up to ``timeout_s`` for it."""
         self._stopping.set()
-        if self._running.acquire(timeout=timeout_s):
-            self._running.release()
+        if self.running.acquire(timeout=timeout_s):
+            self.running.release()
 
     def _check_running(self) -> None:
         """Raise ExternalShutdownException once the context is shut down (SIGTERM) or stop() was called."""
@@ -561,142 +378,70 @@ class GraspNode(Node):
         self._contended = set(self.peers.check())  # refuses a second sim or, unless allowed, shared commands
         self.check_fingerprint()  # the bound sim (a restarted one too) runs what the policy was built for
         sim = self.peers.sim
-        if record and self.recorder is None:
-            from tog_policy.nodes.recorder import EpisodeRecorder
-
-            self.recorder = EpisodeRecorder(self)  # start() waits for its subscriptions to match
-        self.intent = self.intent_in_force()
+        self.intent = self.intents.in_force()
         self._current_object = object_name
-        with self.lock:
-            self._episode = None
-            self._answered = None
-            self._ahead = None
-            self._final = None
-            self._done.clear()
-            self._join.clear()
-            self._interrupted = ""
-            self._episode_stamp = self._episode_start = 0
-            self._watchdog_pauses = 0
-        bag = None
-        self._holding = 0
-        self._feedback = on_feedback
-        if record:
-            bag = self.record_dir / f"tog_{time.strftime('%Y%m%d-%H%M%S')}_{object_name}_{self.intent}_s{seed}"
-            while bag.exists():
-                bag = bag.with_name(bag.name + "_")
-            from tog_sim.bags import BagError
-
-            try:
-                self.recorder.start(bag, {"object": object_name, "intent": self.intent, "seed": str(seed),
-                                          "policy": self.runner.kind})
-            except (OSError, ValueError, BagError) as exc:  # e.g. the disk is full: the episode runs unrecorded
-                if not self.unrecorded:  # once per run; the summary counts them (unrecorded_episodes)
-                    self.get_logger().error(f"not recording this episode: {exc} (later episodes that cannot be "
-                                            "recorded are counted in the summary)")
-                self.unrecorded += 1
-                bag = None
+        self.steps.reset(on_feedback)
+        self._watchdog_pauses = 0
+        bag = self._start_bag(object_name, seed) if record else None
         response = self.reset_sim(object_name, self.intent, seed)
         if bag is not None:
             self.recorder.begin_episode(stamp_to_ns(response.start_stamp))
         episode_id = int(response.episode_id)
         self.runner.new_episode(episode_id, object_name, self.intent)
         self.publish_intent()
-        with self.lock:
-            self._episode = episode_id
-            self._episode_stamp = self._episode_start = stamp_to_ns(response.start_stamp)
         self.last_state_time = time.monotonic()
-        # the state of the reset may have arrived before we knew the episode id
-        with self.lock:
-            waiting = self._join.complete_stamps()
-        for stamp in waiting:
-            self._try_answer(stamp)
-        deadline = time.monotonic() + timeout_s
-        finished = cancelled = False
-        while (not finished and time.monotonic() < deadline and not self._stopping.is_set()
-               and self.context.ok()):
-            finished = self._done.wait(0.02)
-            if not cancelled and should_cancel is not None and should_cancel():
-                cancelled = True
-                self._holding = 1
-            if cancelled and self._holding > HOLD_STEPS_ON_CANCEL:
-                break
-        with self.lock:
-            final, self._episode = self._final, None
-            self._feedback = None
-        if cancelled:
-            status = self._last_status
-            result = EpisodeResult(episode_id, object_name, self.intent, seed, False, False,
-                                   status.lift_height_m if status else float("nan"),
-                                   status.distance_to_target_m if status else float("nan"),
-                                   status.distance_to_other_target_m if status else float("nan"),
-                                   status.step if status else 0, "canceled: the arm holds, episode stopped")
-            result.canceled = True
-        elif self._interrupted:
-            with self.lock:
-                status = self._join.latest(EPISODE_STATUS)
-            steps = int(status.step) if status is not None and status.episode_id == episode_id else 0
-            result = EpisodeResult(episode_id, object_name, self.intent, seed, False, False, float("nan"),
-                                   float("nan"), float("nan"), steps,
-                                   f"interrupted: {self._interrupted}", interrupted=True)
-        elif not finished or final is None:
-            why = ("interrupted: the node is shutting down" if self._stopping.is_set() or not self.context.ok()
-                   else self.watchdog_tripped or f"no end of episode within {timeout_s} s")
-            result = EpisodeResult(episode_id, object_name, self.intent, seed, False, False, float("nan"),
-                                   float("nan"), float("nan"), 0, why)
-        else:
-            result = EpisodeResult(episode_id, object_name, self.intent, seed, bool(final.success),
-                                   bool(final.lifted), final.lift_height_m, final.distance_to_target_m,
-                                   final.distance_to_other_target_m, int(final.step))
+        self.steps.begin(episode_id, stamp_to_ns(response.start_stamp))
+        finished, canceled = self._wait_for_end(timeout_s, should_cancel)
+        final = self.steps.end()
+        why = ("interrupted: the node is shutting down" if self._stopping.is_set() or not self.context.ok()
+               else self.watchdog_tripped or f"no end of episode within {timeout_s} s")
+        result = self.steps.result(episode_id, object_name, self.intent, seed, final, canceled=canceled,
+                                   finished=finished, unfinished=why)
         if bag is not None:
             result.bag_path = self.close_bag(result, ran_to_end=final is not None and result.message == "")
         result.sim_node, result.sim_instance = (sim.node, sim.instance) if sim is not None else ("", "")
         result.contended, result.contended_by = bool(self._contended), sorted(self._contended)
         return result
 
-    # ---------------------------------------------------------------- Grasp action
+    def _wait_for_end(self, timeout_s: float, should_cancel) -> tuple[bool, bool]:
+        """Wait for the episode's end, the timeout, a stop or a cancel (then a few hold steps);
+        (finished, canceled)."""
+        deadline = time.monotonic() + timeout_s
+        finished = canceled = False
+        while (not finished and time.monotonic() < deadline and not self._stopping.is_set()
+               and self.context.ok()):
+            finished = self.steps.done.wait(0.02)
+            if not canceled and should_cancel is not None and should_cancel():
+                canceled = True
+                self.steps.holding = 1
+            if canceled and self.steps.holding > HOLD_STEPS_ON_CANCEL:
+                break
+        return finished, canceled
 
-    def on_goal(self, goal_request) -> GoalResponse:
-        if self._running.locked() and not self.args.queue_goals:
-            self.get_logger().warning("rejected a Grasp goal: an episode is running (start with --queue-goals "
-                                      "to queue goals instead)")
-            return GoalResponse.REJECT
-        return GoalResponse.ACCEPT
+    def _start_bag(self, object_name: str, seed: int) -> Path | None:
+        """Open the episode's bag (the recorder made on the first recorded episode); None when it
+        cannot be recorded (e.g. the disk is full: the episode runs unrecorded, counted)."""
+        from tog_sim.bags import BagError
 
-    def execute_goal(self, goal_handle):
-        goal = goal_handle.request
-        result = Grasp.Result()
-        problem = goal_problem(goal.object_name, goal.intention, goal.timeout_s)
-        if problem:  # checked as the CLI checks its arguments; the sim is not reset
-            result.message = f"invalid goal: {problem}"
-            self.get_logger().warning(f"aborted a Grasp goal: {problem}")
-            goal_handle.abort()
-            return result
-        with self._running:
-            self.goal_intent = INTENTS[goal.intention]
-            try:
-                episode = self.run_episode(
-                    goal.object_name, self._next_seed(), goal.timeout_s or self.args.timeout, record=goal.record,
-                    should_cancel=lambda: goal_handle.is_cancel_requested,
-                    on_feedback=lambda st: goal_handle.publish_feedback(_feedback(st)))
-            except SetupError as exc:
-                result.message = str(exc)
-                goal_handle.abort()
-                return result
-            finally:
-                self.goal_intent = None
-        result.success = episode.success
-        result.lift_height_m = episode.lift_height_m
-        result.distance_to_intent_target_m = episode.distance_to_intent_target_m
-        result.distance_to_other_target_m = episode.distance_to_other_target_m
-        result.bag_path = episode.bag_path
-        result.message = episode.message or ("lifted and held" if episode.success else "not lifted and held")
-        if episode.canceled:
-            goal_handle.canceled()
-        else:
-            goal_handle.succeed()
-        return result
+        if self.recorder is None:
+            from tog_policy.nodes.recorder import EpisodeRecorder
 
-    def _next_seed(self) -> int:
+            self.recorder = EpisodeRecorder(self)  # start() waits for its subscriptions to match
+        bag = self.record_dir / f"tog_{time.strftime('%Y%m%d-%H%M%S')}_{object_name}_{self.intent}_s{seed}"
+        while bag.exists():
+            bag = bag.with_name(bag.name + "_")
+        try:
+            self.recorder.start(bag, {"object": object_name, "intent": self.intent, "seed": str(seed),
+                                      "policy": self.runner.kind})
+        except (OSError, ValueError, BagError) as exc:
+            if not self.unrecorded:  # once per run; the summary counts them (unrecorded_episodes)
+                self.get_logger().error(f"not recording this episode: {exc} (later episodes that cannot be "
+                                        "recorded are counted in the summary)")
+            self.unrecorded += 1
+            return None
+        return bag
+
+    def next_seed(self) -> int:
         self._seed_counter += 1
         return self.args.seed + self._seed_counter - 1
 
@@ -732,16 +477,15 @@ class GraspNode(Node):
         self.wait_for_latched_intention()
         results = []
         for _ in range(self.args.episodes):
-            with self._running:
-                results.append(self.run_episode(self.args.object, self._next_seed(), self.args.timeout))
+            with self.running:
+                results.append(self.run_episode(self.args.object, self.next_seed(), self.args.timeout))
             if on_result is not None:
                 on_result(results[-1])
             self._check_running()
         return results
 
     def destroy_node(self):
-        self.action_server.destroy()
-        self.action_node.destroy_node()
+        self.action.destroy()
         self.peers.destroy()
         return super().destroy_node()
 
@@ -757,6 +501,42 @@ def _differs(a, b) -> bool:
         except (TypeError, ValueError):
             return True
     return a != b
+
+
+def _load_policy(args) -> tuple[EnvConfig, object, PolicyRunner]:
+    """(the running sim's EnvConfig, the synergy decoder or None, the policy runner); SetupError
+    naming what does not load (exit code 2 for a checkpoint that does not load whole)."""
+    try:
+        env_config = load_config(EnvConfig, args.env_config or None)
+    except ConfigError as exc:
+        raise SetupError(str(exc)) from exc
+    decoder = _load_decoder(env_config) if env_config.hand_action_mode != "joint" else None
+    checkpoint = None if args.scripted else (args.checkpoint or _default_checkpoint())
+    if checkpoint is not None:
+        import torch
+
+        # Batch size 1: one intra-op thread. With torch's default (one per core) each act waited
+        # on a second thread the loaded machine had no core for: 13.5 ms -> 0.71 ms per act of
+        # the shipped policy (2 cores, training running), the actions bit for bit the same.
+        torch.set_num_threads(1)
+    try:
+        return env_config, decoder, PolicyRunner(env_config, checkpoint, decoder)
+    except CheckpointError as exc:
+        raise SetupError(f"cannot load the policy: {one_line(exc)}", exit_code=2) from exc
+    except (OSError, ValueError) as exc:
+        raise SetupError(f"cannot load the policy: {one_line(exc)}") from exc
+
+
+def _recorder(node: GraspNode, record_dir: Path):
+    """The ``--record`` recorder, once ``record_dir`` is known to be writable."""
+    from tog_policy.nodes.recorder import EpisodeRecorder
+    from tog_sim.bags import BagError, check_writable
+
+    try:
+        check_writable(record_dir)
+    except BagError as exc:
+        raise SetupError(str(exc)) from exc
+    return EpisodeRecorder(node)
 
 
 def _load_decoder(config: EnvConfig):

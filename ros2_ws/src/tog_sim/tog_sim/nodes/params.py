@@ -1,8 +1,9 @@
-"""ROS parameters generated from a config dataclass of tog_sim's loader (``tog_sim.config``).
+"""The tog_sim nodes' ROS parameters: generated from a config dataclass, or the sim node's own.
 
-One parameter per field (nested configs as ``a.b``, the field docstring as description),
-validated in an on-set callback by the same loader that reads YAML, so a bad value is refused
-with its reason.
+``ConfigParameters``: one parameter per field of a config dataclass of tog_sim's loader
+(``tog_sim.config``; nested configs as ``a.b``, the field docstring as description), validated in
+an on-set callback by the same loader that reads YAML, so a bad value is refused with its reason.
+``SimParameters``: the sim node's start-up parameters (mode, rates, camera, viewer).
 """
 
 from __future__ import annotations
@@ -10,7 +11,9 @@ from __future__ import annotations
 import dataclasses
 import typing
 from collections.abc import Callable
+from dataclasses import dataclass
 
+import numpy as np
 from rcl_interfaces.msg import ParameterDescriptor, SetParametersResult
 from rclpy.node import Node
 
@@ -96,3 +99,49 @@ class ConfigParameters:
         if self._on_change is not None:
             self._on_change(candidate)
         return SetParametersResult(successful=True)
+
+
+@dataclass(frozen=True)
+class SimParameters:
+    """The sim node's ROS parameters (read once, at start-up), declared with their descriptions."""
+
+    mode: str
+    real_time_factor: float
+    republish_period_s: float
+    env_config: str
+    camera_hz: float
+    camera_size: list[int]
+    tf_hz: float
+    viewer: bool
+    viewer_hz: float
+
+    @classmethod
+    def declare(cls, node: Node) -> SimParameters:
+        """Declare them on ``node`` and read them; ValueError naming a bad value."""
+        p = node.declare_parameter
+        mode = p("mode", "lockstep", ParameterDescriptor(description="lockstep or realtime")).value
+        if mode not in ("lockstep", "realtime"):
+            raise ValueError(f"mode must be lockstep or realtime, got {mode!r}")
+        params = cls(
+            mode=mode,
+            real_time_factor=float(p("real_time_factor", 1.0, ParameterDescriptor(
+                description="realtime mode speed")).value),
+            republish_period_s=float(p("republish_period_s", 0.1, ParameterDescriptor(
+                description="lockstep: republish the state this often while waiting for commands (s)")).value),
+            env_config=p("env_config", "", ParameterDescriptor(description="EnvConfig YAML; empty = defaults")).value,
+            camera_hz=float(p("camera_hz", 0.0, ParameterDescriptor(
+                description="publish the workspace camera (sensor_msgs/CompressedImage, JPEG) at this sim-time "
+                            "rate; 0 = off; rendered only while someone subscribes")).value),
+            camera_size=list(p("camera_size", [320, 240], ParameterDescriptor(
+                description="camera image width, height")).value),
+            tf_hz=float(p("tf_hz", 0.0, ParameterDescriptor(
+                description="publish /tf at this sim-time rate (Hz; rounded to whole control periods); "
+                            "0 = every control step", dynamic_typing=True)).value),
+            viewer=bool(p("viewer", False, ParameterDescriptor(
+                description="open MuJoCo's passive viewer on the sim (needs a display; the physics is "
+                            "untouched)")).value),
+            viewer_hz=float(p("viewer_hz", 30.0, ParameterDescriptor(description="viewer refresh rate (Hz)",
+                                                                     dynamic_typing=True)).value))
+        if not (params.tf_hz >= 0.0 and np.isfinite(params.tf_hz)):
+            raise ValueError(f"tf_hz must be a finite rate >= 0 Hz (0 = every control step), got {params.tf_hz!r}")
+        return params

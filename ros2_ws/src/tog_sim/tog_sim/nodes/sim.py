@@ -55,7 +55,6 @@ import time
 import numpy as np
 import rclpy
 from geometry_msgs.msg import Pose, TransformStamped, Twist
-from rcl_interfaces.msg import ParameterDescriptor
 from rclpy.node import Node
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
@@ -84,6 +83,7 @@ from tog_sim.commands import duplicate_names
 from tog_sim.config import ConfigError, load_config
 from tog_sim.env import EnvConfig
 from tog_sim.graph import GraphSimulation, graph_fingerprint
+from tog_sim.nodes.params import SimParameters
 from tog_sim.objects import OBJECT_NAMES
 from tog_sim.topics import (
     ARM_EFFORT_CMD,
@@ -129,27 +129,10 @@ class SimNode(Node):
 
     def __init__(self, **node_kwargs) -> None:
         super().__init__("sim", **node_kwargs)
-        p = self.declare_parameter
-        self.mode = p("mode", "lockstep", ParameterDescriptor(description="lockstep or realtime")).value
-        if self.mode not in ("lockstep", "realtime"):
-            raise ValueError(f"mode must be lockstep or realtime, got {self.mode!r}")
-        self.rtf = float(p("real_time_factor", 1.0, ParameterDescriptor(description="realtime mode speed")).value)
-        self.republish_s = float(p("republish_period_s", 0.1, ParameterDescriptor(
-            description="lockstep: republish the state this often while waiting for commands (s)")).value)
-        config_path = p("env_config", "", ParameterDescriptor(description="EnvConfig YAML; empty = defaults")).value
-        self.camera_hz = float(p("camera_hz", 0.0, ParameterDescriptor(
-            description="publish the workspace camera (sensor_msgs/CompressedImage, JPEG) at this sim-time rate; "
-                        "0 = off; rendered only while someone subscribes")).value)
-        camera_size = p("camera_size", [320, 240], ParameterDescriptor(description="camera image width, height")).value
-        self.tf_hz = float(p("tf_hz", 0.0, ParameterDescriptor(
-            description="publish /tf at this sim-time rate (Hz; rounded to whole control periods); "
-                        "0 = every control step", dynamic_typing=True)).value)
-        if not (self.tf_hz >= 0.0 and np.isfinite(self.tf_hz)):
-            raise ValueError(f"tf_hz must be a finite rate >= 0 Hz (0 = every control step), got {self.tf_hz!r}")
-        viewer = bool(p("viewer", False, ParameterDescriptor(
-            description="open MuJoCo's passive viewer on the sim (needs a display; the physics is untouched)")).value)
-        viewer_hz = float(p("viewer_hz", 30.0, ParameterDescriptor(description="viewer refresh rate (Hz)",
-                                                                dynamic_typing=True)).value)
+        params = SimParameters.declare(self)
+        self.mode, self.rtf, self.republish_s = params.mode, params.real_time_factor, params.republish_period_s
+        self.camera_hz, self.tf_hz = params.camera_hz, params.tf_hz
+        config_path, camera_size = params.env_config, params.camera_size
         try:
             config = load_config(EnvConfig, config_path or None)
         except ConfigError as exc:
@@ -184,7 +167,7 @@ class SimNode(Node):
         self.pub_description = self.create_publisher(String, ROBOT_DESCRIPTION, LATCHED)
         self.pub_description.publish(String(data=robot_urdf(self.sim.model)))
         self.lock = threading.RLock()
-        self.viewer = self._open_viewer(viewer_hz) if viewer else None
+        self.viewer = self._open_viewer(params.viewer_hz) if params.viewer else None
         self.paused = False
         self.episode_counts_start: dict[str, int] = {}
         self.episode_started = False
