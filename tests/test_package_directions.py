@@ -1,11 +1,13 @@
 """The packages' import directions, read from the source (ast), not by importing anything.
 
-The house's floors, bottom up: tog_sim (the ROS-free core and its nodes), tog_synergy,
-tog_policy, then tog_bringup (which starts them all) and training (the trainer, no ROS). A
-package may import only from the floors below it; the trainer never reaches rclpy, directly
-or through our modules; and no two of our modules import each other, however far round.
-Imports inside functions count as well: they are the same dependency, only later; imports
-under ``if TYPE_CHECKING:`` do not (they never run).
+The house's floors, bottom up: tog_ros (the rclpy plumbing), tog_sim (the ROS-free core and its
+nodes), tog_synergy, tog_policy, then tog_bringup (which starts them all) and training (the
+trainer, no ROS; nothing in ros2_ws imports it). A package may import only from the floors below
+it; the trainer never reaches rclpy, directly or through our modules; and no two of our modules
+import each other, however far round. Imports inside functions count: they are the same
+dependency, only later. Imports under ``if TYPE_CHECKING:`` count too: they never run, but they
+tie one module's interface to the other's just the same (so the cycle check holds for them
+apart from the one listed in ``TYPE_ONLY_CYCLES``).
 """
 
 from __future__ import annotations
@@ -21,6 +23,7 @@ FORBIDDEN = {
     "tog_sim": ("tog_synergy", "tog_policy", "tog_bringup", "training"),
     "tog_synergy": ("tog_policy", "tog_bringup", "training"),
     "tog_policy": ("tog_bringup", "training"),
+    "tog_bringup": ("training",),
     "training": ("tog_bringup",),
 }
 """package -> the packages it must not import."""
@@ -43,13 +46,15 @@ def _module_files() -> dict[str, Path]:
 MODULES = _module_files()
 
 
-def _imports(module: str, path: Path) -> set[str]:
-    """Absolute names every import statement of ``module`` names (relative ones resolved)."""
+def _imports(module: str, path: Path, type_checking: bool = True) -> set[str]:
+    """Absolute names every import statement of ``module`` names (relative ones resolved); those
+    under ``if TYPE_CHECKING:`` too unless ``type_checking`` is False."""
     package = module if path.name == "__init__.py" else module.rpartition(".")[0]
     names: set[str] = set()
     tree = ast.parse(path.read_text(), str(path))
-    for block in ast.walk(tree):  # imports for type checkers only are no dependency at run time
-        if isinstance(block, ast.If) and ast.unparse(block.test) in ("TYPE_CHECKING", "typing.TYPE_CHECKING"):
+    for block in ast.walk(tree):
+        if not type_checking and isinstance(block, ast.If) and ast.unparse(block.test) in (
+                "TYPE_CHECKING", "typing.TYPE_CHECKING"):
             block.body = []
     for node in ast.walk(tree):
         if isinstance(node, ast.Import):
@@ -79,10 +84,21 @@ def _ours(name: str) -> str | None:
     return None
 
 
-GRAPH = {m: {o for n in names if (o := _ours(n)) is not None and o != m} for m, names in IMPORTS.items()}
+def _graph(imports: dict[str, set[str]]) -> dict[str, set[str]]:
+    return {m: {o for n in names if (o := _ours(n)) is not None and o != m} for m, names in imports.items()}
 
 
-def test_the_scan_sees_the_whole_house():
+GRAPH = _graph(IMPORTS)
+"""module -> the modules of ours it imports, type-only imports included."""
+RUNTIME_GRAPH = _graph({module: _imports(module, path, type_checking=False) for module, path in MODULES.items()})
+"""The same without the imports under ``if TYPE_CHECKING:``."""
+TYPE_ONLY_CYCLES = [["tog_sim.env", "tog_sim.env_state"]]
+"""Cycles that only type-only imports close: tog_sim.env_state names ``BatchedGraspEnv`` in its
+hints (a Protocol of what it reads of the env would end it). A new one fails the test; this
+one, once gone, too, until it is struck from here."""
+
+
+def test_the_scan_sees_the_whole_house(tmp_path):
     """Guards the test itself: it reads every package, and it sees the imports it must."""
     tops = {m.split(".")[0] for m in MODULES}
     assert tops == {"tog_ros", "tog_sim", "tog_synergy", "tog_policy", "tog_bringup", "training"}
@@ -90,6 +106,12 @@ def test_the_scan_sees_the_whole_house():
     assert "rclpy" in {n.split(".")[0] for n in IMPORTS["tog_ros.common"]}
     assert "tog_sim.nodes.sim" in GRAPH["tog_bringup.composition"]  # an import inside a function
     assert "tog_bringup.composition" in GRAPH["tog_bringup.bringup"]
+    assert "tog_sim.env" in GRAPH["tog_sim.env_state"]  # an import under TYPE_CHECKING
+    assert "tog_sim.env" not in RUNTIME_GRAPH["tog_sim.env_state"]
+    hinted = tmp_path / "hinted.py"
+    hinted.write_text("from typing import TYPE_CHECKING\nif TYPE_CHECKING:\n    from training.ppo import Trainer\n")
+    assert "training.ppo" in _imports("training.hinted", hinted)
+    assert "training.ppo" not in _imports("training.hinted", hinted, type_checking=False)
 
 
 @pytest.mark.parametrize("package", sorted(FORBIDDEN))
@@ -118,8 +140,9 @@ def test_the_trainer_never_reaches_rclpy():
     assert not offences, "\n".join(offences)
 
 
-def _cycles() -> list[list[str]]:
-    """Strongly connected components of more than one module (Tarjan), each sorted."""
+def _cycles(graph: dict[str, set[str]] | None = None) -> list[list[str]]:
+    """Strongly connected components of more than one module (Tarjan) of ``graph`` (GRAPH), each sorted."""
+    graph = GRAPH if graph is None else graph
     index: dict[str, int] = {}
     low: dict[str, int] = {}
     stack: list[str] = []
@@ -130,7 +153,7 @@ def _cycles() -> list[list[str]]:
         index[v] = low[v] = len(index)
         stack.append(v)
         on_stack.add(v)
-        for w in sorted(GRAPH[v]):
+        for w in sorted(graph[v]):
             if w not in index:
                 visit(w)
                 low[v] = min(low[v], low[w])
@@ -147,15 +170,26 @@ def _cycles() -> list[list[str]]:
             if len(component) > 1:
                 out.append(sorted(component))
 
-    for v in sorted(GRAPH):
+    for v in sorted(graph):
         if v not in index:
             visit(v)
     return out
 
 
 def test_no_import_cycles_among_our_modules():
-    cycles = _cycles()
+    cycles = _cycles(RUNTIME_GRAPH)
     assert not cycles, "modules that import each other: " + "; ".join(" <-> ".join(c) for c in cycles)
+
+
+def test_no_import_cycles_even_through_type_only_imports():
+    """Counting the imports under TYPE_CHECKING, the only cycles are those of TYPE_ONLY_CYCLES, none
+    in training/: the imitation and the run directory serve the trainer without importing it."""
+    cycles = _cycles(GRAPH)
+    assert sorted(cycles) == sorted(TYPE_ONLY_CYCLES), (
+        "modules that import each other (type-only imports counted): "
+        + "; ".join(" <-> ".join(c) for c in cycles if c not in TYPE_ONLY_CYCLES)
+        + " | listed but gone: " + "; ".join(" <-> ".join(c) for c in TYPE_ONLY_CYCLES if c not in cycles))
+    assert "training.ppo" not in GRAPH["training.imitation"] and "training.ppo" not in GRAPH["training.run_dir"]
 
 
 def test_the_cycle_finder_finds_a_cycle():
