@@ -52,7 +52,7 @@ DISCUSSION = DOCS_DIR / "results_discussion.md"  # hand-written: where our order
 SHIPPED_CONFIG = REPO / "training" / "configs" / "imitation.yaml"
 IMITATION_POLICY = REPO / "ros2_ws" / "src" / "tog_policy" / "tog_policy" / "policies" / "imitation"
 """The policy of the imitation recipe (``training/configs/imitation.yaml``: BC, DAgger, PPO fine-tuning),
-the shipped policy until 2026-12-18 (now the PPO-only ``ppo_vae_d2``, docs/training.md). The
+the shipped policy before the PPO-only ``ppo_vae_d2`` (docs/training.md). The
 ``vae_d2_s0`` arm is its config and seed: the reproduction check compares the two."""
 
 

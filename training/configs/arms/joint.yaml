@@ -1,4 +1,4 @@
-# The sweep arm `joint` (issue 31): the paper's policy recipe (../paper_policy.yaml: PPO without
+# The sweep arm `joint`: the paper's policy recipe (../paper_policy.yaml: PPO without
 # demonstrations, the paper's observation without the grasp point, objects at rest, robust_perception)
 # with the hand acting in its 16 finger joints (the action-space table).
 # Seeds 0, 1, 2 (training/arms.py, ARMS): one run each, runs/arms/joint/s<seed>; its report, config,

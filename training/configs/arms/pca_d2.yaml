@@ -1,4 +1,4 @@
-# The sweep arm `pca_d2` (issue 31): the paper's policy recipe (../paper_policy.yaml: PPO without
+# The sweep arm `pca_d2`: the paper's policy recipe (../paper_policy.yaml: PPO without
 # demonstrations, the paper's observation without the grasp point, objects at rest, robust_perception)
 # with the hand acting in the 2-D PCA synergy, eigengrasps (the action-space table).
 # Seeds 0, 1, 2 (training/arms.py, ARMS): one run each, runs/arms/pca_d2/s<seed>; its report, config,

@@ -1,4 +1,4 @@
-# The sweep arm `vae_d2` (issue 31): the paper's policy recipe (../paper_policy.yaml: PPO without
+# The sweep arm `vae_d2`: the paper's policy recipe (../paper_policy.yaml: PPO without
 # demonstrations, the paper's observation without the grasp point, objects at rest, robust_perception)
 # with the hand acting in the 2-D VAE synergy, as paper_policy.yaml (the action-space, latent-dim and category tables).
 # Seeds 0, 1, 2 (training/arms.py, ARMS): one run each, runs/arms/vae_d2/s<seed>; its report, config,

@@ -1,4 +1,4 @@
-# The sweep arm `vae_d2_no_category` (issue 31): the paper's policy recipe (../paper_policy.yaml: PPO without
+# The sweep arm `vae_d2_no_category`: the paper's policy recipe (../paper_policy.yaml: PPO without
 # demonstrations, the paper's observation without the grasp point, objects at rest, robust_perception)
 # with the 2-D VAE synergy without the object-category one-hot, the object's z measured from its own
 # resting height so that the pose at rest does not give the category away (the category table).

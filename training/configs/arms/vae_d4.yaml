@@ -1,4 +1,4 @@
-# The sweep arm `vae_d4` (issue 31): the paper's policy recipe (../paper_policy.yaml: PPO without
+# The sweep arm `vae_d4`: the paper's policy recipe (../paper_policy.yaml: PPO without
 # demonstrations, the paper's observation without the grasp point, objects at rest, robust_perception)
 # with the VAE synergy with a 4-D latent (the latent-dim table).
 # Seeds 0, 1 (training/arms.py, ARMS): one run each, runs/arms/vae_d4/s<seed>; its report, config,
