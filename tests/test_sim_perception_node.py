@@ -1,6 +1,7 @@
 """The stand-in perception: ``tog_sim.perception.PoseEstimator`` (ROS-free) and the ``perceive``
 node in a real process against the real sim."""
 
+import json
 import math
 
 import numpy as np
@@ -53,3 +54,39 @@ def test_camera_noise_has_the_configured_spread():
     angle = np.degrees(2 * np.arccos(np.clip(out.quats[:, 0], -1, 1)))
     assert np.median(angle) == pytest.approx(1.538 * math.degrees(PERCEPTION["perception_rotation_noise_rad"]), rel=0.1)
     assert np.all(out.quats[:, 0] >= 0)
+
+
+def test_the_policy_grasps_with_the_objects_a_perception_node_reports():
+    """The HRI path in real processes: the sim's true poses go to /sim/objects, ``perceive`` turns
+    them into camera-grade estimates on /objects, and the shipped policy, bound to ``perceive`` as
+    its object source, grasps on them; the estimates lag the state (each stamped with its frame)."""
+    import signal
+
+    from rosutil import Process, fresh_domain_id, ros_env, run_to_end, wait_until
+
+    env = ros_env(fresh_domain_id())
+    params = ["--ros-args", "--params-file", "ros2_ws/src/tog_bringup/config/graph.yaml"]
+    nodes = [
+        ["ros2", "run", "tog_sim", "sim", *params, "-r", "/objects:=/sim/objects"],
+        ["ros2", "run", "tog_sim", "osc", *params],
+        ["ros2", "run", "tog_synergy", "decoder", *params],
+        ["ros2", "run", "tog_sim", "perceive", "--ros-args", "-p", "input_topic:=/sim/objects",
+         "-p", "output_topic:=/objects", "-p", "seed:=3"],
+    ]
+    started: list[Process] = []
+    try:
+        for argv in nodes:
+            started.append(Process(argv, env=env))
+        # the perception node is up (its one start-up line) before the policy looks for its object source
+        wait_until(lambda: any("-> /objects" in line for line in started[-1].lines), 60.0)
+        result = run_to_end(["ros2", "run", "tog_policy", "grasp", "--intention", "use", "--object-source", "perceive",
+                             "--episodes", "3", "--intention-wait", "0"], env)
+    finally:
+        for proc in started:
+            proc.stop(signal.SIGINT, timeout_s=15)
+    assert result.returncode == 0, result.stderr[-3000:]
+    lines = [ln for ln in result.stdout.splitlines() if ln.startswith("{")]
+    summary = json.loads(lines[-1])
+    assert summary["object_source"] == "/perceive" and summary["successes"] == 3, summary
+    lags = {int(k): v for k, v in summary["objects_lag_steps"].items()}
+    assert max(lags) >= 1 and sum(lags.values()) > 300  # the estimates lag their states, and every step is answered

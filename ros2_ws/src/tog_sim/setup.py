@@ -25,6 +25,7 @@ setup(
             "sim = tog_sim.nodes.sim:main",
             "osc = tog_sim.nodes.osc:main",
             "foxglove = tog_sim.nodes.foxglove:main",
+            "perceive = tog_sim.nodes.perceive:main",
             "replay = tog_sim.replay:main",
             "bag_summary = tog_sim.bag_summary:main",
             "bag_reindex = tog_sim.bag_reindex:main",
