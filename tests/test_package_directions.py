@@ -7,7 +7,7 @@ it; the trainer never reaches rclpy, directly or through our modules; and no two
 import each other, however far round. Imports inside functions count: they are the same
 dependency, only later. Imports under ``if TYPE_CHECKING:`` count too: they never run, but they
 tie one module's interface to the other's just the same (so the cycle check holds for them
-apart from the one listed in ``TYPE_ONLY_CYCLES``).
+none listed in ``TYPE_ONLY_CYCLES``).
 """
 
 from __future__ import annotations
@@ -92,10 +92,8 @@ GRAPH = _graph(IMPORTS)
 """module -> the modules of ours it imports, type-only imports included."""
 RUNTIME_GRAPH = _graph({module: _imports(module, path, type_checking=False) for module, path in MODULES.items()})
 """The same without the imports under ``if TYPE_CHECKING:``."""
-TYPE_ONLY_CYCLES = [["tog_sim.env", "tog_sim.env_state"]]
-"""Cycles that only type-only imports close: tog_sim.env_state names ``BatchedGraspEnv`` in its
-hints (a Protocol of what it reads of the env would end it). A new one fails the test; this
-one, once gone, too, until it is struck from here."""
+TYPE_ONLY_CYCLES: list[list[str]] = []
+"""Cycles that only type-only imports close (none: a new one fails the test)."""
 
 
 def test_the_scan_sees_the_whole_house(tmp_path):
@@ -106,8 +104,6 @@ def test_the_scan_sees_the_whole_house(tmp_path):
     assert "rclpy" in {n.split(".")[0] for n in IMPORTS["tog_ros.common"]}
     assert "tog_sim.nodes.sim" in GRAPH["tog_bringup.composition"]  # an import inside a function
     assert "tog_bringup.composition" in GRAPH["tog_bringup.bringup"]
-    assert "tog_sim.env" in GRAPH["tog_sim.env_state"]  # an import under TYPE_CHECKING
-    assert "tog_sim.env" not in RUNTIME_GRAPH["tog_sim.env_state"]
     hinted = tmp_path / "hinted.py"
     hinted.write_text("from typing import TYPE_CHECKING\nif TYPE_CHECKING:\n    from training.ppo import Trainer\n")
     assert "training.ppo" in _imports("training.hinted", hinted)

@@ -103,10 +103,8 @@ class BatchedGraspEnv:
 
     def __init__(self, config: EnvConfig, num_envs: int, decoder=None, num_threads: int = 2,
                  auto_reset: bool = True, own_osc: bool = True):
-        if num_envs < 1:
-            raise ValueError(f"num_envs must be >= 1, got {num_envs}")
-        if num_threads < 1:
-            raise ValueError(f"num_threads must be >= 1, got {num_threads}")
+        if num_envs < 1 or num_threads < 1:
+            raise ValueError(f"num_envs and num_threads must be >= 1, got {num_envs} and {num_threads}")
         self.config = config
         self.num_envs = n = num_envs
         self.auto_reset = auto_reset

@@ -14,16 +14,13 @@ from __future__ import annotations
 
 import hashlib
 import json
-from typing import TYPE_CHECKING
+from typing import Any
 
 import mujoco
 import numpy as np
 
 from .config import to_dict
 from .randomization import PERCEPTION, PhysicsDraw
-
-if TYPE_CHECKING:
-    from .env import BatchedGraspEnv
 
 STATE_SIGNATURE = mujoco.mjtState.mjSTATE_INTEGRATION
 SLEEP_ARRAYS = ("tree_asleep", "tree_awake", "body_awake", "body_awake_ind", "parent_awake_ind", "dof_awake_ind")
@@ -71,8 +68,8 @@ def resume_config_sha256(config) -> np.ndarray:
     return np.frombuffer(hashlib.sha256(text.encode()).digest(), dtype=np.uint8).copy()
 
 
-def state_dict(env: BatchedGraspEnv) -> dict[str, np.ndarray]:
-    """The full state of ``env`` (see the module docstring)."""
+def state_dict(env: Any) -> dict[str, np.ndarray]:
+    """The full state of ``env``, a ``tog_sim.env.BatchedGraspEnv`` (see the module docstring)."""
     if not env._has_reset:
         raise RuntimeError("call reset(seeds) before state_dict()")
     m = env.model
@@ -96,8 +93,8 @@ def state_dict(env: BatchedGraspEnv) -> dict[str, np.ndarray]:
     return state
 
 
-def load_state_dict(env: BatchedGraspEnv, state: dict[str, np.ndarray]) -> None:
-    """Restore :func:`state_dict` into ``env`` (the same size, model, randomization and curriculum
+def load_state_dict(env: Any, state: dict[str, np.ndarray]) -> None:
+    """Restore :func:`state_dict` into ``env``, a ``BatchedGraspEnv`` (the same size, model, randomization and curriculum
     configs); its next step then continues bit-identically. ValueError says what does not fit."""
     m = env.model
     expected = {"mj.state": (env.num_envs, mujoco.mj_stateSize(m, STATE_SIGNATURE)), "env._qpos": (env.num_envs, m.nq),
