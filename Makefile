@@ -23,7 +23,7 @@ help:
 	@echo "make lint    ruff over our Python"
 	@echo "make render  PNG of the scene (docs/scene.png; installs Debian's libosmesa6 if missing)"
 	@echo "make synergy the human-grasp pipeline: synthetic grasps, retargeting, targets, VAE/PCA artifacts"
-	@echo "make train   train the shipped policy's config, training/configs/paper_policy.yaml (CONFIG=..., RUN=runs/<name>; resumes)"
+	@echo "make train   train the paper's policy recipe, training/configs/paper_policy.yaml (CONFIG=..., RUN=runs/<name>; resumes)"
 	@echo "make eval    evaluate a checkpoint (CHECKPOINT=DIR TRIALS=6000 SEED=1000, the reporting seed; OUT=DIR, default runs/eval/<name>-<seed>-<trials>)"
 	@echo "make eval-robust  a checkpoint under the named robustness conditions (CHECKPOINT=DIR TRIALS=600 SEED=1000: trials per condition; OUT=DIR)"
 	@echo "make ship    evaluate RUN's validation-chosen best/ (TRIALS) and install it as the shipped policy"
