@@ -624,8 +624,10 @@ def test_a_second_publishers_bad_commands_on_the_current_stamp_do_not_stop_the_e
                 and counts["decoder"].get("latent_outside_box", 0) - before_decoder >= len(sent))
     try:
         probe.wait_matched(twist_pub, latent_pub, saboteur)  # else the first states go unsabotaged (CI: 112 of 125)
+        # --intention-wait 3: the new grasp process discovers the saboteur's publishers before its
+        # first episode's contention check (DDS discovery took up to 3.2 s here: make bench-discovery)
         attacked = summary(grasp(graph, "--intention", "use", "--object", "hammer", "--scripted", "--seed", "21",
-                                 "--allow-shared-commands"))
+                                 "--allow-shared-commands", "--intention-wait", "3"))
         # The probe's callbacks can run behind a lockstep graph (CI: 91 of 125 counted when the
         # episode ended), so keep sabotaging until every state of the episode has had its bad
         # commands, and wait for both nodes to have counted each one the probe sent.

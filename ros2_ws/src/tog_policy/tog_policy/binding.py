@@ -113,7 +113,9 @@ class PeerFilter:
         if peer.participant is not None and participant(gid) != peer.participant:
             return False, True
         owner = next((node for node, g in self._endpoints(topic) if bytes(g) == gid), None)
-        if owner is None:  # not discovered yet: the peer's process (participant-bound) or unknown (name-bound)
+        if owner is None or owner.endswith(UNKNOWN_NODE):
+            # not discovered yet, or listed before its node's name is: the peer's process
+            # (participant-bound) or unknown (name-bound); decided again on the next message
             return peer.participant is not None, False
         return owner == peer.node, True
 

@@ -29,7 +29,7 @@ import time
 from collections.abc import Callable
 from dataclasses import dataclass
 
-from tog_policy.binding import Peer, PeerFilter, participant, short_gid
+from tog_policy.binding import UNKNOWN_NODE, Peer, PeerFilter, participant, short_gid
 from tog_policy.nodes.bound import BoundSubscription, publisher_gid
 from tog_policy.nodes.refusal import SetupError
 from tog_sim.topics import EPISODE_STATUS, GRAPH_CONFIG, JOINT_STATES, OBJECTS
@@ -201,7 +201,9 @@ class GraphPeers:
                 "ROS_DOMAIN_ID")
 
     def _bind(self, gid: bytes) -> None:
-        owner = next((node for node, g in self.publishers_of(GRAPH_CONFIG) if g == gid), "/" + SIM_NODE_NAME)
+        # a publisher the graph lists before it has learnt its node's name is the sim by its announcement
+        owner = next((node for node, g in self.publishers_of(GRAPH_CONFIG) if g == gid and not node.endswith(UNKNOWN_NODE)),
+                     "/" + SIM_NODE_NAME)
         self.sim_gid = gid
         self.sim = Peer(node=owner, participant=participant(gid), instance=self.sims[gid].instance)
         for topic in (JOINT_STATES, EPISODE_STATUS):
