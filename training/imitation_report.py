@@ -345,7 +345,7 @@ def _intro_lines() -> list[str]:
         "(the checkpoints' fingerprints include the synergy sha256, so old ones are refused).",
         "",
         "Method: every arm is a committed config in `training/configs/experiments/`, a delta of the",
-        "imitation recipe's `training/configs/imitation.yaml` (the shipped policy's until 2026-12-18), trained for the same budget (its",
+        "imitation recipe's `training/configs/imitation.yaml`, trained for the same budget (its",
         "`total_env_steps`) on 2 CPU cores. Its evaluated checkpoint is the arm's best on validation",
         "seeds during training (never the evaluation seeds), evaluated with `make eval` semantics:",
         "6000 trials (1000 per object x intent), deterministic actions, evaluation seeds. Success",
@@ -426,7 +426,7 @@ def _closing_lines(docs: Path, reports: dict[str, dict], arms: dict[str, Path]) 
     if shipped.is_file():
         s = json.loads(shipped.read_text())
         t = s.get("training", {})
-        lines += ["## The imitation policy (`policies/imitation`, shipped until 2026-12-18)", "",
+        lines += ["## The imitation policy (`policies/imitation`, the retired imitation recipe's)", "",
                   f"`training/configs/imitation.yaml`, chosen at {t.get('env_steps', 0) / 1e6:.1f} M env steps, "
                   f"{t.get('wall_time_s', 0) / 3600:.2f} h: success {_pct(s['success_rate'])}"
                   f"{_ci(s.get('success_rate_ci95'))}, intent accuracy {_num(s.get('intent_accuracy'))}, "
