@@ -17,6 +17,7 @@ on the wire, so the server would see only what comes before it. Needs a graph
 
 from __future__ import annotations
 
+import threading
 import time
 from collections.abc import Callable
 
@@ -50,7 +51,7 @@ class GraspClient:
             self._spinner = SpinThread(executor, "tog_grasp_client_spin")
         self.node = node
         self._goal_type = Grasp.Goal
-        self._client = ActionClient(node, Grasp, "/grasp")
+        self._client = _registering_client(ActionClient)(node, Grasp, "/grasp")
         if not self._client.wait_for_server(timeout_sec=server_timeout_s):
             raise TimeoutError("no Grasp action server on /grasp: start `ros2 run tog_policy grasp --serve ...`")
         self._handle = None
@@ -104,6 +105,45 @@ class GraspClient:
 
     def __exit__(self, *exc) -> None:
         self.close()
+
+
+def _registering_client(action_client_class):
+    """rclpy 7.1's ActionClient with each request registered before its response can be matched.
+
+    Its ``send_goal_async`` (and the result and cancel requests) sends the request, then records
+    the future its response completes; a response that the spin thread takes in between is dropped
+    ("Ignoring unexpected goal response") and the future never completes (ros2/rclpy#1123, fixed
+    upstream by a lock in ros2/rclpy#1308). Seen here: a loaded host, the Grasp server answering
+    within that window, ``grasp`` timing out on the goal's acceptance. The subclass holds one lock
+    over sending and recording, and over the matching of responses."""
+
+    class RegisteringActionClient(action_client_class):
+        def __init__(self, node, action_type, action_name: str):
+            super().__init__(node, action_type, action_name)
+            self._registration = threading.RLock()
+
+        def send_goal_async(self, goal, feedback_callback=None, goal_uuid=None):
+            with self._registration:
+                return super().send_goal_async(goal, feedback_callback, goal_uuid)
+
+        def _get_result_async(self, goal_handle):
+            with self._registration:
+                return super()._get_result_async(goal_handle)
+
+        def _cancel_goal_async(self, goal_handle):
+            with self._registration:
+                return super()._cancel_goal_async(goal_handle)
+
+        async def execute(self, taken_data):
+            responses = {k: v for k, v in taken_data.items() if k in ("goal", "cancel", "result")}
+            if responses:  # matched under the lock; this part of execute awaits nothing
+                with self._registration:
+                    await super().execute(responses)
+            rest = {k: v for k, v in taken_data.items() if k not in responses}
+            if rest:  # feedback (the user's callback runs outside the lock) and status
+                await super().execute(rest)
+
+    return RegisteringActionClient
 
 
 def _wait(future, timeout_s: float, what: str):
