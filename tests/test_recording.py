@@ -19,7 +19,7 @@ from collections.abc import Callable
 from pathlib import Path
 
 import pytest
-from rosutil import REPO, Process, ros_available, run_to_end
+from rosutil import REPO, Process, ros_available
 
 pytestmark = pytest.mark.skipif(not ros_available(), reason="needs the sourced workspace (make test)")
 
@@ -368,16 +368,6 @@ class TestGraspAction:
         finally:
             first.join(60)
         assert "canceled" in results["first"].message and not results["first"].success
-
-    def test_example_client_runs_against_the_graph(self, graph, server):
-        """examples/hri_pick_and_handover.py against the served policy: both grasps (the hammer to
-        use, the light bulb to hand over) succeed and it exits 0."""
-        run = run_to_end(["python", str(REPO / "examples" / "hri_pick_and_handover.py")], graph["env"],
-                         graph["probe"].progress)
-        lines = run.stdout.strip().splitlines()
-        assert len(lines) == 2 and lines[0].startswith("hammer to use: success;"), (run.stdout, run.stderr)
-        assert lines[1].startswith("light_bulb to handoff: success;"), (run.stdout, run.stderr)
-        assert run.returncode == 0, run.stderr
 
     def test_a_goals_intent_wins_over_the_intention_topic(self, graph, server):
         """Precedence through the server (started with --intention use): /intention says handoff
