@@ -23,6 +23,7 @@ import argparse
 import json
 import os
 import random
+import shutil
 import signal
 import subprocess
 import sys
@@ -165,6 +166,7 @@ def main(argv: list[str] | None = None) -> int:
     except (RuntimeError, TimeoutError) as exc:
         print(f"hri_episodes: {exc} (logs in {log_dir})", file=sys.stderr)
         return 1
+    shutil.rmtree(log_dir)  # kept only when something failed
     figures = report(trials)
     for cell, figure in figures["cells"].items():
         print(f"{cell}: success {shown(figure['success'])}; task success {shown(figure['task_success'])}")
