@@ -103,6 +103,8 @@ def rate(successes: int, trials: int) -> dict:
 
 
 def shown(figure: dict) -> str:
+    if not figure["trials"]:
+        return "no trials"
     low, high = figure["wilson_95"]
     return (f"{figure['successes']}/{figure['trials']} = {100 * figure['rate']:.1f}% "
             f"[{100 * low:.1f}, {100 * high:.1f}]")
