@@ -3,12 +3,14 @@
 <package format="3">
   <name>tog_ros</name>
   <version>0.1.0</version>
-  <description>The rclpy plumbing the tog nodes share: executors and spin threads, the intra-process bus, the stamp join, QoS, publish counts and refusals, endpoint matching, and the lookup of the graph composition registered in the ament index. Below the node packages (tog_sim, tog_synergy, tog_policy); it imports no tog package.</description>
+  <description>The rclpy plumbing the tog nodes share: executors and spin threads, the intra-process bus, the stamp join, QoS, publish counts and refusals, endpoint matching, managed (lifecycle) nodes and their /diagnostics, and the lookup of the graph composition registered in the ament index. Below the node packages (tog_sim, tog_synergy, tog_policy); it imports no tog package.</description>
   <maintainer email="dev@tog.invalid">tog developers</maintainer>
   <license>Apache-2.0</license>
 
   <exec_depend>rclpy</exec_depend>
   <exec_depend>rcl_interfaces</exec_depend>
+  <exec_depend>lifecycle_msgs</exec_depend>
+  <exec_depend>diagnostic_msgs</exec_depend>
   <exec_depend>std_msgs</exec_depend>
   <exec_depend>std_srvs</exec_depend>
   <exec_depend>ament_index_python</exec_depend>

@@ -197,16 +197,21 @@ def run_node(make_node: Callable[[], Node], threads: int = 1, default_executor: 
     """rclpy.init, build the node, spin until Ctrl-C / SIGTERM / shutdown; exit without a traceback.
 
     The node's ``executor`` parameter (``-p executor:=events|single|multi``, default
-    ``default_executor``) picks the executor; ``threads`` is ``multi``'s thread count. A node
-    whose construction fails on bad configuration (ValueError, ConfigError, a missing file, a
-    parameter of the wrong type) prints the reason and exits 1.
+    ``default_executor``) picks the executor; ``threads`` is ``multi``'s thread count. A managed
+    node (``tog_ros.lifecycle.ManagedNode``) is configured and activated before it spins unless its
+    ``autostart`` parameter is false. A node whose construction or autostart fails on bad
+    configuration (ValueError, ConfigError, a missing file, a parameter of the wrong type) prints
+    the reason and exits 1; one left for a lifecycle manager stays up whatever its configure says.
     """
+    from tog_ros.lifecycle import autostart
+
     rclpy.init(args=sys.argv)
     node = None
     try:
         try:
             node = make_node()
             name = declare_executor_parameter(node, default_executor)
+            autostart(node)
         except (ValueError, OSError, ParameterException) as exc:
             print(f"{sys.argv[0].rsplit('/', 1)[-1]}: error: {exc}", file=sys.stderr)
             return 1
