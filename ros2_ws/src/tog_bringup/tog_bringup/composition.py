@@ -13,10 +13,12 @@ from pathlib import Path
 
 def graph_nodes(cli_args: list[str] | None = None) -> list:
     """The graph's sim, osc and decoder nodes, built in this process (``cli_args``: ROS arguments of
-    these nodes only, e.g. the parameters file and ``use_sim_time``; None: the process's own).
+    these nodes only, e.g. the parameters file and ``use_sim_time``; None: the process's own),
+    each driven to active unless its ``autostart`` parameter is false (``tog_ros.lifecycle``).
     Enable an intra-process bus (``tog_ros.intra.enable``) before, for them to use it; a
     use_sim_time node's /clock goes on it too."""
     from tog_ros import intra
+    from tog_ros.lifecycle import autostart
     from tog_sim.nodes.osc import OSCNode
     from tog_sim.nodes.sim import SimNode
     from tog_synergy.nodes.decoder import SynergyDecoderNode
@@ -27,6 +29,7 @@ def graph_nodes(cli_args: list[str] | None = None) -> list:
         for make in (SimNode, OSCNode, SynergyDecoderNode):
             nodes.append(make(**kwargs))
             intra.attach_time_source(nodes[-1])
+            autostart(nodes[-1])
     except BaseException:
         for node in nodes:
             node.destroy_node()
@@ -37,8 +40,8 @@ def graph_nodes(cli_args: list[str] | None = None) -> list:
 def composed_graph(params_file: Path | None = None) -> list:
     """The graph's nodes for a process that runs beside them (``grasp --composed``): built with the
     bringup's parameters (``params_file``, default ``default_params_file()``) on sim time, which
-    that process's own nodes need not use. Raises what the nodes' construction raises on bad
-    parameters (ValueError, OSError, rclpy's ParameterException)."""
+    that process's own nodes need not use. Raises what the nodes' construction or configure raises
+    on bad parameters (ValueError, OSError, rclpy's ParameterException)."""
     path = params_file if params_file is not None else default_params_file()
     return graph_nodes(["--ros-args", "--params-file", str(path), "-p", "use_sim_time:=true"])
 

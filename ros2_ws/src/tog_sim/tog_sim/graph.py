@@ -68,6 +68,10 @@ class GraphSimulation:
 
     HOLD_KP = 400.0
     """Stiffness (N m/rad, per unit joint inertia scaling) of the gravity-compensated hold."""
+    HOLD_PERIOD_KP = 2500.0
+    """Stiffness (per unit joint inertia, 1/s^2) of ``hold_period``'s hold, applied every physics
+    substep (5 ms: 50 rad/s, well inside what the substep resolves); ``HOLD_KP``'s is applied once
+    per control period."""
 
     def __init__(self, config: EnvConfig):
         self.config = config
@@ -139,6 +143,40 @@ class GraphSimulation:
         self._last = out
         self.done = bool(out.done[0])
         self.diverged = bool(out.info["diverged"][0])
+
+    def hold_period(self) -> None:
+        """One control period of physics with the arm held still (a deactivated sim), outside the
+        episode: no episode step is taken and nothing is concluded (the status stays the last
+        step's); time runs on. Works whether an episode is running or over.
+
+        Every physics substep the arm gets its gravity and Coriolis torques (``qfrc_bias``), minus
+        the external joint torques of the substep before (``qfrc_constraint``: an object in the
+        hand, the table; what the Gen3's joint torque sensors measure), plus a stiff
+        critically-damped PD (``HOLD_PERIOD_KP``) to the configuration at the hold's start; the
+        fingers keep their last targets. After the shipped policy's grasps (hammer use seed 0,
+        hammer handoff seed 1, flashlight use seed 2) the palm moves at most 0.07 mm in 2 s;
+        ``hold_torques`` applied once a period sags it 7 mm under the hammer (no external torques)."""
+        if self.concluding:
+            raise RuntimeError("hold_period() between advance() and conclude(): conclude the step first")
+        m, d, ix = self.model, self.data, self.env.indices
+        if self._hold_q is None:
+            self._hold_q = d.qpos[self._arm_q].copy()
+        mass = np.zeros((m.nv, m.nv))
+        kp, kd = self.HOLD_PERIOD_KP, 2.0 * np.sqrt(self.HOLD_PERIOD_KP)
+        d.ctrl[ix.wrist_act] = 0.0
+        d.ctrl[ix.finger_act] = self.finger_targets
+        for _ in range(self.config.substeps):
+            mujoco.mj_fullM(m, d, mass)
+            pd = kp * (self._hold_q - d.qpos[self._arm_q]) - kd * d.qvel[self._arm_v]
+            d.ctrl[ix.arm_act] = (d.qfrc_bias[self._arm_v] - d.qfrc_constraint[self._arm_v]
+                                  + mass[np.ix_(self._arm_v, self._arm_v)] @ pd)
+            mujoco.mj_step2(m, d)
+            mujoco.mj_step1(m, d)
+        self.time_ns += self.control_period_ns
+
+    def palm_position(self) -> np.ndarray:
+        """The palm site's position in the base frame (m)."""
+        return self.data.site_xpos[self._palm_site].copy()
 
     def hold_torques(self) -> np.ndarray:
         """Gravity-compensated hold of the arm configuration at the start of the hold (N m)."""

@@ -14,6 +14,10 @@ another publisher is still executed. Only if none comes within ``reject_hold_aft
 arm hold its pose for that stamp (the OSC runs with a zero displacement), so a lockstep sim is
 never left waiting. More than one publisher on ``/arm/twist_cmd`` is warned about once. Gains
 are ROS parameters generated from ``OSCConfig`` and validated by it on every change.
+
+A managed node (``tog_ros.lifecycle``): configure loads the env config and the model and
+refuses a bad one (the transition fails naming it; with autostart the process exits 1);
+inactive, it answers nothing; its health is on ``/diagnostics`` (``rejections_health``).
 """
 
 from __future__ import annotations
@@ -27,7 +31,6 @@ import mujoco
 import numpy as np
 from geometry_msgs.msg import TwistStamped
 from rcl_interfaces.msg import ParameterDescriptor
-from rclpy.node import Node
 from sensor_msgs.msg import JointState
 
 from tog_ros.common import (
@@ -42,6 +45,8 @@ from tog_ros.common import (
     subscribe,
     warn_on_extra_publishers,
 )
+from tog_ros.diagnostics import DiagnosticsPublisher, Health, Window, rejections_health
+from tog_ros.lifecycle import ManagedNode
 from tog_ros.stamps import StampJoin
 from tog_sim import commands
 from tog_sim.config import ConfigError, load_config
@@ -55,49 +60,86 @@ from tog_sim.topics import ARM_EFFORT_CMD, ARM_TWIST_CMD, GRAPH_CONFIG, JOINT_ST
 _PENDING = 8  # joint states / twists kept while waiting for their partner
 
 
-class OSCNode(Node):
+class OSCNode(ManagedNode):
     """Turns arm twists into joint torques (see the module docstring)."""
+
+    INACTIVE_MEANS = "answering no twist"
 
     def __init__(self, **node_kwargs) -> None:
         super().__init__("osc", **node_kwargs)
-        config_path = self.declare_parameter(
-            "env_config", "", ParameterDescriptor(description="EnvConfig YAML of the graph; empty = defaults")).value
+        self.declare_parameter(
+            "env_config", "", ParameterDescriptor(description="EnvConfig YAML of the graph; empty = defaults"))
+        self.declare_parameter("twist_limit_factor", 1.5, ParameterDescriptor(
+            description="reject twists faster than this times the largest one the policy's action scaling "
+                        "can command (sqrt(3) * scale * control_hz)"))
+        self.declare_parameter("reject_hold_after_s", 0.5, ParameterDescriptor(
+            description="after a rejected twist, wait this long (s) for a valid one of the same stamp before "
+                        "holding the arm"))
+        self.gains: ConfigParameters | None = None  # declared at the first configure (defaults from the env)
+        self.controller = None  # what configure builds, and what it derives from the env
+        self.control_hz = self.control_period_s = self.max_linear = self.max_angular = 0.0
+        self.model = self.data = None
+        self.joint_qpos: dict[str, int] = {}
+        self.joint_dof: dict[str, int] = {}
+        self._layouts: dict[tuple, tuple] = {}  # joint-name list -> _state_layout
+        # stamp -> (the joint state, its OSC terms), computed on arrival: while the policy works on
+        # the same state, so a twist that follows costs only the command's part of the law
+        self._terms: dict[int, tuple[JointState, OSCStateTerms]] = {}
+        self.join = StampJoin((JOINT_STATES, ARM_TWIST_CMD), keep=_PENDING)  # a state and its twist share a stamp
+        self.fallbacks = DeferredFallbacks(0.5)
+        self.counts = PublishCounts(self)
+        self.rejections = Rejections(self)
+        self._window = Window()
+        self._fallback_timer = None
+        warn_on_extra_publishers(self, (ARM_TWIST_CMD,))
+        self.publisher = self.create_publisher(JointState, ARM_EFFORT_CMD, RELIABLE)
+        subscribe(self, JointState, JOINT_STATES, self.on_joint_state, RELIABLE)
+        subscribe(self, TwistStamped, ARM_TWIST_CMD, self.on_twist, RELIABLE)
+        self.diagnostics = DiagnosticsPublisher(self, "tog_sim: osc", self.health)
+
+    def configure(self) -> None:
+        """Load the env config and build the model and controller; ValueError naming a bad value."""
+        config_path = self.get_parameter("env_config").value
         try:
             env = load_config(EnvConfig, config_path or None)
         except ConfigError as exc:
             raise ValueError(str(exc)) from exc
         self.control_hz = env.control_hz
         self.control_period_s = 1.0 / env.control_hz
-        factor = self.declare_parameter("twist_limit_factor", 1.5, ParameterDescriptor(
-            description="reject twists faster than this times the largest one the policy's action scaling "
-                        "can command (sqrt(3) * scale * control_hz)")).value
+        factor = float(self.get_parameter("twist_limit_factor").value)
+        if not (factor > 0.0 and math.isfinite(factor)):
+            raise ValueError(f"twist_limit_factor must be a finite factor > 0, got {factor!r}")
         self.max_linear = factor * math.sqrt(3) * env.action_position_scale_m * env.control_hz
         self.max_angular = factor * math.sqrt(3) * env.action_rotation_scale_rad * env.control_hz
         self.model = build_model(env.physics)
         self.data = mujoco.MjData(self.model)
-        self.gains = ConfigParameters(self, OSCConfig, "gains.", initial=env.osc, on_change=self._set_gains)
-        self.controller = OperationalSpaceController(self.model, self.gains.config)
+        if self.gains is None:  # gains.* live on across configurations (set them while unconfigured too)
+            self.gains = ConfigParameters(self, OSCConfig, "gains.", initial=env.osc, on_change=self._set_gains)
         self.joint_qpos = {n: self.model.jnt_qposadr[self.model.joint(n).id] for n in _robot_joints(self.model)}
         self.joint_dof = {n: self.model.jnt_dofadr[self.model.joint(n).id] for n in _robot_joints(self.model)}
-        self._layouts: dict[tuple, tuple] = {}  # joint-name list -> _state_layout
-        # stamp -> (the joint state, its OSC terms), computed on arrival: while the policy works on
-        # the same state, so a twist that follows costs only the command's part of the law
-        self._terms: dict[int, tuple[JointState, OSCStateTerms]] = {}
-        self.join = StampJoin((JOINT_STATES, ARM_TWIST_CMD), keep=_PENDING)  # a state and its twist share a stamp
-        self.counts = PublishCounts(self)
-        hold_after_s = float(self.declare_parameter("reject_hold_after_s", 0.5, ParameterDescriptor(
-            description="after a rejected twist, wait this long (s) for a valid one of the same stamp before "
-                        "holding the arm")).value)
-        self.rejections = Rejections(self)
+        self._layouts.clear()
+        self._terms.clear()
+        self.join = StampJoin((JOINT_STATES, ARM_TWIST_CMD), keep=_PENDING)
+        hold_after_s = float(self.get_parameter("reject_hold_after_s").value)
         self.fallbacks = DeferredFallbacks(hold_after_s)
-        steady_timer(self, max(0.01, hold_after_s / 4), self.on_fallback_timer)
-        warn_on_extra_publishers(self, (ARM_TWIST_CMD,))
-        self.publisher = self.create_publisher(JointState, ARM_EFFORT_CMD, RELIABLE)
-        subscribe(self, JointState, JOINT_STATES, self.on_joint_state, RELIABLE)
-        subscribe(self, TwistStamped, ARM_TWIST_CMD, self.on_twist, RELIABLE)
+        self.controller = OperationalSpaceController(self.model, self.gains.config)
+        self._fallback_timer = steady_timer(self, max(0.01, hold_after_s / 4), self.on_fallback_timer)
         self._publish_config()
 
+    def cleanup(self) -> None:
+        if self._fallback_timer is not None:
+            self.destroy_timer(self._fallback_timer)
+            self._fallback_timer = None
+        self.controller = None
+
+    def health(self, window_s: float) -> Health:
+        """This node's /diagnostics status (``tog_ros.diagnostics.rejections_health``)."""
+        return rejections_health(self.lifecycle_state, str(self.transition_error or ""), self.rejections.counts,
+                                 self._window.delta(self.rejections.counts), window_s, self.INACTIVE_MEANS)
+
     def _set_gains(self, config: OSCConfig) -> None:
+        if self.controller is None:  # unconfigured: the next configure builds it with these gains
+            return
         self.controller = OperationalSpaceController(self.model, config)
         self._terms.clear()  # computed with the old gains
         self._publish_config()
@@ -108,6 +150,8 @@ class OSCNode(Node):
         publish_graph_config(self, GRAPH_CONFIG, fields)
 
     def on_joint_state(self, msg: JointState) -> None:
+        if not self.active:
+            return
         stamp = self.join.add(JOINT_STATES, msg)
         if self.join.complete(stamp) is not None:  # its twist came first
             self._answer_when_joined(stamp)
@@ -119,6 +163,8 @@ class OSCNode(Node):
                 del self._terms[next(iter(self._terms))]
 
     def on_twist(self, msg: TwistStamped) -> None:
+        if not self.active:
+            return
         twist = commands.twist_array(msg.twist)
         reason = commands.twist_rejection(twist, self.max_linear, self.max_angular)
         if reason:
@@ -138,6 +184,8 @@ class OSCNode(Node):
 
     def on_fallback_timer(self) -> None:
         """Hold the arm for each stamp whose twist was rejected and no valid one followed."""
+        if not self.active:
+            return
         for stamp in self.fallbacks.due(time.monotonic()):
             state = self.join.get(JOINT_STATES, stamp)
             if state is not None:  # else keep waiting for the state (until the entry expires)

@@ -3,7 +3,7 @@
 ``ConfigParameters``: one parameter per field of a config dataclass of tog_sim's loader
 (``tog_sim.config``; nested configs as ``a.b``, the field docstring as description), validated in
 an on-set callback by the same loader that reads YAML, so a bad value is refused with its reason.
-``SimParameters``: the sim node's start-up parameters (mode, rates, camera, viewer).
+``SimParameters``: the sim node's parameters (mode, rates, camera, viewer), read at each configure.
 """
 
 from __future__ import annotations
@@ -103,7 +103,8 @@ class ConfigParameters:
 
 @dataclass(frozen=True)
 class SimParameters:
-    """The sim node's ROS parameters (read once, at start-up), declared with their descriptions."""
+    """The sim node's ROS parameters, declared with their descriptions at construction and read
+    (validated) at each configure."""
 
     mode: str
     real_time_factor: float
@@ -115,33 +116,43 @@ class SimParameters:
     viewer: bool
     viewer_hz: float
 
-    @classmethod
-    def declare(cls, node: Node) -> SimParameters:
-        """Declare them on ``node`` and read them; ValueError naming a bad value."""
+    @staticmethod
+    def declare(node: Node) -> None:
+        """Declare them on ``node`` (a value of the wrong type raises rclpy's ParameterException)."""
         p = node.declare_parameter
-        mode = p("mode", "lockstep", ParameterDescriptor(description="lockstep or realtime")).value
+        p("mode", "lockstep", ParameterDescriptor(description="lockstep or realtime"))
+        p("real_time_factor", 1.0, ParameterDescriptor(description="realtime mode speed"))
+        p("republish_period_s", 0.1, ParameterDescriptor(
+            description="lockstep: republish the state this often while waiting for commands (s)"))
+        p("env_config", "", ParameterDescriptor(description="EnvConfig YAML; empty = defaults"))
+        p("camera_hz", 0.0, ParameterDescriptor(
+            description="publish the workspace camera (sensor_msgs/CompressedImage, JPEG) at this sim-time "
+                        "rate; 0 = off; rendered only while someone subscribes"))
+        p("camera_size", [320, 240], ParameterDescriptor(description="camera image width, height"))
+        p("tf_hz", 0.0, ParameterDescriptor(
+            description="publish /tf at this sim-time rate (Hz; rounded to whole control periods); "
+                        "0 = every control step", dynamic_typing=True))
+        p("viewer", False, ParameterDescriptor(
+            description="open MuJoCo's passive viewer on the sim (needs a display; the physics is untouched)"))
+        p("viewer_hz", 30.0, ParameterDescriptor(description="viewer refresh rate (Hz)", dynamic_typing=True))
+
+    @classmethod
+    def read(cls, node: Node) -> SimParameters:
+        """Their current values on ``node``; ValueError naming a bad value."""
+        def get(name):
+            return node.get_parameter(name).value
+
+        mode = get("mode")
         if mode not in ("lockstep", "realtime"):
             raise ValueError(f"mode must be lockstep or realtime, got {mode!r}")
-        params = cls(
-            mode=mode,
-            real_time_factor=float(p("real_time_factor", 1.0, ParameterDescriptor(
-                description="realtime mode speed")).value),
-            republish_period_s=float(p("republish_period_s", 0.1, ParameterDescriptor(
-                description="lockstep: republish the state this often while waiting for commands (s)")).value),
-            env_config=p("env_config", "", ParameterDescriptor(description="EnvConfig YAML; empty = defaults")).value,
-            camera_hz=float(p("camera_hz", 0.0, ParameterDescriptor(
-                description="publish the workspace camera (sensor_msgs/CompressedImage, JPEG) at this sim-time "
-                            "rate; 0 = off; rendered only while someone subscribes")).value),
-            camera_size=list(p("camera_size", [320, 240], ParameterDescriptor(
-                description="camera image width, height")).value),
-            tf_hz=float(p("tf_hz", 0.0, ParameterDescriptor(
-                description="publish /tf at this sim-time rate (Hz; rounded to whole control periods); "
-                            "0 = every control step", dynamic_typing=True)).value),
-            viewer=bool(p("viewer", False, ParameterDescriptor(
-                description="open MuJoCo's passive viewer on the sim (needs a display; the physics is "
-                            "untouched)")).value),
-            viewer_hz=float(p("viewer_hz", 30.0, ParameterDescriptor(description="viewer refresh rate (Hz)",
-                                                                     dynamic_typing=True)).value))
+        params = cls(mode=mode, real_time_factor=float(get("real_time_factor")),
+                     republish_period_s=float(get("republish_period_s")), env_config=get("env_config"),
+                     camera_hz=float(get("camera_hz")), camera_size=list(get("camera_size")),
+                     tf_hz=float(get("tf_hz")), viewer=bool(get("viewer")), viewer_hz=float(get("viewer_hz")))
         if not (params.tf_hz >= 0.0 and np.isfinite(params.tf_hz)):
             raise ValueError(f"tf_hz must be a finite rate >= 0 Hz (0 = every control step), got {params.tf_hz!r}")
+        if not (params.real_time_factor > 0.0 and np.isfinite(params.real_time_factor)):
+            raise ValueError(f"real_time_factor must be a finite speed > 0, got {params.real_time_factor!r}")
+        if not (params.republish_period_s > 0.0 and np.isfinite(params.republish_period_s)):
+            raise ValueError(f"republish_period_s must be a finite period > 0 s, got {params.republish_period_s!r}")
         return params

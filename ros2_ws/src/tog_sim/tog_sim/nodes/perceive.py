@@ -7,7 +7,8 @@ names, no velocities: twists are zero), each estimate stamped with the frame it 
 (``tog_sim.perception.PoseEstimator``: per-episode latency of 0-4 frames and bias, per-frame noise,
 dropouts that publish nothing). The camera's figures are parameters, defaulting to the training
 randomization's ``PERCEPTION`` (5 mm / 2 deg bias, 5 mm / 3 deg noise, 0-160 ms at 25 Hz, 2%
-dropouts of 1-5 frames); ``seed`` makes a run repeatable.
+dropouts of 1-5 frames); ``seed`` makes a run repeatable. Its counts and rate are on
+``/diagnostics`` (``tog_sim.health.perception_health``).
 
 To feed a policy, the estimates take the place of the sim's ``/objects``: the sim publishes its
 true poses elsewhere and the policy is bound to this node as its object source::
@@ -28,7 +29,9 @@ from rclpy.node import Node
 from tog_msgs.msg import EpisodeStatus, ObjectStates
 
 from tog_ros.common import RELIABLE, quat_wxyz_to_xyzw, quat_xyzw_to_wxyz
+from tog_ros.diagnostics import DiagnosticsPublisher, Health
 from tog_ros.executors import run_node
+from tog_sim.health import perception_health
 from tog_sim.perception import PoseEstimator
 from tog_sim.randomization import PERCEPTION, RandomizationConfig
 from tog_sim.topics import EPISODE_STATUS, OBJECTS
@@ -55,11 +58,18 @@ class PerceiveNode(Node):
         self._names: list[str] = []
         self._episode = None
         self.published = self.dropped = 0
+        self._published_before = 0  # at the previous /diagnostics status
+        self.diagnostics = DiagnosticsPublisher(self, "tog_sim: perceive", self.health)
         self._pub = self.create_publisher(ObjectStates, self.output, RELIABLE)
         self.create_subscription(ObjectStates, self.input, self._on_objects, RELIABLE)
         self.create_subscription(EpisodeStatus, EPISODE_STATUS, self._on_status, RELIABLE)
         self.get_logger().info(f"{self.input} -> {self.output}: latency 0-{self.config.perception_max_latency_steps} "
                                f"frames, dropout rate {self.config.perception_dropout_rate}")
+
+    def health(self, window_s: float) -> Health:
+        """This node's /diagnostics status (``tog_sim.health.perception_health``)."""
+        window, self._published_before = self.published - self._published_before, self.published
+        return perception_health(self.published, self.dropped, window, window_s, self.input, self.output)
 
     def _on_status(self, msg: EpisodeStatus) -> None:
         if self._episode is not None and msg.episode_id != self._episode and self._estimator is not None:

@@ -35,6 +35,14 @@ listed, refuses one with a control character naming where it is, and echoes at m
 ``ECHO_CHARS`` of bad input. A ROS string ends at its first NUL on the wire (rosidl's C strings),
 so ``"hammer\\0..."`` arrives here as ``"hammer"``: only a sender can refuse it (``GraspClient``
 does). The node never dies on bad input.
+
+A managed node (``tog_ros.lifecycle``): configure reads the parameters and builds the scene
+(a bad value fails the transition naming it; with autostart the process exits 1), then publishes
+the graph configuration, the URDF and the first state; active, it steps as its mode says;
+inactive, it keeps stepping the physics on the wall clock with the arm held by gravity
+compensation where it was and the fingers at their last targets, publishing the state each
+period, and ignores commands (counted: ``ignored_inactive``), refusing ``/sim/reset`` and
+``/sim/step``; cleanup drops the scene. Its health is on ``/diagnostics`` (``tog_sim.health``).
 """
 
 from __future__ import annotations
@@ -55,7 +63,6 @@ import time
 import numpy as np
 import rclpy
 from geometry_msgs.msg import Pose, TransformStamped, Twist
-from rclpy.node import Node
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 from std_msgs.msg import String
@@ -77,12 +84,15 @@ from tog_ros.common import (
     subscribe,
     warn_on_extra_publishers,
 )
+from tog_ros.diagnostics import DiagnosticsPublisher, Health, Window
+from tog_ros.lifecycle import ManagedNode
 from tog_sim import constants as C
 from tog_sim import mujoco_log
 from tog_sim.commands import duplicate_names
 from tog_sim.config import ConfigError, load_config
 from tog_sim.env import EnvConfig
 from tog_sim.graph import GraphSimulation, graph_fingerprint
+from tog_sim.health import sim_health
 from tog_sim.nodes.params import SimParameters
 from tog_sim.objects import OBJECT_NAMES
 from tog_sim.topics import (
@@ -124,21 +134,16 @@ def _locked(method):
     return wrapper
 
 
-class SimNode(Node):
+class SimNode(ManagedNode):
     """Steps the scene and speaks the graph's topics (see the module docstring)."""
 
     def __init__(self, **node_kwargs) -> None:
         super().__init__("sim", **node_kwargs)
-        params = SimParameters.declare(self)
-        self.mode, self.rtf, self.republish_s = params.mode, params.real_time_factor, params.republish_period_s
-        self.camera_hz, self.tf_hz = params.camera_hz, params.tf_hz
-        config_path, camera_size = params.env_config, params.camera_size
-        try:
-            config = load_config(EnvConfig, config_path or None)
-        except ConfigError as exc:
-            raise ValueError(str(exc)) from exc
-        self.sim = GraphSimulation(config)
-        self.period_ns = self.sim.control_period_ns
+        SimParameters.declare(self)
+        self.lock = threading.RLock()
+        self.sim: GraphSimulation | None = None  # configure builds it from the parameters
+        self.mode, self.rtf, self.republish_s, self.camera_hz, self.tf_hz = "lockstep", 1.0, 0.1, 0.0, 0.0
+        self.period_ns, self.step_period_s, self.tf_every = 0, 0.0, 1
         self.counts = PublishCounts(self)
         self.pub_clock = self.create_publisher(Clock, CLOCK, RELIABLE)
         self.pub_joints = self.create_publisher(JointState, JOINT_STATES, RELIABLE)
@@ -151,9 +156,7 @@ class SimNode(Node):
         self.create_service(Trigger, "/sim/step", self.on_single_step)
         self.create_service(Trigger, "/sim/stats", self.on_stats)
         self.camera = None
-        if self.camera_hz > 0:
-            self.camera = self._make_camera(int(camera_size[0]), int(camera_size[1]))
-        self.tf = None
+        self.tf = self.tf_static = None
         try:  # /tf needs tf2_msgs (the real package, or the workspace's stand-in)
             from tf2_msgs.msg import TFMessage
 
@@ -161,13 +164,10 @@ class SimNode(Node):
             self.tf_static = self.create_publisher(TFMessage, TF_STATIC, LATCHED)
         except ImportError:
             self.get_logger().warning("tf2_msgs not found: /tf is not published")
-        self.between_joints = IntermediateFrames(self.sim.model)  # URDF links between a body's joints
+        self.between_joints = None  # URDF links between a body's joints (IntermediateFrames)
         self._tf_msg = self._tf_transforms = None  # built once, updated in place (tf_message)
-        self.tf_every = 1 if self.tf_hz <= 0 else max(1, round(1e9 / self.period_ns / self.tf_hz))
         self.pub_description = self.create_publisher(String, ROBOT_DESCRIPTION, LATCHED)
-        self.pub_description.publish(String(data=robot_urdf(self.sim.model)))
-        self.lock = threading.RLock()
-        self.viewer = self._open_viewer(params.viewer_hz) if params.viewer else None
+        self.viewer = None
         self.paused = False
         self.episode_counts_start: dict[str, int] = {}
         self.episode_started = False
@@ -180,31 +180,102 @@ class SimNode(Node):
         self.arm_cmd: tuple[int, np.ndarray] | None = None  # (stamp ns, efforts)
         self.finger_cmd: tuple[int, np.ndarray] | None = None
         self.published_at = time.monotonic()
-        self.stats = {"steps": 0, "held_arm": 0, "held_fingers": 0, "rejected_commands": 0, "republished": 0,
-                      "command_latency_ms": collections.deque(maxlen=LATENCY_SAMPLES), "missed_periods": 0,
-                      "overruns": 0}
+        self.stats = _fresh_stats()
         self.rejected: collections.Counter[str] = collections.Counter()  # rejected commands by reason
         self._name_index = {names: NameIndex(names) for names in (C.ARM_JOINT_NAMES, C.FINGER_JOINT_NAMES)}
-        # sim_instance tells a restarted sim from the one before it (the policy ends its episode)
-        publish_graph_config(self, GRAPH_CONFIG, {**graph_fingerprint(config), "sim_instance": f"{os.getpid()}-{time.time_ns()}"})
-        if self.tf is not None:
-            self.publish_static_frames()
-        self.sim.reset("hammer", "use", 0)
-        self.publish_state()
-        self.step_period_s = self.period_ns * 1e-9 / self.rtf
         self._stop_loop = threading.Event()
         self._loop: threading.Thread | None = None
+        self._republish_timer = None
+        self._window = Window()
+        self._rejected_window = Window()
         # /hand/joint_targets has two publishers by design (the decoder; the policy's hold after a cancel)
         warn_on_extra_publishers(self, (ARM_EFFORT_CMD,))
+        self.diagnostics = DiagnosticsPublisher(self, "tog_sim: sim", self.health)
+
+    # ---------------------------------------------------------------- lifecycle
+
+    def configure(self) -> None:
+        """Read the parameters and build the scene; ValueError naming a bad value. Publishes the
+        graph configuration, the URDF and the first state, and starts the clock thread."""
+        params = SimParameters.read(self)
+        try:
+            config = load_config(EnvConfig, params.env_config or None)
+        except ConfigError as exc:
+            raise ValueError(str(exc)) from exc
+        with self.lock:
+            self.mode, self.rtf, self.republish_s = params.mode, params.real_time_factor, params.republish_period_s
+            self.camera_hz, self.tf_hz = params.camera_hz, params.tf_hz
+            self.sim = GraphSimulation(config)
+            self.period_ns = self.sim.control_period_ns
+            self.step_period_s = self.period_ns * 1e-9 / self.rtf
+            if self.camera_hz > 0:
+                self.camera = self._make_camera(int(params.camera_size[0]), int(params.camera_size[1]))
+            self.between_joints = IntermediateFrames(self.sim.model)
+            self._tf_msg = self._tf_transforms = None
+            self.tf_every = 1 if self.tf_hz <= 0 else max(1, round(1e9 / self.period_ns / self.tf_hz))
+            self.pub_description.publish(String(data=robot_urdf(self.sim.model)))
+            self.viewer = self._open_viewer(params.viewer_hz) if params.viewer else None
+            self.paused = self.episode_started = False
+            self._episode_start = self._episode_last = None
+            self.arm_cmd = self.finger_cmd = None
+            self.stats, self.rejected = _fresh_stats(), collections.Counter()
+            # sim_instance tells a reconfigured or restarted sim from the one before it (the policy
+            # ends its episode)
+            publish_graph_config(self, GRAPH_CONFIG, {**graph_fingerprint(config), "mode": self.mode,
+                                                      "sim_instance": f"{os.getpid()}-{time.time_ns()}"})
+            if self.tf is not None:
+                self.publish_static_frames()
+            self.sim.reset("hammer", "use", 0)
+            self.publish_state()
         if self.mode == "lockstep":
-            steady_timer(self, self.republish_s, self.on_republish_timer)
-        else:
-            # A thread of its own sleeps to each control period's deadline (no executor timer
-            # jitter, no polling); command callbacks and services share self.lock with it.
-            self._loop = threading.Thread(target=self._realtime_loop, name="sim_realtime", daemon=True)
-            self._loop.start()
+            self._republish_timer = steady_timer(self, self.republish_s, self.on_republish_timer)
+        # A thread of its own sleeps to each control period's deadline (no executor timer jitter,
+        # no polling): realtime steps, and the held steps of an inactive sim in either mode;
+        # command callbacks and services share self.lock with it.
+        self._stop_loop = threading.Event()
+        self._loop = threading.Thread(target=self._clock_loop, name="sim_clock", daemon=True)
+        self._loop.start()
         self.get_logger().info(f"{self.mode} at {1e9 / self.period_ns:g} Hz control, physics dt "
                                f"{config.physics.timestep_s} s x {config.substeps} substeps")
+
+    def activate(self) -> None:
+        with self.lock:
+            self.sim.release_hold()
+
+    def deactivate(self) -> None:
+        """From now on the clock thread steps the physics with the arm held where it is."""
+        with self.lock:
+            self.sim.release_hold()
+
+    def cleanup(self) -> None:
+        self._stop_loop.set()
+        if self._loop is not None:
+            self._loop.join(2.0)
+            self._loop = None
+        if self._republish_timer is not None:
+            self.destroy_timer(self._republish_timer)
+            self._republish_timer = None
+        if self.viewer is not None:
+            self.viewer.close()
+            self.viewer = None
+        with self.lock:
+            if self.camera is not None:
+                self.camera[0].close()
+                self.destroy_publisher(self.camera[1])
+                self.camera = None
+            self.sim = None
+
+    def health(self, window_s: float) -> Health:
+        """This node's /diagnostics status (``tog_sim.health.sim_health``)."""
+        with self.lock:
+            totals = {k: v for k, v in self.stats.items() if k != "command_latency_ms"}
+            rejected = dict(self.rejected)
+            diverged = self.sim is not None and self.sim.diverged
+            sim_time_s = self.sim.time_ns * 1e-9 if self.sim is not None else 0.0
+        publishers = {topic: self.count_publishers(topic) for topic in (ARM_EFFORT_CMD, HAND_JOINT_TARGETS)}
+        return sim_health(self.lifecycle_state, str(self.transition_error or ""), self.mode, totals,
+                          self._window.delta(totals), rejected, self._rejected_window.delta(rejected), window_s,
+                          publishers, diverged, sim_time_s)
 
     # ---------------------------------------------------------------- publishing
 
@@ -356,6 +427,9 @@ class SimNode(Node):
 
     @_locked
     def on_effort(self, msg: JointState) -> None:
+        if not self.active:  # inactive: the arm is held, commands are not even checked
+            self.stats["ignored_inactive"] += 1
+            return
         efforts = self._parse(msg, C.ARM_JOINT_NAMES, "effort")
         if efforts is not None:
             self.arm_cmd = (stamp_to_ns(msg.header.stamp), efforts)
@@ -364,6 +438,9 @@ class SimNode(Node):
 
     @_locked
     def on_targets(self, msg: JointState) -> None:
+        if not self.active:
+            self.stats["ignored_inactive"] += 1
+            return
         targets = self._parse(msg, C.FINGER_JOINT_NAMES, "position")
         if targets is not None:
             self.finger_cmd = (stamp_to_ns(msg.header.stamp), targets)
@@ -408,6 +485,7 @@ class SimNode(Node):
         if self._episode_start is not None:
             self._episode_last = (time.monotonic(), self.sim.time_ns)
         if self.sim.diverged:
+            self.stats["diverged_episodes"] += 1
             self.get_logger().error("the physics diverged: episode ended and flagged (reset to continue)")
         self._publish_verdicts(header)
 
@@ -417,23 +495,29 @@ class SimNode(Node):
     def on_republish_timer(self) -> None:
         # Only within an episode someone started: the idle state after start-up stays quiet, so
         # a bag opened before a reset holds nothing of the previous episode.
-        if (self.episode_started and not self.sim.done
+        if (self.active and self.episode_started and not self.sim.done
                 and time.monotonic() - self.published_at >= self.republish_s):
             self.stats["republished"] += 1
             self.publish_state()
 
-    def _realtime_loop(self) -> None:
-        """Realtime: at each control period's deadline, step with the commands that answer the
-        current state if both arrived in time (else: hold the arm, counted as missed)."""
+    def _clock_loop(self) -> None:
+        """At each control period's deadline (wall clock over ``real_time_factor``): inactive, a held
+        step (``_held_step``); active in realtime mode, a step with the commands that answer the
+        current state if both arrived in time (else: hold the arm, counted as missed); active in
+        lockstep mode, nothing (the commands step the sim)."""
         next_step_at = time.monotonic() + self.step_period_s
         while not self._stop_loop.is_set():
             delay = next_step_at - time.monotonic()
             if delay > 0 and self._stop_loop.wait(delay):
                 return
             with self.lock:
-                if not rclpy.ok():
+                if not rclpy.ok() or self.sim is None:
                     return
-                if not (self.paused or self.sim.done):
+                if self.paused:
+                    pass
+                elif not self.active:
+                    self._held_step()
+                elif self.mode == "realtime" and not self.sim.done:
                     now = self.sim.time_ns
                     fresh_arm = self.arm_cmd is not None and self.arm_cmd[0] == now
                     fresh_fingers = self.finger_cmd is not None and self.finger_cmd[0] == now
@@ -445,6 +529,15 @@ class SimNode(Node):
             if time.monotonic() - next_step_at > 2 * self.step_period_s:  # far behind: no burst to catch up
                 self.stats["overruns"] += 1
                 next_step_at = time.monotonic() + self.step_period_s
+
+    def _held_step(self) -> None:
+        """Inactive: one control period of physics with the arm held where it was at deactivation
+        (gravity and the measured external torques compensated: ``GraphSimulation.hold_period``) and
+        the fingers at their last targets, outside the episode (no episode step); the state goes out
+        as after any step."""
+        self.sim.hold_period()
+        self.stats["inactive_steps"] += 1
+        self.publish_state()
 
     def _open_viewer(self, rate_hz: float):
         """tog_sim.viewer.SimViewer on the sim, or None with one line saying why (the sim runs on)."""
@@ -458,18 +551,13 @@ class SimNode(Node):
         self.get_logger().info(f"viewer open at {rate_hz:g} Hz")
         return viewer
 
-    def destroy_node(self):
-        if self.viewer is not None:
-            self.viewer.close()
-        self._stop_loop.set()
-        if self._loop is not None:
-            self._loop.join(2.0)
-        return super().destroy_node()
-
     # ---------------------------------------------------------------- services
 
     @_locked
     def on_reset(self, request, response):
+        if not self.active:
+            response.success, response.message = False, self._not_active()
+            return response
         name = request.object_name
         if name not in OBJECT_NAMES:  # exact names only; a bad one is echoed short and printable
             shown = repr(name[:ECHO_CHARS]) + (f" (+{len(name) - ECHO_CHARS} characters)" if len(name) > ECHO_CHARS
@@ -506,13 +594,18 @@ class SimNode(Node):
 
     @_locked
     def on_pause(self, request, response):
+        if self.sim is None:
+            response.success, response.message = False, self._not_active()
+            return response
         self.paused = bool(request.data)
         response.success, response.message = True, "paused" if self.paused else "running"
         return response
 
     @_locked
     def on_single_step(self, _request, response):
-        if not self.paused:
+        if not self.active:
+            response.success, response.message = False, self._not_active()
+        elif not self.paused:
             response.success, response.message = False, "single-step needs the sim paused (/sim/pause true)"
         elif self.sim.done:
             response.success, response.message = False, "the episode is over; reset first"
@@ -524,13 +617,20 @@ class SimNode(Node):
             response.success, response.message = True, f"stepped to t = {self.sim.time_ns * 1e-9:.3f} s"
         return response
 
+    def _not_active(self) -> str:
+        return (f"the sim is {self.lifecycle_state}: bring it to active first (its lifecycle: "
+                "/sim/change_state configure, then activate)")
+
     @_locked
     def on_stats(self, _request, response):
+        if self.sim is None:
+            response.success, response.message = False, self._not_active()
+            return response
         lat = np.array(self.stats["command_latency_ms"]) if self.stats["command_latency_ms"] else np.zeros(1)
         out = {k: v for k, v in self.stats.items() if k != "command_latency_ms"}
         out.update(latency_ms_median=float(np.median(lat)), latency_ms_p99=float(np.percentile(lat, 99)),
                    latency_samples=len(self.stats["command_latency_ms"]), rejected=dict(self.rejected),
-                   sim_time_s=self.sim.time_ns * 1e-9, mujoco_warnings=mujoco_log.warning_count(),
+                   sim_time_s=self.sim.time_ns * 1e-9, lifecycle_state=self.lifecycle_state, mujoco_warnings=mujoco_log.warning_count(),
                    wall_time_s=time.monotonic() - self._wall_start,
                    episode_sim_s=(self._episode_last[1] - self._episode_start[1]) * 1e-9 if self._episode_start else 0.0,
                    episode_wall_s=self._episode_last[0] - self._episode_start[0] if self._episode_start else 0.0,
@@ -539,6 +639,13 @@ class SimNode(Node):
                                            for t, n in self.counts.counts.items()})
         response.success, response.message = True, json.dumps(out)
         return response
+
+
+def _fresh_stats() -> dict:
+    """The counters of /sim/stats, zero (a configure starts them again)."""
+    return {"steps": 0, "held_arm": 0, "held_fingers": 0, "rejected_commands": 0, "republished": 0,
+            "command_latency_ms": collections.deque(maxlen=LATENCY_SAMPLES), "missed_periods": 0, "overruns": 0,
+            "inactive_steps": 0, "ignored_inactive": 0, "diverged_episodes": 0}
 
 
 def _range_rejection(names: tuple[str, ...], field: str, values: np.ndarray) -> tuple[str, str]:
