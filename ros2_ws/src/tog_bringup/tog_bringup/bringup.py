@@ -11,6 +11,10 @@ grasp --serve --intention INTENT``), restarted like the others; ``--foxglove`` t
 WebSocket server (``tog_sim foxglove``); ``--viewer`` opens MuJoCo's viewer on the sim.
 Ctrl-C or SIGTERM stops every node (SIGTERM to each) and exits 0 (no traceback).
 
+The sim, osc, decoder and serving policy are managed (lifecycle) nodes (``tog_ros.lifecycle``):
+each drives itself to active at start-up, or with ``--no-autostart`` stays unconfigured for an
+external lifecycle manager (``<node>/change_state``; a respawned node starts unconfigured again).
+
 On a ROS 2 install with launch_ros, ``ros2 launch tog_bringup tog.launch.py`` starts the same
 nodes with the same parameters (``launch/tog.launch.py``).
 """
@@ -51,7 +55,7 @@ def ros_args(params_file: Path, extra: list[str]) -> list[str]:
 
 
 def run_processes(params_file: Path, respawn_delay_s: float, extra: list[str], serve: str | None = None,
-                  foxglove: bool = False) -> int:
+                  foxglove: bool = False, autostart: bool = True) -> int:
     """Start each node as a child process; restart any that dies until we are told to stop."""
     stopping = False
 
@@ -63,7 +67,8 @@ def run_processes(params_file: Path, respawn_delay_s: float, extra: list[str], s
     signal.signal(signal.SIGTERM, stop)
     argv = {name: [executable(pkg, name), *ros_args(params_file, extra)] for pkg, name in NODES}
     if serve is not None:  # no use_sim_time: the policy copies the stamp of each state it answers
-        argv[POLICY[1]] = [executable(*POLICY), "--serve", "--intention", serve]
+        argv[POLICY[1]] = [executable(*POLICY), "--serve", "--intention", serve,
+                           *(() if autostart else ("--no-autostart",))]
     if foxglove:
         argv[FOXGLOVE[1]] = [executable(*FOXGLOVE), *ros_args(params_file, extra)]
     # Children get their own session: a terminal's Ctrl-C reaches only bringup, which stops them
@@ -150,6 +155,9 @@ def main(argv: list[str] | None = None) -> int:
                              "node sections included (-p mode:=realtime overrides the file's sim: mode: lockstep)")
     parser.add_argument("--serve", choices=INTENTS, default=None, metavar="INTENT",
                         help="also start the grasp policy serving /grasp with this default intent (use, handoff)")
+    parser.add_argument("--no-autostart", action="store_true",
+                        help="leave the managed nodes (sim, osc, decoder, the serving policy) unconfigured for an "
+                             "external lifecycle manager (default: each drives itself to active)")
     parser.add_argument("--viewer", action="store_true",
                         help="open MuJoCo's passive viewer on the sim (sim:viewer:=true; needs a display)")
     parser.add_argument("--foxglove", action="store_true",
@@ -163,11 +171,13 @@ def main(argv: list[str] | None = None) -> int:
     if args.composed and args.serve:
         parser.error("--serve runs the policy as its own process: leave out --composed")
     extra = [x for p in args.param for x in ("-p", p)] + (["-p", "sim:viewer:=true"] if args.viewer else [])
+    if args.no_autostart:
+        extra += ["-p", "autostart:=false"]
     if args.composed:
         return run_composed(params_file, extra, args.foxglove, args.executor, not args.no_intra_process)
     if args.executor:
         extra += ["-p", f"executor:={args.executor}"]
-    return run_processes(params_file, args.respawn_delay, extra, args.serve, args.foxglove)
+    return run_processes(params_file, args.respawn_delay, extra, args.serve, args.foxglove, not args.no_autostart)
 
 
 if __name__ == "__main__":

@@ -37,6 +37,10 @@ mid-episode flags that episode.
 same nodes and parameters), their messages handed over in the process wherever no other process
 listens (``tog_ros.intra``); the summary then counts them (``intra_process``).
 
+The policy is a managed (lifecycle) node (``tog_ros.lifecycle``): a plain run configures and
+activates it at start-up, and so does ``--serve`` unless ``--no-autostart`` leaves it unconfigured
+for a lifecycle manager (``grasp_policy/change_state``); it accepts goals only while active.
+
 Intent precedence: a Grasp action goal's intent, then the latest ``/intention``, then
 ``--intention``. An intent that arrives mid-episode applies from the next episode, unless
 ``--allow-intent-switch`` (the policy was not trained on intent switches mid-episode). The
@@ -144,6 +148,10 @@ def parse_args(argv: list[str] | None):
     parser.add_argument("--record-dir", default="bags", help="where Grasp goals with record=true write bags")
     parser.add_argument("--serve", action="store_true",
                         help="run no episodes of its own: serve the Grasp action (/grasp) until Ctrl-C")
+    parser.add_argument("--no-autostart", action="store_true",
+                        help="--serve: leave the node unconfigured for a lifecycle manager (grasp_policy/change_state: "
+                             "configure loads the checkpoint, activate accepts goals); default: configure and "
+                             "activate at start-up")
     parser.add_argument("--queue-goals", action="store_true", help="queue a Grasp goal that arrives mid-episode "
                         "(default: reject it)")
     parser.add_argument("--release-on-cancel", action="store_true",
@@ -173,6 +181,8 @@ def parse_args(argv: list[str] | None):
         parser.error("--max-objects-age must be in [0, 10] seconds")
     if not 0.0 <= args.intention_wait <= 60.0:  # also refuses nan
         parser.error("--intention-wait must be in [0, 60] seconds")
+    if args.no_autostart and not args.serve:
+        parser.error("--no-autostart is for --serve (the episodes of a plain run start at once)")
     if args.scripted and args.checkpoint:
         parser.error("--scripted and --checkpoint exclude each other")
     if (args.params_file is not None or args.no_intra_process) and not args.composed:
@@ -356,6 +366,7 @@ def main(argv: list[str] | None = None) -> int:
 
         from tog_policy.nodes.grasp_node import GraspNode
         from tog_policy.nodes.refusal import SetupError
+        from tog_ros.lifecycle import start
     except ImportError as exc:
         _quiet_if_interrupted(exc)
     if _SIGINT_WHILE_LOADING:  # a library's import swallowed the exit (a broad except): honour the Ctrl-C now
@@ -374,13 +385,15 @@ def main(argv: list[str] | None = None) -> int:
                 bus = None if args.no_intra_process else intra.enable()
                 graph = compose_graph(args.params_file)
             node = GraspNode(args)
+            if node.autostart or not args.serve:
+                start(node)  # configure (the checkpoint loads, or SetupError says why), activate
         except SetupError as exc:
             _error(exc)
             return exc.exit_code
         spinners = _spin(args, graph, node, bus)
         return _run(args, node, stream, bus)
     except (KeyboardInterrupt, ExternalShutdownException):
-        if not args.serve and node is not None:
+        if not args.serve and node is not None and node.configured:
             stream.emit(json.dumps(stream.summary(node, interrupted=True, bus=bus)))
         return 0 if args.serve else 130  # serving ends on Ctrl-C; interrupted episodes report 130
     finally:

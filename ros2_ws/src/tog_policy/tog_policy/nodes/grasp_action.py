@@ -4,7 +4,8 @@ The action lives on a node of its own with a multi-threaded executor: a goal's e
 blocks for the whole episode while the grasp node keeps answering states. A goal is checked as
 the CLI checks its arguments (``tog_policy.goals``): an invalid one is aborted naming the field,
 the sim not reset. A goal that arrives while an episode runs is rejected, or queued with
-``--queue-goals``.
+``--queue-goals``; one that arrives while the grasp node is not active and bound to the graph's
+sim (``GraspNode.not_serving``) is rejected, the reason logged.
 """
 
 from __future__ import annotations
@@ -38,6 +39,10 @@ class GraspAction:
                                    callback_group=ReentrantCallbackGroup())
 
     def on_goal(self, _goal_request) -> GoalResponse:
+        why = self.grasp.not_serving()
+        if why:
+            self.grasp.get_logger().warning(f"rejected a Grasp goal: {why}")
+            return GoalResponse.REJECT
         if self.grasp.running.locked() and not self.grasp.args.queue_goals:
             self.grasp.get_logger().warning("rejected a Grasp goal: an episode is running (start with --queue-goals "
                                             "to queue goals instead)")

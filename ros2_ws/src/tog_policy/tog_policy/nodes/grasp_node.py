@@ -11,6 +11,13 @@ latest ``/objects`` of that node at or before the state's stamp, at most ``--max
 seconds of sim time older (default 0.5 s); a step without such objects is answered with hold
 commands and counted (the summary's ``stale_objects_held``; ``objects_lag_steps`` counts the
 lag, in control periods, of the objects each answered step acted on).
+
+A managed node (``tog_ros.lifecycle``): configure loads the env config, the synergy artifact and
+the checkpoint (a refusal fails the transition, naming it; the CLI then exits with its code) and
+subscribes to the graph; activate lets it run episodes (``--serve``: accept Grasp goals, once
+bound to the graph's sim); deactivate ends a running episode and rejects goals, naming why;
+cleanup releases the policy and the subscriptions. Its health is on ``/diagnostics``
+(``tog_policy.health``).
 """
 
 from __future__ import annotations
@@ -23,18 +30,20 @@ import numpy as np
 from geometry_msgs.msg import TwistStamped
 from rclpy.callback_groups import MutuallyExclusiveCallbackGroup, ReentrantCallbackGroup
 from rclpy.executors import ExternalShutdownException
-from rclpy.node import Node
 from sensor_msgs.msg import JointState
 from tog_msgs.msg import EpisodeStatus, GraspIntention, ObjectStates, SynergyCommand
 from tog_msgs.srv import ResetEpisode
 
-from tog_policy.checkpoint import CheckpointError, one_line
+from tog_policy.checkpoint import MODEL_FILE, CheckpointError, one_line
 from tog_policy.episode import EpisodeResult, EpisodeSteps, Intents
+from tog_policy.health import policy_health
 from tog_policy.nodes.grasp_action import GraspAction
 from tog_policy.nodes.peers import SIM_NODE_NAME, GraphPeers
 from tog_policy.nodes.refusal import SetupError
 from tog_policy.runner import PolicyRunner
 from tog_ros.common import LATCHED, RELIABLE, PublishCounts, quat_xyzw_to_wxyz, steady_timer
+from tog_ros.diagnostics import DiagnosticsPublisher, Health, Window
+from tog_ros.lifecycle import ManagedNode
 from tog_ros.stamps import stamp_to_ns
 from tog_sim.config import ConfigError, load_config
 from tog_sim.constants import FINGER_JOINT_NAMES, INTENTS
@@ -72,24 +81,25 @@ CONTENTION_POLL_S = 0.5
 """While an episode runs, the command topics' publishers are looked at this often (s)."""
 
 
-class GraspNode(Node):
+class GraspNode(ManagedNode):
     """Answers the sim's states with policy commands; runs episodes on request."""
+
+    CONFIG_ERRORS = (*ManagedNode.CONFIG_ERRORS, SetupError)
 
     def __init__(self, args):
         # No use_sim_time here: every output copies the stamp of the state it answers, and
         # rclpy's /clock-driven time source slowed this node's executor tenfold (measured).
-        super().__init__("grasp_policy")
+        super().__init__("grasp_policy", autostart=not args.no_autostart)
         self.args = args
-        self.env_config, self.decoder, self.runner = _load_policy(args)
-        self.period_s = 1.0 / self.env_config.control_hz
+        self.env_config = self.decoder = self.runner = None  # configure loads them (_load_policy)
+        self.period_s = 0.0
         self.counts = PublishCounts(self)
         self.pub_twist = self.create_publisher(TwistStamped, ARM_TWIST_CMD, RELIABLE)
         self.pub_synergy = self.create_publisher(SynergyCommand, HAND_SYNERGY_CMD, RELIABLE)
         self.pub_fingers = self.create_publisher(JointState, HAND_JOINT_TARGETS, RELIABLE)
         self.pub_intention = self.create_publisher(GraspIntention, INTENTION, LATCHED)
-        self.steps = EpisodeSteps(self.runner, self, round(1e9 / self.env_config.control_hz),
-                                  objects_may_lag=bool(args.object_source), max_objects_age_s=args.max_objects_age)
-        self.peers = self._bind_peers(args)
+        self.steps: EpisodeSteps | None = None  # configure builds them over the policy it loads
+        self.peers: GraphPeers | None = None
         self.create_subscription(GraspIntention, INTENTION, self.on_intention, LATCHED)
         self._contended: set[str] = set()  # the running episode's contended command topics
         self.unrecorded = 0  # episodes that were to be recorded and were not (the error is logged once)
@@ -110,12 +120,66 @@ class GraspNode(Node):
         self.running = threading.Lock()  # held while an episode runs (the CLI's or a Grasp goal's)
         self._seed_counter = 0
         self._stopping = threading.Event()  # set by stop(): a running episode ends, serve() returns
+        self.graph_checked = False  # bound to the graph's sim and checked against it (check_graph)
+        self.episodes = self.successes = 0
+        self._episode_timers: list = []  # the watchdog and the contention poll, while configured
+        self._dropped_window = Window()
         self.action = GraspAction(self)
         self.action_node = self.action.node
-        if args.record:
+        self.diagnostics = DiagnosticsPublisher(self, "tog_policy: grasp_policy", self.health)
+
+    # ---------------------------------------------------------------- lifecycle
+
+    def configure(self) -> None:
+        """Load the policy (SetupError naming what does not load) and subscribe to the graph."""
+        args = self.args
+        self.env_config, self.decoder, self.runner = _load_policy(args)
+        self.period_s = 1.0 / self.env_config.control_hz
+        self.steps = EpisodeSteps(self.runner, self, round(1e9 / self.env_config.control_hz),
+                                  objects_may_lag=bool(args.object_source), max_objects_age_s=args.max_objects_age)
+        self.peers = self._bind_peers(args)
+        if args.record and self.recorder is None:
             self.recorder = _recorder(self, Path(args.record))
-        steady_timer(self, self.period_s, self.on_watchdog)
-        steady_timer(self, CONTENTION_POLL_S, self.on_contention_poll)
+        self._episode_timers = [steady_timer(self, self.period_s, self.on_watchdog),
+                        steady_timer(self, CONTENTION_POLL_S, self.on_contention_poll)]
+
+    def activate(self) -> None:
+        if self.graph_checked:  # bound before (a re-activation); else serve() binds first and says so
+            self.get_logger().info("serving the Grasp action on /grasp" if self.args.serve else "active")
+
+    def deactivate(self) -> None:
+        if self.steps is not None:
+            self.steps.interrupt("the policy was deactivated")
+
+    def cleanup(self) -> None:
+        if self.running.locked():
+            raise ValueError("an episode is still ending: clean up once it has")
+        for timer in self._episode_timers:
+            self.destroy_timer(timer)
+        self._episode_timers = []
+        if self.peers is not None:
+            self.peers.destroy()
+        self.peers = self.steps = None
+        self.env_config = self.decoder = self.runner = None
+        self.graph_checked = False
+
+    def not_serving(self) -> str:
+        """Why a Grasp goal is refused now ('' when it is not)."""
+        if not self.active:
+            return f"the policy is {self.lifecycle_state}: activate it (grasp_policy/change_state)"
+        if not self.graph_checked:
+            return "the policy is still binding to the graph's sim"
+        return ""
+
+    def health(self, window_s: float) -> Health:
+        """This node's /diagnostics status (``tog_policy.health.policy_health``)."""
+        peers, steps, runner = self.peers, self.steps, self.runner
+        dropped = dict(peers.filter.dropped) if peers is not None else {}
+        sim = peers.sim.describe() if peers is not None and peers.sim is not None else ""
+        return policy_health(self.lifecycle_state, str(self.transition_error or ""),
+                             runner.kind if runner is not None else "", _checkpoint_sha256(runner),
+                             self.graph_checked, steps is not None and steps.episode is not None, self.episodes,
+                             self.successes, dropped, self._dropped_window.delta(dropped), window_s, sim)
 
     def _bind_peers(self, args) -> GraphPeers:
         """The state topics from the one sim this node binds to (its graph config), the objects from
@@ -150,9 +214,10 @@ class GraspNode(Node):
             self.get_logger().warning(f"ignored /intention with out-of-range value {msg.intention} "
                                       f"(valid: 0 use, 1 handoff)")
             return
-        if self.steps.episode is not None and not self.args.allow_intent_switch:
+        episode = self.steps.episode if self.steps is not None else None
+        if episode is not None and not self.args.allow_intent_switch:
             self.get_logger().info(f"intent {intent} applies from the next episode")
-        elif self.steps.episode is not None:
+        elif episode is not None:
             self._apply_intent_now()
 
     def _apply_intent_now(self) -> None:
@@ -166,7 +231,7 @@ class GraspNode(Node):
     def publish_intent(self) -> None:
         msg = GraspIntention(intention=INTENTS.index(self.intent), object_name=self._current_object)
         msg.header.frame_id = IN_FORCE_FRAME
-        latest = self.steps.latest_state()
+        latest = self.steps.latest_state() if self.steps is not None else None
         if latest is not None:  # sim time: the latest state's stamp
             msg.header.stamp = latest.header.stamp
         self.counts.publish(self.pub_intention, msg)
@@ -204,6 +269,7 @@ class GraspNode(Node):
             self.peers.check_sims()
             raise
         self.peers.check()
+        self.graph_checked = True
 
     def check_fingerprint(self) -> None:
         """Refuse a graph field (the bound sim's, the other nodes') that differs from the checkpoint's fingerprint."""
@@ -251,8 +317,11 @@ class GraspNode(Node):
     # ---------------------------------------------------------------- state -> commands (EpisodeSteps' StepIO)
 
     def on_joint_state(self, msg: JointState) -> None:
+        steps = self.steps
+        if steps is None:  # a message already queued when cleanup destroyed the subscription
+            return
         self.last_state_time = time.monotonic()
-        self.steps.on_state(msg)
+        steps.on_state(msg)
 
     def act(self, state: JointState, objects: ObjectStates, step: int | None, commit: bool = True):
         """The policy's commands (``runner.Commands``) for a step's state and objects."""
@@ -314,7 +383,7 @@ class GraspNode(Node):
     def on_contention_poll(self) -> None:
         """While an episode runs: note another publisher that appears on the command topics (the
         episode is flagged contended; without --allow-shared-commands the next one is refused)."""
-        if self.steps.episode is None:
+        if self.steps is None or self.steps.episode is None:  # or a tick queued before cleanup
             return
         found = set(self.peers.contended()) - self._contended
         if found:
@@ -323,7 +392,7 @@ class GraspNode(Node):
                                       "this episode is flagged contended")
 
     def on_watchdog(self) -> None:
-        if self.steps.episode is None:
+        if self.steps is None or self.steps.episode is None:  # or a tick queued before cleanup
             return
         silent = time.monotonic() - self.last_state_time
         if silent > WATCHDOG_PERIODS * self.period_s and not self.watchdog_tripped:
@@ -374,6 +443,8 @@ class GraspNode(Node):
         pose) and the hand keeps or releases its grasp (``--release-on-cancel``) for a few steps,
         then commanding stops and the bag is closed. ``on_feedback(status)`` gets every step's status.
         """
+        if not self.active:
+            raise SetupError(f"the policy is {self.lifecycle_state}: activate it (grasp_policy/change_state)")
         record = self.recorder is not None if record is None else record
         self._contended = set(self.peers.check())  # refuses a second sim or, unless allowed, shared commands
         self.check_fingerprint()  # the bound sim (a restarted one too) runs what the policy was built for
@@ -401,6 +472,8 @@ class GraspNode(Node):
             result.bag_path = self.close_bag(result, ran_to_end=final is not None and result.message == "")
         result.sim_node, result.sim_instance = (sim.node, sim.instance) if sim is not None else ("", "")
         result.contended, result.contended_by = bool(self._contended), sorted(self._contended)
+        self.episodes += 1
+        self.successes += int(result.success)
         return result
 
     def _wait_for_end(self, timeout_s: float, should_cancel) -> tuple[bool, bool]:
@@ -446,11 +519,14 @@ class GraspNode(Node):
         return self.args.seed + self._seed_counter - 1
 
     def serve(self) -> None:
-        """Serve Grasp goals until shutdown (``--serve``)."""
-        self.check_graph()
-        self.get_logger().info("serving the Grasp action on /grasp")
-        while self.context.ok() and not self._stopping.wait(0.1):
-            pass
+        """Serve Grasp goals until shutdown (``--serve``): whenever the node is active and not yet
+        bound (at start-up, after a cleanup), bind to the graph's sim first (``check_graph``);
+        goals are accepted while it is active and bound."""
+        while self.context.ok() and not self._stopping.is_set():
+            if self.active and not self.graph_checked:
+                self.check_graph()
+                self.get_logger().info("serving the Grasp action on /grasp")
+            self._stopping.wait(0.1)
 
     def close_bag(self, result: EpisodeResult, ran_to_end: bool = True) -> str:
         """Close the episode's bag once its last messages are in (``ran_to_end``: the sim's done
@@ -486,12 +562,18 @@ class GraspNode(Node):
 
     def destroy_node(self):
         self.action.destroy()
-        self.peers.destroy()
-        return super().destroy_node()
+        return super().destroy_node()  # cleanup() releases the peers
 
     def shutdown_recording(self) -> None:
         if self.recorder is not None:
             self.recorder.close_current("shutdown")
+
+
+def _checkpoint_sha256(runner) -> str:
+    """The sha256 of the loaded checkpoint's weights, as its meta.json records them ('' for none)."""
+    if runner is None or runner.policy is None:
+        return ""
+    return str(runner.policy.checkpoint.meta.get("sha256", {}).get(MODEL_FILE, ""))
 
 
 def _differs(a, b) -> bool:
