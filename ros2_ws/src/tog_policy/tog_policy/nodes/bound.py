@@ -105,6 +105,10 @@ def publisher_gid(publisher) -> bytes:
     return bytes(gid.data)
 
 
+async def _done() -> None:
+    """An awaitable that is done at once (``BoundSubscription.execute``)."""
+
+
 class BoundSubscription(Waitable):
     """A subscription whose callback gets ``(message, publisher GID)``; GID None for a message
     handed over in the process by the intra-process bus. Destroy it with :meth:`destroy`."""
@@ -167,9 +171,17 @@ class BoundSubscription(Waitable):
                 return None
             return ctypes.string_at(self._buffer.buffer, self._buffer.buffer_length), bytes(info.publisher_gid.data)
 
-    async def execute(self, taken) -> None:
+    def execute(self, taken):
+        """Run the callback now, inside the executor's take, and return an awaitable that is already
+        done: a callback's exception then leaves ``spin_once`` as a plain subscription's does, on
+        every executor. Not a coroutine function on purpose: rclpy's EventsExecutor (7.1) runs a
+        coroutine's exception through a handler that, with one node on the executor, looks the
+        node up as ``nodes_[0]`` on a set, which pybind11 reads as the key ``(const char *) 0``:
+        a segfault (a grasp CLI stopped by Ctrl-C whose callback published on the shut-down
+        context died with -11)."""
         if taken is not None:
             self.callback(deserialize_message(taken[0], self.msg_type), taken[1])
+        return _done()
 
     # ---------------------------------------------------------------- lifetime
 
