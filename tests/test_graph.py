@@ -83,12 +83,17 @@ def last_json(proc) -> dict:
 
 
 def episode_joint_states(probe, episode_id: int) -> dict[int, np.ndarray]:
-    """step -> joint positions of one episode, joined with /episode_status by stamp."""
+    """step -> joint positions of one episode, joined with /episode_status by stamp: each step's
+    first stamp (a deactivated sim goes on publishing its last step's status under later stamps,
+    with the state its held physics reaches)."""
     from tog_ros.stamps import join_by_stamp
 
     steps = join_by_stamp({"/joint_states": probe.got("/joint_states"), "/episode_status": probe.got("/episode_status")})
-    return {m["/episode_status"].step: np.array(m["/joint_states"].position)
-            for m in steps.values() if m["/episode_status"].episode_id == episode_id}
+    out: dict[int, np.ndarray] = {}
+    for _, m in sorted(steps.items()):
+        if m["/episode_status"].episode_id == episode_id:
+            out.setdefault(m["/episode_status"].step, np.array(m["/joint_states"].position))
+    return out
 
 
 def env_joint_states(object_name: str, intent: str, seed: int,

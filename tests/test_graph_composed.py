@@ -6,6 +6,15 @@ through DDS while the commands stay on the bus); with no one else listening ever
 message is on the bus, and the results equal those of the same process delivering everything
 through DDS (``--no-intra-process``) to the last bit; episodes recorded from it are complete;
 bad arguments are refused with what to do; Ctrl-C exits 130 without a traceback.
+
+The bus counts are checked for what does not depend on timing. A lockstep sim that waits longer
+than ``republish_period_s`` for a step's answer (a loaded machine) publishes the state again, and
+the policy sends its answer again: so a step's messages count at least once, the sim's four
+together, and the commands downstream at least once per step and at most once per answer the
+policy sent (its ``published``; an answer sent again for a state already answered downstream
+finds that state gone). And an answer goes to DDS only when the episode's thread sends it: each
+episode's first, when its state and status came with the reset before the episode began; when
+the status comes after, the spin thread answers it on the bus.
 """
 
 from __future__ import annotations
@@ -24,6 +33,18 @@ pytestmark = pytest.mark.skipif(not ros_available(), reason="needs the sourced w
 EPISODE_STEPS = 125
 RESULT_FIELDS = ("success", "lifted", "lift_height_m", "distance_to_intent_target_m", "distance_to_other_target_m",
                  "steps")
+SIM_TOPICS = ("/clock", "/joint_states", "/objects", "/episode_status")
+"""What the sim publishes for each state (the reset's, each step's, a republished one), all together."""
+DOWNSTREAM = {"/arm/effort_cmd": "/arm/twist_cmd", "/hand/joint_targets": "/hand/synergy_cmd"}
+"""Each command the osc and the decoder send, by the policy's command it answers."""
+
+
+def check_first_answers_only_on_dds(bus: dict, episodes: int) -> None:
+    """At most each episode's first answer went to DDS (sent by the episode's thread), its twist and
+    latent together; no command downstream did."""
+    dds = bus["dds"]
+    assert not set(DOWNSTREAM) & set(dds), bus
+    assert dds.get("/arm/twist_cmd", 0) == dds.get("/hand/synergy_cmd", 0) <= episodes, bus
 
 
 def composed(env: dict, *args: str) -> subprocess.CompletedProcess:
@@ -112,11 +133,14 @@ def test_the_composed_graph_runs_the_trainer_envs_episodes_step_for_step(domain,
                 assert out["successes"] == out["episodes"] and result.returncode == 0, out["results"]
             bus = out["intra_process"]
             episodes = out["episodes"]
+            twists = out["published"]["/arm/twist_cmd"]  # the policy's answers, any it sent again included
+            assert twists >= episodes * EPISODE_STEPS, out["published"]
             if "--record" in args:  # the recorder listens to every topic: nothing goes on the bus
-                assert bus["local"] == {} and bus["dds"]["/arm/effort_cmd"] == EPISODE_STEPS, bus
+                assert bus["local"] == {} and episodes * EPISODE_STEPS <= bus["dds"]["/arm/effort_cmd"] <= twists, bus
             else:  # commands: on the bus but for each episode's first answer (sent by the episode thread)
-                assert bus["local"].get("/arm/effort_cmd") == episodes * EPISODE_STEPS, (bus, result.stderr[-3000:])
-                assert bus["dds"].get("/arm/effort_cmd", 0) == 0 and bus["dds"]["/arm/twist_cmd"] == episodes, bus
+                assert episodes * EPISODE_STEPS <= bus["local"].get("/arm/effort_cmd", 0) <= twists, \
+                    (bus, out["published"], result.stderr[-3000:])
+                check_first_answers_only_on_dds(bus, episodes)
                 assert bus["dds"]["/joint_states"] >= episodes * (EPISODE_STEPS + 1), "the probe listens: DDS"
             wait_episodes_heard(probe, [r["episode_id"] for r in out["results"]], EPISODE_STEPS)
             checkpoint = None if "--scripted" in args else default_checkpoint_dir()
@@ -131,7 +155,8 @@ def test_the_composed_graph_runs_the_trainer_envs_episodes_step_for_step(domain,
                 path = out["results"][0]["bag_path"]
                 mc, rb = bags.read_mcap(path), bags.read_rosbags(path)
                 assert mc.complete and mc.counts == rb.counts
-                assert mc.counts["/joint_states"] >= EPISODE_STEPS + 1 and mc.counts["/arm/effort_cmd"] == EPISODE_STEPS
+                assert mc.counts["/joint_states"] >= EPISODE_STEPS + 1
+                assert mc.counts["/arm/effort_cmd"] == bus["dds"]["/arm/effort_cmd"]  # every one the osc sent
         assert worst <= 1e-9, f"largest joint deviation composed graph vs env: {worst:.3e} rad"
     finally:
         probe.close()
@@ -139,17 +164,22 @@ def test_the_composed_graph_runs_the_trainer_envs_episodes_step_for_step(domain,
 
 def test_with_no_other_listener_every_step_is_on_the_bus_and_equals_dds_delivery(domain):
     """The shipped policy, 3 episodes, nothing else on the domain: each step's 8 messages went on
-    the bus; the same run with every message through DDS gives the same results to the last bit."""
+    the bus (see the module docstring for what the counts can and cannot say); the same run with
+    every message through DDS gives the same results to the last bit."""
     args = ("--intention", "handoff", "--object", "light_bulb", "--episodes", "3", "--seed", "40")
     on_bus = summary(composed(domain, *args))
     through_dds = summary(composed(domain, *args, "--no-intra-process"))
     assert "intra_process" not in through_dds
     bus = on_bus["intra_process"]
-    for topic in ("/clock", "/joint_states", "/objects", "/episode_status"):  # reset state + each step's
-        assert bus["local"][topic] == 3 * (EPISODE_STEPS + 1), (topic, bus)
-    for topic in ("/arm/effort_cmd", "/hand/joint_targets"):
-        assert bus["local"][topic] == 3 * EPISODE_STEPS, (topic, bus)
-    assert bus["dds"] == {"/arm/twist_cmd": 3, "/hand/synergy_cmd": 3}, bus  # each episode's first answer
+    states = {topic: bus["local"].get(topic, 0) for topic in SIM_TOPICS}  # the reset's state and each step's
+    assert len(set(states.values())) == 1 and states["/joint_states"] >= 3 * (EPISODE_STEPS + 1), bus
+    for topic, answers in DOWNSTREAM.items():
+        assert 3 * EPISODE_STEPS <= bus["local"][topic] <= on_bus["published"][answers], (topic, bus, on_bus["published"])
+    # no one else listens: nothing else went to DDS but the state the sim publishes when it is
+    # configured, by the thread that builds the graph (not the spin thread): at most one per topic
+    assert set(bus["dds"]) <= {*SIM_TOPICS, "/arm/twist_cmd", "/hand/synergy_cmd"}, bus
+    assert all(n <= 1 for topic, n in bus["dds"].items() if topic in SIM_TOPICS), bus
+    check_first_answers_only_on_dds(bus, 3)
     # every answer but each episode's first (its state comes with the reset) was acted on ahead of
     # its status, and committed: the results below equal those through DDS
     assert on_bus["answers"] == {"computed": 3 * EPISODE_STEPS, "acted_ahead": 3 * (EPISODE_STEPS - 1)}, on_bus
