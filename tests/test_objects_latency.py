@@ -5,9 +5,11 @@ A real rclpy node in this process stands in for the perception: it takes the sim
 publishes each one ``DELAY_STEPS`` control steps late, under its own stamp, and the policy reads it
 (``--object-source``). Each answered step then acts on objects that lag its state by the delay
 (or more, when the delayed message of the step is still on its way); the first steps of
-the episode, before any objects of it came, are answered with hold commands and counted; objects
-older than ``--max-objects-age`` are never acted on. With the sim's own /objects the stamps are
-equal, as the lockstep parity tests need (test_graph, test_graph_composed).
+the episode, before any objects of it came, wait for them (the lockstep sim republishes its state
+meanwhile) and are answered with hold commands, counted, once they have been missing for longer
+than the maximum age in wall time (this node sends a frame only when the sim sends a new one);
+objects older than ``--max-objects-age`` are never acted on. With the sim's own /objects the
+stamps are equal, as the lockstep parity tests need (test_graph, test_graph_composed).
 """
 
 from __future__ import annotations
@@ -106,8 +108,10 @@ def test_with_a_lagging_perception_each_step_acts_on_the_latest_objects_at_or_be
 
 def test_objects_older_than_the_maximum_age_are_never_acted_on(graph):
     """A lag of 3 periods (0.12 s) against a maximum age of 0.1 s: every step holds, counted; the arm
-    never moves, so the episode fails."""
-    out = _run(graph, "--object-source", PERCEPTION, "--max-objects-age", "0.1")
+    never moves, so the episode fails. Each step holds only after waiting 0.1 s of wall time for
+    objects young enough (0.1-0.2 s, on the sim's 0.1 s republish): 125 such waits took 31 s
+    beside a training, too close to the default 60 s --timeout on a loaded machine."""
+    out = _run(graph, "--object-source", PERCEPTION, "--max-objects-age", "0.1", "--timeout", "600")
     (episode,) = out["results"]
     assert out["answers"]["computed"] == 0 and out["objects_lag_steps"] == {}, out
     assert out["stale_objects_held"] >= episode["steps"] > 0, out

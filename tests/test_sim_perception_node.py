@@ -56,10 +56,26 @@ def test_camera_noise_has_the_configured_spread():
     assert np.all(out.quats[:, 0] >= 0)
 
 
+EPISODE_STEPS = 125  # EnvConfig defaults: 5 s at 25 Hz
+PERCEIVED_EPISODES = 8
+PERCEIVED_SUCCESSES = 6
+
+
 def test_the_policy_grasps_with_the_objects_a_perception_node_reports():
     """The HRI path in real processes: the sim's true poses go to /sim/objects, ``perceive`` turns
     them into camera-grade estimates on /objects, and the shipped policy, bound to ``perceive`` as
-    its object source, grasps on them; the estimates lag the state (each stamped with its frame)."""
+    its object source, grasps on them; the estimates lag the state (each stamped with its frame),
+    and the lockstep sim waits while a step waits for its objects, so every step is answered.
+
+    The bound, at least 6 of 8 hammer/use grasps: the shipped policy (it observes the grasp point,
+    trained without the camera model) does not grasp every time on camera-grade estimates.
+    Measured: hammer/use 95.0% [91.0, 97.3] in its env with the camera model (``python -m
+    training.robust --checkpoint ros2_ws/src/tog_policy/tog_policy/policies/default --conditions
+    perception --trials 1200 --seed 0``; 69.5% over all cells, hammer/handoff 84%), and 144 of 149
+    hammer/use episodes (96.6%) on this graph: its latency alone costs 2%, its noise alone 2%.
+    Requiring all 8 would fail a working run about one time in four; at least 6 fails it about
+    once in 500 (binomial, 96.6%), and fails a graph whose objects do not reach the policy (no
+    grasp at all) or a policy that grasps on them half the time or less (passes with p <= 0.15)."""
     import signal
 
     from rosutil import Process, fresh_domain_id, ros_env, run_to_end, wait_until
@@ -79,18 +95,19 @@ def test_the_policy_grasps_with_the_objects_a_perception_node_reports():
             started.append(Process(argv, env=env))
         # the perception node is up (its one start-up line) before the policy looks for its object source
         wait_until(lambda: any("-> /objects" in line for line in started[-1].lines), 60.0)
-        result = run_to_end(["ros2", "run", "tog_policy", "grasp", "--intention", "use", "--object-source", "perceive",
-                             "--episodes", "4", "--intention-wait", "0"], env)
+        result = run_to_end(["ros2", "run", "tog_policy", "grasp", "--intention", "use", "--object", "hammer",
+                             "--object-source", "perceive", "--episodes", str(PERCEIVED_EPISODES),
+                             "--intention-wait", "0"], env)
     finally:
         for proc in started:
             proc.stop(signal.SIGINT, timeout_s=15)
     lines = [ln for ln in result.stdout.splitlines() if ln.startswith("{")]
     assert lines, result.stderr[-3000:]
     summary = json.loads(lines[-1])
-    # In lockstep the sim does not wait for the estimator: a step whose estimate is more than
-    # --max-objects-age old is answered with a hold, and an episode whose start the estimator
-    # lags can fail. Three of four grasps is a bound a policy that cannot use the estimates
-    # does not meet.
-    assert summary["object_source"] == "/perceive" and summary["successes"] >= 3, (summary, result.stderr[-2000:])
+    assert summary["object_source"] == "/perceive" and summary["episodes"] == PERCEIVED_EPISODES, summary
+    assert all(r["steps"] == EPISODE_STEPS and not r["interrupted"] for r in summary["results"]), summary["results"]
+    assert summary["successes"] >= PERCEIVED_SUCCESSES, (summary, result.stderr[-2000:])
+    # every step answered once: acted on objects at or before its state, or held after waiting for them
+    assert summary["answers"]["computed"] + summary["stale_objects_held"] == PERCEIVED_EPISODES * EPISODE_STEPS
     lags = {int(k): v for k, v in summary["objects_lag_steps"].items()}
-    assert max(lags) >= 1 and sum(lags.values()) > 400  # the estimates lag their states, and every step is answered
+    assert max(lags) >= 1 and sum(lags.values()) == summary["answers"]["computed"]  # the estimates lag their states

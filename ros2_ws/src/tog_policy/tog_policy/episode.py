@@ -11,9 +11,13 @@ bound to, and it answers each control step once: the step's state and status sha
   before the state's stamp and within the episode: a camera's estimate lags the state by its
   processing (the shipped policy was trained with 0-4 control steps of latency on the object
   pose, ``tog_sim.randomization.PerceptionModel``). Objects more than ``max_objects_age_ns``
-  older than the state, or none yet this episode, are not acted on: the step is answered with
-  hold commands (the arm holds its pose, the fingers keep theirs) and counted
-  (``stale_objects``), so a lockstep sim is never left waiting.
+  (sim time) older than the state, or none yet this episode, are not acted on. A sim that waits
+  for the commands (lockstep, ``sim_waits``) republishes the state while it waits, so the step
+  waits for its objects: it is answered as soon as they come, and with hold commands (the arm
+  holds its pose, the fingers keep theirs) only once they have been missing for longer than the
+  maximum age in wall time, so a perception node that died cannot stall the sim for good. A sim
+  that steps on the wall clock (realtime) does not wait: the step is answered with hold
+  commands at once. Each held step is counted (``stale_objects``).
 
 It acts on a step's state and objects as soon as both are in, without committing (the sim
 publishes the status after concluding the step's verdicts, which this overlaps); the step's
@@ -25,6 +29,7 @@ messages, the messages that answer, publishing, logging) comes in through :class
 from __future__ import annotations
 
 import threading
+import time
 from collections import Counter
 from collections.abc import Callable
 from dataclasses import asdict, dataclass, field
@@ -149,10 +154,17 @@ class EpisodeSteps:
     call ``on_*`` on its executor's thread, the episode's thread the rest."""
 
     def __init__(self, runner, io: StepIO, period_ns: int, objects_may_lag: bool = False,
-                 max_objects_age_s: float = MAX_OBJECTS_AGE_S):
+                 max_objects_age_s: float = MAX_OBJECTS_AGE_S, sim_waits: bool = False,
+                 clock: Callable[[], float] = time.monotonic):
         self.runner, self.io, self.period_ns = runner, io, period_ns
         self.objects_may_lag = objects_may_lag
         self.max_objects_age_ns = round(max_objects_age_s * 1e9)
+        self.sim_waits = sim_waits
+        """The sim waits for each step's commands and republishes its state meanwhile (lockstep):
+        with an object source, a step waits for its objects (see the module docstring). The node
+        sets it for each episode from what the bound sim announces; False holds at once."""
+        self._clock = clock  # wall time (s) of the wait for objects
+        self._objects_wait: tuple[int, float] | None = None  # (stamp, wall time) of the step waiting for objects
         self.lock = threading.Lock()
         self.done = threading.Event()  # the sim's done status of the episode arrived, or it was interrupted
         self._join = StampJoin((STATE, STATUS), keep=16)
@@ -186,6 +198,7 @@ class EpisodeSteps:
             self.newest_stamp = self.episode_start = 0
             self.holding = 0
             self._stale_logged = False
+            self._objects_wait = None
             self.feedback = on_feedback
 
     def begin(self, episode_id: int, start_stamp: int) -> None:
@@ -284,8 +297,8 @@ class EpisodeSteps:
         if status.episode_id != self.episode:
             return
         objects = self._objects_for(stamp)
-        if objects is None and not self.objects_may_lag:
-            return  # the sim's objects of this step are still on their way
+        if objects is None and (not self.objects_may_lag or self._wait_for_objects(stamp)):
+            return  # the step's objects are still on their way
         try:
             messages = self._compute(stamp, state, objects, status)
         except (ValueError, IndexError, KeyError) as exc:
@@ -293,6 +306,18 @@ class EpisodeSteps:
             return
         self._answered = (stamp, messages)
         self.io.publish(messages)
+
+    def _wait_for_objects(self, stamp: int) -> bool:
+        """With an object source and none for the step at ``stamp``: whether it waits for them (a sim
+        that waits for it, for at most the maximum age in wall time since the step could first be
+        answered) rather than hold now. Looked at again on each message (the waiting sim
+        republishes the state)."""
+        if not self.sim_waits or self.holding:
+            return False
+        now = self._clock()
+        if self._objects_wait is None or self._objects_wait[0] != stamp:
+            self._objects_wait = (stamp, now)
+        return now - self._objects_wait[1] <= self.max_objects_age_ns / 1e9
 
     def _act_ahead(self, stamp: int) -> None:
         """A step's state and objects are in but not its status: act on them without committing.
@@ -325,8 +350,10 @@ class EpisodeSteps:
             self.stale_objects += 1
             if not self._stale_logged:
                 self._stale_logged = True
-                self.io.warn(f"no /objects within {self.max_objects_age_ns / 1e9:g} s at or before the state of "
-                             f"step {status.step}: holding until they come (later steps held are counted)")
+                age = self.max_objects_age_ns / 1e9
+                waited = f" after waiting {age:g} s for them" if self.sim_waits else ""
+                self.io.warn(f"no /objects within {age:g} s at or before the state of step {status.step}{waited}: "
+                             "holding until they come (later steps held are counted)")
             return self.io.hold(state)
         if (ahead is not None and ahead.state is state and ahead.objects is objects[1]  # acted on these messages
                 and ahead.step in (None, status.step)):  # at this step (a checkpoint does not read it)

@@ -215,6 +215,13 @@ class GraphPeers:
         with self.lock:
             return dict(self.sims[self.sim_gid].fields) if self.sim_gid is not None else {}
 
+    @property
+    def sim_waits_for_commands(self) -> bool:
+        """Whether the bound sim steps only when a step's commands come (lockstep, republishing its
+        state meanwhile), as its announced ``mode`` says; a sim that does not say runs its default,
+        lockstep."""
+        return self.sim_fields.get("mode", "lockstep") != "realtime"
+
     # ---------------------------------------------------------------- before each episode
 
     def check_sims(self) -> None:
