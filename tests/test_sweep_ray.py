@@ -1,19 +1,26 @@
 """The sweep on a local Ray against the same grid in this process (TEST ENV arms, a few iterations):
 the same reports; a worker killed mid-run and the sweep still completes, the run resumed; finished
-runs not run again; a run of another config refused. Every Ray process is gone after each test."""
+runs not run again; a run of another config refused. Every Ray process is gone after each test.
+
+A sweep on Ray is waited for while it progresses (``sweep_while_progressing``: files appear and grow
+in its run and report folders, its task's worker uses CPU), not for a fixed time: on a loaded
+machine Ray's processes and workers start slowly, and a fixed limit failed working sweeps."""
 
 import gzip
 import json
+import os
 import shutil
+import signal
 import tempfile
 import threading
+import time
+from collections.abc import Callable
 from pathlib import Path
 
 import psutil
 import pytest
 import torch
 import yaml
-from rosutil import wait_until
 
 from tog_policy.checkpoint import load_checkpoint
 from training import results_doc
@@ -24,11 +31,13 @@ from training.sweep import RayOptions, run_in_process, run_on_ray
 
 torch.set_num_threads(1)
 
+ITERATIONS = 4
+"""Iterations of a run: two checkpoints and validations (every 2), so best/ is chosen."""
 TOY_ARM = {
     "env_kind": "toy",
     "env": {"episode_steps": 10},
     "num_envs": 12,
-    "total_env_steps": 12 * 8 * 6,
+    "total_env_steps": 12 * 8 * ITERATIONS,
     "checkpoint_every": 2,
     "validation_every": 2,
     "validation_trials": 6,
@@ -41,9 +50,17 @@ REGISTRY = {"joint": (0, 1), "vae_d2": (0, 1)}
 SETTINGS = EvalSettings(trials=12, seed=0, num_envs=6)
 VOLATILE = {"run_wall_time_s", "eval_wall_time_s", "wall_time_s", "started"}
 """Report fields that time a run or date it: they differ between any two runs of the same thing."""
+KILL_RUN_ITERATIONS = 12
+"""Iterations of the run whose worker is killed after its first checkpoint (iteration 2): ten
+iterations, four checkpoints and validations after it, a wide margin for the kill to land mid-run."""
+STALL_S = 120.0
+"""A sweep in which nothing progressed this long (s) is taken for hung. The longest quiet stretch of
+a working one is Ray's start-up and a new worker's imports before its first metrics row: 12 s at
+most on the 2-core machine beside a training and two busy processes (these tests, measured)."""
 
 
-def _arms(root: Path, iterations: int = 6) -> Path:
+def _arms(root: Path, iterations: int = ITERATIONS) -> Path:
+    """The two arms' configs under ``root``: joint trains ``iterations``, vae_d2 ``ITERATIONS``."""
     arms = root / "arms"
     arms.mkdir()
     (arms / "joint.yaml").write_text(yaml.safe_dump({**TOY_ARM, "total_env_steps": 12 * 8 * iterations}))
@@ -82,6 +99,64 @@ def _ray_processes() -> list[psutil.Process]:
     return out
 
 
+def _progress(*roots: Path) -> tuple[int, int, int]:
+    """(files, bytes) under ``roots`` (metrics rows, checkpoints, evaluations, reports) and the whole
+    CPU seconds our tasks' workers (``ray::tog-*``) have used: what grows while a sweep works."""
+    sizes = [p.stat().st_size for root in roots if root.exists() for p in root.rglob("*") if p.is_file()]
+    cpu = 0.0
+    for proc in psutil.Process().children(recursive=True):
+        try:
+            if proc.cmdline()[:1] and proc.cmdline()[0].startswith("ray::tog-"):
+                times = proc.cpu_times()
+                cpu += times.user + times.system
+        except psutil.Error:  # gone meanwhile
+            continue
+    return len(sizes), sum(sizes), int(cpu)
+
+
+def sweep_while_progressing(sweep: Callable[[], object], *roots: Path, stall_s: float = STALL_S):
+    """``sweep()`` in a thread, waited for as long as it progresses (``_progress`` of ``roots``
+    changes at least every ``stall_s``); its result. A stalled sweep fails the test, its Ray shut
+    down first (the waiting sweep then returns or raises)."""
+    import ray
+
+    result: dict = {}
+
+    def target() -> None:
+        try:
+            result["value"] = sweep()
+        except BaseException as exc:  # re-raised in the test's thread
+            result["error"] = exc
+
+    thread = threading.Thread(target=target, name="tog-test-sweep", daemon=True)
+    thread.start()
+    seen, since = _progress(*roots), time.monotonic()
+    while thread.is_alive():
+        thread.join(0.5)
+        now = _progress(*roots)
+        if now != seen:
+            seen, since = now, time.monotonic()
+        elif time.monotonic() - since > stall_s:
+            ray.shutdown()
+            thread.join(60.0)
+            pytest.fail(f"the sweep made no progress for {stall_s:.0f} s (files, bytes, worker CPU s: {seen})")
+    if "error" in result:
+        raise result["error"]
+    return result["value"]
+
+
+def _wait_ray_gone() -> None:
+    """Wait until no Ray process of this run is left, for as long as their number keeps falling."""
+    left, since = len(_ray_processes()), time.monotonic()
+    while left:
+        time.sleep(0.2)  # not a wait: the interval between looks at the process table
+        now = len(_ray_processes())
+        if now < left:
+            left, since = now, time.monotonic()
+        elif time.monotonic() - since > 20.0:
+            pytest.fail(f"Ray processes left after ray.shutdown(): {[p.cmdline()[:2] for p in _ray_processes()]}")
+
+
 @pytest.fixture()
 def ray_options():
     """A local Ray of 1 CPU with its session folder in a short temporary path (Ray's sockets live
@@ -89,24 +164,26 @@ def ray_options():
     temp = tempfile.mkdtemp(prefix="tog-ray-")
     try:
         yield RayOptions(local_cpus=1, cpus_per_run=1, max_retries=2, object_store_mb=80, temp_dir=temp)
-        wait_until(lambda: not _ray_processes(), 20.0, what="every Ray process to exit after ray.shutdown()")
+        _wait_ray_gone()
     finally:
         shutil.rmtree(temp, ignore_errors=True)
 
 
-@pytest.mark.timeout(90)
+@pytest.mark.timeout(900)  # a backstop only: the sweep is waited for while it progresses (STALL_S)
 def test_the_grid_on_a_local_ray_gives_the_reports_of_the_grid_run_in_process(tmp_path, ray_options):
     arms = _arms(tmp_path)
     specs = grid(registry=REGISTRY)
     local = run_in_process(specs, RunPaths(arms, tmp_path / "runs_local"), SETTINGS, tmp_path / "local")
-    ray = run_on_ray(specs, RunPaths(arms, tmp_path / "runs_ray"), SETTINGS, ray_options, tmp_path / "ray")
+    ray = sweep_while_progressing(
+        lambda: run_on_ray(specs, RunPaths(arms, tmp_path / "runs_ray"), SETTINGS, ray_options, tmp_path / "ray"),
+        tmp_path / "runs_ray", tmp_path / "ray")
     keys = ["joint/s0", "joint/s1", "vae_d2/s0", "vae_d2/s1"]
     assert list(local.written) == keys and sorted(ray.written) == keys and not ray.failed and not ray.refused
     for spec in specs:
         a, b = read_report(spec, tmp_path / "local"), read_report(spec, tmp_path / "ray")
         assert comparable(a) == comparable(b), spec.key
         assert a["arm"] == spec.arm and a["seed"] == spec.seed and a["demonstrations"] == 0
-        assert a["run_env_steps"] == a["budget_env_steps"] == 12 * 8 * 6
+        assert a["run_env_steps"] == a["budget_env_steps"] == 12 * 8 * ITERATIONS
         for name in ("best/model.safetensors", "config.yaml"):
             assert (spec.report_dir(tmp_path / "local") / name).read_bytes() == \
                 (spec.report_dir(tmp_path / "ray") / name).read_bytes(), (spec.key, name)
@@ -147,25 +224,38 @@ def test_a_runs_bundle_holds_its_report_config_gzip_metrics_and_policy_only_weig
     assert "1 of 1 planned runs are reported" in text and "| 1 of 1 |" in text
 
 
-@pytest.mark.timeout(90)
+@pytest.mark.timeout(900)  # a backstop only: the sweep is waited for while it progresses (STALL_S)
 def test_a_worker_killed_mid_run_is_retried_and_resumes_and_the_sweep_completes(tmp_path, ray_options):
-    iterations = 120
+    iterations = KILL_RUN_ITERATIONS
     arms = _arms(tmp_path, iterations)
     paths = RunPaths(arms, tmp_path / "runs")
     specs = [RunSpec("joint", 0), RunSpec("vae_d2", 0)]
-    killed = []
+    killed: list[int] = []
+    swept = threading.Event()
 
     def kill_mid_run():
-        checkpoint = specs[0].run_dir(paths.runs) / "checkpoints" / "iter_000004" / "training_state" / "trainer.json"
-        wait_until(checkpoint.is_file, 60.0, what="the first run's checkpoint at iteration 4")
-        [worker] = _processes_titled("ray::tog-joint-s0")  # Ray names a task's worker after the task
-        worker.kill()
-        killed.append(worker.pid)
+        """SIGKILL the first run's worker as soon as its checkpoint at iteration 2 is complete (the
+        worker found while it trains towards it, so the kill follows the checkpoint at once)."""
+        checkpoint = specs[0].run_dir(paths.runs) / "checkpoints" / "iter_000002" / "training_state" / "trainer.json"
+        workers: list[psutil.Process] = []
+        while not swept.is_set() and not workers:
+            workers = _processes_titled("ray::tog-joint-s0")  # Ray names a task's worker after the task
+            swept.wait(0.05)
+        while not swept.is_set():
+            if checkpoint.is_file():
+                os.kill(workers[0].pid, signal.SIGKILL)
+                killed.append(workers[0].pid)
+                return
+            swept.wait(0.005)
 
     killer = threading.Thread(target=kill_mid_run, daemon=True)
     killer.start()
-    outcome = run_on_ray(specs, paths, SETTINGS, ray_options, tmp_path / "docs")
-    killer.join(timeout=5)
+    try:
+        outcome = sweep_while_progressing(lambda: run_on_ray(specs, paths, SETTINGS, ray_options, tmp_path / "docs"),
+                                          paths.runs, tmp_path / "docs")
+    finally:
+        swept.set()
+        killer.join(timeout=5)
     assert killed, "the worker was not killed"
     assert sorted(outcome.written) == ["joint/s0", "vae_d2/s0"] and not outcome.failed
     report = read_report(specs[0], tmp_path / "docs")

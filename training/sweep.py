@@ -115,17 +115,23 @@ def sweep_task(spec: RunSpec, paths: RunPaths, settings: EvalSettings) -> RunBun
 
 
 def _ray_init(options: RayOptions) -> None:
-    import ray
+    """Workers import training.* from this checkout (a cluster's nodes have it at the same path).
 
-    # Workers import training.* from this checkout (a cluster's nodes have it at the same path).
-    pythonpath = os.pathsep.join(p for p in (str(REPO), os.environ.get("PYTHONPATH", "")) if p)
-    runtime_env = {"env_vars": {"PYTHONPATH": pythonpath}}
+    A local Ray's workers are this machine's processes with this process's environment: the
+    checkout goes on their import path through the job's code search path, so a run takes the
+    worker Ray starts with it (a runtime environment would start another one per run, and its
+    agent would set it up: 4 s more to the first run under load, measured). A cluster's workers
+    get the path through a runtime environment, the one way to reach them."""
+    import ray
+    from ray.job_config import JobConfig
+
     if options.address is None:
         ray.init(address="local", num_cpus=options.local_cpus, num_gpus=0, include_dashboard=False,
                  object_store_memory=options.object_store_mb * 2**20, _temp_dir=options.temp_dir,
-                 runtime_env=runtime_env)
+                 job_config=JobConfig(code_search_path=[str(REPO)]))
     else:
-        ray.init(address=options.address, runtime_env=runtime_env)
+        pythonpath = os.pathsep.join(p for p in (str(REPO), os.environ.get("PYTHONPATH", "")) if p)
+        ray.init(address=options.address, runtime_env={"env_vars": {"PYTHONPATH": pythonpath}})
 
 
 def run_on_ray(specs: Sequence[RunSpec], paths: RunPaths, settings: EvalSettings, options: RayOptions = RayOptions(),
