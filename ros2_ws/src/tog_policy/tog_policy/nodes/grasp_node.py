@@ -452,6 +452,7 @@ class GraspNode(ManagedNode):
         self.intent = self.intents.in_force()
         self._current_object = object_name
         self.steps.reset(on_feedback)
+        self.steps.sim_waits = self.peers.sim_waits_for_commands  # lockstep: a step waits for its objects
         self._watchdog_pauses = 0
         bag = self._start_bag(object_name, seed) if record else None
         response = self.reset_sim(object_name, self.intent, seed)
