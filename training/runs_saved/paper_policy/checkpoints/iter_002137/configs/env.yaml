@@ -84,15 +84,15 @@ randomization:
   perception_dropout_max_steps: 5
 start_curriculum:
   pregrasp_fraction: 0.6
-  anneal_env_steps: 5000000
-  anneal_start_env_steps: 10543104
+  anneal_env_steps: 3000000
+  anneal_start_env_steps: 12083200
   object_scale:
     hammer: 0.3
     flashlight: 1.5
     light_bulb: 1.0
   cell_scale: {}
   height_range_m:
-  - 0.03
-  - 0.08
+  - 0.005
+  - 0.05
   position_noise_m: 0.01
   yaw_noise_rad: 0.15

@@ -27,6 +27,7 @@ num_envs: 256
 physics_threads: 2
 torch_threads: 1
 update_torch_threads: 2
+update_side_by_side: true
 total_env_steps: 17500000
 max_wall_time_s: 10800.0
 checkpoint_every: 25
