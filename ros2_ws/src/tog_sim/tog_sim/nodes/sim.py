@@ -510,6 +510,9 @@ class SimNode(ManagedNode):
             delay = next_step_at - time.monotonic()
             if delay > 0 and self._stop_loop.wait(delay):
                 return
+            if self.active and self.mode == "lockstep":  # the commands step it: not even the lock
+                next_step_at = time.monotonic() + self.step_period_s
+                continue
             with self.lock:
                 if not rclpy.ok() or self.sim is None:
                     return
