@@ -207,7 +207,7 @@ def test_a_runs_bundle_holds_its_report_config_gzip_metrics_and_policy_only_weig
     assert report["trials"] == 12 and report["training"]["seed"] == 1 and len(report["weights_sha256"]) == 64
     [segment] = report["training_segments"]
     assert segment["started_at_env_steps"] == 0 and "commit" in segment
-    assert report["validation"]["last_iteration"] == 6
+    assert report["validation"]["last_iteration"] == ITERATIONS
     assert yaml.safe_load((folder / "config.yaml").read_text())["seed"] == 1
     assert gzip.decompress((folder / "metrics.csv.gz").read_bytes()) == (run_dir / "metrics.csv").read_bytes()
     files = sorted(str(p.relative_to(folder / "best")) for p in (folder / "best").rglob("*") if p.is_file())
