@@ -9,8 +9,8 @@ bound to, and it answers each control step once: the step's state and status sha
   step waits for them, as it does for the status), or
 - with an object source (a perception node, ``--object-source``), the latest ``/objects`` at or
   before the state's stamp and within the episode: a camera's estimate lags the state by its
-  processing (the shipped policy was trained with 0-4 control steps of latency on the object
-  pose, ``tog_sim.randomization.PerceptionModel``). Objects more than ``max_objects_age_ns``
+  processing (the camera model, ``tog_sim.randomization.PerceptionModel``, lags 0-4 control
+  steps; the paper's policy recipe trains with it). Objects more than ``max_objects_age_ns``
   (sim time) older than the state, or none yet this episode, are not acted on. A sim that waits
   for the commands (lockstep, ``sim_waits``) republishes the state while it waits, so the step
   waits for its objects: it is answered as soon as they come, and with hold commands (the arm

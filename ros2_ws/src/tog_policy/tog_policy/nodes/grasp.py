@@ -25,7 +25,8 @@ other publishers' messages are dropped, counted per topic and named in the summa
 (``dropped``), which also names the sim (``sim``), as each result does (``sim_node``,
 ``sim_instance``). A step acts on the sim's objects of its own stamp; with ``--object-source``, on
 the latest objects at or before the state's stamp (a perception node lags the state), at most
-``--max-objects-age`` seconds of sim time older (default 0.5): a step without such objects is
+``--max-objects-age`` seconds of sim time older (default 0.5): a lockstep sim's step without such
+objects waits for them up to that long in wall time, a realtime sim's not at all, and is then
 answered with hold commands, counted (``stale_objects_held``); ``objects_lag_steps`` counts the
 control periods by which the objects of each answered step lagged its state. Two sims on the graph are refused, naming both. The command topics are the
 policy's alone: another publisher on them (or a second one downstream, on ``/arm/effort_cmd``) is
@@ -129,8 +130,9 @@ def parse_args(argv: list[str] | None):
                              "policy is bound to, which also gives /joint_states and /episode_status)")
     parser.add_argument("--max-objects-age", type=float, default=MAX_OBJECTS_AGE_S, metavar="S",
                         help="with --object-source: act on the latest /objects at or before a state if at most S "
-                             f"seconds of sim time older (default {MAX_OBJECTS_AGE_S:g}; the shipped policy was "
-                             "trained with up to 0.16 s), else hold the arm and hand for that step")
+                             f"seconds of sim time older (default {MAX_OBJECTS_AGE_S:g}; the camera model's latency "
+                             "is up to 0.16 s); without such objects a lockstep step waits up to S seconds of wall "
+                             "time for them, then holds the arm and hand for that step (realtime: holds at once)")
     parser.add_argument("--allow-shared-commands", action="store_true",
                         help="run although another node publishes on the command topics (its commands race the "
                              "policy's): each such episode's result says contended (default: refuse)")

@@ -8,8 +8,8 @@ answered with, the intent in force and an episode's result are ROS-free, in
 
 A step's objects: the sim's own at the state's stamp, or with ``--object-source NODE`` the
 latest ``/objects`` of that node at or before the state's stamp, at most ``--max-objects-age``
-seconds of sim time older (default 0.5 s); a step without such objects is answered with hold
-commands and counted (the summary's ``stale_objects_held``; ``objects_lag_steps`` counts the
+seconds of sim time older (default 0.5 s); a step without such objects waits for them (a lockstep
+sim, up to that age in wall time) or not (realtime), then is answered with hold commands and counted (the summary's ``stale_objects_held``; ``objects_lag_steps`` counts the
 lag, in control periods, of the objects each answered step acted on).
 
 A managed node (``tog_ros.lifecycle``): configure loads the env config, the synergy artifact and
