@@ -133,31 +133,44 @@ def test_layout_check_names_the_layout(trained):
 
 
 
-def _threads_started_by_acting(policy: Policy, obs: np.ndarray) -> tuple[int, np.ndarray]:
-    """OS threads the process gained while ``policy`` acted (5 times) in a new thread, besides that
-    thread itself; and the last action."""
-    import os
-    import threading
+_THREADS_PROBE = """
+import json, os, sys, threading
+import numpy as np, torch
+from tog_policy.policy import Policy
+torch.set_num_threads(1)  # the main thread's setting, as the node's
+policy = Policy.load(sys.argv[1], batch_size=1, **json.loads(sys.argv[2]))
+obs = np.linspace(-1.0, 1.0, policy.obs_dim, dtype=np.float32)
+out = []
+def run():
+    before = len(os.listdir("/proc/self/task"))
+    for _ in range(5):
+        action = policy.act(obs)
+    out.append((len(os.listdir("/proc/self/task")) - before, np.asarray(action).tolist()))
+thread = threading.Thread(target=run)
+thread.start()
+thread.join()
+print(json.dumps(out[0]))
+"""
+"""A fresh process acts 5 times in a new thread and prints the OS threads it gained meanwhile (besides
+that thread) and the last action: in the suite's own process earlier tests' threads come and go."""
 
-    out = []
 
-    def run() -> None:
-        before = len(os.listdir("/proc/self/task"))
-        for _ in range(5):
-            action = policy.act(obs)
-        out.append((len(os.listdir("/proc/self/task")) - before, action))
+def _threads_started_by_acting(path, **policy_kwargs) -> tuple[int, np.ndarray]:
+    import subprocess
+    import sys
 
-    thread = threading.Thread(target=run)
-    thread.start()
-    thread.join()
-    return out[0]
+    run = subprocess.run([sys.executable, "-c", _THREADS_PROBE, str(path), json.dumps(policy_kwargs)],
+                         capture_output=True, text=True, timeout=300)
+    assert run.returncode == 0, run.stderr[-2000:]
+    started, action = json.loads(run.stdout.strip().splitlines()[-1])
+    return started, np.asarray(action)
 
 
 def test_torch_threads_apply_in_the_thread_that_acts():
     """The grasp node acts in its spin thread, where the main thread's torch.set_num_threads(1)
-    (this module's, as the node's) does not hold: acting there started a worker thread that spun
-    on after each act (5.1-5.3 CPU ms per act of the shipped policy 4 ms apart, against 0.5-0.8
-    with it; issue 19). Policy(torch_threads=1) sets it in whichever thread acts, and acts the same."""
+    does not hold: acting there started a worker thread that spun on after each act (5.1-5.3 CPU
+    ms per act of the shipped policy 4 ms apart, against 0.5-0.8 with it). Policy(torch_threads=1)
+    sets it in whichever thread acts, and acts the same. Each case runs in a process of its own."""
     import os
 
     if not os.path.isdir("/proc/self/task"):
@@ -165,10 +178,10 @@ def test_torch_threads_apply_in_the_thread_that_acts():
     from tog_policy.shipped import default_checkpoint_dir
 
     path = default_checkpoint_dir()  # the node's network: a toy one is too small for a worker
-    obs = np.linspace(-1.0, 1.0, Policy.load(path).obs_dim, dtype=np.float32)
-    started, action = _threads_started_by_acting(Policy.load(path, batch_size=1, torch_threads=1), obs)
+    started, action = _threads_started_by_acting(path, torch_threads=1)
     assert started == 0
-    np.testing.assert_array_equal(action, _threads_started_by_acting(Policy.load(path, batch_size=1), obs)[1])
+    started_without, action_without = _threads_started_by_acting(path)
+    np.testing.assert_array_equal(action, action_without)
     if (os.cpu_count() or 1) > 1:  # the defect this mends shows only where there is a second core
-        assert _threads_started_by_acting(Policy.load(path, batch_size=1), obs)[0] >= 1, \
+        assert started_without >= 1, \
             "acting in a thread without torch_threads started no worker: the test shows nothing here"
