@@ -29,7 +29,7 @@ from rclpy.node import Node
 from tog_msgs.msg import EpisodeStatus, ObjectStates
 
 from tog_ros.common import RELIABLE, quat_wxyz_to_xyzw, quat_xyzw_to_wxyz
-from tog_ros.diagnostics import DiagnosticsPublisher, Health
+from tog_ros.diagnostics import DiagnosticsPublisher, Health, Window
 from tog_ros.executors import run_node
 from tog_sim.health import perception_health
 from tog_sim.perception import PoseEstimator
@@ -58,7 +58,7 @@ class PerceiveNode(Node):
         self._names: list[str] = []
         self._episode = None
         self.published = self.dropped = 0
-        self._published_before = 0  # at the previous /diagnostics status
+        self._window = Window()  # the estimates published since the previous /diagnostics status
         self.diagnostics = DiagnosticsPublisher(self, "tog_sim: perceive", self.health)
         self._pub = self.create_publisher(ObjectStates, self.output, RELIABLE)
         self.create_subscription(ObjectStates, self.input, self._on_objects, RELIABLE)
@@ -68,7 +68,7 @@ class PerceiveNode(Node):
 
     def health(self, window_s: float) -> Health:
         """This node's /diagnostics status (``tog_sim.health.perception_health``)."""
-        window, self._published_before = self.published - self._published_before, self.published
+        window = self._window.delta({"published": self.published})["published"]
         return perception_health(self.published, self.dropped, window, window_s, self.input, self.output)
 
     def _on_status(self, msg: EpisodeStatus) -> None:
