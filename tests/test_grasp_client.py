@@ -1,6 +1,6 @@
 """GraspClient against a Grasp action server in this process: a response that comes in before the
-client has recorded its request still completes the call (rclpy 7.1's ActionClient drops it,
-ros2/rclpy#1123; ``tog_policy.client`` records each request under a lock)."""
+client has recorded its request still completes the call (rclpy 7.1's ActionClient drops it;
+``tog_policy.client`` records each request under a lock)."""
 
 from __future__ import annotations
 

@@ -112,9 +112,9 @@ def _registering_client(action_client_class):
 
     Its ``send_goal_async`` (and the result and cancel requests) sends the request, then records
     the future its response completes; a response that the spin thread takes in between is dropped
-    ("Ignoring unexpected goal response") and the future never completes (ros2/rclpy#1123, fixed
-    upstream by a lock in ros2/rclpy#1308). Seen here: a loaded host, the Grasp server answering
-    within that window, ``grasp`` timing out on the goal's acceptance. The subclass holds one lock
+    ("Ignoring unexpected goal response") and the future never completes, so on a loaded host a
+    Grasp server that answers within that window leaves ``grasp`` timing out on the goal's
+    acceptance (an rclpy defect that later releases mend with a lock). The subclass holds one lock
     over sending and recording, and over the matching of responses."""
 
     class RegisteringActionClient(action_client_class):
