@@ -18,6 +18,7 @@ from tog_sim import constants as C
 from tog_sim.config import ConfigError, load_config, override
 from tog_sim.env import OBJECT_NOMINAL_YAW_RAD, BatchedGraspEnv, EnvConfig
 from tog_sim.objects import OBJECT_NAMES
+from tog_sim.observation import quat_to_matrix_batch
 from tog_sim.randomization import PROFILES, RandomizationConfig, footprint_radius_m
 from tog_sim.robot import observation_from_measurements
 from tog_sim.scene import OBJECT_SLOTS_XY_M, TABLE_CENTER_XY_M, TABLE_HALF_SIZE_M, build_model
@@ -383,3 +384,34 @@ if __name__ == "__main__" and sys.argv[1:] == ["--record"]:
     _obs, _rewards = _rollout(EnvConfig(episode_s=1.0))
     np.savez_compressed(REFERENCE_ROLLOUT, obs=_obs, rewards=_rewards)
     print(f"recorded {REFERENCE_ROLLOUT}: obs {_obs.shape}, rewards {_rewards.shape}")
+
+
+def test_the_curriculum_aimed_at_the_part_grasp_starts_above_the_scripted_grasps_centre():
+    """aim part_grasp shifts the start in the palm plane by the scripted grasp's offsets for the
+    part (flashlight: 1 cm along the body's axis, away from the head; the bulb's base 2 cm); aim target does not."""
+    from tog_sim.scripted import PART_GRASPS
+
+    exact = {"pregrasp_fraction": 1.0, "height_range_m": [0.05, 0.05], "position_noise_m": 0.0, "yaw_noise_rad": 0.0}
+    starts = {}
+    for aim in ("target", "part_grasp"):
+        env = BatchedGraspEnv(override(EnvConfig(episode_s=0.4), {"start_curriculum": {**exact, "aim": aim}}), 2,
+                              num_threads=1)
+        env.reset(np.array([5, 6]), objects=["flashlight", "light_bulb"], intents=["use", "use"])
+        assert env.pregrasp_start.all()
+        meas = env.measurements()
+        starts[aim] = meas
+    for i, cell in enumerate((("flashlight", "use"), ("light_bulb", "use"))):
+        meas = starts["part_grasp"]
+        palm_rot = quat_to_matrix_batch(meas.palm_quat[i : i + 1])[0]
+        part = PART_GRASPS[cell]
+        expected = (meas.target[i] - palm_rot[:, 0] * part.offset_along_fingers_m - palm_rot[:, 1] * part.offset_across_m
+                    + np.array([0.0, 0.0, 0.05]))
+        assert np.linalg.norm(meas.palm_pos[i] - expected) < 0.003, cell
+        shift = np.linalg.norm((meas.palm_pos[i] - starts["target"].palm_pos[i])[:2])
+        assert abs(shift - np.hypot(part.offset_along_fingers_m, part.offset_across_m)) < 0.003, cell
+    for bad, match in (({"aim": "sideways"}, "aim must be one of target, part_grasp"),
+                       ({"height_range_m": [-0.03, 0.02]}, "height_range_m must satisfy -0.02 <= low <= high")):
+        with pytest.raises(ConfigError, match=match):
+            load_config(EnvConfig, {"start_curriculum": bad})
+    assert load_config(EnvConfig, {"start_curriculum": {"height_range_m": [-0.01, 0.0]}}).start_curriculum.height_range_m \
+        == (-0.01, 0.0)

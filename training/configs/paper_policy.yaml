@@ -5,7 +5,8 @@
 #   make train CONFIG=training/configs/paper_policy.yaml RUN=runs/paper_policy
 # What helps PPO here, each switched below: the reach terms guide the hand to the intent's target
 # (the reward may read it; the actor does not), a grasp gate on the height reward, a start-state
-# curriculum (a share of episodes starts with the open hand above the target, by IK) annealed to 0,
+# curriculum (a share of episodes starts with the open hand above the scripted grasp's centre for the
+# intent's part, by IK) annealed to 0,
 # a separate critic that reads privileged state (contacts, object twist, the grasp point), and
 # three stages switched by env steps (docs/decisions.md tells why each was added).
 env_kind: grasp
@@ -44,6 +45,7 @@ env:
   start_curriculum:
     pregrasp_fraction: 0.6
     anneal_env_steps: 10000000
+    aim: part_grasp               # above the scripted grasp's centre: above the target the palm rests on the flashlight's head
   randomization:
     profile: robust_perception
 network:
@@ -68,9 +70,11 @@ stages:
           hammer: 0.3
           flashlight: 1.5
           light_bulb: 1.0
-  - from_env_steps: 12083200      # pre-grasp starts down to 0.5 cm above the target
+        cell_scale:
+          light_bulb/handoff: 1.5     # lifted by the glass whatever the intent without it
+  - from_env_steps: 12083200      # pre-grasp starts down to the target's height, where the flashlight is lifted
     env:
       start_curriculum:
         anneal_start_env_steps: 12083200
         anneal_env_steps: 3000000
-        height_range_m: [0.005, 0.05]
+        height_range_m: [0.0, 0.05]

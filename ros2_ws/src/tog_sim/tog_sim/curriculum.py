@@ -18,6 +18,12 @@ from dataclasses import dataclass, field
 from .constants import INTENTS
 from .objects import OBJECT_NAMES
 
+START_AIMS = ("target", "part_grasp")
+"""Values of ``StartCurriculumConfig.aim``."""
+
+MAX_START_DEPTH_M = 0.02
+"""Deepest pre-grasp start below the intent's target (m): the parts' radii are 13-25 mm."""
+
 
 @dataclass(frozen=True)
 class StartCurriculumConfig:
@@ -42,11 +48,20 @@ class StartCurriculumConfig:
     1. For a stage aimed at one intent of an object: a policy that lifts the bulb by the same part
     whatever the intent fails only one of its two cells (docs/decisions.md)."""
     height_range_m: tuple[float, float] = (0.04, 0.10)
-    """Palm-site height above the target at the start, drawn uniformly (m)."""
+    """Palm-site height above the target at the start, drawn uniformly (m). The low end may be
+    below the target (down to ``-MAX_START_DEPTH_M``): the scripted grasp closes with the palm site
+    8-12 mm below it, where the open hand still clears the part; a start that would touch anything
+    falls back to the nominal start (``placement.ObjectPlacer.place_at_pregrasp``)."""
     position_noise_m: float = 0.01
     """Std of the horizontal offset of the start pose from above the target (m)."""
     yaw_noise_rad: float = 0.15
     """Std of the yaw offset of the start pose from the part's axis (rad)."""
+    aim: str = "target"
+    """Where the start pose is centred: ``"target"`` (above the intent's target) or
+    ``"part_grasp"`` (above the scripted grasp's centre for the part: the target shifted in the
+    palm plane by ``scripted.PART_GRASPS``' offsets). Above the flashlight body's target the palm
+    rests on the wider head and the fingers cannot reach around the body; the scripted grasp's
+    centre, 1 cm along the axis, clears it."""
 
     def __post_init__(self) -> None:
         if not 0.0 <= self.pregrasp_fraction <= 1.0:
@@ -54,10 +69,12 @@ class StartCurriculumConfig:
         if self.anneal_env_steps < 0:
             raise ValueError(f"anneal_env_steps must be >= 0, got {self.anneal_env_steps}")
         low, high = self.height_range_m
-        if not 0.0 < low <= high:
-            raise ValueError(f"height_range_m must satisfy 0 < low <= high, got {self.height_range_m}")
+        if not -MAX_START_DEPTH_M <= low <= high:
+            raise ValueError(f"height_range_m must satisfy {-MAX_START_DEPTH_M} <= low <= high, got {self.height_range_m}")
         if self.position_noise_m < 0 or self.yaw_noise_rad < 0:
             raise ValueError("position_noise_m and yaw_noise_rad must be >= 0")
+        if self.aim not in START_AIMS:
+            raise ValueError(f"aim must be one of {', '.join(START_AIMS)}, got {self.aim!r}")
         if self.anneal_start_env_steps < 0:
             raise ValueError(f"anneal_start_env_steps must be >= 0, got {self.anneal_start_env_steps}")
         for name, factor in self.object_scale.items():

@@ -19,6 +19,7 @@ from .observation import quat_to_matrix_batch, target_world
 from .randomization import footprint_radius_m, spawn_offset_limit_m
 from .robot import RobotIndices
 from .scene import OBJECT_SLOTS_XY_M, TABLE_CENTER_XY_M, TABLE_HALF_SIZE_M
+from .scripted import PART_GRASPS
 
 OBJECT_NOMINAL_YAW_RAD: dict[str, float] = {"hammer": -math.pi / 4, "flashlight": 0.0, "light_bulb": 0.0}
 """Spawn yaw (rad, about world z) before noise. The hammer lies diagonally so that both its
@@ -84,6 +85,9 @@ class ObjectPlacer:
         target = target_world(obj_pos[None], obj_quat[None], self.targets[obj, intent][None])[0]
         axis = np.asarray(INTENT_PART_AXIS_OBJ[(OBJECT_NAMES[obj], C.INTENTS[intent])], dtype=float)
         goal_rot = palm_down_rotation(quat_to_matrix_batch(obj_quat[None]), axis[None])[0]
+        if cur.aim == "part_grasp":
+            part = PART_GRASPS[(OBJECT_NAMES[obj], C.INTENTS[intent])]
+            target = target - goal_rot[:, 0] * part.offset_along_fingers_m - goal_rot[:, 1] * part.offset_across_m
         yaw = rng.normal(0.0, cur.yaw_noise_rad)
         c, s = math.cos(yaw), math.sin(yaw)
         goal_rot = np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]]) @ goal_rot
