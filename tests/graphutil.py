@@ -155,6 +155,43 @@ def run_grasp(graph, *args: str, stall_s: float = STALL_S) -> subprocess.Complet
     return run_to_end(["ros2", "run", "tog_policy", "grasp", *args], graph["env"], probe.progress, stall_s)
 
 
+def diagnostic_statuses(probe, name: str) -> list:
+    """Every DiagnosticStatus named ``name`` the probe has heard on /diagnostics, in order."""
+    return [s for msg in probe.got("/diagnostics") for s in msg.status if s.name == name]
+
+
+def status_values(status) -> dict[str, str]:
+    """A DiagnosticStatus's key-values."""
+    return {kv.key: kv.value for kv in status.values}
+
+
+def wait_status(probe, process: Process, name: str, predicate, what: str, stall_s: float = STALL_S) -> dict[str, str]:
+    """Wait until a status named ``name`` heard on /diagnostics from now on (the node ``process``
+    runs publishes one a second) has key-values for which ``predicate(values)`` holds; returns them.
+    It waits as long as such statuses keep coming or the process's output moves, and fails once
+    neither has for ``stall_s``, or when the process exits first, naming the last values heard."""
+    from diagnostic_msgs.msg import DiagnosticArray
+
+    probe.subscribe(DiagnosticArray, "/diagnostics")
+    read = [len(probe.got("/diagnostics"))]  # messages before now: an earlier process's, under the same name
+    heard: list[dict[str, str]] = []
+    found: list[dict[str, str]] = []
+
+    def holds() -> bool:
+        messages = probe.got("/diagnostics")
+        for status in (s for msg in messages[read[0]:] for s in msg.status if s.name == name):
+            heard.append(status_values(status))
+            if not found and predicate(heard[-1]):
+                found.append(heard[-1])
+        read[0] = len(messages)
+        return bool(found)
+    try:
+        process.wait_progressing(holds, what, lambda: len(heard), stall_s)
+    except AssertionError as exc:
+        raise AssertionError(f"{exc}\nlast {name} status: {heard[-1] if heard else 'none heard'}") from None
+    return found[0]
+
+
 def summary(result: subprocess.CompletedProcess) -> dict:
     """The JSON summary a grasp run printed last on stdout."""
     lines = [ln for ln in result.stdout.splitlines() if ln.startswith("{")]

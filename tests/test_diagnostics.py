@@ -103,6 +103,37 @@ def test_the_policys_levels():
     assert missing.level == ERROR and "cannot load the policy" in missing.message
 
 
+def test_the_policy_lists_its_command_topics_publishers_and_warns_while_one_is_shared():
+    """The publishers besides the policy on its command topics and those downstream are in the
+    values whatever the level; one that races the policy's commands (``contended``, as the node's
+    check names it) warns, saying what an episode started now does."""
+    def status(**changes):
+        args = dict(state="active", transition_error="", kind="scripted", checkpoint_sha256="", bound=True,
+                    episode_running=False, episodes=0, successes=0, dropped={}, dropped_window={}, window_s=1.0,
+                    sim="/sim", command_publishers={"/arm/twist_cmd": [], "/arm/effort_cmd": ["/osc 0a.01"]})
+        args.update(changes)
+        return policy_health(**args)
+
+    alone = status()
+    assert alone.level == OK, alone
+    assert alone.values["other_publishers /arm/twist_cmd"] == "0" and alone.values["contended_by"] == ""
+    assert (alone.values["other_publishers /arm/effort_cmd"], alone.values["other_publisher_ids /arm/effort_cmd"]) \
+        == ("1", "/osc 0a.01")
+    shared = {"/arm/twist_cmd": ["/tog_test_probe 0b.02", "/stray 0c.03"], "/arm/effort_cmd": ["/osc 0a.01"]}
+    contended = ["/arm/twist_cmd (/stray 0c.03, /tog_test_probe 0b.02)"]
+    refused = status(command_publishers=shared, contended=contended)
+    assert refused.level == WARN and contended[0] in refused.message and "refused" in refused.message, refused
+    assert refused.values["other_publishers /arm/twist_cmd"] == "2"
+    assert refused.values["other_publisher_ids /arm/twist_cmd"] == "/stray 0c.03, /tog_test_probe 0b.02"
+    assert refused.values["contended_by"] == contended[0]
+    flagged = status(command_publishers=shared, contended=contended, shared_allowed=True)
+    assert flagged.level == WARN and "flagged contended" in flagged.message, flagged
+    both = status(contended=contended, dropped={"/joint_states": 3}, dropped_window={"/joint_states": 3})
+    assert both.level == WARN and "3 on /joint_states" in both.message and contended[0] in both.message, both
+    inactive = status(state="inactive", contended=contended)
+    assert inactive.level == WARN and inactive.message.startswith("inactive (rejecting Grasp goals)"), inactive
+
+
 def test_the_perception_node_is_ok_with_its_rate():
     health = perception_health(250, 4, 25, 1.0, "/objects", "/perception/objects")
     assert health.level == OK and "25.0 estimates/s" in health.message and health.values["dropouts"] == "4"
@@ -126,12 +157,16 @@ def graph():
 
 
 def statuses(probe, name: str) -> list:
-    """Every DiagnosticStatus named ``name`` heard so far, in order."""
-    return [s for msg in probe.got("/diagnostics") for s in msg.status if s.name == name]
+    """Every DiagnosticStatus named ``name`` heard so far, in order (graphutil.diagnostic_statuses)."""
+    from graphutil import diagnostic_statuses
+
+    return diagnostic_statuses(probe, name)
 
 
 def values(status) -> dict[str, str]:
-    return {kv.key: kv.value for kv in status.values}
+    from graphutil import status_values
+
+    return status_values(status)
 
 
 def test_every_graph_node_publishes_its_health(graph):
@@ -157,6 +192,9 @@ def test_every_graph_node_publishes_its_health(graph):
     assert {"step_rate_hz", "missed_periods", "rejected_commands", "publishers /arm/effort_cmd"} <= set(sim), sim
     policy = values(statuses(probe, "tog_policy: grasp_policy")[-1])
     assert len(policy["checkpoint_sha256"]) == 64 and policy["dropped_foreign"] == "0", policy
+    # the OSC's /arm/effort_cmd publisher is listed once discovery has got to it (no "done" signal)
+    assert policy["other_publishers /arm/twist_cmd"] == "0" and "other_publishers /arm/effort_cmd" in policy, policy
+    assert policy["contended_by"] == "", policy
 
 
 def test_a_flood_of_rejected_commands_warns_and_clears_when_it_stops(graph):

@@ -594,15 +594,19 @@ def test_a_second_publishers_bad_commands_on_the_current_stamp_do_not_stop_the_e
     only with --allow-shared-commands, and flags the episode contended. Each command topic warns
     once about the extra publisher."""
     from geometry_msgs.msg import TwistStamped
+    from graphutil import wait_status
     from sensor_msgs.msg import JointState
-    from tog_msgs.msg import SynergyCommand
+    from tog_msgs.msg import GraspIntention, SynergyCommand
 
-    from tog_ros.common import RELIABLE
+    from tog_policy.binding import short_gid
+    from tog_policy.nodes.bound import publisher_gid
+    from tog_ros.common import LATCHED, RELIABLE
 
     probe = graph["probe"]
     clean = summary(grasp(graph, "--intention", "use", "--object", "hammer", "--scripted", "--seed", "21"))
     twist_pub = probe.node.create_publisher(TwistStamped, "/arm/twist_cmd", RELIABLE)
     latent_pub = probe.node.create_publisher(SynergyCommand, "/hand/synergy_cmd", RELIABLE)
+    go = probe.node.create_publisher(GraspIntention, "/intention", LATCHED)
     before_osc = _rejections(probe, "/osc/rejections").get("non_finite_twist", 0)
     before_decoder = _rejections(probe, "/synergy_decoder/rejections").get("latent_outside_box", 0)
 
@@ -629,10 +633,19 @@ def test_a_second_publishers_bad_commands_on_the_current_stamp_do_not_stop_the_e
                 and counts["decoder"].get("latent_outside_box", 0) - before_decoder >= len(sent))
     try:
         probe.wait_matched(twist_pub, latent_pub, saboteur)  # else the first states go unsabotaged (CI: 112 of 125)
-        # --intention-wait 3: the new grasp process discovers the saboteur's publishers before its
-        # first episode's contention check (DDS discovery took up to 3.2 s here: make bench-discovery)
-        attacked = summary(grasp(graph, "--intention", "use", "--object", "hammer", "--scripted", "--seed", "21",
-                                 "--allow-shared-commands", "--intention-wait", "3"))
+        gids = [short_gid(publisher_gid(p)) for p in (twist_pub, latent_pub)]
+        # The policy checks the command topics' publishers before its episode and sees the saboteur's
+        # once DDS discovery has listed them in its process, which has no "done" signal (seconds under
+        # load). Its /diagnostics name what that check would flag (contended_by): the episode starts
+        # only once they name both publishers, when the latched /intention ends the policy's wait for
+        # one (--intention-wait 60, the longest it takes, is never waited out).
+        with Process(["ros2", "run", "tog_policy", "grasp", "--intention", "use", "--object", "hammer", "--scripted",
+                      "--seed", "21", "--allow-shared-commands", "--intention-wait", "60"], env=graph["env"]) as run:
+            wait_status(probe, run, "tog_policy: grasp_policy", lambda v: all(g in v.get("contended_by", "") for g in gids),
+                        f"the policy's /diagnostics naming the saboteur's publishers {gids} in contended_by")
+            go.publish(GraspIntention(intention=GraspIntention.USE, object_name=""))
+            run.wait_exit(probe.progress)
+        attacked = last_json(run)
         # The probe's callbacks can run behind a lockstep graph (CI: 91 of 125 counted when the
         # episode ended), so keep sabotaging until every state of the episode has had its bad
         # commands, and wait for both nodes to have counted each one the probe sent.
@@ -644,6 +657,7 @@ def test_a_second_publishers_bad_commands_on_the_current_stamp_do_not_stop_the_e
         probe.node.destroy_subscription(saboteur)
         probe.node.destroy_publisher(twist_pub)
         probe.node.destroy_publisher(latent_pub)
+        probe.node.destroy_publisher(go)
     assert attacked["results"][0]["steps"] == EPISODE_STEPS
     assert attacked["results"][0]["contended"] and attacked["contended_episodes"] == 1, attacked
     assert attacked["results"][0]["success"] == clean["results"][0]["success"] is True

@@ -34,6 +34,7 @@ from sensor_msgs.msg import JointState
 from tog_msgs.msg import EpisodeStatus, GraspIntention, ObjectStates, SynergyCommand
 from tog_msgs.srv import ResetEpisode
 
+from tog_policy.binding import short_gid
 from tog_policy.checkpoint import MODEL_FILE, CheckpointError, one_line
 from tog_policy.episode import EpisodeResult, EpisodeSteps, Intents
 from tog_policy.health import policy_health
@@ -176,10 +177,13 @@ class GraspNode(ManagedNode):
         peers, steps, runner = self.peers, self.steps, self.runner
         dropped = dict(peers.filter.dropped) if peers is not None else {}
         sim = peers.sim.describe() if peers is not None and peers.sim is not None else ""
+        # the command topics' publishers as the episode's check would see them now
+        publishers, contended = (_command_publishers(peers), peers.contended()) if peers is not None else ({}, [])
         return policy_health(self.lifecycle_state, str(self.transition_error or ""),
                              runner.kind if runner is not None else "", _checkpoint_sha256(runner),
                              self.graph_checked, steps is not None and steps.episode is not None, self.episodes,
-                             self.successes, dropped, self._dropped_window.delta(dropped), window_s, sim)
+                             self.successes, dropped, self._dropped_window.delta(dropped), window_s, sim,
+                             publishers, contended, peers is not None and peers.allow_shared_commands)
 
     def _bind_peers(self, args) -> GraphPeers:
         """The state topics from the one sim this node binds to (its graph config), the objects from
@@ -568,6 +572,13 @@ class GraspNode(ManagedNode):
     def shutdown_recording(self) -> None:
         if self.recorder is not None:
             self.recorder.close_current("shutdown")
+
+
+def _command_publishers(peers: GraphPeers) -> dict[str, list[str]]:
+    """Per command and downstream topic, the publishers the graph lists there besides this node,
+    each as ``node participant.entity`` (what ``GraphPeers.contended`` names)."""
+    return {topic: [f"{node} {short_gid(gid)}" for node, gid in peers.publishers_of(topic) if gid not in peers.own_gids]
+            for topic in (*peers.command_topics, *peers.downstream_topics)}
 
 
 def _checkpoint_sha256(runner) -> str:
