@@ -239,3 +239,13 @@ def bringup_graph(*bringup_args: str, probe_name: str = "tog_test_probe") -> Ite
         code = bringup.stop(signal.SIGINT, timeout_s=15)
         assert code == 0, bringup.output
         assert "Traceback" not in bringup.output, bringup.output
+
+
+def set_double_parameter(probe, node: str, name: str, value: float):
+    """Set a double parameter of a running node through its SetParameters service; the result
+    (``successful``, ``reason``)."""
+    from rcl_interfaces.msg import Parameter, ParameterType, ParameterValue
+    from rcl_interfaces.srv import SetParameters
+
+    param = Parameter(name=name, value=ParameterValue(type=ParameterType.PARAMETER_DOUBLE, double_value=value))
+    return probe.call(SetParameters, f"/{node}/set_parameters", SetParameters.Request(parameters=[param])).results[0]

@@ -21,7 +21,7 @@ from collections.abc import Iterator
 
 import numpy as np
 import pytest
-from rosutil import Process, ros_available, wait_progressing, wait_until
+from rosutil import STALL_S, Process, ros_available, wait_progressing, wait_until
 
 pytestmark = pytest.mark.skipif(not ros_available(), reason="needs the sourced workspace (make test)")
 
@@ -592,9 +592,11 @@ def test_a_second_publishers_bad_commands_on_the_current_stamp_do_not_stop_the_e
     they are rejected and counted, take no stamp slot, and the policy's episode still succeeds
     (the same episode as without them: lockstep). The policy runs beside the second publisher
     only with --allow-shared-commands, and flags the episode contended. Each command topic warns
-    once about the extra publisher."""
+    once about the extra publisher. The OSC's and the decoder's ``reject_hold_after_s`` is raised
+    for the episode (a run-time change; a negative one is refused): on a loaded machine the
+    policy's twist can trail the saboteur's by 0.46 s, and a fallback would change the episode."""
     from geometry_msgs.msg import TwistStamped
-    from graphutil import wait_status
+    from graphutil import set_double_parameter, wait_status
     from sensor_msgs.msg import JointState
     from tog_msgs.msg import GraspIntention, SynergyCommand
 
@@ -631,6 +633,10 @@ def test_a_second_publishers_bad_commands_on_the_current_stamp_do_not_stop_the_e
         return (len(sent) >= EPISODE_STEPS
                 and counts["osc"].get("non_finite_twist", 0) - before_osc >= len(sent)
                 and counts["decoder"].get("latent_outside_box", 0) - before_decoder >= len(sent))
+    for node in ("osc", "synergy_decoder"):
+        refused = set_double_parameter(probe, node, "reject_hold_after_s", -1.0)
+        assert not refused.successful and "finite number of seconds >= 0" in refused.reason, refused
+        assert set_double_parameter(probe, node, "reject_hold_after_s", STALL_S).successful
     try:
         probe.wait_matched(twist_pub, latent_pub, saboteur)  # else the first states go unsabotaged (CI: 112 of 125)
         gids = [short_gid(publisher_gid(p)) for p in (twist_pub, latent_pub)]
@@ -658,12 +664,41 @@ def test_a_second_publishers_bad_commands_on_the_current_stamp_do_not_stop_the_e
         probe.node.destroy_publisher(twist_pub)
         probe.node.destroy_publisher(latent_pub)
         probe.node.destroy_publisher(go)
+        for node in ("osc", "synergy_decoder"):
+            set_double_parameter(probe, node, "reject_hold_after_s", 0.5)
     assert attacked["results"][0]["steps"] == EPISODE_STEPS
     assert attacked["results"][0]["contended"] and attacked["contended_episodes"] == 1, attacked
     assert attacked["results"][0]["success"] == clean["results"][0]["success"] is True
     assert attacked["results"][0]["lift_height_m"] == clean["results"][0]["lift_height_m"]
     log = graph["bringup"].output
     assert "publishers on /arm/twist_cmd" in log and "publishers on /hand/synergy_cmd" in log, log[-3000:]
+
+
+def test_a_serving_policy_outlives_a_foreign_publisher_at_start_up_and_serves_once_it_is_gone(graph):
+    """``grasp --serve`` started while another node publishes on /arm/twist_cmd: its graph check
+    refuses the graph, and the server lives on (no exit), saying why and retrying; once the other
+    publisher is gone it binds and serves."""
+    from geometry_msgs.msg import TwistStamped
+
+    from tog_ros.common import RELIABLE
+
+    probe = graph["probe"]
+    foreign = probe.node.create_publisher(TwistStamped, "/arm/twist_cmd", RELIABLE)
+    try:
+        with Process(["ros2", "run", "tog_policy", "grasp", "--serve", "--intention", "use", "--scripted"],
+                     env=graph["env"]) as server:
+            line = server.wait_for_line("not serving the Grasp action yet", timeout_s=STALL_S)
+            assert "another publisher on the command topics: /arm/twist_cmd" in line, line
+            assert server.proc.poll() is None, server.output
+            probe.node.destroy_publisher(foreign)
+            foreign = None
+            server.wait_for_line("serving the Grasp action on /grasp", timeout_s=STALL_S)
+            assert server.proc.poll() is None, server.output
+            code = server.stop(signal.SIGINT, timeout_s=15)
+            assert code == 0 and "Traceback" not in server.output, server.output
+    finally:
+        if foreign is not None:
+            probe.node.destroy_publisher(foreign)
 
 
 def test_absurd_commands_are_rejected_by_name_and_limit_and_counted(graph):

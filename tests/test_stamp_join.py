@@ -69,3 +69,14 @@ def test_deferred_fallbacks_keep_a_restarted_sims_stamp():
     fallbacks.defer(40_000_000, now=100.0)  # the new sim's first rejected stamp
     assert 40_000_000 in fallbacks.due(now=100.6)
     assert 5_000_000_000 not in fallbacks.due(now=100.6)  # the first deferred went
+
+
+def test_deferred_fallbacks_take_a_new_wait_for_the_stamps_waiting_now():
+    from tog_ros.common import DeferredFallbacks
+
+    fallbacks = DeferredFallbacks(after_s=0.5, expire_s=10.0)
+    fallbacks.defer(7, now=100.0)
+    fallbacks.set_wait(30.0)  # a test raises the wait while a saboteur's commands are rejected
+    assert fallbacks.due(now=100.6) == [] and fallbacks.due(now=115.0) == []  # not yet due, not expired
+    assert fallbacks.due(now=130.0) == [7]
+    assert fallbacks.due(now=140.5) == []  # expired: 30 s wait + 10 s

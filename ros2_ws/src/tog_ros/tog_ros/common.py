@@ -125,12 +125,19 @@ class DeferredFallbacks:
     A rejected command must not take the stamp's slot: another publisher's valid command for
     that stamp (the policy's) still wins. Only when none has come ``after_s`` after the
     rejection does the node fall back (the OSC holds the arm, the decoder repeats its last good
-    target), so the lockstep sim is never left waiting. Entries older than ``expire_s`` go.
+    target), so the lockstep sim is never left waiting. Entries older than ``expire_s`` (at least
+    ``after_s`` plus that) go.
     """
 
     def __init__(self, after_s: float, expire_s: float = 10.0, keep: int = 64):
-        self.after_s, self.expire_s, self.keep = after_s, expire_s, keep
+        self.keep, self._expire_margin_s = keep, expire_s
         self._since: dict[int, float] = {}
+        self.set_wait(after_s)
+
+    def set_wait(self, after_s: float) -> None:
+        """Wait ``after_s`` from now on, the stamps waiting now included."""
+        self.after_s = after_s
+        self.expire_s = after_s + self._expire_margin_s
 
     def defer(self, stamp: int, now: float) -> None:
         self._since.setdefault(stamp, now)

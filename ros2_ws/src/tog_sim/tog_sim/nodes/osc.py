@@ -15,9 +15,10 @@ arm hold its pose for that stamp (the OSC runs with a zero displacement), so a l
 never left waiting. More than one publisher on ``/arm/twist_cmd`` is warned about once. Gains
 are ROS parameters generated from ``OSCConfig`` and validated by it on every change.
 
-A managed node (``tog_ros.lifecycle``): configure loads the env config and the model and
-refuses a bad one (the transition fails naming it; with autostart the process exits 1);
-inactive, it answers nothing; its health is on ``/diagnostics`` (``rejections_health``).
+A command node (``tog_ros.command_node``: rejections, fallbacks, extra-publisher warning and
+``/diagnostics`` shared with the synergy decoder) and a managed node: configure loads the env
+config and the model and refuses a bad one (the transition fails naming it; with autostart the
+process exits 1); inactive, it answers nothing.
 """
 
 from __future__ import annotations
@@ -33,20 +34,8 @@ from geometry_msgs.msg import TwistStamped
 from rcl_interfaces.msg import ParameterDescriptor
 from sensor_msgs.msg import JointState
 
-from tog_ros.common import (
-    RELIABLE,
-    DeferredFallbacks,
-    PublishCounts,
-    Rejections,
-    publish_graph_config,
-    run_node,
-    stamp_to_ns,
-    steady_timer,
-    subscribe,
-    warn_on_extra_publishers,
-)
-from tog_ros.diagnostics import DiagnosticsPublisher, Health, Window, rejections_health
-from tog_ros.lifecycle import ManagedNode
+from tog_ros.command_node import CommandNode
+from tog_ros.common import RELIABLE, publish_graph_config, run_node, stamp_to_ns, subscribe
 from tog_ros.stamps import StampJoin
 from tog_sim import commands
 from tog_sim.config import ConfigError, load_config
@@ -60,21 +49,18 @@ from tog_sim.topics import ARM_EFFORT_CMD, ARM_TWIST_CMD, GRAPH_CONFIG, JOINT_ST
 _PENDING = 8  # joint states / twists kept while waiting for their partner
 
 
-class OSCNode(ManagedNode):
+class OSCNode(CommandNode):
     """Turns arm twists into joint torques (see the module docstring)."""
 
     INACTIVE_MEANS = "answering no twist"
 
     def __init__(self, **node_kwargs) -> None:
-        super().__init__("osc", **node_kwargs)
+        super().__init__("osc", ARM_TWIST_CMD, "tog_sim: osc", "holding the arm", **node_kwargs)
         self.declare_parameter(
             "env_config", "", ParameterDescriptor(description="EnvConfig YAML of the graph; empty = defaults"))
         self.declare_parameter("twist_limit_factor", 1.5, ParameterDescriptor(
             description="reject twists faster than this times the largest one the policy's action scaling "
                         "can command (sqrt(3) * scale * control_hz)"))
-        self.declare_parameter("reject_hold_after_s", 0.5, ParameterDescriptor(
-            description="after a rejected twist, wait this long (s) for a valid one of the same stamp before "
-                        "holding the arm"))
         self.gains: ConfigParameters | None = None  # declared at the first configure (defaults from the env)
         self.controller = None  # what configure builds, and what it derives from the env
         self.control_hz = self.control_period_s = self.max_linear = self.max_angular = 0.0
@@ -86,16 +72,9 @@ class OSCNode(ManagedNode):
         # the same state, so a twist that follows costs only the command's part of the law
         self._terms: dict[int, tuple[JointState, OSCStateTerms]] = {}
         self.join = StampJoin((JOINT_STATES, ARM_TWIST_CMD), keep=_PENDING)  # a state and its twist share a stamp
-        self.fallbacks = DeferredFallbacks(0.5)
-        self.counts = PublishCounts(self)
-        self.rejections = Rejections(self)
-        self._window = Window()
-        self._fallback_timer = None
-        warn_on_extra_publishers(self, (ARM_TWIST_CMD,))
         self.publisher = self.create_publisher(JointState, ARM_EFFORT_CMD, RELIABLE)
         subscribe(self, JointState, JOINT_STATES, self.on_joint_state, RELIABLE)
         subscribe(self, TwistStamped, ARM_TWIST_CMD, self.on_twist, RELIABLE)
-        self.diagnostics = DiagnosticsPublisher(self, "tog_sim: osc", self.health)
 
     def configure(self) -> None:
         """Load the env config and build the model and controller; ValueError naming a bad value."""
@@ -120,22 +99,13 @@ class OSCNode(ManagedNode):
         self._layouts.clear()
         self._terms.clear()
         self.join = StampJoin((JOINT_STATES, ARM_TWIST_CMD), keep=_PENDING)
-        hold_after_s = float(self.get_parameter("reject_hold_after_s").value)
-        self.fallbacks = DeferredFallbacks(hold_after_s)
         self.controller = OperationalSpaceController(self.model, self.gains.config)
-        self._fallback_timer = steady_timer(self, max(0.01, hold_after_s / 4), self.on_fallback_timer)
+        self.start_fallbacks()
         self._publish_config()
 
     def cleanup(self) -> None:
-        if self._fallback_timer is not None:
-            self.destroy_timer(self._fallback_timer)
-            self._fallback_timer = None
+        self.stop_fallbacks()
         self.controller = None
-
-    def health(self, window_s: float) -> Health:
-        """This node's /diagnostics status (``tog_ros.diagnostics.rejections_health``)."""
-        return rejections_health(self.lifecycle_state, str(self.transition_error or ""), self.rejections.counts,
-                                 self._window.delta(self.rejections.counts), window_s, self.INACTIVE_MEANS)
 
     def _set_gains(self, config: OSCConfig) -> None:
         if self.controller is None:  # unconfigured: the next configure builds it with these gains
@@ -182,16 +152,13 @@ class OSCNode(ManagedNode):
             twist = commands.twist_array(pair[ARM_TWIST_CMD].twist)
             self.answer(pair[JOINT_STATES], commands.twist_to_displacement(twist, self.control_period_s))
 
-    def on_fallback_timer(self) -> None:
-        """Hold the arm for each stamp whose twist was rejected and no valid one followed."""
-        if not self.active:
-            return
-        for stamp in self.fallbacks.due(time.monotonic()):
-            state = self.join.get(JOINT_STATES, stamp)
-            if state is not None:  # else keep waiting for the state (until the entry expires)
-                self.join.pop(stamp)
-                self.fallbacks.settle(stamp)
-                self.answer(state, np.zeros(6))
+    def fall_back(self, stamp: int) -> None:
+        """Hold the arm for a stamp whose twist was rejected and no valid one followed."""
+        state = self.join.get(JOINT_STATES, stamp)
+        if state is not None:  # else keep waiting for the state (until the entry expires)
+            self.join.pop(stamp)
+            self.fallbacks.settle(stamp)
+            self.answer(state, np.zeros(6))
 
     def _state_layout(self, names) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """(positions in ``names`` of this model's robot joints, their qpos and dof addresses),

@@ -12,9 +12,10 @@ another publisher is still decoded. Only if none comes within ``reject_hold_afte
 last good target published again under that stamp (so a lockstep sim never stalls). More than
 one publisher on ``/hand/synergy_cmd`` is warned about once.
 
-A managed node (``tog_ros.lifecycle``): configure loads the artifact and refuses a mismatch
-(the transition fails naming it; with autostart the process exits 1); inactive, it answers
-nothing; its health is on ``/diagnostics`` (``rejections_health``).
+A command node (``tog_ros.command_node``: rejections, fallbacks, extra-publisher warning and
+``/diagnostics`` shared with the OSC) and a managed node: configure loads the artifact and refuses
+a mismatch (the transition fails naming it; with autostart the process exits 1); inactive, it
+answers nothing.
 
 Parameters: ``artifact`` (a path; empty = the default artifact of ``kind`` and
 ``latent_dim``), ``kind`` (vae|pca), ``latent_dim``, ``expected_sha256`` (empty = no check;
@@ -31,20 +32,8 @@ from rcl_interfaces.msg import ParameterDescriptor
 from sensor_msgs.msg import JointState
 from tog_msgs.msg import SynergyCommand
 
-from tog_ros.common import (
-    RELIABLE,
-    DeferredFallbacks,
-    PublishCounts,
-    Rejections,
-    publish_graph_config,
-    run_node,
-    stamp_to_ns,
-    steady_timer,
-    subscribe,
-    warn_on_extra_publishers,
-)
-from tog_ros.diagnostics import DiagnosticsPublisher, Health, Window, rejections_health
-from tog_ros.lifecycle import ManagedNode
+from tog_ros.command_node import CommandNode
+from tog_ros.common import RELIABLE, publish_graph_config, run_node, stamp_to_ns, subscribe
 from tog_sim.constants import FINGER_JOINT_NAMES
 from tog_sim.decoders import finger_targets_from_latent
 from tog_sim.topics import GRAPH_CONFIG, HAND_JOINT_TARGETS, HAND_SYNERGY_CMD
@@ -58,35 +47,26 @@ def load_decoder(artifact: str, kind: str, latent_dim: int):
     return load_synergy(artifact or default_path(kind, latent_dim))
 
 
-class SynergyDecoderNode(ManagedNode):
+class SynergyDecoderNode(CommandNode):
     """Decodes latent commands into finger joint targets (see the module docstring)."""
 
     INACTIVE_MEANS = "decoding nothing"
 
     def __init__(self, **node_kwargs) -> None:
-        super().__init__("synergy_decoder", **node_kwargs)
+        super().__init__("synergy_decoder", HAND_SYNERGY_CMD, "tog_synergy: synergy_decoder",
+                         "repeating the last good target", **node_kwargs)
         declare = self.declare_parameter
         declare("artifact", "", ParameterDescriptor(description="synergy artifact path; empty = default"))
         declare("kind", "vae", ParameterDescriptor(description="vae or pca"))
         declare("latent_dim", 2, ParameterDescriptor(description="latent dimension (1-5)"))
         declare("expected_sha256", "", ParameterDescriptor(description="refuse another artifact"))
-        declare("reject_hold_after_s", 0.5, ParameterDescriptor(
-            description="after a rejected command, wait this long (s) for a valid one of the same stamp before "
-                        "repeating the last good target"))
         self.model = None  # what configure loads, and what it derives from it
         self.condition_dim = 0
         self.latent_low = self.latent_high = self.box_tolerance = self.last_good = None
-        self.fallbacks = DeferredFallbacks(0.5)
         self._answered: dict[int, None] = {}  # stamps answered by a decoded command (insertion order)
         self._fallback_frames: dict[int, str] = {}
-        self.counts = PublishCounts(self)
-        self.rejections = Rejections(self)
-        self._window = Window()
-        self._fallback_timer = None
-        warn_on_extra_publishers(self, (HAND_SYNERGY_CMD,))
         self.publisher = self.create_publisher(JointState, HAND_JOINT_TARGETS, RELIABLE)
         subscribe(self, SynergyCommand, HAND_SYNERGY_CMD, self.on_command, RELIABLE)
-        self.diagnostics = DiagnosticsPublisher(self, "tog_synergy: synergy_decoder", self.health)
 
     def configure(self) -> None:
         """Load the artifact the parameters name; ValueError for one that does not match them."""
@@ -100,31 +80,24 @@ class SynergyDecoderNode(ManagedNode):
             raise ValueError(f"synergy artifact sha256 {model.sha256} differs from expected_sha256 {expected}")
         self.model = model
         self.condition_dim = int(getattr(model, "condition_dim", 0) or 0)
-        hold_after_s = float(self.get_parameter("reject_hold_after_s").value)
         self.latent_low = np.asarray(model.latent_low, dtype=float)
         self.latent_high = np.asarray(model.latent_high, dtype=float)
         # float32 wire rounding of a latent at the box's edge: a few ulps, far inside this margin
         self.box_tolerance = 1e-5 * np.maximum(self.latent_high - self.latent_low, 1.0)
-        self.fallbacks = DeferredFallbacks(hold_after_s)
         self._answered.clear()
         self._fallback_frames.clear()
-        self._fallback_timer = steady_timer(self, max(0.01, hold_after_s / 4), self.on_fallback_timer)
+        self.start_fallbacks()
         self.last_good = self.decode_latent(np.zeros(latent_dim), np.zeros(self.condition_dim))
         publish_graph_config(self, GRAPH_CONFIG, {"synergy_sha256": model.sha256, "synergy_kind": model.kind,
                                                   "latent_dim": model.latent_dim})
         self.get_logger().info(f"decoding {model.kind} latent dim {latent_dim} (sha256 {model.sha256[:12]})")
 
     def cleanup(self) -> None:
-        if self._fallback_timer is not None:
-            self.destroy_timer(self._fallback_timer)
-            self._fallback_timer = None
+        self.stop_fallbacks()
         self.model = None
 
-    def health(self, window_s: float) -> Health:
-        """This node's /diagnostics status (``tog_ros.diagnostics.rejections_health``)."""
-        extra = {"synergy_sha256": self.model.sha256, "latent_dim": str(self.model.latent_dim)} if self.model else {}
-        return rejections_health(self.lifecycle_state, str(self.transition_error or ""), self.rejections.counts,
-                                 self._window.delta(self.rejections.counts), window_s, self.INACTIVE_MEANS, extra)
+    def health_values(self) -> dict[str, str]:
+        return {"synergy_sha256": self.model.sha256, "latent_dim": str(self.model.latent_dim)} if self.model else {}
 
     def validate(self, msg: SynergyCommand) -> tuple[str, str]:
         """(reason key, message naming the field and the limit) for a rejected command; ('', '') if good."""
@@ -177,16 +150,13 @@ class SynergyDecoderNode(ManagedNode):
         while len(self._answered) > 64:
             del self._answered[next(iter(self._answered))]
 
-    def on_fallback_timer(self) -> None:
-        """Repeat the last good target for each stamp whose command was rejected and no valid one followed."""
+    def fall_back(self, stamp: int) -> None:
+        """Repeat the last good target for a stamp whose command was rejected and no valid one followed."""
         from builtin_interfaces.msg import Time
 
-        if not self.active:
-            return
-        for stamp in self.fallbacks.due(time.monotonic()):
-            self.fallbacks.settle(stamp)
-            sec, nanosec = divmod(stamp, 1_000_000_000)
-            self._publish(Time(sec=sec, nanosec=nanosec), self._fallback_frames.pop(stamp, ""), self.last_good)
+        self.fallbacks.settle(stamp)
+        sec, nanosec = divmod(stamp, 1_000_000_000)
+        self._publish(Time(sec=sec, nanosec=nanosec), self._fallback_frames.pop(stamp, ""), self.last_good)
 
     def _publish(self, stamp, frame_id: str, targets: np.ndarray) -> None:
         out = JointState(name=list(FINGER_JOINT_NAMES), position=[float(x) for x in targets])
