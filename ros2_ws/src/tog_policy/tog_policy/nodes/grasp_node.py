@@ -78,6 +78,8 @@ latched history are waited for until the topic has been quiet this long (s)."""
 DISCOVERY_S = 3.5
 """DDS discovery of a localhost graph is taken as complete once the node is this old (s): it took up
 to 3.2 s here (``make bench-discovery``); a refusal that another sim could explain waits for it."""
+BIND_RETRY_S = 2.0
+"""A serving node whose graph check refused the graph tries again this often (s)."""
 CONTENTION_POLL_S = 0.5
 """While an episode runs, the command topics' publishers are looked at this often (s)."""
 
@@ -122,6 +124,7 @@ class GraspNode(ManagedNode):
         self._seed_counter = 0
         self._stopping = threading.Event()  # set by stop(): a running episode ends, serve() returns
         self.graph_checked = False  # bound to the graph's sim and checked against it (check_graph)
+        self._bind_error = ""  # why serve()'s latest check_graph refused the graph
         self.episodes = self.successes = 0
         self._episode_timers: list = []  # the watchdog and the contention poll, while configured
         self._dropped_window = Window()
@@ -169,7 +172,8 @@ class GraspNode(ManagedNode):
         if not self.active:
             return f"the policy is {self.lifecycle_state}: activate it (grasp_policy/change_state)"
         if not self.graph_checked:
-            return "the policy is still binding to the graph's sim"
+            return f"the policy is not bound to the graph: {self._bind_error}" if self._bind_error else \
+                "the policy is still binding to the graph's sim"
         return ""
 
     def health(self, window_s: float) -> Health:
@@ -272,6 +276,9 @@ class GraspNode(ManagedNode):
                 time.sleep(0.05)
             self.peers.check_sims()
             raise
+        while time.monotonic() - self._created_at < DISCOVERY_S:  # another node's command publishers listed too
+            self._check_running()
+            time.sleep(0.05)
         self.peers.check()
         self.graph_checked = True
 
@@ -526,10 +533,22 @@ class GraspNode(ManagedNode):
     def serve(self) -> None:
         """Serve Grasp goals until shutdown (``--serve``): whenever the node is active and not yet
         bound (at start-up, after a cleanup), bind to the graph's sim first (``check_graph``);
-        goals are accepted while it is active and bound."""
+        goals are accepted while it is active and bound. A graph that ``check_graph`` refuses (no
+        sim yet, a fingerprint mismatch, another publisher on the command topics) ends no server:
+        the reason is logged and answered to every goal (``not_serving``) and the binding is tried
+        again every ``BIND_RETRY_S``."""
         while self.context.ok() and not self._stopping.is_set():
             if self.active and not self.graph_checked:
-                self.check_graph()
+                try:
+                    self.check_graph()
+                except SetupError as exc:
+                    if str(exc) != self._bind_error:
+                        self.get_logger().error(f"not serving the Grasp action yet: {exc}; retrying every "
+                                                f"{BIND_RETRY_S:g} s")
+                    self._bind_error = str(exc)
+                    self._stopping.wait(BIND_RETRY_S)
+                    continue
+                self._bind_error = ""
                 self.get_logger().info("serving the Grasp action on /grasp")
             self._stopping.wait(0.1)
 
