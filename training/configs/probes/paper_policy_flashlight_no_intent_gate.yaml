@@ -14,8 +14,8 @@
 # the lift's reward.
 #   python -m training.train --config training/configs/probes/paper_policy_flashlight_no_intent_gate.yaml \
 #       --run-dir runs/probes/paper_policy_flashlight_no_intent_gate
-base: ../paper_policy.yaml
-init_from: runs/paper_policy/checkpoints/iter_002137
+base: ../../runs_saved/paper_policy_target_centred/train.yaml   # the recipe as that run trained it (starts centred on the target)
+init_from: runs/paper_policy_target_centred/checkpoints/iter_002137
 total_env_steps: 20000000
 stages:
   - from_env_steps: 5939200
