@@ -8,6 +8,7 @@ serving policy (``grasp --serve``) runs only for the tests that send it goals (`
 
 from __future__ import annotations
 
+import contextlib
 import io
 import json
 import os
@@ -317,6 +318,17 @@ def _episode_under_way(probe, before: int, step: int = 5) -> Callable[[], bool]:
     return lambda: any(m.episode_id > before and m.step >= step for m in probe.got("/episode_status"))
 
 
+@contextlib.contextmanager
+def _server_output_on_failure(server: Process):
+    """A failure in the block carries the Grasp server's last output lines (whether a goal arrived,
+    why it was rejected): the class's server outlives the test, so its own ``with`` shows nothing."""
+    try:
+        yield
+    except BaseException as exc:
+        exc.add_note("--- last output of the Grasp server:\n" + "\n".join(server.lines[-60:]))
+        raise
+
+
 class TestGraspAction:
     """The Grasp action served by the shipped policy (``grasp --serve``), started for these tests
     only and stopped after them. Goal k runs seed k; the cells and seeds the goals use succeed in
@@ -338,36 +350,37 @@ class TestGraspAction:
         from tog_policy.client import GraspClient, GraspRejected
 
         probe = graph["probe"]
-        client = GraspClient(node=probe.node)
-        feedback = []
-        result = client.grasp("flashlight", "handoff", record=True, feedback=feedback.append)
-        assert result.success, result.message
-        assert result.distance_to_intent_target_m < result.distance_to_other_target_m
-        assert Path(result.bag_path).is_dir()
-        # every step's feedback, through every phase of a grasp that succeeds, in order
-        phases = [f.phase for f in feedback]
-        assert len(feedback) >= 100 and phases[0] == "approach" and phases[-1] == "hold", phases
-        firsts = [phases.index(p) for p in ("approach", "grasp", "lift", "hold")]
-        assert firsts == sorted(firsts), phases
-        assert [f.step for f in feedback] == sorted(f.step for f in feedback)
+        with _server_output_on_failure(server):
+            client = GraspClient(node=probe.node)
+            feedback = []
+            result = client.grasp("flashlight", "handoff", record=True, feedback=feedback.append)
+            assert result.success, result.message
+            assert result.distance_to_intent_target_m < result.distance_to_other_target_m
+            assert Path(result.bag_path).is_dir()
+            # every step's feedback, through every phase of a grasp that succeeds, in order
+            phases = [f.phase for f in feedback]
+            assert len(feedback) >= 100 and phases[0] == "approach" and phases[-1] == "hold", phases
+            firsts = [phases.index(p) for p in ("approach", "grasp", "lift", "hold")]
+            assert firsts == sorted(firsts), phases
+            assert [f.step for f in feedback] == sorted(f.step for f in feedback)
 
-        bad = client.send(Grasp.Goal(object_name="anvil", intention=0))
-        assert not bad.success and "valid objects: hammer, flashlight, light_bulb" in bad.message
+            bad = client.send(Grasp.Goal(object_name="anvil", intention=0))
+            assert not bad.success and "valid objects: hammer, flashlight, light_bulb" in bad.message
 
-        before = max((m.episode_id for m in probe.got("/episode_status")), default=-1)
-        results: dict = {}
-        first = threading.Thread(target=lambda: results.setdefault("first", client.grasp("hammer", "use")))
-        first.start()
-        try:
-            server.wait_progressing(_episode_under_way(probe, before, 0), "the first goal's episode under way",
-                                    probe.progress)
-            second = GraspClient(node=probe.node)
-            with pytest.raises(GraspRejected):
-                second.grasp("flashlight", "use")
-            client.cancel()
-        finally:
-            first.join(60)
-        assert "canceled" in results["first"].message and not results["first"].success
+            before = max((m.episode_id for m in probe.got("/episode_status")), default=-1)
+            results: dict = {}
+            first = threading.Thread(target=lambda: results.setdefault("first", client.grasp("hammer", "use")))
+            first.start()
+            try:
+                server.wait_progressing(_episode_under_way(probe, before, 0), "the first goal's episode under way",
+                                        probe.progress)
+                second = GraspClient(node=probe.node)
+                with pytest.raises(GraspRejected):
+                    second.grasp("flashlight", "use")
+                client.cancel()
+            finally:
+                first.join(60)
+            assert "canceled" in results["first"].message and not results["first"].success
 
     def test_a_goals_intent_wins_over_the_intention_topic(self, graph, server):
         """Precedence through the server (started with --intention use): /intention says handoff
@@ -381,36 +394,37 @@ class TestGraspAction:
         from tog_policy.client import GraspClient
         from tog_ros.common import LATCHED, RELIABLE
 
-        probe = graph["probe"]
-        heard: list = []
-        listener = probe.node.create_subscription(EpisodeStatus, "/episode_status", heard.append, RELIABLE)
-        pub = probe.node.create_publisher(GraspIntention, "/intention", LATCHED)
-        client = GraspClient(node=probe.node)
-        episodes: list[int] = []
-        try:
-            for k in range(2):
-                before = max((m.episode_id for m in heard), default=-1)
-                thread, out = _goal_in_thread(client, "light_bulb", "use")
-                try:
-                    server.wait_progressing(lambda before=before, thread=thread: not thread.is_alive()
-                                            or any(m.episode_id > before and m.step >= 5 for m in heard),
-                                            "the goal's episode under way", probe.progress)
-                    assert thread.is_alive(), out
-                    episodes.append(min(m.episode_id for m in heard if m.episode_id > before))
-                    if k == 0:
-                        assert probe.call(SetBool, "/sim/pause", SetBool.Request(data=True)).success
-                        try:
-                            pub.publish(GraspIntention(intention=GraspIntention.HANDOFF, object_name=""))
-                            server.wait_for_line("intent handoff applies from the next episode", timeout_s=30)
-                        finally:
-                            assert probe.call(SetBool, "/sim/pause", SetBool.Request(data=False)).success
-                    client.cancel()
-                finally:
-                    thread.join(60)
-                assert "canceled" in out["result"].message, out
-        finally:
-            probe.node.destroy_subscription(listener)
-            probe.node.destroy_publisher(pub)
-        assert episodes[1] > episodes[0]
-        assert {e: {m.intention for m in heard if m.episode_id == e} for e in episodes} == \
-            {e: {GraspIntention.USE} for e in episodes}
+        with _server_output_on_failure(server):
+            probe = graph["probe"]
+            heard: list = []
+            listener = probe.node.create_subscription(EpisodeStatus, "/episode_status", heard.append, RELIABLE)
+            pub = probe.node.create_publisher(GraspIntention, "/intention", LATCHED)
+            client = GraspClient(node=probe.node)
+            episodes: list[int] = []
+            try:
+                for k in range(2):
+                    before = max((m.episode_id for m in heard), default=-1)
+                    thread, out = _goal_in_thread(client, "light_bulb", "use")
+                    try:
+                        server.wait_progressing(lambda before=before, thread=thread: not thread.is_alive()
+                                                or any(m.episode_id > before and m.step >= 5 for m in heard),
+                                                "the goal's episode under way", probe.progress)
+                        assert thread.is_alive(), out
+                        episodes.append(min(m.episode_id for m in heard if m.episode_id > before))
+                        if k == 0:
+                            assert probe.call(SetBool, "/sim/pause", SetBool.Request(data=True)).success
+                            try:
+                                pub.publish(GraspIntention(intention=GraspIntention.HANDOFF, object_name=""))
+                                server.wait_for_line("intent handoff applies from the next episode", timeout_s=30)
+                            finally:
+                                assert probe.call(SetBool, "/sim/pause", SetBool.Request(data=False)).success
+                        client.cancel()
+                    finally:
+                        thread.join(60)
+                    assert "canceled" in out["result"].message, out
+            finally:
+                probe.node.destroy_subscription(listener)
+                probe.node.destroy_publisher(pub)
+            assert episodes[1] > episodes[0]
+            assert {e: {m.intention for m in heard if m.episode_id == e} for e in episodes} == \
+                {e: {GraspIntention.USE} for e in episodes}

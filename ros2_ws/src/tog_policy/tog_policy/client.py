@@ -6,13 +6,24 @@
         result = robot.grasp("hammer", "use")          # blocks until the episode ends
         print(result.success, result.distance_to_intent_target_m)
 
-``grasp`` raises ``GraspRejected`` when the server refuses the goal (it is busy) and
-``ValueError`` for an unknown object or intent or a timeout out of range (checked here as the
-server checks them: it aborts such a goal, never resetting the sim, with a message naming the
-field). A name with a NUL is refused here even on ``send``: a ROS string ends at its first NUL
-on the wire, so the server would see only what comes before it. Needs a graph
-(``ros2 run tog_bringup bringup``) and a serving policy (``ros2 run tog_policy grasp --serve
---intention use``).
+``grasp`` raises ``GraspRejected`` when the server refuses the goal (an episode is running, or the
+policy is not active and bound to the graph's sim: its log names the reason) and ``ValueError``
+for an unknown object or intent or a timeout out of range (checked here as the server checks
+them: it aborts such a goal, never resetting the sim, with a message naming the field). A name
+with a NUL is refused here even on ``send``: a ROS string ends at its first NUL on the wire, so
+the server would see only what comes before it. Needs a graph (``ros2 run tog_bringup bringup``)
+and a serving policy (``ros2 run tog_policy grasp --serve --intention use``).
+
+A client sends its first goal only once the server has answered one of its requests
+(``GraspClient`` waits for that). ``wait_for_server`` returns as soon as this client has matched
+the server's endpoints; the server matches the client's new endpoints by itself, later, and until
+its response writer has matched the client's response reader, the middleware (rmw_fastrtps) does
+not send it a response: a goal sent in that window can reach the server while its acceptance never
+reaches the client. A client's endpoints are announced in the order they are made, the goal
+service's before the cancel service's, and the server's discovery takes them in that order, so a
+server that has answered a cancel request of this client has its goal service matched both ways.
+The request is a cancel of a goal id no server holds (nothing is canceled; any action server
+answers it at once), sent again every ``ANSWER_RETRY_S`` while unanswered.
 """
 
 from __future__ import annotations
@@ -24,13 +35,23 @@ from collections.abc import Callable
 from tog_policy.goals import object_problem, shown, timeout_problem
 from tog_sim.constants import INTENTS
 
+ANSWER_RETRY_S = 1.0
+"""How long the client waits for the server's answer to its first request before it sends another."""
+ACCEPTANCE_TIMEOUT_S = 30.0
+"""How long ``send`` waits for the server to accept or reject a goal."""
+
 
 class GraspRejected(RuntimeError):
-    """The action server did not accept the goal (e.g. an episode is running)."""
+    """The action server did not accept the goal (an episode is running, or the policy is not active)."""
 
 
 class GraspClient:
-    """Blocking calls to ``/grasp``; usable as a context manager."""
+    """Blocking calls to ``/grasp``; usable as a context manager.
+
+    ``node``: a node of the caller's, spun by the caller's executor (the client's requests and
+    answers go through it; ``close`` leaves the node and its executor running); None: a node of
+    the client's own, spun in a thread of its own. ``server_timeout_s``: how long to wait for the
+    server to be discovered and to answer this client (``TimeoutError`` after it)."""
 
     def __init__(self, node=None, server_timeout_s: float = 20.0):
         import rclpy
@@ -52,9 +73,23 @@ class GraspClient:
         self.node = node
         self._goal_type = Grasp.Goal
         self._client = _registering_client(ActionClient)(node, Grasp, "/grasp")
-        if not self._client.wait_for_server(timeout_sec=server_timeout_s):
-            raise TimeoutError("no Grasp action server on /grasp: start `ros2 run tog_policy grasp --serve ...`")
         self._handle = None
+        try:
+            self._wait_for_server(server_timeout_s)
+        except BaseException:
+            self.close()
+            raise
+
+    def _wait_for_server(self, timeout_s: float) -> None:
+        """Return once the server is discovered and has answered this client (see the module docstring)."""
+        deadline = time.monotonic() + timeout_s
+        if not self._client.wait_for_server(timeout_sec=timeout_s):
+            raise TimeoutError("no Grasp action server on /grasp: start `ros2 run tog_policy grasp --serve ...`")
+        if _first_answered(self._client.cancel_unknown_goal_async, ANSWER_RETRY_S,
+                           max(0.0, deadline - time.monotonic())) is None:
+            raise TimeoutError(f"the Grasp action server on /grasp is discovered but answered none of this "
+                               f"client's requests within {timeout_s} s: is its process stopped or stuck? "
+                               f"(its log; a restart of `ros2 run tog_policy grasp --serve ...`)")
 
     def grasp(self, object_name: str, intent: str, timeout_s: float = 0.0, record: bool = False,
               feedback: Callable | None = None, deadline_s: float = 300.0):
@@ -75,9 +110,18 @@ class GraspClient:
             raise ValueError(f"object_name {shown(goal.object_name)} holds a NUL: a ROS string ends there, so the "
                              f"server would receive {goal.object_name.split(chr(0))[0]!r}")
         fb = (lambda msg: feedback(msg.feedback)) if feedback else None
-        handle = _wait(self._client.send_goal_async(goal, feedback_callback=fb), 30.0, "goal acceptance")
+        answer = self._client.send_goal_async(goal, feedback_callback=fb)
+        try:
+            handle = _wait(answer, ACCEPTANCE_TIMEOUT_S, "goal acceptance")
+        except TimeoutError:
+            raise TimeoutError(f"no goal acceptance within {ACCEPTANCE_TIMEOUT_S} s from the Grasp server on "
+                               f"/grasp, which has answered this client before: the goal or its answer was lost, "
+                               f"or the server is stuck. Its log says whether the goal arrived ('Failed to send "
+                               f"goal response' if the answer was lost); send the goal again once no episode "
+                               f"runs there") from None
         if not handle.accepted:
-            raise GraspRejected("the Grasp server rejected the goal (an episode is running?)")
+            raise GraspRejected("the Grasp server rejected the goal: an episode is running, or the policy is not "
+                                "active and bound to the graph's sim (the server's log names the reason)")
         self._handle = handle
         try:
             return _wait(handle.get_result_async(), deadline_s, "the Grasp result").result
@@ -90,7 +134,8 @@ class GraspClient:
             _wait(self._handle.cancel_goal_async(), 10.0, "cancel acknowledgement")
 
     def close(self) -> None:
-        """Stop and join the spin thread (before destroying what it waits on), then the client and node."""
+        """Stop and join the spin thread (before destroying what it waits on), then the client and
+        the client's own node; a caller's node and its executor go on."""
         if self._spinner is not None:
             self._spinner.stop()
         self._client.destroy()
@@ -108,19 +153,36 @@ class GraspClient:
 
 
 def _registering_client(action_client_class):
-    """rclpy 7.1's ActionClient with each request registered before its response can be matched.
+    """rclpy 7.1's ActionClient with each request registered before its response can be matched,
+    and a ``destroy`` that leaves the executor spinning its node unharmed.
 
     Its ``send_goal_async`` (and the result and cancel requests) sends the request, then records
     the future its response completes; a response that the spin thread takes in between is dropped
     ("Ignoring unexpected goal response") and the future never completes, so on a loaded host a
     Grasp server that answers within that window leaves ``grasp`` timing out on the goal's
     acceptance (an rclpy defect that later releases mend with a lock). The subclass holds one lock
-    over sending and recording, and over the matching of responses."""
+    over sending and recording, and over the matching of responses.
+
+    Its ``destroy`` invalidates the handle, then leaves the node; an executor that listed the
+    client for its next wait set in between (a caller's executor spinning the node in another
+    thread) fails to enter the handle, which it ignores, then adds the client to the wait set,
+    which raises ``RCLError`` ("action client pointer is invalid") out of its spin: the node's
+    spin thread ends, and every later request on the node goes unanswered. The subclass leaves
+    the node first, is added to no wait set once closed, and takes nothing once destroyed."""
+    from rclpy.action.client import ClientGoalHandle
+    from rclpy.impl.implementation_singleton import rclpy_implementation
 
     class RegisteringActionClient(action_client_class):
         def __init__(self, node, action_type, action_name: str):
-            super().__init__(node, action_type, action_name)
             self._registration = threading.RLock()
+            self._closed = False
+            super().__init__(node, action_type, action_name)
+
+        def cancel_unknown_goal_async(self):
+            """A cancel request for a goal id no server holds (a random one, the stamp zero: that
+            goal only): a server answers it at once, with nothing canceled."""
+            response = self._action_type.Impl.SendGoalService.Response(accepted=False)
+            return self._cancel_goal_async(ClientGoalHandle(self, self._generate_random_uuid(), response))
 
         def send_goal_async(self, goal, feedback_callback=None, goal_uuid=None):
             with self._registration:
@@ -143,7 +205,51 @@ def _registering_client(action_client_class):
             if rest:  # feedback (the user's callback runs outside the lock) and status
                 await super().execute(rest)
 
+        def add_to_wait_set(self, wait_set):
+            if not self._closed:  # closed after the executor listed it: its handle may be gone
+                super().add_to_wait_set(wait_set)
+
+        def take_data(self):
+            try:
+                with self._client_handle:  # in use: a concurrent destroy waits for the take
+                    return super().take_data()
+            except rclpy_implementation.InvalidHandle:
+                return {}  # destroyed after the wait set reported it ready
+
+        def destroy(self):
+            if self._closed:
+                return
+            if self in self._node.waitables:
+                self._node.remove_waitable(self)
+            self._closed = True
+            self._client_handle.destroy_when_not_in_use()
+
     return RegisteringActionClient
+
+
+def _first_answered(send: Callable[[], object], retry_s: float, timeout_s: float):
+    """Send a request (``send()`` returns its future), and another every ``retry_s`` while none is
+    answered; the first answered future, or None after ``timeout_s``. The unanswered ones are
+    cancelled (a late answer to one is ignored)."""
+    deadline = time.monotonic() + timeout_s
+    sent: list = []
+    last_sent = 0.0
+    try:
+        while True:
+            now = time.monotonic()
+            if not sent or now - last_sent >= retry_s:
+                sent.append(send())
+                last_sent = now
+            answered = next((f for f in sent if f.done() and not f.cancelled()), None)
+            if answered is not None:
+                return answered
+            if now > deadline:
+                return None
+            time.sleep(0.01)
+    finally:
+        for future in sent:
+            if not future.done():
+                future.cancel()
 
 
 def _wait(future, timeout_s: float, what: str):

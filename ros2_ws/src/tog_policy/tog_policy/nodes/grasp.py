@@ -296,24 +296,33 @@ def compose_graph(params_file: str | None) -> list:
         raise SetupError(f"cannot start the composed graph: {exc}") from exc
 
 
+def _spin_action(node):
+    """The spin thread of the Grasp action's node, started as soon as the node is built: the
+    action server is on the graph from then on, so a goal that comes while the policy configures
+    is answered (rejected, the reason logged: ``GraspNode.not_serving``) instead of waiting unread
+    until the start-up ends. A goal's execute blocks, so the action's node spins on a
+    multi-threaded executor of two threads (a cancel needs the second)."""
+    from tog_ros.executors import SpinThread, make_executor
+
+    action_executor = make_executor("multi", num_threads=2)
+    action_executor.add_node(node.action_node)
+    return SpinThread(action_executor, "grasp_action_spin")
+
+
 def _spin(args, graph: list, node, bus) -> list:
-    """Spin threads for the policy node (and, ``--composed``, the graph's nodes) and for the Grasp
-    action's node.
+    """Spin threads for the policy node (and, ``--composed``, the graph's nodes).
 
     One executor thread for the nodes answering states (``--executor``, default events: 25-40%
     less of this process's CPU per control step than single, bench_lockstep --grasp-executor,
     loaded machine); rclpy's MultiThreadedExecutor busy-spins on this node's traffic (measured: 90%
     CPU, episodes 10x slower). Blocking work (episodes, Grasp goals) runs on other threads and
-    waits on events the callbacks set; a goal's execute blocks, so the action's node spins on a
-    multi-threaded executor of two threads (a cancel needs the second)."""
+    waits on events the callbacks set."""
     from tog_ros.executors import GRASP_DEFAULT_EXECUTOR, SpinThread, make_executor
 
     executor = make_executor(args.executor or GRASP_DEFAULT_EXECUTOR)
     for each in (*graph, node):
         executor.add_node(each)
-    action_executor = make_executor("multi", num_threads=2)
-    action_executor.add_node(node.action_node)
-    return [SpinThread(executor, "grasp_spin", bus), SpinThread(action_executor, "grasp_action_spin")]
+    return [SpinThread(executor, "grasp_spin", bus)]
 
 
 def _run(args, node, stream: ResultStream, bus) -> int:
@@ -387,12 +396,13 @@ def main(argv: list[str] | None = None) -> int:
                 bus = None if args.no_intra_process else intra.enable()
                 graph = compose_graph(args.params_file)
             node = GraspNode(args)
+            spinners.append(_spin_action(node))
             if node.autostart or not args.serve:
                 start(node)  # configure (the checkpoint loads, or SetupError says why), activate
         except SetupError as exc:
             _error(exc)
             return exc.exit_code
-        spinners = _spin(args, graph, node, bus)
+        spinners += _spin(args, graph, node, bus)
         return _run(args, node, stream, bus)
     except (KeyboardInterrupt, ExternalShutdownException):
         if not args.serve and node is not None and node.configured:
