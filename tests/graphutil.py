@@ -24,11 +24,14 @@ class _ProbeSpin:
     its wait set raises ``InvalidHandle`` in the spin thread (rclpy 7.1.6), which ends
     ``SpinThread``'s spin, and the probe heard nothing more for the rest of the module (seen in
     test_graph's full run). Here the next wait set simply leaves the destroyed entity out;
-    ``races`` counts how often that happened."""
+    ``races`` counts how often that happened. Any other exception out of ``spin_once`` (a callback's)
+    is printed and kept in ``errors``, and the loop goes on: a probe that stops hearing would make
+    every later wait of the module fail for a reason its output does not show."""
 
     def __init__(self, executor, name: str):
         self.executor = executor
         self.races = 0
+        self.errors: list[BaseException] = []  # other exceptions out of spin_once, kept and printed
         self._stop = threading.Event()
         self.thread = threading.Thread(target=self._run, name=name, daemon=True)
         self.thread.start()
@@ -44,6 +47,12 @@ class _ProbeSpin:
                 self.races += 1
             except ExternalShutdownException:
                 return
+            except Exception as exc:  # any other: said on stderr (in the test's output), and the probe spins on
+                import traceback
+
+                self.errors.append(exc)
+                traceback.print_exc()
+                time.sleep(0.05)
 
     def stop(self, timeout_s: float = 5.0) -> None:
         """End the loop and join the thread, then shut the executor down (before the node goes)."""

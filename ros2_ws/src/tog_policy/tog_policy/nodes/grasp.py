@@ -384,11 +384,13 @@ def main(argv: list[str] | None = None) -> int:
         return 130
 
     node = bus = None
+    initialised = False
     graph: list = []  # --composed: the graph's nodes in this process
     spinners: list = []
     signal.signal(signal.SIGINT, signal.default_int_handler)  # rclpy chains to it: KeyboardInterrupt
     try:
         rclpy.init(args=[sys.argv[0], *ros_args])  # inside: a Ctrl-C during it is an interrupt like any other
+        initialised = True
         try:
             if args.composed:  # the bus first: nodes built after it publish and subscribe on it
                 from tog_ros import intra
@@ -405,11 +407,23 @@ def main(argv: list[str] | None = None) -> int:
         spinners += _spin(args, graph, node, bus)
         return _run(args, node, stream, bus)
     except (KeyboardInterrupt, ExternalShutdownException):
-        if not args.serve and node is not None and node.configured:
-            stream.emit(json.dumps(stream.summary(node, interrupted=True, bus=bus)))
-        return 0 if args.serve else 130  # serving ends on Ctrl-C; interrupted episodes report 130
+        return _interrupted(args, node, stream, bus)
+    except Exception:
+        # A Ctrl-C while a node is built: rclpy's handler shuts the context down first, and creating
+        # the node's next publisher raises RCLError ("context is invalid") instead of the interrupt.
+        if not (initialised and not rclpy.ok()):
+            raise
+        return _interrupted(args, node, stream, bus)
     finally:
         _shut_down(node, spinners, graph, stream)
+
+
+def _interrupted(args, node, stream: ResultStream, bus) -> int:
+    """The exit code of a Ctrl-C (or an external shutdown): serving ends with 0; interrupted
+    episodes emit their summary and report 130."""
+    if not args.serve and node is not None and node.configured:
+        stream.emit(json.dumps(stream.summary(node, interrupted=True, bus=bus)))
+    return 0 if args.serve else 130
 
 
 if __name__ == "__main__":
