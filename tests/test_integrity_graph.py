@@ -157,8 +157,8 @@ def test_a_second_command_publisher_is_refused_before_the_first_episode(graph):
     second = probe.node.create_publisher(JointState, "/arm/effort_cmd", RELIABLE)
     try:
         before = _last_episode(probe)
-        # --intention-wait 4: the first episode's check comes after DDS discovery has listed everyone
-        refused = _grasp(graph, "--intention", "use", "--scripted", "--intention-wait", "4")
+        # the graph check waits until the node is DISCOVERY_S old (DDS discovery has listed everyone)
+        refused = _grasp(graph, "--intention", "use", "--scripted", "--intention-wait", "0")
         assert refused.returncode == 1 and "Traceback" not in refused.stderr, refused.stderr
         errors = [ln for ln in refused.stderr.splitlines() if ln.startswith("grasp: error:")]
         assert len(errors) == 1 and "another publisher on the command topics: /arm/effort_cmd (" in errors[0], \
@@ -166,7 +166,7 @@ def test_a_second_command_publisher_is_refused_before_the_first_episode(graph):
         assert f"{PROBE} " in errors[0] and "--allow-shared-commands" in errors[0]
         time.sleep(1.0)
         assert _last_episode(probe) == before, "the refused run reset the sim"
-        allowed = _grasp(graph, "--intention", "use", "--scripted", "--intention-wait", "4", "--allow-shared-commands")
+        allowed = _grasp(graph, "--intention", "use", "--scripted", "--intention-wait", "0", "--allow-shared-commands")
     finally:
         probe.node.destroy_publisher(second)
     out = _summary(allowed)
