@@ -36,9 +36,11 @@ stages:
           hammer: 0.3
           flashlight: 1.5
           light_bulb: 1.0
-  - from_env_steps: 8282112       # iteration 1011 (12,083,200): pre-grasp starts down to 0.5 cm above the target
+        cell_scale:
+          light_bulb/handoff: 1.5
+  - from_env_steps: 8282112       # iteration 1011 (12,083,200): pre-grasp starts down to the target's height
     env:
       start_curriculum:
         anneal_start_env_steps: 8282112
         anneal_env_steps: 2056192         # (3,000,000)
-        height_range_m: [0.005, 0.05]
+        height_range_m: [0.0, 0.05]

@@ -59,7 +59,7 @@ class StartCurriculumConfig:
     aim: str = "target"
     """Where the start pose is centred: ``"target"`` (above the intent's target) or
     ``"part_grasp"`` (above the scripted grasp's centre for the part: the target shifted in the
-    palm plane by ``scripted.PART_GRASPS``' offsets). Above the flashlight body's target the palm
+    palm plane by ``grasp_geometry.PART_GRASP_OFFSET_M``). Above the flashlight body's target the palm
     rests on the wider head and the fingers cannot reach around the body; the scripted grasp's
     centre, 1 cm along the axis, clears it."""
 

@@ -19,6 +19,21 @@ INTENT_PART_AXIS_OBJ: dict[tuple[str, str], tuple[float, float, float]] = {
 along +y and its head along +x; the flashlight and the bulb lie along +y."""
 
 
+PART_GRASP_OFFSET_M: dict[tuple[str, str], tuple[float, float]] = {
+    ("hammer", "use"): (0.0, 0.0),
+    ("hammer", "handoff"): (0.0, -0.02),
+    ("flashlight", "use"): (0.0, -0.01),
+    ("flashlight", "handoff"): (0.0, -0.01),
+    ("light_bulb", "use"): (0.0, -0.02),
+    ("light_bulb", "handoff"): (0.0, 0.0),
+}
+"""Where the intent's target sits relative to the grasp centre of the scripted grasp, in the palm
+frame of ``palm_down_rotation`` (m): (along the fingers, x; across, along the part's axis, y). The
+scripted grasp (``scripted.PART_GRASPS``) closes there and the start-state curriculum can start
+above it (``start_curriculum.aim: part_grasp``); chosen by a sweep in this env (offsets along the
+fingers -0.01..0.01 m, across -0.02..0.02 m)."""
+
+
 def palm_down_rotation(object_rot: np.ndarray, part_axis_obj: np.ndarray) -> np.ndarray:
     """Palm-site orientations (N, 3, 3) for grasping a part from above: palm normal (+z) along
     world -z, the palm's y axis along the part's long axis (``part_axis_obj`` (N, 3), object

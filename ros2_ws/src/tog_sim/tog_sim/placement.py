@@ -12,14 +12,13 @@ import numpy as np
 
 from . import constants as C
 from .env_config import EnvConfig
-from .grasp_geometry import INTENT_PART_AXIS_OBJ, palm_down_rotation
+from .grasp_geometry import INTENT_PART_AXIS_OBJ, PART_GRASP_OFFSET_M, palm_down_rotation
 from .ik import solve_palm_pose
 from .objects import OBJECT_NAMES
 from .observation import quat_to_matrix_batch, target_world
 from .randomization import footprint_radius_m, spawn_offset_limit_m
 from .robot import RobotIndices
 from .scene import OBJECT_SLOTS_XY_M, TABLE_CENTER_XY_M, TABLE_HALF_SIZE_M
-from .scripted import PART_GRASPS
 
 OBJECT_NOMINAL_YAW_RAD: dict[str, float] = {"hammer": -math.pi / 4, "flashlight": 0.0, "light_bulb": 0.0}
 """Spawn yaw (rad, about world z) before noise. The hammer lies diagonally so that both its
@@ -86,8 +85,8 @@ class ObjectPlacer:
         axis = np.asarray(INTENT_PART_AXIS_OBJ[(OBJECT_NAMES[obj], C.INTENTS[intent])], dtype=float)
         goal_rot = palm_down_rotation(quat_to_matrix_batch(obj_quat[None]), axis[None])[0]
         if cur.aim == "part_grasp":
-            part = PART_GRASPS[(OBJECT_NAMES[obj], C.INTENTS[intent])]
-            target = target - goal_rot[:, 0] * part.offset_along_fingers_m - goal_rot[:, 1] * part.offset_across_m
+            along, across = PART_GRASP_OFFSET_M[(OBJECT_NAMES[obj], C.INTENTS[intent])]
+            target = target - goal_rot[:, 0] * along - goal_rot[:, 1] * across
         yaw = rng.normal(0.0, cur.yaw_noise_rad)
         c, s = math.cos(yaw), math.sin(yaw)
         goal_rot = np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]]) @ goal_rot

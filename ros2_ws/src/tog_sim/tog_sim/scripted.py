@@ -22,7 +22,7 @@ import numpy as np
 
 from .constants import INTENTS
 from .decoders import FINGER_LOWER_RAD, FINGER_UPPER_RAD, OPEN_HAND_RAD
-from .grasp_geometry import INTENT_PART_AXIS_OBJ, palm_down_rotation
+from .grasp_geometry import INTENT_PART_AXIS_OBJ, PART_GRASP_OFFSET_M, palm_down_rotation
 from .objects import OBJECT_NAMES
 from .observation import quat_to_matrix_batch, target_world
 from .osc import rotation_error_axis_angle
@@ -57,21 +57,24 @@ _HOOKED = _posture((0.785, 0.2, 1.2, 0.4), (1.0, 1.57, 0.8))
 _HOOK_FLAT = _posture((0.785, 0.0, 0.0, 0.0), (0.0, 1.57, 0.3))
 _HOOKED_FLAT = _posture((0.785, 0.0, 1.0, 0.4), (1.2, 1.57, 0.6))
 
-PART_GRASPS: dict[tuple[str, str], PartGrasp] = {
-    ("hammer", "use"): PartGrasp(INTENT_PART_AXIS_OBJ[("hammer", "use")], 0.0, 0.0, -0.008, _HOOK, _HOOKED),
-    ("hammer", "handoff"): PartGrasp(INTENT_PART_AXIS_OBJ[("hammer", "handoff")], 0.0, -0.02, -0.008,
-                                     _POWER_SOFT, _POWER_SOFT),
-    ("flashlight", "use"): PartGrasp(INTENT_PART_AXIS_OBJ[("flashlight", "use")], 0.0, -0.01, -0.008, _POWER, _POWER),
-    ("flashlight", "handoff"): PartGrasp(INTENT_PART_AXIS_OBJ[("flashlight", "handoff")], 0.0, -0.01, -0.008,
-                                         _POWER, _POWER),
-    ("light_bulb", "use"): PartGrasp(INTENT_PART_AXIS_OBJ[("light_bulb", "use")], 0.0, -0.02, -0.008,
-                                     _POWER_SOFT, _POWER_SOFT),
-    ("light_bulb", "handoff"): PartGrasp(INTENT_PART_AXIS_OBJ[("light_bulb", "handoff")], 0.0, 0.0, -0.012,
-                                         _POWER, _POWER),
+_GRASP_SHAPES: dict[tuple[str, str], tuple[float, tuple[float, ...], tuple[float, ...]]] = {
+    ("hammer", "use"): (-0.008, _HOOK, _HOOKED),
+    ("hammer", "handoff"): (-0.008, _POWER_SOFT, _POWER_SOFT),
+    ("flashlight", "use"): (-0.008, _POWER, _POWER),
+    ("flashlight", "handoff"): (-0.008, _POWER, _POWER),
+    ("light_bulb", "use"): (-0.008, _POWER_SOFT, _POWER_SOFT),
+    ("light_bulb", "handoff"): (-0.012, _POWER, _POWER),
 }
-"""Per (object, intent) grasp parameters, chosen by a sweep in this env (offsets along the
-fingers -0.01..0.01 m, across -0.02..0.02 m, height -0.012..-0.004 m, four postures): each
-entry succeeds and so do most of its grid neighbours, so it is not a lucky point."""
+"""Per (object, intent): the grasp centre's height offset while closing and the two postures."""
+
+PART_GRASPS: dict[tuple[str, str], PartGrasp] = {
+    cell: PartGrasp(INTENT_PART_AXIS_OBJ[cell], *PART_GRASP_OFFSET_M[cell], *shape)
+    for cell, shape in _GRASP_SHAPES.items()
+}
+"""Per (object, intent) grasp parameters (offsets: ``grasp_geometry.PART_GRASP_OFFSET_M``), chosen
+by a sweep in this env (offsets along the fingers -0.01..0.01 m, across -0.02..0.02 m, height
+-0.012..-0.004 m, four postures): each entry succeeds and so do most of its grid neighbours, so it
+is not a lucky point."""
 
 
 @dataclass(frozen=True)
