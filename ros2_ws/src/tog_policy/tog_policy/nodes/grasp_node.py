@@ -271,16 +271,18 @@ class GraspNode(ManagedNode):
         try:
             self.check_fingerprint()
         except SetupError:  # bound to the wrong one of two sims? Both are listed once discovery is done
-            while time.monotonic() - self._created_at < DISCOVERY_S:
-                self._check_running()
-                time.sleep(0.05)
+            self._wait_for_discovery()
             self.peers.check_sims()
             raise
-        while time.monotonic() - self._created_at < DISCOVERY_S:  # another node's command publishers listed too
-            self._check_running()
-            time.sleep(0.05)
+        self._wait_for_discovery()  # another node's command publishers are listed too
         self.peers.check()
         self.graph_checked = True
+
+    def _wait_for_discovery(self) -> None:
+        """Until the node is ``DISCOVERY_S`` old: DDS discovery of the localhost graph is complete."""
+        while time.monotonic() - self._created_at < DISCOVERY_S:
+            self._check_running()
+            time.sleep(0.05)
 
     def check_fingerprint(self) -> None:
         """Refuse a graph field (the bound sim's, the other nodes') that differs from the checkpoint's fingerprint."""
