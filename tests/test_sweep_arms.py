@@ -13,6 +13,9 @@ from training.config import load_train_config
 REPO = Path(__file__).resolve().parents[1]
 PAPER_POLICY = REPO / "training" / "configs" / "paper_policy.yaml"
 BUDGET = 12_000_000
+SCHEDULE_ENV_STEPS = 17_500_000
+"""The length paper_policy.yaml's stage schedule is laid out for (its last stage starts at 12.08 M);
+its own budget may run past it, the arms scale the schedule by BUDGET / SCHEDULE_ENV_STEPS."""
 ITERATION = 256 * 32  # env steps per iteration of the recipe: a schedule step lands on one
 ENV_STEP_FIELDS = ("from_env_steps", "anneal_env_steps", "anneal_start_env_steps")
 ARM_ENV = {  # what each arm sets over the recipe's env (besides the scaled curriculum)
@@ -53,7 +56,7 @@ def test_each_arm_is_the_recipe_scaled_into_the_common_budget_with_only_its_own_
     cfg = load_train_config(arm_config_path(arm))
     assert cfg.total_env_steps == BUDGET and cfg.max_wall_time_s == 0
     assert cfg.demos.source == "none" and cfg.init_from == ""
-    factor = BUDGET / recipe.total_env_steps
+    factor = BUDGET / SCHEDULE_ENV_STEPS
     expected_stages = _scale_env_steps([to_dict(s) for s in recipe.stages], factor)
     assert [to_dict(s) for s in cfg.stages] == expected_stages
     assert all(s.from_env_steps < BUDGET for s in cfg.stages)  # every stage runs inside the budget

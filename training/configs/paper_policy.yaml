@@ -15,7 +15,7 @@ num_envs: 256
 physics_threads: 2
 torch_threads: 1
 update_torch_threads: 2           # the update runs while the physics threads idle: 1.15x env steps/s (bench_train)
-total_env_steps: 17500000
+total_env_steps: 24000000          # the stage schedule is laid out for 17.5 M; the bulb's handoff is learnt after it
 max_wall_time_s: 10800
 checkpoint_every: 25
 keep_checkpoints: 3
