@@ -5,6 +5,7 @@ import pytest
 
 from tog_sim.config import override
 from tog_sim.env import BatchedGraspEnv, EnvConfig
+from tog_sim.scene import PhysicsConfig
 from tog_sim.scripted import ScriptedGrasp, acceptance_check
 
 MAX_PENETRATION_MM = 5.0
@@ -42,6 +43,26 @@ def test_scripted_grasp_lifts_through_the_shipped_vae_synergy():
     cfg = override(EnvConfig(), {"hand_action_mode": "vae"})  # placeholder targets: the script's offsets fit them
     results = acceptance_check(cfg, episode_s=5.0, hold_s=0.5, decoder=load_synergy(default_path("vae", 2)))
     assert sum(r["success"] for r in results) >= 4, results
+
+
+def test_scripted_grasp_lifts_every_object_at_both_intents_in_the_scene_at_rest():
+    """The graph's scene: every object spawned in the pose it settles in (the bulb tilted 17 deg)."""
+    results = acceptance_check(EnvConfig(physics=PhysicsConfig(objects_at_rest=True)), episode_s=7.0, hold_s=2.0)
+    assert all(r["success"] and not r["diverged"] for r in results), results
+
+
+def test_scripted_grasp_holds_the_resting_bulb_by_its_base_from_seeded_spawns():
+    """The tilted base is held only from a narrow band of grasp heights: from 16 seeded spawns
+    (spawn noise on), the bulb's handoff grasp lifts it by the base in at least 14."""
+    env = BatchedGraspEnv(EnvConfig(physics=PhysicsConfig(objects_at_rest=True)), 16, num_threads=1)
+    obs = env.reset(np.arange(7000, 7016), objects=["light_bulb"] * 16, intents=["handoff"] * 16)
+    policy = ScriptedGrasp(env)
+    by_base = np.zeros(16, dtype=bool)
+    for _ in range(env.config.episode_steps):
+        out = env.step(policy.act(obs))
+        obs = out.obs
+        by_base |= out.done & out.info["success"] & (out.info["dist_to_targets"].argmin(axis=1) == env.intent_index)
+    assert by_base.sum() >= 14, by_base
 
 
 def test_scripted_actions_are_valid_env_actions():

@@ -63,9 +63,12 @@ _GRASP_SHAPES: dict[tuple[str, str], tuple[float, tuple[float, ...], tuple[float
     ("flashlight", "use"): (-0.008, _POWER, _POWER),
     ("flashlight", "handoff"): (-0.008, _POWER, _POWER),
     ("light_bulb", "use"): (-0.008, _POWER_SOFT, _POWER_SOFT),
-    ("light_bulb", "handoff"): (-0.012, _POWER, _POWER),
+    ("light_bulb", "handoff"): (-0.014, _POWER, _POWER),
 }
-"""Per (object, intent): the grasp centre's height offset while closing and the two postures."""
+"""Per (object, intent): the grasp centre's height offset while closing and the two postures. The
+bulb's base, tilted 17 deg when the bulb rests on its side (``PhysicsConfig.objects_at_rest``), is
+held only from a narrow band of heights: -0.014 m lifts it from every seeded spawn of both scenes
+(40 of 40 each, joint mode), -0.012 m from 7 of 16 at rest."""
 
 PART_GRASPS: dict[tuple[str, str], PartGrasp] = {
     cell: PartGrasp(INTENT_PART_AXIS_OBJ[cell], *PART_GRASP_OFFSET_M[cell], *shape)
