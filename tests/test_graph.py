@@ -905,13 +905,16 @@ def _run_with_intent_mid_episode(graph, argv: list[str], intention: int, then) -
 
     from tog_ros.common import LATCHED
 
-    probe = graph["probe"]
+    probe = graph["probe"]  # the caller subscribed it to /intention
     assert probe.call(SetBool, "/sim/pause", SetBool.Request(data=True)).success
     pub = probe.node.create_publisher(GraspIntention, "/intention", LATCHED)
+    probe.clear("/intention")
     run = None
     try:
         run = Process(argv, env=graph["env"])
-        run.wait_progressing(lambda: any(m.step == 0 for m in probe.got("/episode_status")),
+        # the run's reset: the node publishes its intent in force once the sim answered it (a step-0
+        # status alone may be the paused sim's own episode, from before the run's node is up)
+        run.wait_progressing(lambda: _in_force(probe) and any(m.step == 0 for m in probe.got("/episode_status")),
                              "the run's first episode reset")
         for _ in range(10):
             assert probe.call(Trigger, "/sim/step", Trigger.Request()).success
@@ -970,7 +973,6 @@ def test_allow_intent_switch_applies_a_mid_episode_intent_at_once(graph):
 
     probe = graph["probe"]
     probe.subscribe(GraspIntention, "/intention", LATCHED)
-    probe.clear("/intention")
     probe.clear("/episode_status")
     run = _run_with_intent_mid_episode(
         graph, ["ros2", "run", "tog_policy", "grasp", "--intention", "use", "--object", "light_bulb", "--scripted",

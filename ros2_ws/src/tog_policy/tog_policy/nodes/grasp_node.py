@@ -223,10 +223,12 @@ class GraspNode(ManagedNode):
                                       f"(valid: 0 use, 1 handoff)")
             return
         episode = self.steps.episode if self.steps is not None else None
-        if episode is not None and not self.args.allow_intent_switch:
-            self.get_logger().info(f"intent {intent} applies from the next episode")
-        elif episode is not None:
+        if episode is None:  # said too, so whoever published it sees that it was heard
+            self.get_logger().info(f"intent {intent} heard between episodes: the next episode's")
+        elif self.args.allow_intent_switch:
             self._apply_intent_now()
+        else:
+            self.get_logger().info(f"intent {intent} applies from the next episode")
 
     def _apply_intent_now(self) -> None:
         """--allow-intent-switch: the policy is conditioned on the new intent from the next step, its
