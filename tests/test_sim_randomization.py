@@ -335,6 +335,46 @@ def test_the_curriculum_can_aim_at_one_intent_of_an_object():
     assert aimed >= 2  # share 1 (IK rarely fails)
 
 
+def test_cell_weights_draw_a_lagging_cell_more_often_and_leave_pinned_cells_alone():
+    """cell_weights {"light_bulb/handoff": 3}: over many unpinned episodes that cell is drawn 3/8 of
+    the time (the others 1/8 each); with the intent pinned to use it is never drawn, and the bulb's
+    use cell keeps weight 1 among the three use cells. No weights: the draws are the uniform ones,
+    unchanged."""
+    from tog_sim.constants import INTENTS
+    from tog_sim.objects import OBJECT_NAMES
+
+    def cells(weights, intents=None, n=8, episodes=600):
+        env = BatchedGraspEnv(override(EnvConfig(episode_s=0.04), {"start_curriculum": {"cell_weights": weights}}),
+                              n, num_threads=1)
+        env.reset(np.arange(n), intents=intents)
+        drawn = []
+        for _ in range(episodes // n):
+            drawn += [(OBJECT_NAMES[o], INTENTS[i]) for o, i in zip(env.object_index, env.intent_index)]
+            for k in range(n):
+                env._reset_env(k)
+        env.close()
+        return drawn
+
+    drawn = cells({"light_bulb/handoff": 3.0})
+    share = drawn.count(("light_bulb", "handoff")) / len(drawn)
+    assert 0.375 - 0.06 < share < 0.375 + 0.06, share  # 3/8; binomial std 0.02 over 600
+    assert all(0.125 - 0.05 < drawn.count((o, i)) / len(drawn) < 0.125 + 0.05
+               for o in OBJECT_NAMES for i in INTENTS if (o, i) != ("light_bulb", "handoff"))
+    pinned = cells({"light_bulb/handoff": 3.0}, intents=["use"] * 8)
+    assert {i for _, i in pinned} == {"use"} and 0.33 - 0.07 < pinned.count(("light_bulb", "use")) / len(pinned) < 0.33 + 0.07
+    uniform = BatchedGraspEnv(EnvConfig(episode_s=0.04), 8, num_threads=1)
+    unweighted = BatchedGraspEnv(override(EnvConfig(episode_s=0.04), {"start_curriculum": {"cell_weights": {}}}),
+                                 8, num_threads=1)
+    uniform.reset(np.arange(8)), unweighted.reset(np.arange(8))
+    assert (uniform.object_index == unweighted.object_index).all() and (uniform.intent_index == unweighted.intent_index).all()
+    uniform.close(), unweighted.close()
+    for bad, match in (({"light_bulb/throw": 1.0}, "unknown cell 'light_bulb/throw'"),
+                       ({"hammer/use": -1.0}, "finite number >= 0"), ({"hammer/use": float("inf")}, "finite number >= 0"),
+                       ({f"{o}/{i}": 0.0 for o in OBJECT_NAMES for i in INTENTS}, "no cell to draw")):
+        with pytest.raises(ConfigError, match=match):
+            load_config(EnvConfig, {"start_curriculum": {"cell_weights": bad}})
+
+
 def test_a_later_stage_restarts_the_schedule_and_aims_it_per_object():
     cur = load_config(EnvConfig, {"start_curriculum": {
         "pregrasp_fraction": 0.6, "anneal_env_steps": 1000, "anneal_start_env_steps": 5000,

@@ -14,8 +14,9 @@ REPO = Path(__file__).resolve().parents[1]
 PAPER_POLICY = REPO / "training" / "configs" / "paper_policy.yaml"
 BUDGET = 12_000_000
 SCHEDULE_ENV_STEPS = 17_500_000
-"""The length paper_policy.yaml's stage schedule is laid out for (its last stage starts at 12.08 M);
-its own budget may run past it, the arms scale the schedule by BUDGET / SCHEDULE_ENV_STEPS."""
+"""The length paper_policy.yaml's stage schedule is laid out for (stage 3 starts at 12.08 M); the
+recipe's own budget runs past it, with a stage of its own there (more episodes of the bulb's handoff,
+the one cell that lagged). The arms scale the schedule by BUDGET / SCHEDULE_ENV_STEPS, without that stage."""
 ITERATION = 256 * 32  # env steps per iteration of the recipe: a schedule step lands on one
 ENV_STEP_FIELDS = ("from_env_steps", "anneal_env_steps", "anneal_start_env_steps")
 ARM_ENV = {  # what each arm sets over the recipe's env (besides the scaled curriculum)
@@ -57,7 +58,8 @@ def test_each_arm_is_the_recipe_scaled_into_the_common_budget_with_only_its_own_
     assert cfg.total_env_steps == BUDGET and cfg.max_wall_time_s == 0
     assert cfg.demos.source == "none" and cfg.init_from == ""
     factor = BUDGET / SCHEDULE_ENV_STEPS
-    expected_stages = _scale_env_steps([to_dict(s) for s in recipe.stages], factor)
+    schedule = [s for s in recipe.stages if s.from_env_steps < SCHEDULE_ENV_STEPS]  # not the recipe's extension past it
+    expected_stages = _scale_env_steps([to_dict(s) for s in schedule], factor)
     assert [to_dict(s) for s in cfg.stages] == expected_stages
     assert all(s.from_env_steps < BUDGET for s in cfg.stages)  # every stage runs inside the budget
     curriculum = {**recipe.env["start_curriculum"],
@@ -66,6 +68,7 @@ def test_each_arm_is_the_recipe_scaled_into_the_common_budget_with_only_its_own_
     # nothing else differs from the recipe
     same = dataclasses.replace(cfg, total_env_steps=recipe.total_env_steps, max_wall_time_s=recipe.max_wall_time_s,
                                stages=recipe.stages, env=recipe.env)
+    assert len(recipe.stages) - len(schedule) == 1  # stage 4, past the schedule
     assert to_dict(same) == to_dict(recipe)
 
 

@@ -15,7 +15,7 @@ num_envs: 256
 physics_threads: 2
 torch_threads: 1
 update_torch_threads: 2           # the update runs while the physics threads idle: 1.15x env steps/s (bench_train)
-total_env_steps: 24000000          # the stage schedule is laid out for 17.5 M; the bulb's handoff is learnt after it
+total_env_steps: 30000000          # the stages 1-3 are laid out for 17.5 M; stage 4 gives the bulb's handoff more episodes
 max_wall_time_s: 10800
 checkpoint_every: 25
 keep_checkpoints: 3
@@ -78,3 +78,8 @@ stages:
         anneal_start_env_steps: 12083200
         anneal_env_steps: 3000000
         height_range_m: [0.0, 0.05]
+  - from_env_steps: 24002560      # the bulb's handoff plateaued at task success ~0.5 (the others 0.95-1): 3/8 of the episodes
+    env:
+      start_curriculum:
+        cell_weights:
+          light_bulb/handoff: 3.0

@@ -9,11 +9,17 @@ placed there by inverse kinematics (``tog_sim.ik``). The share decays linearly t
 ``anneal_env_steps`` training env steps, so the last part of training starts every episode
 from the nominal start; evaluation and validation always start from the nominal start
 (``pregrasp_fraction: 0``).
+
+The same config can weight how often each object x intent cell is drawn for a training episode
+(``cell_weights``): more episodes of a cell that lags the others. Evaluation and validation pin
+their cells, so the weights never touch them.
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+
+import numpy as np
 
 from .constants import INTENTS
 from .objects import OBJECT_NAMES
@@ -63,6 +69,12 @@ class StartCurriculumConfig:
     rests on the wider head and the fingers cannot reach around the body; the scripted grasp's
     centre, 1 cm along the axis, clears it."""
 
+    cell_weights: dict[str, float] = field(default_factory=dict)
+    """Per object and intent (``"<object>/<intent>"``), the relative weight of drawing that cell for
+    an episode whose object or intent is not pinned; cells not named weigh 1 ({}: uniform, drawn
+    as without weights). Unlike the factors above it moves episodes between cells, whatever their
+    start."""
+
     def __post_init__(self) -> None:
         if not 0.0 <= self.pregrasp_fraction <= 1.0:
             raise ValueError(f"pregrasp_fraction must be in [0, 1], got {self.pregrasp_fraction}")
@@ -88,6 +100,20 @@ class StartCurriculumConfig:
                 raise ValueError(f"cell_scale names unknown cell {cell!r}; valid: {', '.join(cells)}")
             if not factor >= 0.0:
                 raise ValueError(f"cell_scale[{cell!r}] must be >= 0, got {factor}")
+        for cell, weight in self.cell_weights.items():
+            if cell not in cells:
+                raise ValueError(f"cell_weights names unknown cell {cell!r}; valid: {', '.join(cells)}")
+            if not 0.0 <= weight < float("inf"):
+                raise ValueError(f"cell_weights[{cell!r}] must be a finite number >= 0, got {weight}")
+        if self.cell_weights and not any(self.cell_weights.get(c, 1.0) > 0 for c in cells):
+            raise ValueError("cell_weights leaves no cell to draw: give at least one a weight > 0")
+
+    def cell_weight_table(self) -> np.ndarray | None:
+        """(objects, intents) weights of ``cell_weights`` in OBJECT_NAMES x INTENTS order, or None
+        when none is set (cells are then drawn uniformly, as they always were)."""
+        if not self.cell_weights:
+            return None
+        return np.array([[float(self.cell_weights.get(f"{o}/{i}", 1.0)) for i in INTENTS] for o in OBJECT_NAMES])
 
     def fraction_at(self, env_steps: int, object_name: str | None = None, intent: str | None = None) -> float:
         """The pre-grasp share after ``env_steps`` training env steps (for ``object_name``, with its

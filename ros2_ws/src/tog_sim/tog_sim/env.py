@@ -412,13 +412,30 @@ class BatchedGraspEnv:
         rows = np.arange(self.num_envs)
         return is_grasping(self._hand_contacts[rows, : len(C.FINGERS), self.object_index])
 
+    def _draw_cell(self, i: int, rng: np.random.Generator) -> tuple[int, int]:
+        """Env i's (object, intent) indices for its next episode: pinned ones as pinned, the others
+        uniform, or by ``start_curriculum.cell_weights`` (among the cells the pins leave)."""
+        fixed_object, fixed_intent = self._fixed_object[i], self._fixed_intent[i]
+        weights = self.config.start_curriculum.cell_weight_table()
+        if weights is not None and (fixed_object is None or fixed_intent is None):
+            allowed = np.ones_like(weights, dtype=bool)
+            if fixed_object is not None:
+                allowed[np.arange(len(OBJECT_NAMES)) != fixed_object] = False
+            if fixed_intent is not None:
+                allowed[:, np.arange(len(C.INTENTS)) != fixed_intent] = False
+            w = np.where(allowed, weights, 0.0)
+            if w.sum() > 0:  # else every cell left weighs 0: draw among them uniformly
+                return divmod(int(rng.choice(w.size, p=(w / w.sum()).ravel())), len(C.INTENTS))
+        obj = fixed_object if fixed_object is not None else int(rng.integers(len(OBJECT_NAMES)))
+        intent = fixed_intent if fixed_intent is not None else int(rng.integers(len(C.INTENTS)))
+        return obj, intent
+
     def _reset_env(self, i: int) -> None:
         """Start a new episode in env i with a seed drawn from its own stream."""
         cfg, ix = self.config, self.indices
         self._episode_seed[i] = self._rngs[i].integers(0, 2**62)
         rng = np.random.default_rng(int(self._episode_seed[i]))
-        obj = self._fixed_object[i] if self._fixed_object[i] is not None else int(rng.integers(len(OBJECT_NAMES)))
-        intent = self._fixed_intent[i] if self._fixed_intent[i] is not None else int(rng.integers(len(C.INTENTS)))
+        obj, intent = self._draw_cell(i, rng)
         m, d = self.models[i], self.datas[i]
         rand = cfg.randomization
         # Randomization draws from its own stream of the episode seed, always the same number of

@@ -30,7 +30,7 @@ STATE_FIELDS = ("object_index", "intent_index", "episode_step", "episode_id", "p
                 "_physics_warning", "_hand_contacts", "_table_contacts", "_ctrl")
 """The env attributes saved as they are (``env.<name>`` keys)."""
 
-HASH_OMITTED_AT_DEFAULT: dict[str, object] = {"cell_scale": {}, "aim": "target"}
+HASH_OMITTED_AT_DEFAULT: dict[str, object] = {"cell_scale": {}, "aim": "target", "cell_weights": {}}
 """start_curriculum fields added after runs were saved: at their default they are left out of the
 resume hash, so the env state of a run saved before them still loads (a set value still counts).
 The randomization's perception fields are left out the same way while they are 0."""
