@@ -811,6 +811,7 @@ def test_a_sim_restart_ends_the_running_episode_and_the_next_succeeds(graph):
     "oldest". Eight states stamped far ahead of any sim time are published first, so the OSC's
     join is full of higher stamps whatever ran before this test."""
     from sensor_msgs.msg import JointState
+    from std_srvs.srv import SetBool, Trigger
 
     from tog_ros.common import RELIABLE
 
@@ -836,11 +837,21 @@ def test_a_sim_restart_ends_the_running_episode_and_the_next_succeeds(graph):
 
     seen = len(set(sim_instances()))
     before = max((m.episode_id for m in probe.got("/episode_status")), default=-1)
+    # the sim paused from before the run's reset, stepped to step 20 by hand: the kill lands in the
+    # run's first episode however far a lagging probe is behind (a running lockstep sim ends an
+    # episode in ~0.4 s; the restarted sim starts unpaused)
+    assert probe.call(SetBool, "/sim/pause", SetBool.Request(data=True)).success
     with Process(["ros2", "run", "tog_policy", "grasp", "--intention", "handoff", "--object", "flashlight",
                   "--scripted", "--episodes", "3", "--seed", "31", "--intention-wait", "0", "--timeout", "120"],
                  env=graph["env"]) as run:
-        run.wait_progressing(lambda: any(m.episode_id > before and m.step >= 20 for m in probe.got("/episode_status")),
-                             "our episode under way", probe.progress)
+        try:
+            run.wait_progressing(lambda: any(m.episode_id > before for m in probe.got("/episode_status")),
+                                 "the run's first episode reset", probe.progress)
+            for _ in range(20):
+                assert probe.call(Trigger, "/sim/step", Trigger.Request()).success
+        except BaseException:
+            probe.call(SetBool, "/sim/pause", SetBool.Request(data=False))
+            raise
         sim_pid = [int(ln.split("sim (pid ")[1].split(")")[0]) for ln in bringup.lines if "sim (pid " in ln][-1]
         os.kill(sim_pid, signal.SIGKILL)
         bringup.wait_for_line("sim exited with -9", timeout_s=10)

@@ -166,7 +166,7 @@ def test_with_no_other_listener_every_step_is_on_the_bus_and_equals_dds_delivery
     """The shipped policy, 3 episodes, nothing else on the domain: each step's 8 messages went on
     the bus (see the module docstring for what the counts can and cannot say); the same run with
     every message through DDS gives the same results to the last bit."""
-    args = ("--intention", "handoff", "--object", "light_bulb", "--episodes", "3", "--seed", "40")
+    args = ("--intention", "handoff", "--object", "hammer", "--episodes", "3", "--seed", "40")  # seeds it lifts in the env
     on_bus = summary(composed(domain, *args))
     through_dds = summary(composed(domain, *args, "--no-intra-process"))
     assert "intra_process" not in through_dds

@@ -13,7 +13,13 @@ from tog_sim.objects import OBJECT_NAMES
 
 @pytest.fixture(scope="module")
 def model():
-    return scene.build_model()
+    """The graph's scene (tog_sim/config/env.yaml: every object spawned in the pose it settles in)."""
+    from tog_sim.config import load_config
+    from tog_sim.env_config import EnvConfig
+
+    physics = load_config(EnvConfig, "package://tog_sim/config/env.yaml").physics
+    assert physics.objects_at_rest  # what the spawn test below is about
+    return scene.build_model(physics)
 
 
 # Published values (the project spec robot_model.md: Kinova's gen3 URDF, Seed Robotics' rh8d URDF),
@@ -113,14 +119,7 @@ def test_arm_links_collide_with_nothing_and_hand_only_with_objects_and_table(mod
     assert not (model.geom_contype[index_tip] & model.geom_conaffinity[palm])
 
 
-TIPS_OVER_AT_SPAWN = pytest.mark.xfail(strict=True, reason=(
-    "defect found by this test: spawned at rest_height_m in the spawn orientation, the object is not at rest "
-    "(flashlight: tilts 1.7 deg onto its body, 2.4 mm down; light bulb: tips 17 deg, 8 mm sideways): "
-    "objects.rest_height_m / the spawn orientation must be the pose it settles in"))
-
-
-@pytest.mark.parametrize("name", [pytest.param(n, marks=TIPS_OVER_AT_SPAWN) if n in ("flashlight", "light_bulb")
-                                  else n for n in OBJECT_NAMES])
+@pytest.mark.parametrize("name", OBJECT_NAMES)
 def test_objects_rest_on_the_table_at_spawn(model, name):
     """Half a second of physics with the robot held still: the object stays where it was spawned
     (within 1 mm and 1 degree: no drop, no tipping, no sinking) and touches the table."""

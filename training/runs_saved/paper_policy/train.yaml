@@ -29,7 +29,7 @@ physics_threads: 2
 torch_threads: 1
 update_torch_threads: 2
 update_side_by_side: true
-total_env_steps: 17500000
+total_env_steps: 30000000
 max_wall_time_s: 10800.0
 checkpoint_every: 25
 keep_checkpoints: 3
@@ -68,6 +68,11 @@ stages:
       height_range_m:
       - 0.0
       - 0.05
+- from_env_steps: 24010752
+  env:
+    start_curriculum:
+      cell_weights:
+        light_bulb/handoff: 3.0
 stagger_episode_starts: true
 ppo:
   horizon: 32

@@ -61,6 +61,11 @@ def _read_bag(bag: Path):
                             "or garbled; replay needs a whole bag") from exc
 
 
+GRAPH_ENV_CONFIG = "package://tog_sim/config/env.yaml"
+"""The graph's env (the sim node's ``env_config`` in tog_bringup/config/graph.yaml): bags recorded
+from the graph replay in it unless ``--env-config`` names another."""
+
+
 def _by_name(msg, names, field) -> np.ndarray:
     index = {n: k for k, n in enumerate(msg.name)}
     values = getattr(msg, field)
@@ -109,11 +114,12 @@ def replay(bag: Path, config: EnvConfig) -> dict:
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(prog="ros2 run tog_sim replay", description=__doc__.splitlines()[0])
     parser.add_argument("bag", type=Path, help="episode bag directory (or its .mcap)")
-    parser.add_argument("--env-config", default="", help="EnvConfig YAML the episode ran with (default: defaults)")
+    parser.add_argument("--env-config", default=GRAPH_ENV_CONFIG,
+                        help="EnvConfig YAML the episode ran with (default: the graph's, tog_sim/config/env.yaml)")
     parser.add_argument("--tolerance", type=float, default=0.0, help="largest deviation (rad) that passes")
     args = parser.parse_args(argv)
     try:
-        config = load_config(EnvConfig, args.env_config or None)
+        config = load_config(EnvConfig, args.env_config or None)  # "": EnvConfig's defaults
         report = replay(args.bag, config)
     except ReplayRefused as exc:
         print(f"replay: error: {exc}", file=sys.stderr)

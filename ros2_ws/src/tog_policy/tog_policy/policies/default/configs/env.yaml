@@ -18,6 +18,7 @@ physics:
   - 0.95
   - 0.99
   - 0.001
+  objects_at_rest: true
 osc:
   kp_position: 150.0
   kp_orientation: 150.0
@@ -43,15 +44,17 @@ action_position_scale_m: 0.05
 action_rotation_scale_rad: 0.25
 object_position_noise_m: 0.02
 object_yaw_noise_rad: 0.3
+observation: paper
 observe_object_category: true
-observe_intent_target: true
+observe_intent_target: false
+observe_object_height_above_rest: false
 targets_path: package://tog_synergy/artifacts/targets.json
 lift_threshold_m: 0.245
 success_hold_s: 0.5
 divergence_penetration_m: 0.02
 divergence_qvel: 100.0
 randomization:
-  profile: robust
+  profile: robust_perception
   object_mass_scale:
   - 0.6
   - 1.7
@@ -72,6 +75,13 @@ randomization:
   arm_start_noise_rad: 0.05
   observation_noise_std: 0.002
   action_noise_std: 0.05
+  perception_position_bias_m: 0.005
+  perception_rotation_bias_rad: 0.03490658503988659
+  perception_position_noise_m: 0.005
+  perception_rotation_noise_rad: 0.05235987755982989
+  perception_max_latency_steps: 4
+  perception_dropout_rate: 0.02
+  perception_dropout_max_steps: 5
 start_curriculum:
   pregrasp_fraction: 0.6
   anneal_env_steps: 3000000
@@ -80,8 +90,13 @@ start_curriculum:
     hammer: 0.3
     flashlight: 1.5
     light_bulb: 1.0
+  cell_scale:
+    light_bulb/handoff: 1.5
   height_range_m:
-  - 0.005
+  - 0.0
   - 0.05
   position_noise_m: 0.01
   yaw_noise_rad: 0.15
+  aim: part_grasp
+  cell_weights:
+    light_bulb/handoff: 3.0

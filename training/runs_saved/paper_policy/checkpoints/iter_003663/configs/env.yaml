@@ -98,3 +98,5 @@ start_curriculum:
   position_noise_m: 0.01
   yaw_noise_rad: 0.15
   aim: part_grasp
+  cell_weights:
+    light_bulb/handoff: 3.0

@@ -1,35 +1,39 @@
 env_kind: grasp
 env:
-  observation: paper
-  physics:
-    objects_at_rest: true
   hand_action_mode: vae
   stand_in_latent_dim: 2
   observe_object_category: true
   targets_path: package://tog_synergy/artifacts/targets.json
   reward:
+    object_height: 40.0
+    height_requires_touch: true
     fingertips_to_target: 2.0
     palm_to_target: 2.0
     grasp: 2.0
-    object_height: 40.0
-    height_requires_touch: true
     height_requires_grasp: true
     lifted: 10.0
     palm_down: 0.5
+    height_requires_clearance: true
+    lift_requires_intent: true
   start_curriculum:
     pregrasp_fraction: 0.6
-    anneal_env_steps: 10000000
-    aim: part_grasp
+    anneal_env_steps: 3000000
+    anneal_start_env_steps: 12083200
+    height_range_m:
+    - 0.005
+    - 0.05
+    object_scale:
+      hammer: 0.3
+      flashlight: 1.5
+      light_bulb: 1.0
   randomization:
-    profile: robust_perception
+    profile: robust
 synergy_path: null
 seed: 0
 num_envs: 256
 physics_threads: 2
 torch_threads: 1
-update_torch_threads: 2
-update_side_by_side: true
-total_env_steps: 17500000
+total_env_steps: 30000000
 max_wall_time_s: 10800.0
 checkpoint_every: 25
 keep_checkpoints: 3
@@ -37,37 +41,7 @@ validation_every: 25
 validation_trials: 120
 validation_envs: 120
 log_every: 1
-init_from: ''
-stages:
-- from_env_steps: 5939200
-  env:
-    reward:
-      height_requires_clearance: true
-- from_env_steps: 10444800
-  env:
-    reward:
-      lift_requires_intent: true
-    start_curriculum:
-      pregrasp_fraction: 0.6
-      anneal_start_env_steps: 10543104
-      anneal_env_steps: 5000000
-      height_range_m:
-      - 0.03
-      - 0.08
-      object_scale:
-        hammer: 0.3
-        flashlight: 1.5
-        light_bulb: 1.0
-      cell_scale:
-        light_bulb/handoff: 1.5
-- from_env_steps: 12083200
-  env:
-    start_curriculum:
-      anneal_start_env_steps: 12083200
-      anneal_env_steps: 3000000
-      height_range_m:
-      - 0.0
-      - 0.05
+init_from: runs/experiments/ppo_vae_d2_stage3/checkpoints/iter_001475
 stagger_episode_starts: true
 ppo:
   horizon: 32
@@ -95,20 +69,44 @@ ppo:
   action_squash: clip
 demos:
   source: none
-  scripted_offsets: {}
-  episodes: 256
+  scripted_offsets:
+    hammer/use:
+    - 0.0
+    - -0.02
+    - -0.02
+    hammer/handoff:
+    - -0.02
+    - 0.01
+    - -0.012
+    flashlight/use:
+    - -0.02
+    - -0.02
+    - -0.02
+    flashlight/handoff:
+    - 0.0
+    - -0.02
+    - -0.02
+    light_bulb/use:
+    - 0.02
+    - -0.01
+    - -0.004
+    light_bulb/handoff:
+    - 0.03
+    - -0.03
+    - -0.025
+  episodes: 512
   num_envs: 128
   max_rounds: 10
-  pretrain_updates: 400
+  pretrain_updates: 800
   pretrain_batch: 32
   pretrain_learning_rate: 0.001
   bc_coef: 1.0
-  bc_decay_iterations: 300
-  bc_batch: 8
-  dagger_rounds: 0
-  dagger_envs: 128
-  dagger_updates: 300
-  dagger_focus: false
+  bc_decay_iterations: 1000
+  bc_batch: 32
+  dagger_rounds: 14
+  dagger_envs: 256
+  dagger_updates: 400
+  dagger_focus: true
   dagger_keep_best: false
   critic_warmup_iterations: 30
   critic_warmup_learning_rate: 0.001
@@ -124,7 +122,6 @@ network:
   - 128
   activation: elu
   init_log_std: -0.7
-  init_log_std_by_action: {}
   min_log_std: -5.0
   max_log_std: 1.0
   critic: separate
