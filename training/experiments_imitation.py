@@ -187,7 +187,8 @@ def _write_curve(rows: list[dict], path: Path) -> None:
 # Arms trained in warm-started stages (before TrainConfig.stages existed)
 # ---------------------------------------------------------------------------------------------
 RUNS_SAVED = REPO / "training" / "runs_saved"
-SHIPPED_POLICY = REPO / "ros2_ws" / "src" / "tog_policy" / "tog_policy" / "policies" / "default"
+POINT_POLICY = REPO / "ros2_ws" / "src" / "tog_policy" / "tog_policy" / "policies" / "point"
+"""The retired point-observing policy: the ppo_vae_d2 arm's four warm-started stage runs exported."""
 
 
 @dataclass(frozen=True)
@@ -217,11 +218,12 @@ class StagedArm:
 
 
 STAGED_ARMS: dict[str, StagedArm] = {
-    "ppo_vae_d2": StagedArm(SHIPPED_POLICY, tuple(RUNS_SAVED / n for n in (
+    "ppo_vae_d2": StagedArm(POINT_POLICY, tuple(RUNS_SAVED / n for n in (
         "ppo_vae_d2", "ppo_vae_d2_stage2", "ppo_vae_d2_stage3", "ppo_vae_d2_stage4"))),
 }
-"""The shipped policy is ``ppo_vae_d2``'s recipe trained as four warm-started runs
-(``training/configs/ppo_vae_d2_stage{1,2,3,4}.yaml``, docs/training.md)."""
+"""The point-observing policy (``policies/point``, shipped before the paper's) is ``ppo_vae_d2``'s
+recipe trained as four warm-started runs (``training/configs/ppo_vae_d2_stage{1,2,3,4}.yaml``,
+docs/training.md)."""
 
 
 def _repo_relative(path: Path) -> str:
@@ -230,7 +232,7 @@ def _repo_relative(path: Path) -> str:
 
 
 def publish_staged_arm(name: str, staged: StagedArm, docs: Path) -> bool:
-    """Write ``docs/results/arms/<name>.json`` from the staged arm's shipped policy and stage runs,
+    """Write ``docs/results/arms/<name>.json`` from the staged arm's exported policy and stage runs,
     unless the arm already has a report of its own one-run training. Returns whether it wrote."""
     from training.config import load_train_config
     from training.run_dir import read_segments
@@ -249,7 +251,7 @@ def publish_staged_arm(name: str, staged: StagedArm, docs: Path) -> bool:
         "config": f"training/configs/experiments/{name}.yaml (its recipe; trained as the {len(cfgs)} stage runs below)",
         "trained_as": (f"{len(cfgs)} warm-started runs, each from the last checkpoint of the one before: "
                        + ", ".join(_repo_relative(run) for run in staged.stages)
-                       + "; the chosen checkpoint is the shipped policy"),
+                       + "; the chosen checkpoint is the point-observing policy"),
         "checkpoint": _repo_relative(staged.policy),
         "demonstrations": 0 if all(c.demos.source == "none" for c in cfgs) else sum(
             c.demos.episodes for c in cfgs if c.demos.source != "none"),
