@@ -56,8 +56,12 @@ while not raised and raising and time.monotonic() < deadline:  # a task-run call
         raised = str(exc)
 executor.shutdown()
 sub.destroy()
+try:  # an executor thread may still take from it after destroy(): nothing to take, no exception
+    after_destroy = repr(sub.take_data())
+except Exception as exc:  # noqa: BLE001 - reported to the test
+    after_destroy = f"{type(exc).__name__}: {exc}"
 print(json.dumps({"got": [m for m, _ in got], "gid_is_the_publishers": bool(got) and got[0][1] == publisher_gid(pub),
-                  "raised": raised}))
+                  "raised": raised, "take_after_destroy": after_destroy}))
 node.destroy_node()
 rclpy.try_shutdown()
 '''
@@ -73,7 +77,8 @@ def _child(executor: str, mode: str) -> dict:
 
 @pytest.mark.parametrize("executor", ["events", "single"])
 def test_a_message_reaches_the_callback_with_its_publishers_gid(executor):
-    assert _child(executor, "plain") == {"got": ["one"], "gid_is_the_publishers": True, "raised": ""}
+    assert _child(executor, "plain") == {"got": ["one"], "gid_is_the_publishers": True, "raised": "",
+                                         "take_after_destroy": "None"}
 
 
 @pytest.mark.parametrize("executor", ["events", "single"])
@@ -82,4 +87,4 @@ def test_a_callbacks_exception_leaves_spin_once_as_a_plain_subscriptions_does(ex
     went through rclpy's task handler, which segfaulted (exit -11) looking the node up; the
     callback now runs in the take and its exception leaves ``spin_once``."""
     assert _child(executor, "raise") == {"got": ["one"], "gid_is_the_publishers": True,
-                                         "raised": "callback failed on one"}
+                                         "raised": "callback failed on one", "take_after_destroy": "None"}

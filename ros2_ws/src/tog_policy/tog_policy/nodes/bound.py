@@ -159,17 +159,22 @@ class BoundSubscription(Waitable):
     def take_data(self):
         """(serialized bytes, publisher GID), or None when there was nothing to take."""
         info = _MessageInfo()
-        with self._take_lock, self._subscription:
+        with self._take_lock:
+            # checked before the handle is entered: once destroy() has set it (under this lock) the
+            # handle may already be marked for destruction, and entering it would raise InvalidHandle
+            # in the executor's thread, ending the node's spin
             if self._destroyed:
                 return None
-            ret = self._rcl.rcl_take_serialized_message(self._subscription.pointer, ctypes.byref(self._buffer),
-                                                        ctypes.byref(info), None)
-            if ret != 0:
-                if ret != _TAKE_FAILED:
-                    self._node.get_logger().error(f"taking a message of {self.topic_name} failed (rcl {ret})",
-                                                  throttle_duration_sec=5.0)
-                return None
-            return ctypes.string_at(self._buffer.buffer, self._buffer.buffer_length), bytes(info.publisher_gid.data)
+            with self._subscription:
+                ret = self._rcl.rcl_take_serialized_message(self._subscription.pointer, ctypes.byref(self._buffer),
+                                                            ctypes.byref(info), None)
+                if ret != 0:
+                    if ret != _TAKE_FAILED:
+                        self._node.get_logger().error(f"taking a message of {self.topic_name} failed (rcl {ret})",
+                                                      throttle_duration_sec=5.0)
+                    return None
+                return (ctypes.string_at(self._buffer.buffer, self._buffer.buffer_length),
+                        bytes(info.publisher_gid.data))
 
     def execute(self, taken):
         """Run the callback now, inside the executor's take, and return an awaitable that is already
