@@ -518,7 +518,7 @@ def test_decoder_refuses_an_artifact_with_another_sha256(graph):
             result = subprocess.run(["ros2", "run", "tog_synergy", "decoder", "--ros-args", "-p",
                                      f"expected_sha256:={value}"], capture_output=True, text=True, timeout=60,
                                     env={**graph["env"], "PYTHONFAULTHANDLER": "1"})
-        except subprocess.TimeoutExpired as exc:  # seen once in a fresh-clone CI run (0.6 s here): say where it was
+        except subprocess.TimeoutExpired as exc:  # it exits in under a second: a hang says where it stood
             raise AssertionError(f"the refusing decoder did not exit in 60 s; its output so far:\n"
                                  f"{exc.stdout!r}\n{exc.stderr!r}") from None
         assert result.returncode == 1 and message in result.stderr, result.stderr

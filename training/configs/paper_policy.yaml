@@ -78,7 +78,7 @@ stages:
         anneal_start_env_steps: 12083200
         anneal_env_steps: 3000000
         height_range_m: [0.0, 0.05]
-  - from_env_steps: 24010752      # the bulb's handoff plateaued at task success ~0.5 (the others 0.95-1): 3/8 of the episodes
+  - from_env_steps: 24010752      # the bulb's handoff, the cell that lags, gets 3/8 of the episodes
     env:
       start_curriculum:
         cell_weights:
