@@ -78,8 +78,13 @@ $(WS)/install/.tog-built: $(VENV)/.tog-cmake-fixed $(WS_INPUTS)
 
 build: setup
 
+# One pytest-xdist worker per core, a test file per worker at a time (its module fixtures, such as
+# a graph brought up once, stay in one process): the graph tests mostly wait on ROS messages, so two
+# files at once take about half the time of one after the other. WORKERS=0 runs them in one process.
+WORKERS ?= $(shell nproc)
+PYTEST_WORKERS = $(if $(filter 0,$(WORKERS)),,-n $(WORKERS) --dist loadfile)
 test: setup
-	$(ENV) && python -m pytest tests -q
+	$(ENV) && python -m pytest tests -q $(PYTEST_WORKERS)
 
 # The suite beside one busy process per core (nproc of them), which end with the run: what the
 # suite meets on a CI machine shared with a training run. TESTS=... runs a part of it.
@@ -87,7 +92,7 @@ TESTS ?= tests
 test-under-load: setup
 	$(ENV) && busy=() && for _ in $$(seq "$$(nproc)"); do python -c 'while True: pass' & busy+=($$!); done && \
 		trap 'kill "$${busy[@]}"' EXIT && echo "tog: $${#busy[@]} busy processes beside the suite" && \
-		python -m pytest $(TESTS) -q
+		python -m pytest $(TESTS) -q $(PYTEST_WORKERS)
 
 lint: setup
 	$(VENV)/bin/ruff check .

@@ -160,25 +160,43 @@ def pytest_terminal_summary(terminalreporter, exitstatus, config):
                                 + "".join(f"\n  {n}: {ALLOWED_SKIPS[n]}" for n in allowed))
 
 
+@pytest.hookimpl(optionalhook=True)
+def pytest_testnodedown(node, error):
+    """pytest-xdist: a worker has finished; keep what it left running (it killed them) for the report."""
+    node.config._tog_worker_leaks = getattr(node.config, "_tog_worker_leaks", []) + list(
+        getattr(node, "workeroutput", {}).get("tog_leaked", []))
+
+
+@pytest.hookimpl(trylast=True)  # after pytest-xdist has shut its workers down
 def pytest_sessionfinish(session, exitstatus):
-    """Fail the run on a process it left running, or a MUJOCO_LOG.TXT that appeared (or grew)."""
-    started, token = getattr(session.config, "_tog_started", None), getattr(session.config, "_tog_token", None)
+    """Fail the run on a process it left running, or a MUJOCO_LOG.TXT that appeared (or grew).
+
+    Under pytest-xdist each worker checks the processes its own tests started (its token, its
+    descendants, its ROS domains), kills them and hands their names to the controller, which
+    reports them with its own and fails the run."""
+    config = session.config
+    started, token = getattr(config, "_tog_started", None), getattr(config, "_tog_token", None)
     leaked = []
     if started is not None and token is not None:
         deadline = time.monotonic() + LEAK_GRACE_S  # a process told to stop may take a moment to go
         while (leaked := _left_running(token, started)) and time.monotonic() < deadline:
             time.sleep(0.5)
-        session.config._tog_environ.undo()
-    if leaked:
-        names = "\n".join(f"  {_describe(p)}" for p in leaked)
-        session.config.get_terminal_writer().line(
-            f"\ntog: {len(leaked)} process(es) started by this run still running (killed now); a test must "
-            f"stop what it starts (rosutil.Process as a context manager):\n{names}", red=True)
-        for proc in leaked:
-            try:
-                os.kill(proc.pid, signal.SIGKILL)
-            except ProcessLookupError:
-                pass
+        config._tog_environ.undo()
+    names = [_describe(p) for p in leaked]
+    for proc in leaked:
+        try:
+            os.kill(proc.pid, signal.SIGKILL)
+        except ProcessLookupError:
+            pass
+    if hasattr(config, "workeroutput"):  # an xdist worker: the controller reports and fails the run
+        config.workeroutput["tog_leaked"] = names
+        return
+    names += getattr(config, "_tog_worker_leaks", [])
+    if names:
+        listed = "\n".join(f"  {n}" for n in names)
+        config.get_terminal_writer().line(
+            f"\ntog: {len(names)} process(es) started by this run still running (killed now); a test must "
+            f"stop what it starts (rosutil.Process as a context manager):\n{listed}", red=True)
         session.exitstatus = pytest.ExitCode.TESTS_FAILED
     if _mujoco_log_size() > getattr(session.config, "_tog_mujoco_log_size", -1):
         session.config.get_terminal_writer().line(

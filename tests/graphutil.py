@@ -154,6 +154,20 @@ def start_episode(probe, object_name: str = "hammer", intention: int = 0, seed: 
     return response
 
 
+def sim_episode_id(probe) -> int:
+    """The sim's current episode id, from ``/sim/stats``. Unlike the newest ``/episode_status`` the
+    probe has heard (none after a ``clear``; one from an earlier test while the probe's callbacks lag),
+    it is the sim's own: an episode id above it is a reset made after this call, and a reset that a
+    finished process asked for has been served before this answer."""
+    import json
+
+    from std_srvs.srv import Trigger
+
+    stats = probe.call(Trigger, "/sim/stats", Trigger.Request())
+    assert stats.success, stats.message
+    return int(json.loads(stats.message)["episode_id"])
+
+
 def run_grasp(graph, *args: str, stall_s: float = STALL_S) -> subprocess.CompletedProcess:
     """``ros2 run tog_policy grasp *args`` on the graph's domain, to its end, with
     ``--intention-wait 0`` unless ``args`` set it: it fails only when neither its output nor the

@@ -69,7 +69,7 @@ def test_a_spin_thread_stops_without_an_exception_in_its_thread(rclpy_context, m
         for k in range(120):
             spinner = SpinThread(make_executor(name), f"tog_test_stop_{k}")
             spinner.executor.add_node(node)
-            time.sleep(0.002 * (k % 5))  # stop at various points of its wait and dispatch
+            time.sleep(0.002 * (k % 5))  # not a wait: stop the thread at various points of its wait and dispatch
             assert spinner.stop(timeout_s=5.0), f"the {name} executor's thread did not stop (cycle {k})"
     finally:
         node.destroy_node()
@@ -113,7 +113,7 @@ def test_the_default_executor_comes_from_tog_executor_and_a_bad_one_is_refused()
 @pytest.mark.parametrize("composed", [False, True], ids=["processes", "composed"])
 def test_lockstep_graph_on_the_single_threaded_executor_matches_the_env_and_warns_nothing(monkeypatch, composed):
     """The graph's default executor (events) runs every graph test; this one keeps the opt-in
-    ``single`` (the default until 2026-12-21) step for step equal to the env too."""
+    ``single`` step for step equal to the env too."""
     from graphutil import Probe, start_episode
     from sensor_msgs.msg import JointState
     from std_srvs.srv import Trigger
@@ -125,34 +125,34 @@ def test_lockstep_graph_on_the_single_threaded_executor_matches_the_env_and_warn
     monkeypatch.setenv("ROS_DOMAIN_ID", str(domain))
     monkeypatch.setenv("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
     argv = ["ros2", "run", "tog_bringup", "bringup", "--executor", "single"] + (["--composed"] if composed else [])
-    bringup = Process(argv, env=env)
-    probe = Probe()
-    try:
-        probe.subscribe(JointState, "/joint_states")
-        probe.subscribe(EpisodeStatus, "/episode_status")
-        start_episode(probe)
-        probe.clear()
-        import subprocess
+    with Process(argv, env=env) as bringup:
+        probe = Probe()
+        try:
+            probe.subscribe(JointState, "/joint_states")
+            probe.subscribe(EpisodeStatus, "/episode_status")
+            start_episode(probe)
+            probe.clear()
+            import subprocess
 
-        run = subprocess.run(["ros2", "run", "tog_policy", "grasp", "--intention", "handoff", "--object",
-                              "flashlight", "--scripted", "--seed", "9", "--intention-wait", "0",
-                              "--executor", "single"], capture_output=True, text=True, timeout=240, env=env)
-        assert run.returncode in (0, 1) and "Traceback" not in run.stderr, run.stderr
-        out = json.loads(run.stdout.strip().splitlines()[-1])
-        ep = out["results"][0]
-        wait_until(lambda: EPISODE_STEPS in episode_joint_states(probe, ep["episode_id"]), 10.0,
-                   what="the episode's last state at the probe")
-        graph_states = episode_joint_states(probe, ep["episode_id"])
-        env_states, env_success = env_joint_states("flashlight", "handoff", ep["seed"])
-        assert sorted(graph_states) == list(range(EPISODE_STEPS + 1)), "lost or extra steps"
-        worst = max(float(np.max(np.abs(graph_states[k] - q))) for k, q in env_states.items())
-        assert worst <= 1e-9, f"largest joint deviation graph vs env: {worst:.3e} rad"
-        assert ep["success"] == env_success
-        stats = json.loads(probe.call(Trigger, "/sim/stats", Trigger.Request()).message)
-        assert stats["steps"] >= EPISODE_STEPS
-        assert stats["mujoco_warnings"] == 0, stats
-    finally:
-        probe.close()
+            run = subprocess.run(["ros2", "run", "tog_policy", "grasp", "--intention", "handoff", "--object",
+                                  "flashlight", "--scripted", "--seed", "9", "--intention-wait", "0",
+                                  "--executor", "single"], capture_output=True, text=True, timeout=240, env=env)
+            assert run.returncode in (0, 1) and "Traceback" not in run.stderr, run.stderr
+            out = json.loads(run.stdout.strip().splitlines()[-1])
+            ep = out["results"][0]
+            wait_until(lambda: EPISODE_STEPS in episode_joint_states(probe, ep["episode_id"]), 10.0,
+                       what="the episode's last state at the probe")
+            graph_states = episode_joint_states(probe, ep["episode_id"])
+            env_states, env_success = env_joint_states("flashlight", "handoff", ep["seed"])
+            assert sorted(graph_states) == list(range(EPISODE_STEPS + 1)), "lost or extra steps"
+            worst = max(float(np.max(np.abs(graph_states[k] - q))) for k, q in env_states.items())
+            assert worst <= 1e-9, f"largest joint deviation graph vs env: {worst:.3e} rad"
+            assert ep["success"] == env_success
+            stats = json.loads(probe.call(Trigger, "/sim/stats", Trigger.Request()).message)
+            assert stats["steps"] >= EPISODE_STEPS
+            assert stats["mujoco_warnings"] == 0, stats
+        finally:
+            probe.close()
         code = bringup.stop(signal.SIGINT, timeout_s=20)
     assert code == 0, bringup.output
     assert "Traceback" not in bringup.output, bringup.output

@@ -130,8 +130,8 @@ def served():
     args = ["ros2", "run", "tog_bringup", "bringup", "--foxglove", "-p", "foxglove:port:=0"]
     if camera_available():
         args += ["-p", "sim:camera_hz:=5.0"]
-    bringup = Process(args, env=env)
     client = None
+    bringup = Process(args, env=env)
     try:
         line = bringup.wait_for_line("Foxglove WebSocket server on ws://", timeout_s=60)
         url = re.search(r"ws://[^:]+:\d+", line).group(0)
@@ -302,7 +302,7 @@ def test_a_hundred_clients_come_and_go_with_no_error_and_flat_memory():
                 client.pump(0.1)
             finally:
                 client.close()
-        time.sleep(1.0)  # the last disconnect's callbacks run
+        time.sleep(1.0)  # not a wait: no message marks the end of the last disconnect's handling; RSS after it
         end_rss = server.memory_info().rss
     errors = [ln for ln in node.lines if "rror" in ln or "Traceback" in ln]
     assert not errors, "\n".join(errors[:10])

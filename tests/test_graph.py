@@ -127,6 +127,12 @@ def env_joint_states(object_name: str, intent: str, seed: int,
     return states, bool(info["success"][0])
 
 
+def sim_episode_id(probe) -> int:
+    from graphutil import sim_episode_id as episode_id
+
+    return episode_id(probe)
+
+
 def test_topics_types_and_frames(graph):
     from tf2_msgs.msg import TFMessage
 
@@ -425,7 +431,7 @@ def _paused_mid_episode(graph, argv: list[str], step: int = 10) -> Iterator[Proc
     from std_srvs.srv import SetBool, Trigger
 
     probe = graph["probe"]
-    before = max((m.episode_id for m in probe.got("/episode_status")), default=-1)
+    before = sim_episode_id(probe)
     assert probe.call(SetBool, "/sim/pause", SetBool.Request(data=True)).success
     try:
         with Process(argv, env=graph["env"]) as run:
@@ -785,7 +791,7 @@ def test_an_external_reset_ends_the_running_episode_at_once_and_the_next_succeed
     from tog_msgs.srv import ResetEpisode
 
     probe = graph["probe"]
-    before = max((m.episode_id for m in probe.got("/episode_status")), default=-1)
+    before = sim_episode_id(probe)
     with Process(["ros2", "run", "tog_policy", "grasp", "--intention", "use", "--object", "hammer", "--scripted",
                   "--episodes", "3", "--seed", "30", "--intention-wait", "0", "--timeout", "120"], env=graph["env"]) as run:
         run.wait_progressing(lambda: any(m.episode_id > before and m.step >= 20 for m in probe.got("/episode_status")),
@@ -840,7 +846,7 @@ def test_a_sim_restart_ends_the_running_episode_and_the_next_succeeds(graph):
                 if json.loads(m.data)["node"] == "sim"]
 
     seen = len(set(sim_instances()))
-    before = max((m.episode_id for m in probe.got("/episode_status")), default=-1)
+    before = sim_episode_id(probe)
     # the sim paused from before the run's reset, stepped to step 20 by hand: the kill lands in the
     # run's first episode however far a lagging probe is behind (a running lockstep sim ends an
     # episode in ~0.4 s; the restarted sim starts unpaused)

@@ -107,6 +107,12 @@ def _forgery(topic: str, episode_id: int, probe):
     return state
 
 
+def sim_episode_id(probe) -> int:
+    from graphutil import sim_episode_id as episode_id
+
+    return episode_id(probe)
+
+
 @pytest.mark.parametrize("topic", ["/episode_status", "/joint_states"])
 def test_a_forged_state_message_from_another_process_changes_no_result(graph, clean, topic):
     from sensor_msgs.msg import JointState
@@ -156,7 +162,7 @@ def test_a_second_command_publisher_is_refused_before_the_first_episode(graph):
     probe = graph["probe"]
     second = probe.node.create_publisher(JointState, "/arm/effort_cmd", RELIABLE)
     try:
-        before = _last_episode(probe)
+        before = sim_episode_id(probe)
         # the graph check waits until the node is DISCOVERY_S old (DDS discovery has listed everyone)
         refused = _grasp(graph, "--intention", "use", "--scripted", "--intention-wait", "0")
         assert refused.returncode == 1 and "Traceback" not in refused.stderr, refused.stderr
@@ -164,8 +170,7 @@ def test_a_second_command_publisher_is_refused_before_the_first_episode(graph):
         assert len(errors) == 1 and "another publisher on the command topics: /arm/effort_cmd (" in errors[0], \
             refused.stderr
         assert f"{PROBE} " in errors[0] and "--allow-shared-commands" in errors[0]
-        time.sleep(1.0)
-        assert _last_episode(probe) == before, "the refused run reset the sim"
+        assert sim_episode_id(probe) == before, "the refused run reset the sim"
         allowed = _grasp(graph, "--intention", "use", "--scripted", "--intention-wait", "0", "--allow-shared-commands")
     finally:
         probe.node.destroy_publisher(second)
@@ -264,7 +269,7 @@ def test_the_grasp_action_aborts_a_goal_with_a_bad_timeout_naming_the_field(grap
         client = ActionClient(probe.node, Grasp, "/grasp")
         try:
             wait_until(client.server_is_ready, 30.0, lambda: time.sleep(0.05), "the Grasp action server")
-            before = _last_episode(probe)
+            before = sim_episode_id(probe)
             for goal, field in ((Grasp.Goal(object_name="hammer", intention=0, timeout_s=math.nan), "timeout_s nan"),
                                 (Grasp.Goal(object_name="hammer", intention=0, timeout_s=-5.0), "timeout_s -5.0"),
                                 (Grasp.Goal(object_name="hammer\x01", intention=0), "object_name 'hammer\\x01'"),
@@ -278,8 +283,7 @@ def test_the_grasp_action_aborts_a_goal_with_a_bad_timeout_naming_the_field(grap
                 assert done.result().status == GoalStatus.STATUS_ABORTED, (field, done.result())
                 message = done.result().result.message
                 assert message.startswith(f"invalid goal: {field} ") and not done.result().result.success, message
-            time.sleep(1.0)
-            assert _last_episode(probe) == before, "an invalid goal reset the sim"
+            assert sim_episode_id(probe) == before, "an invalid goal reset the sim"
         finally:
             client.destroy()
 

@@ -81,6 +81,12 @@ def _stamp_diff(probe, mc) -> str:
             f"{sorted((t - first) // 10**6 for t in (kept - heard).elements())}")
 
 
+def sim_episode_id(probe) -> int:
+    from graphutil import sim_episode_id as episode_id
+
+    return episode_id(probe)
+
+
 def test_recorded_bags_are_lossless_and_readable_by_both_libraries(graph, tmp_path):
     """Every message of an episode is in its bag: bag counts equal the publishers' own counts
     (the sim's counts since the episode's reset; the osc's, decoder's and policy's, which only
@@ -177,7 +183,7 @@ def test_sigkilled_recorder_leaves_finished_bags_intact(graph, tmp_path):
 
     probe = graph["probe"]
     probe.wait_matched(probe.subscribe(EpisodeStatus, "/episode_status"))
-    before = max((m.episode_id for m in probe.got("/episode_status")), default=-1)  # earlier tests' episodes
+    before = sim_episode_id(probe)
     with Process(["ros2", "run", "tog_policy", "grasp", "--intention", "use", "--object", "flashlight",
                   "--scripted", "--episodes", "3", "--seed", "3", "--intention-wait", "0", "--record", str(tmp_path)],
                  env=graph["env"]) as run:
@@ -276,7 +282,7 @@ def test_a_full_disk_stops_recording_cleanly_and_the_run_goes_on(graph, tmp_path
         from tog_msgs.msg import EpisodeStatus
 
         probe.subscribe(EpisodeStatus, "/episode_status")
-        before = max((m.episode_id for m in probe.got("/episode_status")), default=-1)
+        before = sim_episode_id(probe)
         with Process(["ros2", "run", "tog_policy", "grasp", "--intention", "use", "--object", "hammer",
                       "--scripted", "--episodes", "2", "--seed", "2", "--intention-wait", "0", "--record", str(disk)],
                      env=graph["env"]) as run:
@@ -367,7 +373,7 @@ class TestGraspAction:
             bad = client.send(Grasp.Goal(object_name="anvil", intention=0))
             assert not bad.success and "valid objects: hammer, flashlight, light_bulb" in bad.message
 
-            before = max((m.episode_id for m in probe.got("/episode_status")), default=-1)
+            before = sim_episode_id(probe)
             results: dict = {}
             first = threading.Thread(target=lambda: results.setdefault("first", client.grasp("hammer", "use")))
             first.start()

@@ -27,17 +27,7 @@ a wait on a message (a pause that places a signal or a kill, a sampling interval
 TMP_ALLOWED = {"rosutil.py", "test_suite_hygiene.py"}
 # Files whose owner has not fixed them yet: each entry must still break the rule (so a fixed file
 # cannot stay listed) and names who fixes it.
-KNOWN_UNFIXED: dict[tuple[str, str], str] = {
-    ("test_executors.py", "process"): "its owner: `bringup = Process(...)` is followed by `Probe()` outside the try",
-    ("test_executors.py", "sleep"): "its owner: the jitter between executor stops needs the '# not a wait' note",
-    ("test_foxglove.py", "process"): "its owner: `bringup = Process(...)` is followed by `client = None`, not the try",
-    ("test_foxglove.py", "sleep"): "its owner: a fixed 1 s for the last client's disconnect callbacks",
-    ("test_integrity_graph.py", "sleep"): "its owner: the 1 s before checking that nothing reset the sim checks an "
-                                           "absence; the '# not a wait' note says so",
-    ("test_viewer.py", "process"): "its owner: Xvfb's Popen in a class without __exit__; bringup/sim before the try",
-    ("test_viewer.py", "sleep"): "its owner: fixed sleeps before the screenshots (wait for the picture to settle)",
-    ("viewer_mirror_probe.py", "sleep"): "its owner: the probe's pacing sleep needs the '# not a wait' note",
-}
+KNOWN_UNFIXED: dict[tuple[str, str], str] = {}
 """(file, rule) pairs not fixed yet, with who fixes them: files this suite's hygiene owner does not edit."""
 
 RULES = ("timeout", "environ", "tmp", "process", "sleep")
@@ -174,11 +164,12 @@ def test_the_checker_sees_each_kind_of_violation(tmp_path):
     assert [v.split(":")[1] for v in found["sleep"]] == ["14"], found["sleep"]
 
 
-def test_a_process_left_running_fails_the_run_whatever_its_domain_and_kind(tmp_path):
+@pytest.mark.parametrize("workers", [[], ["-n", "1"]], ids=["in-process", "xdist-worker"])
+def test_a_process_left_running_fails_the_run_whatever_its_domain_and_kind(tmp_path, workers):
     """A run of its own (this suite's conftest as a plugin) whose test leaves three processes: one
     daemonized (its parent gone) with an environment of its own, one on a benchmark's ROS domain
     (101-200, which the run never locks), one plain non-ROS child. The run fails, names each, and
-    kills them."""
+    kills them; the same when the test runs in a pytest-xdist worker (as ``make test`` runs it)."""
     import psutil
 
     pids = tmp_path / "pids"
@@ -192,7 +183,7 @@ def test_a_process_left_running_fails_the_run_whatever_its_domain_and_kind(tmp_p
         "    benchmark = subprocess.Popen(['sleep', '301'], env=dict(os.environ, ROS_DOMAIN_ID='150'))\n"
         "    plain = subprocess.Popen(['sleep', '302'])\n"
         f"    open({str(pids)!r}, 'w').write(' '.join([daemon, str(benchmark.pid), str(plain.pid)]))\n")
-    run = subprocess.run([sys.executable, "-m", "pytest", "-q", "-p", "conftest", "-p", "no:cacheprovider",
+    run = subprocess.run([sys.executable, "-m", "pytest", "-q", "-p", "conftest", "-p", "no:cacheprovider", *workers,
                           "--rootdir", str(tmp_path), str(tmp_path / "test_leaks.py")],
                          capture_output=True, text=True, timeout=120, cwd=tmp_path,
                          env={**__import__("os").environ, "PYTHONPATH": str(TESTS)})

@@ -38,13 +38,24 @@ class Xvfb:
                                      stderr=subprocess.PIPE)
         os.close(write)
         number = b""
-        while not number.endswith(b"\n"):
-            chunk = os.read(read, 16)
-            if not chunk:
-                raise AssertionError(f"Xvfb did not start: {self.proc.stderr.read().decode()}")
-            number += chunk
-        os.close(read)
+        try:
+            while not number.endswith(b"\n"):
+                chunk = os.read(read, 16)
+                if not chunk:
+                    raise AssertionError(f"Xvfb did not start: {self.proc.stderr.read().decode()}")
+                number += chunk
+        except BaseException:
+            self.close()
+            raise
+        finally:
+            os.close(read)
         self.display = f":{number.decode().strip()}"
+
+    def __enter__(self) -> Xvfb:
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()
 
     def screenshot(self) -> np.ndarray:
         from PIL import ImageGrab, features
@@ -53,8 +64,13 @@ class Xvfb:
         return np.asarray(ImageGrab.grab(xdisplay=self.display).convert("RGB"))
 
     def close(self) -> None:
-        self.proc.terminate()
-        self.proc.wait(10)
+        if self.proc.poll() is None:
+            self.proc.terminate()
+            try:
+                self.proc.wait(10)
+            except subprocess.TimeoutExpired:
+                self.proc.kill()
+                self.proc.wait()
 
 
 def changed_share(a: np.ndarray, b: np.ndarray) -> float:
@@ -78,9 +94,8 @@ def window_crop(image: np.ndarray) -> np.ndarray:
 
 @pytest.fixture(scope="module")
 def xvfb():
-    display = Xvfb()
-    yield display
-    display.close()
+    with Xvfb() as display:
+        yield display
 
 
 def test_the_viewer_shows_the_robot_and_leaves_the_physics_alone(xvfb, monkeypatch):
@@ -95,37 +110,47 @@ def test_the_viewer_shows_the_robot_and_leaves_the_physics_alone(xvfb, monkeypat
     env = ros_env(domain, DISPLAY=xvfb.display)
     monkeypatch.setenv("ROS_DOMAIN_ID", str(domain))
     monkeypatch.setenv("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
-    bringup = Process(["ros2", "run", "tog_bringup", "bringup", "--viewer", "-p", "sim:viewer_hz:=10.0"], env=env)
-    probe = Probe()
-    try:
-        probe.subscribe(JointState, "/joint_states")
-        probe.subscribe(EpisodeStatus, "/episode_status")
-        bringup.wait_for_line("viewer open", timeout_s=60)
-        start_episode(probe, "hammer", 0, seed=3)
-        # The window maps and draws in its own time (CI, beside training: a 19 x 149 crop 1.5 s
-        # after "viewer open"): wait for a drawn window, then for a few refreshes.
-        wait_until(lambda: _drawn_window(xvfb.screenshot()), 30.0, lambda: time.sleep(0.2), "a drawn viewer window")
-        time.sleep(1.0)
-        start = xvfb.screenshot()
-        time.sleep(0.5)
-        start_again = xvfb.screenshot()
-        result = subprocess.run(["ros2", "run", "tog_policy", "grasp", "--intention", "use", "--object", "hammer",
-                                 "--scripted", "--episodes", "2", "--seed", "100"], capture_output=True, text=True,
-                                timeout=400, env=env)
-        out = summary(result)
-        assert out["episodes"] == 2, result.stderr
-        time.sleep(1.5)
-        lifted = xvfb.screenshot()
-        worst = 0.0
-        for ep in out["results"]:
-            graph_states = episode_joint_states(probe, ep["episode_id"])
-            env_states, env_success = env_joint_states("hammer", "use", ep["seed"])
-            assert sorted(graph_states) == list(range(EPISODE_STEPS + 1)), "lost or extra steps"
-            worst = max(worst, max(float(np.max(np.abs(graph_states[k] - q))) for k, q in env_states.items()))
-            assert ep["success"] == env_success
-        assert worst <= 1e-9, f"with the viewer on, graph vs env deviates by {worst:.3e} rad"
-    finally:
-        probe.close()
+    with Process(["ros2", "run", "tog_bringup", "bringup", "--viewer", "-p", "sim:viewer_hz:=10.0"], env=env) as bringup:
+        probe = Probe()
+        try:
+            probe.subscribe(JointState, "/joint_states")
+            probe.subscribe(EpisodeStatus, "/episode_status")
+            bringup.wait_for_line("viewer open", timeout_s=60)
+            start_episode(probe, "hammer", 0, seed=3)
+            # The window maps and draws in its own time (CI, beside training: a 19 x 149 crop 1.5 s
+            # after "viewer open"): wait for a drawn window, then for a few refreshes.
+            wait_until(lambda: _drawn_window(xvfb.screenshot()), 30.0, lambda: time.sleep(0.2), "a drawn viewer window")
+            shots = [xvfb.screenshot()]
+
+            def settled() -> bool:  # a picture that the refreshes of the last second left as it was
+                shots[:] = [*shots[-3:], xvfb.screenshot()]
+                return len(shots) == 4 and all(changed_share(shot, shots[-1]) < 0.0005 for shot in shots[:-1])
+
+            wait_until(settled, 30.0, lambda: time.sleep(0.3), "the viewer's picture to settle")
+            start = shots[-1]
+            time.sleep(0.5)  # not a wait: five refreshes at 10 Hz between the two pictures of the still sim
+            start_again = xvfb.screenshot()
+            result = subprocess.run(["ros2", "run", "tog_policy", "grasp", "--intention", "use", "--object", "hammer",
+                                     "--scripted", "--episodes", "2", "--seed", "100"], capture_output=True, text=True,
+                                    timeout=400, env=env)
+            out = summary(result)
+            assert out["episodes"] == 2, result.stderr
+            def moved_on_screen() -> bool:  # a refresh after the episodes shows the moved arm
+                shots[:] = [xvfb.screenshot()]
+                return changed_share(start, shots[0]) > 0.01
+
+            wait_until(moved_on_screen, 30.0, lambda: time.sleep(0.3), "the picture of the moved arm")
+            lifted = shots[0]
+            worst = 0.0
+            for ep in out["results"]:
+                graph_states = episode_joint_states(probe, ep["episode_id"])
+                env_states, env_success = env_joint_states("hammer", "use", ep["seed"])
+                assert sorted(graph_states) == list(range(EPISODE_STEPS + 1)), "lost or extra steps"
+                worst = max(worst, max(float(np.max(np.abs(graph_states[k] - q))) for k, q in env_states.items()))
+                assert ep["success"] == env_success
+            assert worst <= 1e-9, f"with the viewer on, graph vs env deviates by {worst:.3e} rad"
+        finally:
+            probe.close()
         code = bringup.stop(timeout_s=15)
     assert code == 0 and "Traceback" not in bringup.output, bringup.output
     window = window_crop(start)
@@ -149,7 +174,7 @@ def test_without_a_display_the_sim_says_so_and_runs_on():
     with sim:
         line = sim.wait_for_line("viewer off", timeout_s=60)
         sim.wait_for_line("lockstep at 25 Hz", timeout_s=30)
-        time.sleep(1.0)
+        time.sleep(1.0)  # not a wait: the sim must still be running a second after it turned the viewer off
         assert sim.proc.poll() is None, sim.output
     assert "no display (DISPLAY is not set)" in line and "Xvfb" in line
     assert sim.proc.returncode == 0 and "Traceback" not in sim.output, sim.output

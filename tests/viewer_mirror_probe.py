@@ -45,7 +45,7 @@ def main() -> None:
                 shown.xfrc_applied[:] = 50.0
                 mujoco.mj_step(model, data)
             if step % 10 == 0:
-                time.sleep(0.03)
+                time.sleep(0.03)  # not a wait: the stepping is paced so the viewer refreshes between steps
         assert viewer.syncs >= 2, f"the viewer refreshed {viewer.syncs} times while the sim stepped"
         after = viewer.syncs
         wait_for(lambda: viewer.syncs >= after + 2, 20.0, "viewer refreshes")

@@ -131,8 +131,9 @@ def evaluate_conditions(train_cfg, trials: int, seed: int, num_envs: int, checkp
 
 
 def verdict(report: dict[str, Any]) -> dict[str, Any]:
-    """The issue-15 bar: every single-change condition success >= 0.85 and intent accuracy >= 0.95 with
-    every cell >= 0.60; all_at_once >= 0.75. Conditions not run are left out."""
+    """The robustness bar a shipped policy meets: every single-change condition success >= 0.85 and
+    intent accuracy >= 0.95 with every cell >= 0.60; all_at_once (perception included) >= 0.80.
+    Conditions not run are left out."""
     failures = []
     for name in SINGLE_CHANGE:
         if name not in report:
@@ -145,8 +146,8 @@ def verdict(report: dict[str, Any]) -> dict[str, Any]:
         for cell, c in r["cells"].items():
             if c["success_rate"] < 0.60:
                 failures.append(f"{name} {cell}: success {c['success_rate']:.3f} < 0.60")
-    if "all_at_once" in report and report["all_at_once"]["success_rate"] < 0.75:
-        failures.append(f"all_at_once: success {report['all_at_once']['success_rate']:.3f} < 0.75")
+    if "all_at_once" in report and report["all_at_once"]["success_rate"] < 0.80:
+        failures.append(f"all_at_once: success {report['all_at_once']['success_rate']:.3f} < 0.80")
     return {"meets_bar": not failures, "failures": failures}
 
 

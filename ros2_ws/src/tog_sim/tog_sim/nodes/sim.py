@@ -11,7 +11,8 @@ only while someone subscribes: 33 frames cost ~1 ms of the sim's step), the latc
 one control period while paused), ``/sim/stats`` (std_srvs/Trigger, JSON counters;
 ``mujoco_warnings`` counts MuJoCo's warnings in this process, each also logged by
 ``tog_sim.mujoco_log``; ``episode_sim_s`` / ``episode_wall_s`` are the sim time and this node's
-wall time from the current episode's reset to its latest step, the pace it actually kept).
+wall time from the current episode's reset to its latest step, the pace it actually kept;
+``episode_id`` is the current episode's, so a caller tells whether anyone reset the sim since).
 
 The physics is ``tog_sim.env.BatchedGraspEnv`` at batch size 1: the trainer's env itself,
 driven by commands instead of policy actions.
@@ -631,7 +632,7 @@ class SimNode(ManagedNode):
             return response
         lat = np.array(self.stats["command_latency_ms"]) if self.stats["command_latency_ms"] else np.zeros(1)
         out = {k: v for k, v in self.stats.items() if k != "command_latency_ms"}
-        out.update(latency_ms_median=float(np.median(lat)), latency_ms_p99=float(np.percentile(lat, 99)),
+        out.update(episode_id=int(self.sim.episode_id), latency_ms_median=float(np.median(lat)), latency_ms_p99=float(np.percentile(lat, 99)),
                    latency_samples=len(self.stats["command_latency_ms"]), rejected=dict(self.rejected),
                    sim_time_s=self.sim.time_ns * 1e-9, lifecycle_state=self.lifecycle_state, mujoco_warnings=mujoco_log.warning_count(),
                    wall_time_s=time.monotonic() - self._wall_start,
