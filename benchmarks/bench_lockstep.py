@@ -26,7 +26,7 @@ and measures the ``--episodes`` after the warm-up:
 
 The hop probe is one more reader on six topics: each publish to it costs the publisher a
 shared-memory send and a wake-up of this process, and takes those topics off the composed
-nodes' intra-process bus. It slows what it measures (one run of 20 episodes, 2026-12-22:
+nodes' intra-process bus. It slows what it measures (one run of 20 episodes, quiet:
 processes 300.7 control steps/s without it, 236.4 with it; composed 365.5 and 235.8), so each
 mode with a bringup runs twice: first without the probe, for every figure above but the hops,
 then with it, for ``hop_ms_median`` alone; that run's own rate is kept as ``hop_run``

@@ -1,4 +1,4 @@
-"""The per-step trims of issue 19 keep the numbers and the topics' behaviour.
+"""The per-step trims of the graph's nodes keep the numbers and the topics' behaviour.
 
 - ``quat_to_matrix_batch`` and ``canonical_quat`` (one ufunc call per operation over all entries)
   give bit for bit what the per-column formula and ``np.linalg.norm`` gave, and agree with

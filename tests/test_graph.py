@@ -816,8 +816,8 @@ def test_a_sim_restart_ends_the_running_episode_and_the_next_succeeds(graph):
     not after its --timeout), then runs the next episode on the new sim.
 
     The new sim's clock starts again at zero, below the stamps the OSC still holds from the old
-    one (each episode's final state is never answered). CI of 2026-12-18 hung here once eight
-    such leftovers had piled up: the OSC's stamp join dropped every state of the new sim as the
+    one (each episode's final state is never answered). With eight such leftovers piled up the
+    graph would hang here: the OSC's stamp join would drop every state of the new sim as the
     "oldest". Eight states stamped far ahead of any sim time are published first, so the OSC's
     join is full of higher stamps whatever ran before this test."""
     from sensor_msgs.msg import JointState

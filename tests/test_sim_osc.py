@@ -92,7 +92,7 @@ def test_batched_torques_equal_single_env_torques(model):
 
 def _law_before_the_split(jacobian, mass, bias, qpos, qvel, displacement, kp, kd, kp_null, kd_null, home_qpos,
                           torque_limit, regularization):
-    """The OSC law as one function (osc_torques), as it was before its state/command split (issue 19)."""
+    """The OSC law as one function (osc_torques), as it was before its state/command split."""
     mass_inv = np.linalg.inv(mass)
     jt = np.swapaxes(jacobian, 1, 2)
     lam = np.linalg.inv(jacobian @ mass_inv @ jt + regularization * np.eye(6))

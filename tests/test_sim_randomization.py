@@ -1,4 +1,4 @@
-"""Per-env domain randomization and the start-state curriculum of the grasp env (issue 15).
+"""Per-env domain randomization and the start-state curriculum of the grasp env.
 
 Profile ``off`` is bit-identical to the env before randomization existed (a frozen rollout
 hash); a seed gives one randomized physics and one trajectory; every range is respected and

@@ -3,9 +3,11 @@ issue number or a numbered work session, and none narrates dated runs. The story
 got here belongs in git (and, for a decision people will question, in docs/decisions.md).
 
 Read from the source, not by importing it: every docstring (a string standing as a statement:
-module, class, function and attribute docstrings) and every comment (``#`` in Python, YAML, CMake
-and ROS interface files; ``<!-- -->`` in package.xml) under ``ros2_ws/src`` and ``training/``.
-Strings the code builds or prints (a generated document's text) are not docstrings and are not read.
+module, class, function and attribute docstrings) and every comment (``#`` in Python, YAML, CMake,
+shell and ROS interface files; ``<!-- -->`` in package.xml) under ``ros2_ws/src``, ``training/``,
+``tests/``, ``benchmarks/``, ``scripts/`` and ``examples/``, and the whole text of the README and
+the Markdown docs. Strings the code builds or prints (a generated document's text) are not
+docstrings and are not read.
 """
 
 from __future__ import annotations
@@ -17,13 +19,17 @@ import tokenize
 from pathlib import Path
 
 REPO = Path(__file__).resolve().parents[1]
-ROOTS = (REPO / "ros2_ws" / "src", REPO / "training")
-SKIP = ("runs_saved",)
-"""Directories whose files are data a run wrote, not source (the saved runs' configs)."""
-HASH_COMMENTED = {".yaml", ".yml", ".cfg", ".msg", ".srv", ".action", ".txt"}
+ROOTS = (REPO / "ros2_ws" / "src", REPO / "training", REPO / "tests", REPO / "benchmarks", REPO / "scripts",
+         REPO / "examples", REPO / "docs")
+SKIP = ("runs_saved", "fixtures", "test_source_hygiene.py")
+"""Data a run wrote, not source (the saved runs' configs, the tests' fixtures), and this file, whose
+examples break the rule on purpose."""
+HASH_COMMENTED = {".yaml", ".yml", ".cfg", ".msg", ".srv", ".action", ".txt", ".sh"}
+PROSE = {".md"}
+"""Read whole: every line of a document is its text."""
 FORBIDDEN = {
-    "an issue number": re.compile(r"\bissues?\s*#?\s*\d+", re.IGNORECASE),
-    "a numbered work session": re.compile(r"\bsessions?\s*#?\s*\d+", re.IGNORECASE),
+    "an issue number": re.compile(r"\bissues?[\s#-]*\d+", re.IGNORECASE),
+    "a numbered work session": re.compile(r"\bsessions?[\s#-]*\d+", re.IGNORECASE),
     "a date (a dated run)": re.compile(r"\b20\d\d-\d\d-\d\d\b"),
 }
 
@@ -46,6 +52,8 @@ def _texts(path: Path) -> list[tuple[int, str]]:
         return _python_texts(source)
     if path.suffix == ".xml":
         return [(source[:m.start()].count("\n") + 1, m.group(1)) for m in re.finditer(r"<!--(.*?)-->", source, re.S)]
+    if path.suffix in PROSE:
+        return list(enumerate(source.splitlines(), start=1))
     if path.suffix in HASH_COMMENTED:
         return [(k + 1, line[line.index("#"):]) for k, line in enumerate(source.splitlines()) if "#" in line]
     return []
@@ -61,12 +69,12 @@ def _offences(path: Path) -> list[str]:
 def _sources() -> list[Path]:
     return sorted(p for root in ROOTS for p in root.rglob("*") if p.is_file()
                   and not any(part in SKIP or part == "__pycache__" for part in p.relative_to(root).parts)
-                  and (p.suffix in {".py", ".xml"} | HASH_COMMENTED))
+                  and (p.suffix in {".py", ".xml"} | HASH_COMMENTED | PROSE)) + [REPO / "README.md"]
 
 
 def test_no_docstring_or_comment_cites_an_issue_a_session_or_a_date():
     sources = _sources()
-    assert len(sources) > 150, len(sources)  # the scan reads the packages, their configs and training/
+    assert len(sources) > 250, len(sources)  # the scan reads the packages, training/, the tests and the docs
     offences = [o for path in sources for o in _offences(path)]
     assert not offences, "say what is and why, not when or in which issue:\n" + "\n".join(offences)
 

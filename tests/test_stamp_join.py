@@ -1,10 +1,10 @@
 """The lockstep stamp bookkeeping across a sim restart: a respawned sim starts its clock at zero.
 
-CI of 2026-12-18 hung after `test_a_sim_restart_ends_the_running_episode_and_the_next_succeeds`
-SIGKILLed the sim: the OSC's StampJoin held 8 unanswered states of the old sim (each episode's
-final state gets no twist), evicted by smallest stamp, so every state of the new sim (stamps
-from zero) was dropped on arrival, the OSC never answered, and the lockstep sim waited forever.
-These tests fail with stamp-order eviction.
+The case: `test_a_sim_restart_ends_the_running_episode_and_the_next_succeeds` SIGKILLs the sim
+while the OSC's StampJoin holds unanswered states of the old sim (each episode's final state gets
+no twist). With 8 of them and eviction by smallest stamp, every state of the new sim (stamps from
+zero) would be dropped on arrival, the OSC would never answer, and the lockstep sim would wait
+forever. These tests fail with stamp-order eviction.
 """
 
 from __future__ import annotations

@@ -68,7 +68,7 @@ def test_base_chain_errors_name_the_file(tmp_path):
 def test_experiment_arms_differ_from_the_shipped_config_only_where_they_say():
     root = Path(__file__).resolve().parents[1] / "training" / "configs"
     default = load_train_config(root / "imitation.yaml")
-    # (the PPO-only arms of issue 16, ppo_*, have their own PPO, reward and budget by design)
+    # (the PPO-only arms, ppo_*, have their own PPO, reward and budget by design)
     arms = sorted(a for a in (root / "experiments").glob("*.yaml") if not a.stem.startswith("ppo_"))
     # the paper's 11 arms, the joint arm's demonstrator-tuning control, second seeds of VAE d3 and
     # d4, and the two arms without the target point in the observation
@@ -77,7 +77,7 @@ def test_experiment_arms_differ_from_the_shipped_config_only_where_they_say():
     for arm in arms:
         cfg = load_train_config(arm)
         observed[arm.stem] = (cfg.env.get("observe_object_category", True), cfg.env.get("observe_intent_target", True))
-        assert cfg.total_env_steps == default.total_env_steps <= 10_000_000  # one budget, at most 10 M (issue 8)
+        assert cfg.total_env_steps == default.total_env_steps <= 10_000_000  # one budget, at most 10 M
         assert cfg.ppo == default.ppo and cfg.network == default.network
         assert cfg.env["reward"] == default.env["reward"] and cfg.num_envs == default.num_envs
         # the demonstrator differs only in its offsets, swept in the arm's own action space

@@ -196,7 +196,7 @@ def test_a_staged_arm_reports_its_shipped_policy_until_its_one_run_config_is_eva
 
 
 def test_the_committed_vae_arm_report_is_its_one_run_and_the_staged_runs_are_whole():
-    """The arm's one run (trained 2026-12-22, saved in training/runs_saved/ppo_vae_d2_one_run) has
+    """The arm's one run (saved in training/runs_saved/ppo_vae_d2_one_run) has
     taken the staged arm's place in docs/results: the committed report is of its best/ weights;
     the shipped policy's four stage runs still chain without a gap (their curves, its evaluation)."""
     from tog_synergy.models import file_sha256

@@ -1,4 +1,4 @@
-"""Training on the real grasp env under domain randomization (issues 15 and 18).
+"""Training on the real grasp env under domain randomization.
 
 - Exact resume: 3 iterations, save, a fresh trainer resumes and runs 2 more: bit-identical to 5
   straight iterations (``BatchedGraspEnv.state_dict``: MuJoCo state, sleep arrays, RNG streams,

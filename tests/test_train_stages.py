@@ -1,4 +1,4 @@
-"""Stage schedules (``TrainConfig.stages``, issue 16): the env swaps its reward and curriculum
+"""Stage schedules (``TrainConfig.stages``): the env swaps its reward and curriculum
 mid-run (``BatchedGraspEnv.set_config``), and the trainer switches stage at the iteration boundary
 where the env steps reach a threshold, in the training env, the validation env (its start kept
 nominal), metrics.csv, the checkpoint and the log. The exact resume across a switch is in
