@@ -102,11 +102,18 @@ def _ray_processes() -> list[psutil.Process]:
 def _progress(*roots: Path) -> tuple[int, int, int]:
     """(files, bytes) under ``roots`` (metrics rows, checkpoints, evaluations, reports) and the whole
     CPU seconds our tasks' workers (``ray::tog-*``) have used: what grows while a sweep works."""
-    sizes = [p.stat().st_size for root in roots if root.exists() for p in root.rglob("*") if p.is_file()]
+    sizes = []
+    for root in roots:
+        for path in root.rglob("*") if root.exists() else ():
+            try:
+                sizes.append(path.stat().st_size) if path.is_file() else None
+            except FileNotFoundError:  # an old checkpoint the run removed meanwhile
+                continue
     cpu = 0.0
     for proc in psutil.Process().children(recursive=True):
         try:
-            if proc.cmdline()[:1] and proc.cmdline()[0].startswith("ray::tog-"):
+            argv = proc.cmdline()  # once: a worker killed between two reads has no command line
+            if argv and argv[0].startswith("ray::tog-"):
                 times = proc.cpu_times()
                 cpu += times.user + times.system
         except psutil.Error:  # gone meanwhile
@@ -130,16 +137,19 @@ def sweep_while_progressing(sweep: Callable[[], object], *roots: Path, stall_s: 
 
     thread = threading.Thread(target=target, name="tog-test-sweep", daemon=True)
     thread.start()
-    seen, since = _progress(*roots), time.monotonic()
-    while thread.is_alive():
-        thread.join(0.5)
-        now = _progress(*roots)
-        if now != seen:
-            seen, since = now, time.monotonic()
-        elif time.monotonic() - since > stall_s:
-            ray.shutdown()
-            thread.join(60.0)
-            pytest.fail(f"the sweep made no progress for {stall_s:.0f} s (files, bytes, worker CPU s: {seen})")
+    try:
+        seen, since = _progress(*roots), time.monotonic()
+        while thread.is_alive():
+            thread.join(0.5)
+            now = _progress(*roots)
+            if now != seen:
+                seen, since = now, time.monotonic()
+            elif time.monotonic() - since > stall_s:
+                pytest.fail(f"the sweep made no progress for {stall_s:.0f} s (files, bytes, worker CPU s: {seen})")
+    except BaseException:  # a stall, or the wait itself failing: Ray goes down with the test
+        ray.shutdown()
+        thread.join(60.0)
+        raise
     if "error" in result:
         raise result["error"]
     return result["value"]
