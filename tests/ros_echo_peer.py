@@ -5,8 +5,9 @@ Topics: /echo/in/<Type> -> /echo/out/<Type> for each message type.
 Service /echo/reset: success = (seed is even); message = "object:intention:seed";
 initial_object_pose.position.x = seed / 1000.
 Action /echo/grasp: feedback step 0..2 (phase "approach", "grasp", "lift", lift_height_m = step / 10),
-sent once the goal's client is known on the feedback topic (the client's feedback subscription and
-its goal request are announced apart, so the goal can come first);
+sent once the goal's client is matched on the feedback topic (the client's feedback subscription and
+its goal request are announced apart, so the goal can come first; a feedback message sent before
+the server's writer has matched the client's reader is lost, as the topic is volatile);
 result success = (object_name == "hammer"), lift_height_m = timeout_s * 2,
 bag_path = "/bags/<object>" when record, message = "done".
 Prints READY once everything is created; exits 0 on SIGINT.
@@ -37,6 +38,9 @@ class EchoPeer(Node):
             self.create_subscription(msg_type, f"/echo/in/{name}", self._pubs[name].publish, qos)
         self.create_service(ResetEpisode, "/echo/reset", self._reset)
         self._action = ActionServer(self, Grasp, "/echo/grasp", self._grasp)
+        # rclpy does not expose the action server's feedback writer: a writer of our own on the same
+        # topic, matched in the same discovery pass, tells when the client's reader is matched.
+        self._feedback_probe = self.create_publisher(Grasp.Impl.FeedbackMessage, "/echo/grasp/_action/feedback", 10)
 
     def _reset(self, request, response):
         response.success = request.seed % 2 == 0
@@ -47,7 +51,7 @@ class EchoPeer(Node):
     def _grasp(self, goal_handle):
         goal = goal_handle.request
         deadline = time.monotonic() + 10.0
-        while self.count_subscribers("/echo/grasp/_action/feedback") < 1 and time.monotonic() < deadline:
+        while self._feedback_probe.get_subscription_count() < 1 and time.monotonic() < deadline:
             time.sleep(0.01)
         for step, phase in enumerate(("approach", "grasp", "lift")):
             feedback = Grasp.Feedback(step=step, phase=phase, lift_height_m=step / 10.0)
