@@ -104,11 +104,14 @@ def _progress(*roots: Path) -> tuple[int, int, int]:
     CPU seconds our tasks' workers (``ray::tog-*``) have used: what grows while a sweep works."""
     sizes = []
     for root in roots:
-        for path in root.rglob("*") if root.exists() else ():
-            try:
-                sizes.append(path.stat().st_size) if path.is_file() else None
-            except FileNotFoundError:  # an old checkpoint the run removed meanwhile
-                continue
+        # os.walk passes over a directory that goes while it looks (a checkpoint's .tmp- folder renamed
+        # into place, an old checkpoint removed), where Path.rglob raises
+        for folder, _, files in os.walk(root):
+            for name in files:
+                try:
+                    sizes.append(os.stat(os.path.join(folder, name)).st_size)
+                except FileNotFoundError:
+                    continue
     cpu = 0.0
     for proc in psutil.Process().children(recursive=True):
         try:
