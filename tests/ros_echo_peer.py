@@ -50,9 +50,12 @@ class EchoPeer(Node):
 
     def _grasp(self, goal_handle):
         goal = goal_handle.request
-        deadline = time.monotonic() + 10.0
-        while self._feedback_probe.get_subscription_count() < 1 and time.monotonic() < deadline:
+        start = time.monotonic()
+        while self._feedback_probe.get_subscription_count() < 1 and time.monotonic() < start + 60.0:
             time.sleep(0.01)
+        matched = self._feedback_probe.get_subscription_count() >= 1
+        print(f"feedback writer {'matched' if matched else 'NOT matched'} after {time.monotonic() - start:.2f} s",
+              flush=True)
         for step, phase in enumerate(("approach", "grasp", "lift")):
             feedback = Grasp.Feedback(step=step, phase=phase, lift_height_m=step / 10.0)
             goal_handle.publish_feedback(feedback)

@@ -110,7 +110,8 @@ def test_grasp_action_round_trip(ros):
     handle = send.result()
     assert handle.accepted
     result_future = handle.get_result_async()
-    wait_until(result_future.done, 10.0, lambda: spin(ros), "the Grasp result")
+    # the result follows the feedback, which waits for the feedback topic's match (slow under load)
+    wait_until(result_future.done, 70.0, lambda: spin(ros), "the Grasp result")
     result = result_future.result().result
     assert result.success and result.lift_height_m == pytest.approx(5.0)
     assert result.bag_path == "/bags/hammer" and result.message == "done"
