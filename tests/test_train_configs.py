@@ -175,3 +175,17 @@ def test_the_no_category_rl_arm_differs_from_ppo_vae_d2_only_in_what_it_observes
     assert {k: v for k, v in arm.env.items() if k not in hidden} == {k: v for k, v in vae.env.items() if k not in hidden}
     assert vae.env.get("observe_object_category", True) and not vae.env.get("observe_object_height_above_rest", False)
     assert dataclasses.replace(arm, env=vae.env) == vae  # the stages, budget, PPO and net are the VAE arm's
+
+
+def test_validation_select_ranks_checkpoints_by_the_worst_cell_when_asked():
+    from training.run_dir import validation_score
+
+    even = {"val_task_success_rate": 0.90, "val_success_rate": 0.95, "val_episode_return": 100.0,
+            "val_task_success_hammer_use": 0.90, "val_task_success_light_bulb_handoff": 0.85}
+    lopsided = {"val_task_success_rate": 0.93, "val_success_rate": 0.95, "val_episode_return": 100.0,
+                "val_task_success_hammer_use": 1.00, "val_task_success_light_bulb_handoff": 0.60}
+    assert validation_score(lopsided) > validation_score(even)
+    assert validation_score(even, "worst_cell") > validation_score(lopsided, "worst_cell")
+    assert validation_score(even, "worst_cell")[0] == 0.85
+    with pytest.raises(ConfigError, match="worst_cell"):
+        TrainConfig(validation_select="worst")

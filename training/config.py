@@ -244,6 +244,10 @@ class TrainConfig:
     """Periodic checkpoints kept (older ones deleted; the best validation checkpoint is kept apart)."""
     validation_every: int = 0
     """Validate every this many iterations on validation seeds (0: never); the best is copied to best/."""
+    validation_select: str = "task_success"
+    """How validation picks ``best/``: ``task_success`` (task success, then success, then return) or
+    ``worst_cell`` (the lowest object x intent cell's task success first, then the same order): the
+    one that matches a per-cell bar such as every cell >= 0.80."""
     validation_trials: int = 60
     """Trials per validation (spread evenly over object x intent cells)."""
     validation_envs: int = 60
@@ -278,6 +282,9 @@ class TrainConfig:
         if self.num_envs % self.ppo.num_minibatches:
             raise ValueError(f"num_envs {self.num_envs} must be divisible by "
                              f"ppo.num_minibatches {self.ppo.num_minibatches}")
+        if self.validation_select not in ("task_success", "worst_cell"):
+            raise ConfigError(f"validation_select must be 'task_success' or 'worst_cell', got "
+                              f"{self.validation_select!r}")
         if self.stages:
             self._check_stages()
 

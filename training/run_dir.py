@@ -150,6 +150,18 @@ def validation_row(records: dict, env) -> dict[str, float]:
     return row
 
 
+def validation_score(row: dict[str, float], select: str = "task_success") -> list[float]:
+    """A validation row's rank for ``best/``, compared as a list: task success, then success, then
+    return (early on every rate is 0); ``worst_cell`` puts the lowest cell's task success first."""
+    score = [row["val_task_success_rate"], row["val_success_rate"], row["val_episode_return"]]
+    if select == "worst_cell":
+        cells = [v for k, v in row.items() if k.startswith("val_task_success_") and k != "val_task_success_rate"]
+        score.insert(0, min(cells) if cells else 0.0)
+    elif select != "task_success":
+        raise ValueError(f"validation_select must be 'task_success' or 'worst_cell', got {select!r}")
+    return score
+
+
 def record_row(log: MetricsLog, board, row: dict, env_steps: int) -> None:
     """One iteration's row into metrics.csv and, when there is a writer, TensorBoard (its set
     values, at ``env_steps``): both trainers' way of logging an iteration."""
@@ -298,9 +310,8 @@ class RunDirectory:
         self.wall_time_s += time.perf_counter() - t0
 
     def _keep_if_best(self, row: dict[str, float]) -> None:
-        """Save ``best/`` when this validation beats the best: task success, then success, then return
-        (early on every rate is 0)."""
-        score = [row["val_task_success_rate"], row["val_success_rate"], row["val_episode_return"]]
+        """Save ``best/`` when this validation beats the best (``validation_score``)."""
+        score = validation_score(row, self.config.validation_select)
         best = self.best_validation if isinstance(self.best_validation, list) else None
         if best is None or score > best:
             self.best_validation = score
