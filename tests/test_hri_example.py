@@ -2,12 +2,12 @@
 runs it: bringup, the stand-in perception node and the shipped policy serving the Grasp action on
 that node's poses, each started with the docstring's own command, on a ROS domain of its own.
 
-The perception node runs with the camera the shipped policy was trained for (``TRAINED_CAMERA``:
+The perception node runs with a quiet camera (``QUIET_CAMERA``:
 1 mm / 0.25 deg per-frame noise, no latency, no bias, no dropouts), not the default
 camera-grade one (5 mm / 2 deg bias, 5 mm / 3 deg noise, 0-4 frames late, 2% dropouts): the shipped
-policy observes the grasp point and was trained with 2 mm of noise on every observation entry, and
-on camera-grade poses it succeeds in about 79% of the trials (the bulb worst), so six of six would
-fail by chance, not by a defect of the graph. The camera-grade success rate of the HRI graph is
+policy was trained on camera-grade poses, but on them it succeeds in about 93% of the trials (the
+bulb's handoff worst, ``docs/policy.md``), so six of six would fail about one run in three by chance,
+not by a defect of the graph. The camera-grade success rate of the HRI graph is
 ``scripts/hri_episodes.py``'s figure. The path under test is the same: the sim's poses reach the
 policy only through the perception node, late and noisy."""
 
@@ -27,7 +27,7 @@ from rosutil import REPO, Process, ros_available, run_to_end
 pytestmark = pytest.mark.skipif(not ros_available(), reason="needs the sourced workspace (make test)")
 
 EXAMPLE = REPO / "examples" / "hri_pick_and_handover.py"
-TRAINED_CAMERA = {
+QUIET_CAMERA = {
     "perception_position_bias_m": 0.0,
     "perception_rotation_bias_rad": 0.0,
     "perception_position_noise_m": 0.001,
@@ -35,7 +35,7 @@ TRAINED_CAMERA = {
     "perception_max_latency_steps": 0,
     "perception_dropout_rate": 0.0,
 }
-"""The perception node's camera in this test: within the noise the shipped policy was trained with."""
+"""The perception node's camera in this test: far within the noise the shipped policy was trained with."""
 GOAL_LINES = [f"{o} to {i}: success;" for o in ("hammer", "flashlight", "light_bulb") for i in ("use", "handoff")]
 
 
@@ -57,7 +57,7 @@ def test_the_docstring_graph_grasps_all_six_goals_on_perceived_poses():
                                                                                          "perceive"]
     assert serve[:4] == ["ros2", "run", "tog_policy", "grasp"] and "--serve" in serve
     perceive += [] if "--ros-args" in perceive else ["--ros-args"]
-    perceive += [a for name, value in TRAINED_CAMERA.items() for a in ("-p", f"{name}:={value!r}")]
+    perceive += [a for name, value in QUIET_CAMERA.items() for a in ("-p", f"{name}:={value!r}")]
     with bringup_graph(*bringup[4:], probe_name="tog_test_hri_probe") as graph:
         probe, env = graph["probe"], graph["env"]
         probe.subscribe(EpisodeStatus, "/episode_status")
