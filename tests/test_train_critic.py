@@ -141,3 +141,39 @@ def test_the_side_by_side_update_is_bit_for_bit_the_one_thread_update(clip_value
         for name, value in state.items():
             assert torch.equal(value, adam[1][k][name]), (k, name)
     assert torch.get_num_threads() == 1  # the collection's threads are back
+
+
+@pytest.mark.parametrize("threads", [1, 2])
+def test_a_bfloat16_update_runs_its_matrix_products_in_bfloat16_on_each_thread_and_tracks_float32(threads):
+    """update_precision: bfloat16 autocasts the update's forward passes, the critic's on its own
+    thread too (autocast is per thread): the linear layers run in bfloat16 there (the rollout's acting
+    stays float32), the weights and Adam's state stay float32, and one iteration moves the weights
+    as float32's does within bfloat16's rounding."""
+    import dataclasses
+
+    config = dataclasses.replace(PRIVILEGED, update_torch_threads=threads)
+    exact, half = Trainer(config), Trainer(dataclasses.replace(config, update_precision="bfloat16"))
+    half.model.load_state_dict(exact.model.state_dict())
+    seen = {"actor": set(), "critic": set()}
+
+    def spy(part):
+        def hook(module, args, output):
+            seen[part].add(output.dtype)
+        return hook
+    half.model.input_mlp[0].register_forward_hook(spy("actor"))
+    half.model.critic.trunk.input_mlp[0].register_forward_hook(spy("critic"))
+    start = {k: v.clone() for k, v in exact.model.state_dict().items()}
+    exact.iterate(), half.iterate()
+    # float32 while acting (the rollout), bfloat16 in the update
+    assert seen == {"actor": {torch.float32, torch.bfloat16}, "critic": {torch.float32, torch.bfloat16}}
+    assert all(v.dtype == torch.float32 for v in half.model.state_dict().values())
+    assert all(s.dtype == torch.float32 for st in half.optimizer.state_dict()["state"].values()
+               for s in st.values() if torch.is_tensor(s) and s.is_floating_point())
+    for key, before in start.items():
+        step_exact = exact.model.state_dict()[key] - before
+        step_half = half.model.state_dict()[key] - before
+        if step_exact.abs().max() > 0:
+            cos = torch.nn.functional.cosine_similarity(step_exact.flatten(), step_half.flatten(), dim=0)
+            assert cos > 0.9, (key, float(cos))
+    with pytest.raises(ConfigError, match="update_precision"):
+        TrainConfig(update_precision="float16")

@@ -227,6 +227,13 @@ class TrainConfig:
     separate critic and ``update_side_by_side``, 2 or more run the actor's and the critic's passes
     side by side, one torch thread each; otherwise they are torch's intra-op threads (bench_train on
     the arms' config, 2 idle cores: 2 intra-op threads give 1.12-1.19x env steps/s, the update ~1.25x)."""
+    update_precision: str = "float32"
+    """Arithmetic of the PPO update's forward and backward passes: ``float32``, or ``bfloat16``
+    (torch CPU autocast: matrix products in bfloat16, weights, optimizer, losses and the acting
+    policy in float32). The update is matrix arithmetic on CPUs with bfloat16 instructions
+    (AVX512-BF16, AMX), where bfloat16 runs the minibatch's passes about 2x faster; its gradients are
+    rounded to 8 bits of mantissa, so a config that uses it states its learning curve against
+    float32's."""
     update_side_by_side: bool = True
     """With a separate critic and ``update_torch_threads`` >= 2, each minibatch's actor pass (forward,
     policy loss, backward) and critic pass (forward, value loss, backward) run on two threads at once:
@@ -282,6 +289,8 @@ class TrainConfig:
         if self.num_envs % self.ppo.num_minibatches:
             raise ValueError(f"num_envs {self.num_envs} must be divisible by "
                              f"ppo.num_minibatches {self.ppo.num_minibatches}")
+        if self.update_precision not in ("float32", "bfloat16"):
+            raise ConfigError(f"update_precision must be 'float32' or 'bfloat16', got {self.update_precision!r}")
         if self.validation_select not in ("task_success", "worst_cell"):
             raise ConfigError(f"validation_select must be 'task_success' or 'worst_cell', got "
                               f"{self.validation_select!r}")

@@ -266,11 +266,14 @@ class Trainer(RunDirectory):
                 if critic_thread is not None:  # the critic's forward, loss and backward beside the actor's
                     critic_pass = critic_thread.submit(self._critic_pass, mb)
                     actor_state = mb["initial_state"][..., :self.model.actor_state_size]
-                    mean = self.model.act_sequence(mb["obs"], mb["episode_starts"], actor_state)[0]
+                    with self._update_autocast():
+                        mean = self.model.act_sequence(mb["obs"], mb["episode_starts"], actor_state)[0].float()
                 else:
-                    mean, value, _ = self.model.forward_sequence(
-                        mb["obs"], mb["episode_starts"], mb["initial_state"], mb["privileged"],
-                        detach_value_features=self.detach_value_from_shared_trunk)
+                    with self._update_autocast():
+                        mean, value, _ = self.model.forward_sequence(
+                            mb["obs"], mb["episode_starts"], mb["initial_state"], mb["privileged"],
+                            detach_value_features=self.detach_value_from_shared_trunk)
+                    mean, value = mean.float(), value.float()
                 std = self.model.action_std()
                 dist = torch.distributions.Normal(mean, std)
                 log_ratio = dist.log_prob(mb["raw_actions"]).sum(-1) - mb["log_probs"]
@@ -317,11 +320,18 @@ class Trainer(RunDirectory):
 
     def _critic_pass(self, mb: dict[str, torch.Tensor]) -> torch.Tensor:
         """A separate critic's share of a minibatch: forward, value loss, backward; returns the loss."""
-        value = self.model.value_sequence(mb["obs"], mb["episode_starts"], mb["initial_state"],
-                                          mb["privileged"])
-        value_loss = self._value_loss(value, mb)
+        with self._update_autocast():  # autocast is per thread: this pass may run on the critic's
+            value = self.model.value_sequence(mb["obs"], mb["episode_starts"], mb["initial_state"],
+                                              mb["privileged"])
+        value_loss = self._value_loss(value.float(), mb)
         (self.config.ppo.value_coef * value_loss).backward()
         return value_loss
+
+    def _update_autocast(self):
+        """The update's forward passes in ``update_precision`` (a null context for float32)."""
+        if self.config.update_precision == "bfloat16":
+            return torch.autocast("cpu", dtype=torch.bfloat16)
+        return contextlib.nullcontext()
 
     def _critic_thread(self):
         """A one-thread pool for the critic's pass when the update runs side by side, else a null context."""
@@ -346,9 +356,10 @@ class Trainer(RunDirectory):
                                                      lr=self.critic_warmup_learning_rate)
         losses = []
         for mb in self._minibatches():
-            value = self.model.value_sequence(mb["obs"], mb["episode_starts"], mb["initial_state"],
-                                              mb["privileged"])
-            value_loss = 0.5 * ((value - mb["returns"]) ** 2).mean()
+            with self._update_autocast():
+                value = self.model.value_sequence(mb["obs"], mb["episode_starts"], mb["initial_state"],
+                                                  mb["privileged"])
+            value_loss = 0.5 * ((value.float() - mb["returns"]) ** 2).mean()
             self._value_optimizer.zero_grad()
             value_loss.backward()
             self._value_optimizer.step()
