@@ -146,8 +146,8 @@ def test_the_side_by_side_update_is_bit_for_bit_the_one_thread_update(clip_value
 @pytest.mark.parametrize("threads", [1, 2])
 def test_a_bfloat16_update_runs_its_matrix_products_in_bfloat16_on_each_thread_and_tracks_float32(threads):
     """update_precision: bfloat16 autocasts the update's forward passes, the critic's on its own
-    thread too (autocast is per thread): the linear layers run in bfloat16 there (the rollout's acting
-    stays float32), the weights and Adam's state stay float32, and one iteration moves the weights
+    thread too (autocast is per thread): the linear layers and the GRU run in bfloat16 there (the rollout's
+    acting stays float32), the weights and Adam's state stay float32, and one iteration moves the weights
     as float32's does within bfloat16's rounding."""
     import dataclasses
 
@@ -162,6 +162,8 @@ def test_a_bfloat16_update_runs_its_matrix_products_in_bfloat16_on_each_thread_a
         return hook
     half.model.input_mlp[0].register_forward_hook(spy("actor"))
     half.model.critic.trunk.input_mlp[0].register_forward_hook(spy("critic"))
+    half.model.mlp[0].register_forward_hook(spy("actor"))  # its input is the GRU's output
+    half.model.critic.trunk.mlp[0].register_forward_hook(spy("critic"))
     start = {k: v.clone() for k, v in exact.model.state_dict().items()}
     exact.iterate(), half.iterate()
     # float32 while acting (the rollout), bfloat16 in the update

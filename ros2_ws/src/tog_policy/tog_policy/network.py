@@ -110,10 +110,29 @@ def _mlp(in_dim: int, sizes: tuple[int, ...], activation: str) -> tuple[nn.Modul
 def _rnn_call(rnn: nn.Module, config: NetworkConfig, x: torch.Tensor,
               state: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
     """One or more RNN steps on x (T, B, F) from ``state``; returns outputs and the new state."""
+    if torch.is_autocast_enabled("cpu") and torch.get_autocast_dtype("cpu") == torch.bfloat16:
+        return _rnn_call_bfloat16(rnn, config, x, state)
     if config.rnn_type == "gru":
         return rnn(x, state.contiguous())
     h, c = state.split(config.rnn_hidden, dim=-1)
     out, (h, c) = rnn(x, (h.contiguous(), c.contiguous()))
+    return out, torch.cat([h, c], dim=-1)
+
+
+def _rnn_call_bfloat16(rnn: nn.Module, config: NetworkConfig, x: torch.Tensor,
+                       state: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+    """``_rnn_call`` in bfloat16 under CPU autocast, which leaves torch's RNNs in float32: the
+    inputs, state and (differentiable) copies of the weights cast to bfloat16. Only the trainer's
+    update autocasts (``TrainConfig.update_precision``); acting never does."""
+    bf16 = torch.bfloat16
+    weights = [w.to(bf16) for w in rnn._flat_weights]
+    args = (weights, rnn.bias, rnn.num_layers, 0.0, rnn.training, False, False)
+    x = x.to(bf16)
+    if config.rnn_type == "gru":
+        out, h = torch._VF.gru(x, state.to(bf16).contiguous(), *args)
+        return out, h
+    h, c = state.to(bf16).split(config.rnn_hidden, dim=-1)
+    out, h, c = torch._VF.lstm(x, (h.contiguous(), c.contiguous()), *args)
     return out, torch.cat([h, c], dim=-1)
 
 
