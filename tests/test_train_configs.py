@@ -188,4 +188,4 @@ def test_validation_select_ranks_checkpoints_by_the_worst_cell_when_asked():
     assert validation_score(even, "worst_cell") > validation_score(lopsided, "worst_cell")
     assert validation_score(even, "worst_cell")[0] == 0.85
     with pytest.raises(ConfigError, match="worst_cell"):
-        TrainConfig(validation_select="worst")
+        load_train_config({"validation_select": "worst"})

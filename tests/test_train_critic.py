@@ -8,7 +8,7 @@ import torch
 from tog_policy.network import NetworkConfig, RecurrentActorCritic
 from tog_policy.policy import Policy
 from tog_sim.config import ConfigError
-from training.config import PPOConfig, TrainConfig
+from training.config import PPOConfig, TrainConfig, load_train_config
 from training.ppo import Trainer
 from training.toy_env import ToyGraspEnv
 
@@ -178,4 +178,4 @@ def test_a_bfloat16_update_runs_its_matrix_products_in_bfloat16_on_each_thread_a
             cos = torch.nn.functional.cosine_similarity(step_exact.flatten(), step_half.flatten(), dim=0)
             assert cos > 0.9, (key, float(cos))
     with pytest.raises(ConfigError, match="update_precision"):
-        TrainConfig(update_precision="float16")
+        load_train_config({"update_precision": "float16"})

@@ -227,7 +227,7 @@ class TrainConfig:
     separate critic and ``update_side_by_side``, 2 or more run the actor's and the critic's passes
     side by side, one torch thread each; otherwise they are torch's intra-op threads (bench_train on
     the arms' config, 2 idle cores: 2 intra-op threads give 1.12-1.19x env steps/s, the update ~1.25x)."""
-    update_precision: str = "float32"
+    update_precision: Literal["float32", "bfloat16"] = "float32"
     """Arithmetic of the PPO update's forward and backward passes: ``float32``, or ``bfloat16``
     (torch CPU autocast: matrix products in bfloat16, weights, optimizer, losses and the acting
     policy in float32). The update is matrix arithmetic on CPUs with bfloat16 instructions
@@ -251,7 +251,7 @@ class TrainConfig:
     """Periodic checkpoints kept (older ones deleted; the best validation checkpoint is kept apart)."""
     validation_every: int = 0
     """Validate every this many iterations on validation seeds (0: never); the best is copied to best/."""
-    validation_select: str = "task_success"
+    validation_select: Literal["task_success", "worst_cell"] = "task_success"
     """How validation picks ``best/``: ``task_success`` (task success, then success, then return) or
     ``worst_cell`` (the lowest object x intent cell's task success first, then the same order): the
     one that matches a per-cell bar such as every cell >= 0.80."""
@@ -289,11 +289,6 @@ class TrainConfig:
         if self.num_envs % self.ppo.num_minibatches:
             raise ValueError(f"num_envs {self.num_envs} must be divisible by "
                              f"ppo.num_minibatches {self.ppo.num_minibatches}")
-        if self.update_precision not in ("float32", "bfloat16"):
-            raise ConfigError(f"update_precision must be 'float32' or 'bfloat16', got {self.update_precision!r}")
-        if self.validation_select not in ("task_success", "worst_cell"):
-            raise ConfigError(f"validation_select must be 'task_success' or 'worst_cell', got "
-                              f"{self.validation_select!r}")
         if self.stages:
             self._check_stages()
 

@@ -157,8 +157,6 @@ def validation_score(row: dict[str, float], select: str = "task_success") -> lis
     if select == "worst_cell":
         cells = [v for k, v in row.items() if k.startswith("val_task_success_") and k != "val_task_success_rate"]
         score.insert(0, min(cells) if cells else 0.0)
-    elif select != "task_success":
-        raise ValueError(f"validation_select must be 'task_success' or 'worst_cell', got {select!r}")
     return score
 
 

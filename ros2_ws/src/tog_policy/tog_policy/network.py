@@ -129,8 +129,7 @@ def _rnn_call_bfloat16(rnn: nn.Module, config: NetworkConfig, x: torch.Tensor,
     args = (weights, rnn.bias, rnn.num_layers, 0.0, rnn.training, False, False)
     x = x.to(bf16)
     if config.rnn_type == "gru":
-        out, h = torch._VF.gru(x, state.to(bf16).contiguous(), *args)
-        return out, h
+        return torch._VF.gru(x, state.to(bf16).contiguous(), *args)
     h, c = state.to(bf16).split(config.rnn_hidden, dim=-1)
     out, h, c = torch._VF.lstm(x, (h.contiguous(), c.contiguous()), *args)
     return out, torch.cat([h, c], dim=-1)
